@@ -1,0 +1,136 @@
+//! The `rotortwin` command line: one file per subcommand, over the library.
+//!
+//! Exit codes: 0 success, 1 an analysis failed, 2 the input (machine file,
+//! `--set`, arguments) is invalid.
+
+mod campbell;
+mod check;
+mod modes;
+mod statics;
+
+use crate::machine::{self, Machine, MachineError, Override};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(name = "rotortwin", version, about = "Digital twin of a ring-die pellet-mill rotor", long_about = None)]
+pub struct Cli {
+    /// More log output on stderr (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Natural frequencies, damping and whirl at one speed.
+    Modes(modes::ModesArgs),
+    /// Campbell diagram over a speed range (plot, CSV and JSON).
+    Campbell(campbell::CampbellArgs),
+    /// Static deflection under gravity and bearing reactions.
+    Static(statics::StaticArgs),
+    /// Validate a machine file without running anything.
+    Check(check::CheckArgs),
+}
+
+/// Options shared by every command that reads a machine file.
+#[derive(Debug, Args, Clone)]
+pub struct MachineArgs {
+    /// Machine file (TOML), e.g. configs/szlh420.toml.
+    #[arg(long, value_name = "FILE")]
+    pub machine: PathBuf,
+    /// Override a machine-file value: dotted key, 1-based numbers
+    /// (e.g. --set shaft.elements.7.length_mm=120 --set bearings.1.clearance_um=40).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl MachineArgs {
+    pub fn load(&self) -> Result<Machine, CliError> {
+        let overrides = self
+            .set
+            .iter()
+            .map(|s| Override::parse(s))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(machine::load(&self.machine, &overrides)?)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error(transparent)]
+    Machine(#[from] MachineError),
+    #[error("invalid argument {arg}: {message}")]
+    Argument { arg: &'static str, message: String },
+    #[error(transparent)]
+    Solve(#[from] crate::solve::SolveError),
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    #[error("cannot write {path}: {source}")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl CliError {
+    fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Machine(_) | CliError::Argument { .. } => 2,
+            _ => 1,
+        }
+    }
+}
+
+pub(crate) fn write_file(path: &std::path::Path, contents: &str) -> Result<(), CliError> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|source| CliError::Write {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    std::fs::write(path, contents).map_err(|source| CliError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+pub(crate) fn to_json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).expect("results serialise")
+}
+
+fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        _ => "debug",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Entry point of the binary.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.verbose);
+    let result = match &cli.command {
+        Command::Modes(a) => modes::run(a),
+        Command::Campbell(a) => campbell::run(a),
+        Command::Static(a) => statics::run(a),
+        Command::Check(a) => check::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

@@ -1,0 +1,150 @@
+//! Bearing models: linear support and the deep-groove ball bearing of the
+//! paper's Eqs 4-9 (Hertz contact with radial clearance, balls carried by the cage).
+
+use super::NodeIndex;
+
+/// Geometry and support data of one bearing, SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bearing {
+    /// The paper's 1-based bearing number.
+    pub number: usize,
+    pub node: NodeIndex,
+    pub designation: String,
+    /// k_i [N/m], c_i [N s/m]: pedestal-to-ground (series model) or node-to-ground (linear model).
+    pub stiffness_n_per_m: f64,
+    pub damping_ns_per_m: f64,
+    pub pedestal_mass_kg: f64,
+    pub contact: HertzContact,
+}
+
+/// Hertz ball contact with clearance (Eqs 4-9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HertzContact {
+    pub ball_count: u32,
+    /// C_b [N/m^n].
+    pub contact_stiffness: f64,
+    /// n = 3/2 for point contact.
+    pub exponent: f64,
+    /// gamma_0 [m].
+    pub clearance_m: f64,
+    /// R_b: outer race (inner radius of the outer ring) [m].
+    pub outer_race_radius_m: f64,
+    /// r: inner race (outer radius of the inner ring) [m].
+    pub inner_race_radius_m: f64,
+}
+
+/// Force that the bearing exerts on the shaft, and its tangent stiffness
+/// `K = -d f / d u` (symmetric, positive semi-definite).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactForce {
+    pub fx: f64,
+    pub fy: f64,
+    pub kxx: f64,
+    pub kxy: f64,
+    pub kyy: f64,
+    /// Number of balls in contact.
+    pub loaded_balls: u32,
+}
+
+impl HertzContact {
+    /// Cage angular speed for an inner-ring speed (Eq 6): omega_cage = omega r / (R_b + r).
+    pub fn cage_speed(&self, omega_inner: f64) -> f64 {
+        omega_inner * self.inner_race_radius_m / (self.outer_race_radius_m + self.inner_race_radius_m)
+    }
+
+    /// Varying-compliance frequency N_b * f_cage [Hz] at shaft speed `omega` [rad/s].
+    pub fn varying_compliance_hz(&self, omega: f64) -> f64 {
+        self.ball_count as f64 * self.cage_speed(omega) / (2.0 * std::f64::consts::PI)
+    }
+
+    /// Contact force for the relative displacement (dx, dy) of the inner ring
+    /// with respect to the outer ring, with the cage at angle `cage_angle` (Eq 5).
+    pub fn force(&self, dx: f64, dy: f64, cage_angle: f64) -> ContactForce {
+        let nb = self.ball_count as usize;
+        let step = 2.0 * std::f64::consts::PI / nb as f64;
+        let n = self.exponent;
+        let mut out = ContactForce::default();
+        for j in 0..nb {
+            let th = cage_angle + step * j as f64;
+            let (s, c) = th.sin_cos();
+            let delta = dx * c + dy * s - self.clearance_m;
+            if delta > 0.0 {
+                let dn1 = delta.powf(n - 1.0);
+                let fj = self.contact_stiffness * dn1 * delta;
+                let kj = n * self.contact_stiffness * dn1;
+                out.fx -= fj * c;
+                out.fy -= fj * s;
+                out.kxx += kj * c * c;
+                out.kxy += kj * c * s;
+                out.kyy += kj * s * s;
+                out.loaded_balls += 1;
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table2(balls: u32) -> HertzContact {
+        HertzContact {
+            ball_count: balls,
+            contact_stiffness: 8.05e9,
+            exponent: 1.5,
+            clearance_m: 10e-6,
+            outer_race_radius_m: if balls == 19 { 55.55e-3 } else { 79e-3 },
+            inner_race_radius_m: if balls == 19 { 40.65e-3 } else { 62.4e-3 },
+        }
+    }
+
+    /// Interpretation note, reference figures: 8.19e3 N (19 balls) and
+    /// 1.08e4 N (25 balls) at 50 um, clearance 10 um; tolerance 1 %.
+    /// Hand check for 19 balls: sum over the 9 loaded balls of
+    /// C_b (50 cos th_j - 10)^1.5 um^1.5 cos th_j = 8193 N.
+    #[test]
+    fn bearing_force_at_50_um_should_match_the_reference_figures() {
+        for (balls, expect) in [(19, 8.19e3), (25, 1.08e4)] {
+            let f = table2(balls).force(50e-6, 0.0, 0.0);
+            let mag = f.fx.hypot(f.fy);
+            assert!((mag / expect - 1.0).abs() < 0.01, "{balls} balls: {mag} N");
+            assert!(f.fx < 0.0, "the force must push the shaft back");
+        }
+    }
+
+    #[test]
+    fn no_force_inside_the_clearance() {
+        let f = table2(19).force(7e-6, -7e-6, 0.3);
+        assert_eq!(f.loaded_balls, 0);
+        assert_eq!(f.fx, 0.0);
+        assert_eq!(f.kxx, 0.0);
+    }
+
+    #[test]
+    fn tangent_stiffness_should_match_finite_differences() {
+        let b = table2(25);
+        let (x, y, a) = (20e-6, -35e-6, 0.17);
+        let f = b.force(x, y, a);
+        let h = 1e-10;
+        let fxp = b.force(x + h, y, a);
+        let fxm = b.force(x - h, y, a);
+        let fyp = b.force(x, y + h, a);
+        let fym = b.force(x, y - h, a);
+        let kxx = -(fxp.fx - fxm.fx) / (2.0 * h);
+        let kyx = -(fxp.fy - fxm.fy) / (2.0 * h);
+        let kyy = -(fyp.fy - fym.fy) / (2.0 * h);
+        let kxy = -(fyp.fx - fym.fx) / (2.0 * h);
+        for (a, b) in [(f.kxx, kxx), (f.kxy, kyx), (f.kxy, kxy), (f.kyy, kyy)] {
+            assert!((a - b).abs() < 1e-5 * f.kxx.abs().max(f.kyy.abs()), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn varying_compliance_frequencies_should_match_the_note_at_300_rpm() {
+        // Note: N_b f_cage = 40.1 Hz (6412) and 55.2 Hz (6420) at 300 r/min.
+        let w = 300.0 * 2.0 * std::f64::consts::PI / 60.0;
+        assert!((table2(19).varying_compliance_hz(w) - 40.1).abs() < 0.05);
+        assert!((table2(25).varying_compliance_hz(w) - 55.2).abs() < 0.05);
+    }
+}

@@ -1,0 +1,36 @@
+//! Rigid disk (lumped mass with polar and diametral inertia) at a node.
+
+use super::NodeIndex;
+use nalgebra::SMatrix;
+
+pub type Mat4 = SMatrix<f64, 4, 4>;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disk {
+    pub node: NodeIndex,
+    pub mass_kg: f64,
+    pub polar_inertia_kg_m2: f64,
+    pub diametral_inertia_kg_m2: f64,
+}
+
+impl Disk {
+    /// Mass matrix on (x, y, theta_x, theta_y).
+    pub fn mass(&self) -> Mat4 {
+        Mat4::from_diagonal(&nalgebra::Vector4::new(
+            self.mass_kg,
+            self.mass_kg,
+            self.diametral_inertia_kg_m2,
+            self.diametral_inertia_kg_m2,
+        ))
+    }
+
+    /// Gyroscopic matrix on (x, y, theta_x, theta_y): Euler's equations for a
+    /// disk spinning at Omega about +z give `Id theta_x'' + Omega Ip theta_y' = M_x`
+    /// and `Id theta_y'' - Omega Ip theta_x' = M_y`.
+    pub fn gyroscopic(&self) -> Mat4 {
+        let mut g = Mat4::zeros();
+        g[(2, 3)] = self.polar_inertia_kg_m2;
+        g[(3, 2)] = -self.polar_inertia_kg_m2;
+        g
+    }
+}

@@ -1,0 +1,434 @@
+//! Finite-element model of the rotor: one file per element kind, and the
+//! assembly of the global band matrices M, K, C and G.
+//!
+//! Pure code: no I/O, no clock. Inside, nodes are [`NodeIndex`] (0-based);
+//! the paper's 1-based numbers appear only at the edges.
+
+pub mod banded;
+pub mod bearing;
+pub mod disk;
+pub mod shaft;
+
+use crate::machine::{MachineFile, ShearFormula, SupportModel};
+pub use banded::{BandError, BandLu, BandMatrix};
+pub use bearing::{Bearing, ContactForce, HertzContact};
+pub use disk::Disk;
+pub use shaft::ShaftElement;
+
+/// A node of the shaft, 0-based inside the code. Construct it from the
+/// paper's 1-based number with [`NodeIndex::from_paper`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct NodeIndex(usize);
+
+impl NodeIndex {
+    /// From the paper's 1-based node number (node i is the left end of element i).
+    pub fn from_paper(n: usize) -> Option<NodeIndex> {
+        n.checked_sub(1).map(NodeIndex)
+    }
+    /// The paper's 1-based number.
+    pub fn paper(self) -> usize {
+        self.0 + 1
+    }
+    /// The 0-based index into node arrays.
+    pub fn index(self) -> usize {
+        self.0
+    }
+    pub fn from_index(i: usize) -> NodeIndex {
+        NodeIndex(i)
+    }
+}
+
+/// Lateral DOF of a node: 0 = x, 1 = y, 2 = theta_x, 3 = theta_y.
+pub const DOF_X: usize = 0;
+pub const DOF_Y: usize = 1;
+pub const DOF_TX: usize = 2;
+pub const DOF_TY: usize = 3;
+
+/// Where each DOF lives in the global vector. Every node has 4 DOFs; a
+/// bearing with a pedestal adds its 2 pedestal DOFs (x, y) right after its
+/// node's DOFs, which keeps the half-bandwidth small.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DofMap {
+    node_base: Vec<usize>,
+    pedestal_base: Vec<Option<usize>>,
+    n: usize,
+}
+
+impl DofMap {
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    pub fn node_count(&self) -> usize {
+        self.node_base.len()
+    }
+    /// Global index of DOF `d` (DOF_X..DOF_TY) of node `node`.
+    pub fn node(&self, node: NodeIndex, d: usize) -> usize {
+        self.node_base[node.index()] + d
+    }
+    /// Global index of pedestal DOF (0 = x, 1 = y) of bearing `b` (0-based), if it has one.
+    pub fn pedestal(&self, b: usize, d: usize) -> Option<usize> {
+        self.pedestal_base.get(b).copied().flatten().map(|p| p + d)
+    }
+}
+
+/// The runtime rotor model built from a machine file, in SI units.
+#[derive(Debug, Clone)]
+pub struct Rotor {
+    /// Axial position of each node [m], node 1 at z = 0.
+    pub node_z_m: Vec<f64>,
+    pub elements: Vec<ShaftElement>,
+    pub disks: Vec<Disk>,
+    pub bearings: Vec<Bearing>,
+    pub support: SupportModel,
+    /// Rayleigh coefficients of the rotor (alpha0 [1/s], beta0 [s]).
+    pub rayleigh: (f64, f64),
+    pub gravity_m_per_s2: f64,
+    pub dofs: DofMap,
+}
+
+/// Global band matrices of the linear part of the model.
+#[derive(Debug, Clone)]
+pub struct Matrices {
+    /// Mass, including disks and pedestals.
+    pub m: BandMatrix,
+    /// Linear stiffness: shaft plus linear supports, or pedestal-to-ground springs.
+    /// The Hertz contact is not in here; add its tangent where needed.
+    pub k: BandMatrix,
+    /// Rayleigh damping of shaft and disks plus the support dampers.
+    pub c: BandMatrix,
+    /// Gyroscopic matrix per unit spin speed (the term is `Omega G q_dot`).
+    pub g: BandMatrix,
+}
+
+impl Rotor {
+    /// Builds the model of a validated machine file.
+    pub fn from_machine(f: &MachineFile) -> Rotor {
+        let e = f.material.youngs_modulus_gpa * 1e9;
+        let nu = f.material.poisson_ratio;
+        let gmod = e / (2.0 * (1.0 + nu));
+        let rho = f.material.density_kg_per_m3;
+        let mut node_z_m = vec![0.0];
+        let mut elements = Vec::with_capacity(f.shaft.elements.len());
+        for s in &f.shaft.elements {
+            let (od, id, l) = (
+                s.outer_diameter_mm * 1e-3,
+                s.inner_diameter_mm * 1e-3,
+                s.length_mm * 1e-3,
+            );
+            let kappa = match f.shaft.shear_coefficient {
+                ShearFormula::Cowper => shaft::cowper_hollow(od, id, nu),
+                ShearFormula::Hutchinson => shaft::hutchinson_hollow(od, id, nu),
+            };
+            elements.push(ShaftElement {
+                length_m: l,
+                outer_diameter_m: od,
+                inner_diameter_m: id,
+                youngs_modulus_pa: e,
+                shear_modulus_pa: gmod,
+                density_kg_per_m3: rho,
+                shear_coefficient: kappa,
+                shear: true,
+                rotary_inertia: true,
+            });
+            node_z_m.push(node_z_m.last().copied().unwrap_or(0.0) + l);
+        }
+        let disks = vec![Disk {
+            node: NodeIndex::from_paper(f.gear.node).expect("validated node"),
+            mass_kg: f.gear.mass_kg,
+            polar_inertia_kg_m2: f.gear.polar_inertia_kg_m2,
+            diametral_inertia_kg_m2: f.gear.diametral_inertia_kg_m2,
+        }];
+        let bearings = f
+            .bearings
+            .ordered()
+            .into_iter()
+            .map(|(n, b)| Bearing {
+                number: n,
+                node: NodeIndex::from_paper(b.node).expect("validated node"),
+                designation: b.designation.clone(),
+                stiffness_n_per_m: b.stiffness_n_per_m,
+                damping_ns_per_m: b.damping_ns_per_m,
+                pedestal_mass_kg: b.pedestal_mass_kg,
+                contact: HertzContact {
+                    ball_count: b.ball_count,
+                    contact_stiffness: b.contact_stiffness_gn_per_m1_5 * 1e9,
+                    exponent: b.hertz_exponent,
+                    clearance_m: b.clearance_um * 1e-6,
+                    outer_race_radius_m: b.outer_race_radius_mm * 1e-3,
+                    inner_race_radius_m: b.inner_race_radius_mm * 1e-3,
+                },
+            })
+            .collect();
+        Rotor::new(
+            node_z_m,
+            elements,
+            disks,
+            bearings,
+            f.bearings.support,
+            f.damping.resolved(),
+            f.gravity.acceleration_m_per_s2,
+        )
+    }
+
+    /// Builds a rotor from parts (used by tests and by `from_machine`).
+    pub fn new(
+        node_z_m: Vec<f64>,
+        elements: Vec<ShaftElement>,
+        disks: Vec<Disk>,
+        bearings: Vec<Bearing>,
+        support: SupportModel,
+        rayleigh: (f64, f64),
+        gravity_m_per_s2: f64,
+    ) -> Rotor {
+        let nodes = node_z_m.len();
+        let mut node_base = Vec::with_capacity(nodes);
+        let mut pedestal_base = vec![None; bearings.len()];
+        let mut n = 0;
+        for i in 0..nodes {
+            node_base.push(n);
+            n += 4;
+            if support == SupportModel::HertzPedestal {
+                for (b, br) in bearings.iter().enumerate() {
+                    if br.node.index() == i {
+                        pedestal_base[b] = Some(n);
+                        n += 2;
+                    }
+                }
+            }
+        }
+        Rotor {
+            node_z_m,
+            elements,
+            disks,
+            bearings,
+            support,
+            rayleigh,
+            gravity_m_per_s2,
+            dofs: DofMap {
+                node_base,
+                pedestal_base,
+                n,
+            },
+        }
+    }
+
+    pub fn node_count(&self) -> usize {
+        self.node_z_m.len()
+    }
+
+    pub fn has_pedestals(&self) -> bool {
+        self.support == SupportModel::HertzPedestal
+    }
+
+    /// Half-bandwidth of the assembled matrices.
+    pub fn half_bandwidth(&self) -> usize {
+        let mut w = 0;
+        for i in 0..self.elements.len() {
+            let a = self.dofs.node(NodeIndex(i), 0);
+            let b = self.dofs.node(NodeIndex(i + 1), 3);
+            w = w.max(b - a);
+        }
+        for (bi, br) in self.bearings.iter().enumerate() {
+            if let Some(p) = self.dofs.pedestal(bi, 1) {
+                let a = self.dofs.node(br.node, 0);
+                w = w.max(p.abs_diff(a));
+            }
+        }
+        w
+    }
+
+    /// Total mass of shaft and disks [kg] (pedestals excluded).
+    pub fn rotor_mass_kg(&self) -> f64 {
+        self.elements.iter().map(|e| e.mass_kg()).sum::<f64>()
+            + self.disks.iter().map(|d| d.mass_kg).sum::<f64>()
+    }
+
+    /// Global DOF indices of an element (left node, right node).
+    fn element_dofs(&self, i: usize) -> [usize; 8] {
+        let a = NodeIndex(i);
+        let b = NodeIndex(i + 1);
+        let mut d = [0; 8];
+        for k in 0..4 {
+            d[k] = self.dofs.node(a, k);
+            d[4 + k] = self.dofs.node(b, k);
+        }
+        d
+    }
+
+    /// The rotor's own (shaft + disk) mass, stiffness and gyroscopic matrices,
+    /// without supports or pedestals.
+    pub fn rotor_matrices(&self) -> (BandMatrix, BandMatrix, BandMatrix) {
+        let n = self.dofs.n();
+        let w = self.half_bandwidth();
+        let mut m = BandMatrix::zeros(n, w, w);
+        let mut k = BandMatrix::zeros(n, w, w);
+        let mut g = BandMatrix::zeros(n, w, w);
+        for (i, el) in self.elements.iter().enumerate() {
+            let d = self.element_dofs(i);
+            let (me, ke, ge) = (el.mass(), el.stiffness(), el.gyroscopic());
+            for r in 0..8 {
+                for c in 0..8 {
+                    m.add(d[r], d[c], me[(r, c)]).expect("element within band");
+                    k.add(d[r], d[c], ke[(r, c)]).expect("element within band");
+                    g.add(d[r], d[c], ge[(r, c)]).expect("element within band");
+                }
+            }
+        }
+        for disk in &self.disks {
+            let (md, gd) = (disk.mass(), disk.gyroscopic());
+            for r in 0..4 {
+                for c in 0..4 {
+                    let (i, j) = (self.dofs.node(disk.node, r), self.dofs.node(disk.node, c));
+                    m.add(i, j, md[(r, c)]).expect("disk within band");
+                    g.add(i, j, gd[(r, c)]).expect("disk within band");
+                }
+            }
+        }
+        (m, k, g)
+    }
+
+    /// Assembles M, K, C and G. Rayleigh damping acts on the rotor's own M and K
+    /// (the paper puts the bearing forces in Q, so its K is the rotor's);
+    /// the supports add their own k_i, c_i.
+    pub fn assemble(&self) -> Matrices {
+        let (mut m, rotor_k, g) = self.rotor_matrices();
+        let (alpha, beta) = self.rayleigh;
+        let mut c = m.scaled(alpha);
+        c.axpy(beta, &rotor_k);
+        let mut k = rotor_k;
+        for (bi, br) in self.bearings.iter().enumerate() {
+            match self.dofs.pedestal(bi, 0) {
+                Some(_) => {
+                    for d in 0..2 {
+                        let p = self.dofs.pedestal(bi, d).expect("pedestal");
+                        m.add(p, p, br.pedestal_mass_kg).expect("band");
+                        k.add(p, p, br.stiffness_n_per_m).expect("band");
+                        c.add(p, p, br.damping_ns_per_m).expect("band");
+                    }
+                }
+                None => {
+                    for d in [DOF_X, DOF_Y] {
+                        let i = self.dofs.node(br.node, d);
+                        k.add(i, i, br.stiffness_n_per_m).expect("band");
+                        c.add(i, i, br.damping_ns_per_m).expect("band");
+                    }
+                }
+            }
+        }
+        Matrices { m, k, c, g }
+    }
+
+    /// Gravity load vector [N, N m] (gravity along -y): consistent loads of the
+    /// shaft's weight, the disks' and the pedestals' weights.
+    pub fn gravity_load(&self) -> Vec<f64> {
+        let mut f = vec![0.0; self.dofs.n()];
+        let g = self.gravity_m_per_s2;
+        for (i, el) in self.elements.iter().enumerate() {
+            let q = -el.density_kg_per_m3 * el.area_m2() * g;
+            let fe = el.uniform_load(q, 1);
+            let d = self.element_dofs(i);
+            for r in 0..8 {
+                f[d[r]] += fe[r];
+            }
+        }
+        for disk in &self.disks {
+            f[self.dofs.node(disk.node, DOF_Y)] -= disk.mass_kg * g;
+        }
+        for (bi, br) in self.bearings.iter().enumerate() {
+            if let Some(p) = self.dofs.pedestal(bi, 1) {
+                f[p] -= br.pedestal_mass_kg * g;
+            }
+        }
+        f
+    }
+
+    /// Relative displacement (inner ring minus outer ring) of bearing `bi` in `u`.
+    pub fn bearing_relative_displacement(&self, bi: usize, u: &[f64]) -> (f64, f64) {
+        let br = &self.bearings[bi];
+        let (sx, sy) = (
+            u[self.dofs.node(br.node, DOF_X)],
+            u[self.dofs.node(br.node, DOF_Y)],
+        );
+        match (self.dofs.pedestal(bi, 0), self.dofs.pedestal(bi, 1)) {
+            (Some(px), Some(py)) => (sx - u[px], sy - u[py]),
+            _ => (sx, sy),
+        }
+    }
+
+    /// Adds the Hertz contact forces (on shaft and pedestal) to `f` and, if
+    /// given, their tangent stiffness to `k`, for the state `u` and the cage
+    /// angles. Does nothing for linear supports.
+    pub fn add_contact(
+        &self,
+        u: &[f64],
+        cage_angles: &[f64],
+        f: &mut [f64],
+        mut k: Option<&mut BandMatrix>,
+    ) -> Vec<ContactForce> {
+        let mut out = Vec::with_capacity(self.bearings.len());
+        if !self.has_pedestals() {
+            return out;
+        }
+        for (bi, br) in self.bearings.iter().enumerate() {
+            let (dx, dy) = self.bearing_relative_displacement(bi, u);
+            let cf = br
+                .contact
+                .force(dx, dy, cage_angles.get(bi).copied().unwrap_or(0.0));
+            let sx = self.dofs.node(br.node, DOF_X);
+            let sy = self.dofs.node(br.node, DOF_Y);
+            let px = self.dofs.pedestal(bi, 0).expect("pedestal");
+            let py = self.dofs.pedestal(bi, 1).expect("pedestal");
+            f[sx] += cf.fx;
+            f[sy] += cf.fy;
+            f[px] -= cf.fx;
+            f[py] -= cf.fy;
+            if let Some(k) = k.as_deref_mut() {
+                let kt = [[cf.kxx, cf.kxy], [cf.kxy, cf.kyy]];
+                let a = [sx, sy];
+                let b = [px, py];
+                for r in 0..2 {
+                    for c in 0..2 {
+                        k.add(a[r], a[c], kt[r][c]).expect("band");
+                        k.add(b[r], b[c], kt[r][c]).expect("band");
+                        k.add(a[r], b[c], -kt[r][c]).expect("band");
+                        k.add(b[r], a[c], -kt[r][c]).expect("band");
+                    }
+                }
+            }
+            out.push(cf);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod test_support {
+    use super::*;
+
+    /// A uniform beam of `n` elements with the given section; no disks, no bearings.
+    pub fn uniform_beam(n: usize, length: f64, od: f64, id: f64, shear: bool, rotary: bool) -> Rotor {
+        let e = 210e9;
+        let nu = 0.3;
+        let el = ShaftElement {
+            length_m: length / n as f64,
+            outer_diameter_m: od,
+            inner_diameter_m: id,
+            youngs_modulus_pa: e,
+            shear_modulus_pa: e / (2.0 * (1.0 + nu)),
+            density_kg_per_m3: 7850.0,
+            shear_coefficient: shaft::cowper_hollow(od, id, nu),
+            shear,
+            rotary_inertia: rotary,
+        };
+        let z = (0..=n).map(|i| i as f64 * length / n as f64).collect();
+        Rotor::new(
+            z,
+            vec![el; n],
+            vec![],
+            vec![],
+            SupportModel::Linear,
+            (0.0, 0.0),
+            9.81,
+        )
+    }
+}
