@@ -40,7 +40,7 @@ pub fn run(a: &CheckArgs) -> Result<(), CliError> {
         rotor.dofs.n(),
         rotor.half_bandwidth()
     );
-    println!("  support          {:?}", f.bearings.support);
+    println!("  support          {}", f.bearings.support);
     for b in &rotor.bearings {
         println!(
             "  bearing {}        {} at node {}, clearance {} um",

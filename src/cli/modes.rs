@@ -47,7 +47,7 @@ pub fn run(a: &ModesArgs) -> Result<(), CliError> {
         println!("{}", to_json(&res));
     } else {
         println!(
-            "{} at {speed} r/min ({:?} supports)",
+            "{} at {speed} r/min ({} supports)",
             m.file.name, m.file.bearings.support
         );
         println!(

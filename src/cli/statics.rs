@@ -102,7 +102,7 @@ pub fn run(a: &StaticArgs) -> Result<(), CliError> {
         println!("{}", to_json(&out));
     } else {
         println!(
-            "{}: static deflection under gravity ({:?} supports{})",
+            "{}: static deflection under gravity ({} supports{})",
             m.file.name,
             out.support,
             if out.nonlinear {

@@ -108,6 +108,22 @@ pub enum SupportModel {
     Linear,
 }
 
+impl SupportModel {
+    /// The name used in machine files.
+    pub fn name(self) -> &'static str {
+        match self {
+            SupportModel::HertzPedestal => "hertz-pedestal",
+            SupportModel::Linear => "linear",
+        }
+    }
+}
+
+impl fmt::Display for SupportModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// `[bearings]`: the support model plus one table per bearing, keyed by the
 /// paper's 1-based bearing number (`[bearings.1]`, `[bearings.2]`).
 #[derive(Debug, Clone, Serialize, PartialEq)]

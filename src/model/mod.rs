@@ -432,3 +432,6 @@ pub(crate) mod test_support {
         )
     }
 }
+
+#[cfg(test)]
+mod tests;

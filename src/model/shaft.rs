@@ -256,12 +256,12 @@ mod tests {
     }
 
     #[test]
-    fn cowper_coefficient_should_be_near_the_notes_range_for_the_paper_sections() {
-        // Interpretation note: Cowper gives 0.55-0.57 for these sections.
-        for (od, id) in [(0.12, 0.08), (0.15, 0.08), (0.2, 0.08), (0.58, 0.42)] {
-            let k = cowper_hollow(od, id, 0.3);
-            assert!((0.53..0.58).contains(&k), "kappa({od},{id}) = {k}");
-        }
+    fn shear_coefficients_should_match_hand_values_and_limits() {
+        // Hand calculation, Cowper, 120/80 mm (elements 1-2), nu = 0.3:
+        // m = 2/3, (1+m^2)^2 = 2.0864, 6 * 1.3 * 2.0864 / (8.8 * 2.0864 + 23.6 * 0.4444) = 0.5640.
+        assert!((cowper_hollow(0.12, 0.08, 0.3) - 0.5640).abs() < 5e-4);
+        // Thin-walled tube limit (m -> 1): Cowper 2(1+nu)/(4+3nu).
+        assert_relative_eq!(cowper_hollow(1.0, 0.999_999, 0.3), 2.6 / 4.9, max_relative = 1e-6);
         // Solid circle limits: Cowper 6(1+nu)/(7+6nu), Hutchinson 6(1+nu)^2/(7+12nu+4nu^2).
         assert_relative_eq!(cowper_hollow(1.0, 0.0, 0.3), 7.8 / 8.8, max_relative = 1e-12);
         assert_relative_eq!(

@@ -33,7 +33,7 @@ fn render<DB: DrawingBackend>(
         .iter()
         .flat_map(|p| p.modes.iter().map(|m| m.frequency_hz))
         .fold(0.0f64, f64::max)
-        * 1.05;
+        * 1.25;
     let fmax = fmax.max(2.0 * smax / 60.0).max(1.0);
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 24))
@@ -48,6 +48,8 @@ fn render<DB: DrawingBackend>(
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
         .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
         .draw()?;
 
     let nmodes = r.points.iter().map(|p| p.modes.len()).max().unwrap_or(0);

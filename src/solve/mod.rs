@@ -109,3 +109,6 @@ impl Rotor {
         )
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -6,8 +6,10 @@
 //!    orders of magnitude), then Fan-Lin-Van Dooren scaling of the quadratic
 //!    pencil (`lambda = gamma mu`), which matters with the paper's
 //!    beta0 = 0.05: |lambda| then spans about 20 to 1.5e11 1/s.
-//! 2. First-companion linearisation, Parlett-Reinsch balancing, and all
-//!    eigenvalues from the real Schur form (nalgebra).
+//! 2. Companion linearisation (the inverse form `[[-K^-1 D, -K^-1 M], [I, 0]]`
+//!    when K is regular, whose largest eigenvalues 1/lambda are the low modes),
+//!    Parlett-Reinsch balancing, and all eigenvalues from the real Schur form
+//!    (faer's multishift QR).
 //! 3. Each candidate with Im(lambda) > 0 is refined on the quadratic pencil
 //!    itself: inverse iteration for the eigenvector, and a Rayleigh-quotient
 //!    update of lambda (the root of `a l^2 + b l + c = 0` nearest to it).
@@ -136,31 +138,7 @@ pub fn modal(sys: &LinearSystem, speed_rpm: f64, opts: ModalOptions) -> Result<M
     let m2 = &ms * (gamma * gamma * delta);
     let d2 = &ds * (gamma * delta);
     let k2 = &ks * delta;
-    let lu = m2.clone().lu();
-    let minv_k = lu.solve(&k2).ok_or_else(|| SolveError::Numerical {
-        what: "modal analysis",
-        detail: "mass matrix is singular".into(),
-    })?;
-    let minv_d = lu.solve(&d2).ok_or_else(|| SolveError::Numerical {
-        what: "modal analysis",
-        detail: "mass matrix is singular".into(),
-    })?;
-    let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
-    for i in 0..n {
-        a[(i, n + i)] = 1.0;
-        for j in 0..n {
-            a[(n + i, j)] = -minv_k[(i, j)];
-            a[(n + i, n + j)] = -minv_d[(i, j)];
-        }
-    }
-    balance(&mut a);
-    let schur = nalgebra::linalg::Schur::try_new(a, f64::EPSILON, 200 * 2 * n).ok_or_else(|| {
-        SolveError::Numerical {
-            what: "modal analysis",
-            detail: "the QR iteration of the Schur decomposition did not converge".into(),
-        }
-    })?;
-    let mu = schur.complex_eigenvalues();
+    let mu = companion_eigenvalues(&m2, &d2, &k2)?;
 
     let mut overdamped = 0;
     let mut candidates: Vec<C64> = Vec::new();
@@ -429,6 +407,71 @@ impl Pencil<'_> {
         }
         Some(out)
     }
+}
+
+/// All eigenvalues of the scaled pencil `mu^2 M + mu D + K`.
+///
+/// When K is regular the inverse companion form is used: its eigenvalues are
+/// 1/mu, so the low modes that matter are the largest ones and come with full
+/// relative accuracy, while the huge overdamped roots collapse towards zero.
+/// The direct companion form is the fallback (singular K, or no convergence).
+fn companion_eigenvalues(
+    m: &DMatrix<f64>,
+    d: &DMatrix<f64>,
+    k: &DMatrix<f64>,
+) -> Result<Vec<C64>, SolveError> {
+    let n = m.nrows();
+    // nalgebra's Schur iteration stalls on these pencils with the paper's
+    // beta0 (seen: no convergence in 20000 n sweeps); faer's LAPACK-style
+    // multishift QR converges, so it computes the eigenvalues.
+    let schur = |mut a: DMatrix<f64>| -> Option<Vec<C64>> {
+        balance(&mut a);
+        let fa = faer::Mat::<f64>::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)]);
+        fa.eigenvalues()
+            .ok()
+            .map(|v| v.into_iter().map(|c| C64::new(c.re, c.im)).collect())
+    };
+    let klu = k.clone().lu();
+    if let (Some(kd), Some(km)) = (klu.solve(d), klu.solve(m)) {
+        if kd.iter().chain(km.iter()).all(|v| v.is_finite()) {
+            // x = [q; q'] with q = mu q': A_inv = [[-K^-1 D, -K^-1 M], [I, 0]].
+            let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
+            for i in 0..n {
+                a[(n + i, i)] = 1.0;
+                for j in 0..n {
+                    a[(i, j)] = -kd[(i, j)];
+                    a[(i, n + j)] = -km[(i, j)];
+                }
+            }
+            if let Some(nu) = schur(a) {
+                let big = nu.iter().fold(0.0f64, |acc, v| acc.max(v.norm()));
+                return Ok(nu
+                    .iter()
+                    .filter(|v| v.norm() > 1e-14 * big)
+                    .map(|v| C64::new(1.0, 0.0) / v)
+                    .collect());
+            }
+        }
+    }
+    let lu = m.clone().lu();
+    let err = || SolveError::Numerical {
+        what: "modal analysis",
+        detail: "mass matrix is singular".into(),
+    };
+    let minv_k = lu.solve(k).ok_or_else(err)?;
+    let minv_d = lu.solve(d).ok_or_else(err)?;
+    let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
+    for i in 0..n {
+        a[(i, n + i)] = 1.0;
+        for j in 0..n {
+            a[(n + i, j)] = -minv_k[(i, j)];
+            a[(n + i, n + j)] = -minv_d[(i, j)];
+        }
+    }
+    schur(a).ok_or_else(|| SolveError::Numerical {
+        what: "modal analysis",
+        detail: "the QR iteration of the Schur decomposition did not converge".into(),
+    })
 }
 
 /// Parlett-Reinsch balancing by powers of two (eigenvalues unchanged).

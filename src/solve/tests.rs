@@ -1,0 +1,260 @@
+//! Checks of the analyses against closed forms, hand calculations and the
+//! interpretation note's reference figures.
+
+use super::modal::{self, LinearSystem, ModalOptions, Whirl};
+use crate::machine::{parse_str, Override};
+use crate::model::{NodeIndex, Rotor, DOF_Y};
+use nalgebra::DMatrix;
+
+fn szlh420(sets: &[&str]) -> Rotor {
+    let o: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
+    let f = parse_str(
+        include_str!("../../configs/szlh420.toml"),
+        "szlh420.toml".as_ref(),
+        &o,
+    )
+    .unwrap();
+    Rotor::from_machine(&f)
+}
+
+const LINEAR: &[&str] = &["bearings.support=linear"];
+
+fn node_y(r: &Rotor, u: &[f64], node: usize) -> f64 {
+    u[r.dofs.node(NodeIndex::from_paper(node).unwrap(), DOF_Y)]
+}
+
+/// Note, reference figures: static sag at node 19 under gravity with linear
+/// supports 24.9 um, tolerance 2 %.
+#[test]
+fn linear_static_sag_at_node_19_should_match_the_note() {
+    let r = szlh420(LINEAR);
+    let st = r.run_static().unwrap();
+    let y19 = node_y(&r, &st.u, 19);
+    println!("node 19 sag {:.4} um", y19 * 1e6);
+    assert!((y19 / -24.9e-6 - 1.0).abs() < 0.02, "{y19}");
+}
+
+/// Note: static compliance at node 19 with linear supports 7.85e-9 m/N, 2 %.
+#[test]
+fn linear_static_compliance_at_node_19_should_match_the_note() {
+    let r = szlh420(LINEAR);
+    let mats = r.assemble();
+    let mut f = vec![0.0; r.dofs.n()];
+    f[r.dofs.node(NodeIndex::from_paper(19).unwrap(), DOF_Y)] = -1.0;
+    let st = super::statics::linear(&r, &mats.k, &f).unwrap();
+    let c = -node_y(&r, &st.u, 19);
+    println!("node 19 compliance {c:.5e} m/N");
+    assert!((c / 7.85e-9 - 1.0).abs() < 0.02, "{c}");
+}
+
+/// Hand calculation: the overhung rotor is statically determinate on two
+/// supports, so the reactions follow from force and moment balance alone:
+/// R1 + R2 = W and R1 z2 + R2 z9 = sum(w_i z_i). Tolerance 1e-9 relative.
+#[test]
+fn bearing_reactions_should_balance_force_and_moment_for_both_support_models() {
+    for sets in [LINEAR, &[][..]] {
+        let r = szlh420(sets);
+        let st = r.run_static().unwrap();
+        let w = r.rotor_mass_kg() * 9.81;
+        let mut moment = 0.0;
+        for e in 0..r.elements.len() {
+            let el = &r.elements[e];
+            let zc = 0.5 * (r.node_z_m[e] + r.node_z_m[e + 1]);
+            moment += el.mass_kg() * 9.81 * zc;
+        }
+        for d in &r.disks {
+            moment += d.mass_kg * 9.81 * r.node_z_m[d.node.index()];
+        }
+        let (z1, z2) = (r.node_z_m[1], r.node_z_m[8]);
+        let r2 = (moment - w * z1) / (z2 - z1);
+        let r1 = w - r2;
+        let (f1, f2) = (st.reactions[0].fy_n, st.reactions[1].fy_n);
+        println!("{sets:?}: R1 = {f1:.3} N (hand {r1:.3}), R2 = {f2:.3} N (hand {r2:.3})");
+        assert!((f1 - r1).abs() < 1e-6 * w, "R1 {f1} vs {r1}");
+        assert!((f2 - r2).abs() < 1e-6 * w, "R2 {f2} vs {r2}");
+        assert!(f1 < 0.0, "the overhung die pulls bearing 1 down");
+    }
+}
+
+/// The Hertz equilibrium must push each shaft node through its clearance and
+/// agree with the ball loads: the loaded balls carry the reaction.
+#[test]
+fn hertz_equilibrium_should_settle_through_the_clearance() {
+    let r = szlh420(&[]);
+    let st = r.run_static().unwrap();
+    assert!(st.nonlinear && st.residual_n < 1e-6, "residual {}", st.residual_n);
+    for (bi, c) in st.contacts.iter().enumerate() {
+        let (dx, dy) = r.bearing_relative_displacement(bi, &st.u);
+        let radial = dx.hypot(dy);
+        assert!(
+            radial > r.bearings[bi].contact.clearance_m,
+            "bearing {bi} not in contact"
+        );
+        assert!(c.loaded_balls >= 1);
+    }
+    // Larger clearance: the die end must sag further.
+    let r80 = szlh420(&["bearings.1.clearance_um=80", "bearings.2.clearance_um=80"]);
+    let s80 = r80.run_static().unwrap();
+    assert!(node_y(&r80, &s80.u, 19) < node_y(&r, &st.u, 19));
+}
+
+/// Single DOF: m x'' + c x' + k x = 0 has lambda = -zeta w +- i w sqrt(1 - zeta^2).
+#[test]
+fn modal_should_reproduce_a_damped_oscillator_exactly() {
+    let (m, k, zeta) = (3.0, 4.0e6, 0.05);
+    let w = (k / m as f64).sqrt();
+    let sys = LinearSystem {
+        m: DMatrix::from_element(1, 1, m),
+        d: DMatrix::from_element(1, 1, 2.0 * zeta * w * m),
+        k: DMatrix::from_element(1, 1, k),
+        node_xy: vec![],
+    };
+    let res = modal::modal(&sys, 0.0, ModalOptions::default()).unwrap();
+    assert_eq!(res.modes.len(), 1);
+    let md = &res.modes[0];
+    let tau = 2.0 * std::f64::consts::PI;
+    assert!((md.undamped_frequency_hz * tau / w - 1.0).abs() < 1e-12);
+    assert!((md.frequency_hz * tau / (w * (1.0 - zeta * zeta).sqrt()) - 1.0).abs() < 1e-12);
+    assert!((md.damping_ratio - zeta).abs() < 1e-12);
+    let logdec = tau * zeta / (1.0 - zeta * zeta).sqrt();
+    assert!((md.log_decrement - logdec).abs() < 1e-10);
+}
+
+/// A rigid disk on an isotropic tilting spring: Id th'' + Omega Ip J th' + k th = 0
+/// gives w = (+-Omega Ip + sqrt(Omega^2 Ip^2 + 4 Id k)) / (2 Id), the larger one
+/// forward. Checks the gyroscopic sign convention and the whirl labels.
+#[test]
+fn spinning_disk_should_split_into_the_closed_form_forward_and_backward_whirl() {
+    let (m, id, ip, kt, kx) = (100.0, 2.0, 3.6, 4.0e6, 1.0e9);
+    let omega = 300.0f64;
+    let mut mm = DMatrix::zeros(4, 4);
+    let mut kk = DMatrix::zeros(4, 4);
+    let mut gg = DMatrix::zeros(4, 4);
+    for (i, v) in [m, m, id, id].iter().enumerate() {
+        mm[(i, i)] = *v;
+    }
+    for (i, v) in [kx, kx, kt, kt].iter().enumerate() {
+        kk[(i, i)] = *v;
+    }
+    gg[(2, 3)] = ip;
+    gg[(3, 2)] = -ip;
+    // The whirl measure looks at translations. A point on the spin axis at height a
+    // above the disk moves by (a theta_y, -a theta_x), a rotation of (theta_x, theta_y)
+    // by -90 deg, which keeps the sense of the orbit: so measure (theta_x, theta_y).
+    let sys = LinearSystem {
+        m: mm,
+        d: gg * omega,
+        k: kk,
+        node_xy: vec![(2, 3)],
+    };
+    let res = modal::modal(&sys, omega * 30.0 / std::f64::consts::PI, ModalOptions::default()).unwrap();
+    let tau = 2.0 * std::f64::consts::PI;
+    let disc = (omega * omega * ip * ip + 4.0 * id * kt).sqrt();
+    let wf = (omega * ip + disc) / (2.0 * id);
+    let wb = (-omega * ip + disc) / (2.0 * id);
+    let tilt: Vec<_> = res
+        .modes
+        .iter()
+        .filter(|md| md.frequency_hz * tau < 2500.0)
+        .collect();
+    assert_eq!(tilt.len(), 2);
+    assert!(
+        (tilt[0].frequency_hz * tau / wb - 1.0).abs() < 1e-10,
+        "backward {}",
+        tilt[0].frequency_hz
+    );
+    assert!(
+        (tilt[1].frequency_hz * tau / wf - 1.0).abs() < 1e-10,
+        "forward {}",
+        tilt[1].frequency_hz
+    );
+    assert_eq!(tilt[0].whirl, Whirl::Backward);
+    assert_eq!(tilt[1].whirl, Whirl::Forward);
+}
+
+/// Note, reference figures (linear supports k_i only, 0 r/min): 95.5 Hz and
+/// 353.9 Hz; at 300 r/min mode 1 splits into 94.6 / 96.3 Hz; tolerance 1 %.
+/// rotortwin agrees with ROSS 2.3 to 1e-4 % on this set-up (docs/validation.md),
+/// and lies 0.5-0.7 % below the note's figures.
+#[test]
+fn linear_support_frequencies_should_match_the_notes_reference_figures() {
+    let r = szlh420(&["bearings.support=linear", "damping.alpha0=0", "damping.beta0=0"]);
+    let m0 = r.run_modal(0.0, ModalOptions::default()).unwrap();
+    let f: Vec<f64> = m0.modes.iter().map(|m| m.frequency_hz).collect();
+    println!("0 r/min: {:?}", &f[..4]);
+    assert!((f[0] / 95.5 - 1.0).abs() < 0.01 && (f[1] / 95.5 - 1.0).abs() < 0.01);
+    assert!((f[2] / 353.9 - 1.0).abs() < 0.01 && (f[3] / 353.9 - 1.0).abs() < 0.01);
+    let m300 = r.run_modal(300.0, ModalOptions::default()).unwrap();
+    let (b, fw) = (&m300.modes[0], &m300.modes[1]);
+    println!(
+        "300 r/min: {} {:?} / {} {:?}",
+        b.frequency_hz, b.whirl, fw.frequency_hz, fw.whirl
+    );
+    assert!((b.frequency_hz / 94.6 - 1.0).abs() < 0.01, "{}", b.frequency_hz);
+    assert!((fw.frequency_hz / 96.3 - 1.0).abs() < 0.01, "{}", fw.frequency_hz);
+    assert_eq!((b.whirl, fw.whirl), (Whirl::Backward, Whirl::Forward));
+    // The degenerate pairs at rest are split into a forward and a backward circle.
+    assert_ne!(m0.modes[0].whirl, m0.modes[1].whirl);
+}
+
+/// With the paper's beta0 = 0.05 the eigenvalues span about ten orders of
+/// magnitude. Every reported mode must be a true eigenpair of the quadratic
+/// pencil (backward error below 1e-8), be underdamped, and come in ascending order.
+#[test]
+fn paper_damping_should_report_only_true_vibration_modes() {
+    for sets in [
+        &["damping.profile=paper"][..],
+        &["damping.profile=paper", "bearings.support=linear"][..],
+    ] {
+        let r = szlh420(sets);
+        let res = r
+            .run_modal(
+                300.0,
+                ModalOptions {
+                    count: 8,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        assert!(!res.modes.is_empty());
+        assert!(
+            res.overdamped_roots > 50,
+            "{sets:?}: {} overdamped",
+            res.overdamped_roots
+        );
+        for w in res.modes.windows(2) {
+            assert!(w[0].frequency_hz <= w[1].frequency_hz);
+        }
+        for m in &res.modes {
+            assert!(
+                m.backward_error < 1e-8 && m.damping_ratio < 0.99 && m.frequency_hz > 1.0,
+                "{sets:?}: {m:?}"
+            );
+        }
+    }
+}
+
+/// The forward branch rises and the backward branch falls with speed
+/// (gyroscopic stiffening of the overhung die), and the Campbell run finds the
+/// 1X crossings only where the branches actually cross the line.
+#[test]
+fn campbell_branches_should_diverge_with_speed() {
+    let r = szlh420(LINEAR);
+    let speeds: Vec<f64> = (0..=6).map(|i| i as f64 * 500.0).collect();
+    let c = r
+        .run_campbell(
+            &speeds,
+            ModalOptions {
+                count: 4,
+                ..Default::default()
+            },
+            |_| {},
+        )
+        .unwrap();
+    let first = &c.points[0].modes;
+    let last = &c.points[6].modes;
+    assert!(last[1].frequency_hz > first[1].frequency_hz && last[1].whirl == Whirl::Forward);
+    assert!(last[0].frequency_hz < first[0].frequency_hz && last[0].whirl == Whirl::Backward);
+    // 1X at 3000 r/min is 50 Hz, below the first mode (about 95 Hz): no crossing.
+    assert!(c.critical_speeds.is_empty());
+}

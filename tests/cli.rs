@@ -1,0 +1,189 @@
+//! End-to-end tests of the `rotortwin` command line on the bundled machine file.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rotortwin"))
+}
+
+fn machine() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/szlh420.toml")
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("binary runs")
+}
+
+fn json(args: &[&str]) -> Value {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "{args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("stdout is JSON")
+}
+
+#[test]
+fn check_should_accept_the_bundled_machine_file() {
+    let m = machine();
+    let out = run(&["check", "--machine", m.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("OK"));
+}
+
+#[test]
+fn check_should_reject_a_bad_file_with_exit_code_2_and_name_every_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(machine()).unwrap();
+    let bad = text
+        .replacen("length_mm = 60.0", "length_mm = -60.0", 1)
+        .replacen("ball_count = 25", "bal_count = 25", 1);
+    let p = dir.path().join("bad.toml");
+    std::fs::write(&p, bad).unwrap();
+    let out = run(&["check", "--machine", p.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bearings.2.bal_count") && err.contains("did you mean `ball_count`"),
+        "{err}"
+    );
+    assert!(err.contains("shaft.elements.7.length_mm"), "{err}");
+}
+
+#[test]
+fn modes_json_should_have_the_documented_fields_in_ascending_frequency() {
+    let m = machine();
+    let v = json(&[
+        "modes",
+        "--machine",
+        m.to_str().unwrap(),
+        "--speed-rpm",
+        "300",
+        "--count",
+        "6",
+        "--json",
+    ]);
+    assert_eq!(v["speed_rpm"], 300.0);
+    let modes = v["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 6);
+    let mut last = 0.0;
+    for md in modes {
+        let f = md["frequency_hz"].as_f64().unwrap();
+        assert!(f >= last);
+        last = f;
+        assert!(md["damping_ratio"].is_f64() && md["log_decrement"].is_f64());
+        assert!(["forward", "backward", "planar"].contains(&md["whirl"].as_str().unwrap()));
+    }
+}
+
+#[test]
+fn modes_should_honour_set_overrides() {
+    let m = machine();
+    let base = [
+        "modes",
+        "--machine",
+        m.to_str().unwrap(),
+        "--count",
+        "2",
+        "--json",
+        "--set",
+        "bearings.support=linear",
+    ];
+    let a = json(&base);
+    let mut longer = base.to_vec();
+    longer.extend(["--set", "shaft.elements.7.length_mm=120"]);
+    let b = json(&longer);
+    let (fa, fb) = (
+        a["modes"][0]["frequency_hz"].as_f64().unwrap(),
+        b["modes"][0]["frequency_hz"].as_f64().unwrap(),
+    );
+    assert!(
+        (fa - fb).abs() > 0.1,
+        "changing l7 must change the first mode: {fa} vs {fb}"
+    );
+    let out = run(&[
+        "modes",
+        "--machine",
+        m.to_str().unwrap(),
+        "--set",
+        "bearings.9.clearance_um=40",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bearings.9"));
+}
+
+#[test]
+fn static_json_should_list_every_node_and_both_reactions() {
+    let m = machine();
+    let v = json(&[
+        "static",
+        "--machine",
+        m.to_str().unwrap(),
+        "--json",
+        "--set",
+        "bearings.support=linear",
+    ]);
+    let nodes = v["nodes"].as_array().unwrap();
+    assert_eq!(nodes.len(), 21);
+    assert_eq!(nodes[0]["node"], 1);
+    for k in ["x_m", "y_m", "theta_x_rad", "theta_y_rad"] {
+        assert!(nodes[18][k].is_f64(), "{k}");
+    }
+    let y19 = nodes[18]["y_m"].as_f64().unwrap();
+    assert!((y19 / -24.9e-6 - 1.0).abs() < 0.02, "{y19}");
+    let r = v["reactions"].as_array().unwrap();
+    assert_eq!(
+        (r[0]["bearing"].as_u64(), r[1]["bearing"].as_u64()),
+        (Some(1), Some(2))
+    );
+    let sum = r[0]["fy_n"].as_f64().unwrap() + r[1]["fy_n"].as_f64().unwrap();
+    assert!((sum - 5174.0).abs() < 5.0, "reactions carry the weight: {sum}");
+}
+
+#[test]
+fn campbell_should_write_a_plot_and_the_data() {
+    let m = machine();
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("c");
+    let v = json(&[
+        "campbell",
+        "--machine",
+        m.to_str().unwrap(),
+        "--speeds-rpm",
+        "0:600:300",
+        "--count",
+        "4",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(v["points"].as_array().unwrap().len(), 3);
+    for f in ["campbell.svg", "campbell.png", "campbell.csv", "campbell.json"] {
+        let p = out_dir.join(f);
+        assert!(
+            p.metadata().map(|m| m.len() > 200).unwrap_or(false),
+            "{f} missing or empty"
+        );
+    }
+    let svg = std::fs::read_to_string(out_dir.join("campbell.svg")).unwrap();
+    assert!(svg.contains("1X") && svg.contains("forward whirl"));
+    let csv = std::fs::read_to_string(out_dir.join("campbell.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3 * 4);
+}
+
+#[test]
+fn bad_speed_range_should_be_an_argument_error() {
+    let m = machine();
+    let out = run(&[
+        "campbell",
+        "--machine",
+        m.to_str().unwrap(),
+        "--speeds-rpm",
+        "0:100",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("FROM:TO:STEP"));
+}
