@@ -97,7 +97,7 @@ def main():
             d = (f_o - f_r) / f_r
             worst = max(worst, abs(d))
             print(f" {i + 1:>4} {f_r:>14.4f} {f_o:>16.4f} {100 * d:>+10.4f}  {w_r} / {whirl}")
-    print(f"\nlargest difference: {100 * worst:.4f} % (tolerance {100 * args.tolerance:.2f} %)")
+    print(f"\nlargest difference: {100 * worst:.2e} % (tolerance {100 * args.tolerance:.2f} %)")
     sys.exit(0 if worst <= args.tolerance else 1)
 
 

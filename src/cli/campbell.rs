@@ -97,7 +97,7 @@ pub fn run(a: &CampbellArgs) -> Result<(), CliError> {
     let json = to_json(&res);
     write_file(&a.out.join("campbell.json"), &json)?;
     let title = format!(
-        "Campbell diagram: {} ({:?} supports)",
+        "Campbell diagram: {} ({} supports)",
         m.file.name, m.file.bearings.support
     );
     let files = crate::plot::campbell::draw(&res, &title, &a.out)?;

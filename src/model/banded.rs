@@ -106,8 +106,7 @@ impl BandMatrix {
     pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
         let n = self.n;
         y.iter_mut().for_each(|v| *v = 0.0);
-        for j in 0..n {
-            let xj = x[j];
+        for (j, &xj) in x.iter().enumerate().take(n) {
             if xj == 0.0 {
                 continue;
             }

@@ -108,6 +108,7 @@ mod tests {
         for (balls, expect) in [(19, 8.19e3), (25, 1.08e4)] {
             let f = table2(balls).force(50e-6, 0.0, 0.0);
             let mag = f.fx.hypot(f.fy);
+            println!("{balls} balls at 50 um: {mag:.1} N (reference {expect} N)");
             assert!((mag / expect - 1.0).abs() < 0.01, "{balls} balls: {mag} N");
             assert!(f.fx < 0.0, "the force must push the shaft back");
         }

@@ -40,6 +40,11 @@ fn cantilever_tip_deflection_with_shear_should_be_exact() {
         let e = &r.elements[0];
         let exact = p * length.powi(3) / (3.0 * e.youngs_modulus_pa * e.second_moment_m4())
             + p * length / (e.shear_coefficient * e.shear_modulus_pa * e.area_m2());
+        println!(
+            "cantilever n = {n}: tip {:.6e} m, exact {exact:.6e} m, rel err {:.1e}",
+            u[tip_y],
+            (u[tip_y] / exact - 1.0).abs()
+        );
         assert!(
             (u[tip_y] / exact - 1.0).abs() < 1e-9,
             "n = {n}: {} vs {exact}",
@@ -77,6 +82,10 @@ fn simply_supported_beam_should_give_the_first_three_euler_bernoulli_frequencies
         for plane in 0..2 {
             let w = ev[2 * (mode - 1) + plane].sqrt();
             let err = (w / exact - 1.0).abs();
+            println!(
+                "simply supported mode {mode} plane {plane}: {w:.4} rad/s, exact {exact:.4}, err {:.4} %",
+                100.0 * err
+            );
             assert!(err < 0.005, "mode {mode}: {w} vs {exact} ({:.3} %)", 100.0 * err);
         }
     }

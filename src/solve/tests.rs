@@ -101,8 +101,8 @@ fn hertz_equilibrium_should_settle_through_the_clearance() {
 /// Single DOF: m x'' + c x' + k x = 0 has lambda = -zeta w +- i w sqrt(1 - zeta^2).
 #[test]
 fn modal_should_reproduce_a_damped_oscillator_exactly() {
-    let (m, k, zeta) = (3.0, 4.0e6, 0.05);
-    let w = (k / m as f64).sqrt();
+    let (m, k, zeta): (f64, f64, f64) = (3.0, 4.0e6, 0.05);
+    let w = (k / m).sqrt();
     let sys = LinearSystem {
         m: DMatrix::from_element(1, 1, m),
         d: DMatrix::from_element(1, 1, 2.0 * zeta * w * m),
