@@ -11,6 +11,9 @@
 //!
 //! The edges: [`plot`] draws results, [`cli`] is the command line.
 
+// Numerical kernels index small matrices by (row, column) on purpose.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cli;
 pub mod machine;
 pub mod model;

@@ -125,6 +125,10 @@ fn static_json_should_list_every_node_and_both_reactions() {
         "--json",
         "--set",
         "bearings.support=linear",
+        "--set",
+        "gear.model=rigid-disk",
+        "--set",
+        "die.process_load=none",
     ]);
     let nodes = v["nodes"].as_array().unwrap();
     assert_eq!(nodes.len(), 21);

@@ -69,6 +69,7 @@ def ross_modes(rotor, rpm, count):
 
 def rotortwin_modes(binary, rpm, count, ip, shear):
     sets = ["bearings.support=linear", "damping.alpha0=0", "damping.beta0=0",
+            "gear.model=rigid-disk", "die.process_load=none",
             f"gear.polar_inertia_kg_m2={ip!r}", f"gear.diametral_inertia_kg_m2={ip / 2.0!r}",
             f"shaft.shear_coefficient={shear}"]
     cmd = [str(binary), "modes", "--machine", str(MACHINE), "--speed-rpm", str(rpm),

@@ -224,9 +224,30 @@ pub enum MeshForceSign {
     Paper,
 }
 
+/// What the gear contributes to the model.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum GearModel {
+    /// Rigid disk plus the mesh force model of Eqs 10-17.
+    Mesh,
+    /// Rigid disk only (mass and inertia; no mesh, friction or unbalance).
+    RigidDisk,
+}
+
+/// Process load on the ring die.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProcessLoad {
+    /// The extrusion force of Eqs 18-24.
+    Extrusion,
+    /// No process load (idle rotor).
+    None,
+}
+
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Gear {
+    pub model: GearModel,
     pub node: usize,
     pub mass_kg: f64,
     pub polar_inertia_kg_m2: f64,
@@ -290,6 +311,7 @@ pub enum DieForceDirection {
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Die {
+    pub process_load: ProcessLoad,
     pub node: usize,
     /// e: distance between roller and die centres [m].
     pub eccentricity_m: f64,

@@ -6,13 +6,17 @@
 
 pub mod banded;
 pub mod bearing;
+pub mod die;
 pub mod disk;
+pub mod gear;
 pub mod shaft;
 
 use crate::machine::{MachineFile, ShearFormula, SupportModel};
 pub use banded::{BandError, BandLu, BandMatrix};
 pub use bearing::{Bearing, ContactForce, HertzContact};
+pub use die::{Die, DieForce};
 pub use disk::Disk;
+pub use gear::{GearMesh, MeshForce};
 pub use shaft::ShaftElement;
 
 /// A node of the shaft, 0-based inside the code. Construct it from the
@@ -84,6 +88,10 @@ pub struct Rotor {
     pub rayleigh: (f64, f64),
     pub gravity_m_per_s2: f64,
     pub dofs: DofMap,
+    /// Gear mesh at the gear node (None: the gear is a plain disk).
+    pub gear: Option<GearMesh>,
+    /// Ring-die extrusion at the die node (None: no process load).
+    pub die: Option<Die>,
 }
 
 /// Global band matrices of the linear part of the model.
@@ -159,7 +167,7 @@ impl Rotor {
                 },
             })
             .collect();
-        Rotor::new(
+        let mut rotor = Rotor::new(
             node_z_m,
             elements,
             disks,
@@ -167,7 +175,46 @@ impl Rotor {
             f.bearings.support,
             f.damping.resolved(),
             f.gravity.acceleration_m_per_s2,
-        )
+        );
+        let g = &f.gear;
+        let beta = g.helix_angle_deg.to_radians();
+        rotor.gear = (g.model == crate::machine::GearModel::Mesh).then(|| GearMesh {
+            node: NodeIndex::from_paper(g.node).expect("validated node"),
+            gear_teeth: g.gear_teeth,
+            mass_kg: g.mass_kg,
+            eccentricity_m: g.eccentricity_mm * 1e-3,
+            centre_distance_m: g.normal_module_mm * 1e-3 * (g.pinion_teeth + g.gear_teeth) as f64
+                / (2.0 * beta.cos()),
+            pressure_angle_rad: g.pressure_angle_deg.to_radians(),
+            mesh_stiffness_n_per_m: g.mesh_stiffness_n_per_m,
+            mesh_stiffness_amplitude_n_per_m: g.mesh_stiffness_amplitude_n_per_m,
+            transmission_error_amplitude_m: g.transmission_error_amplitude_um * 1e-6,
+            mesh_damping_ns_per_m: g.mesh_damping_ns_per_m,
+            backlash_m: g.backlash_um * 1e-6,
+            friction_coefficient: g.friction_coefficient,
+            mesh_phase_rad: g.mesh_phase_deg.to_radians(),
+            mesh_frequency: g.mesh_frequency,
+            mesh_force: g.mesh_force,
+        });
+        let d = &f.die;
+        rotor.die = (d.process_load == crate::machine::ProcessLoad::Extrusion).then(|| Die {
+            node: NodeIndex::from_paper(d.node).expect("validated node"),
+            eccentricity_m: d.eccentricity_m,
+            inner_radius_m: d.inner_radius_m,
+            roller_radius_m: d.roller_radius_m,
+            compressed_thickness_m: d.compressed_thickness_m,
+            feed_thickness_m: d.feed_thickness_m,
+            width_m: d.width_m,
+            pressure_coefficient_pa: d.pressure_coefficient_pa,
+            pressure_exponent: d.pressure_exponent,
+            pressure_law: d.pressure_law,
+            plateau_pressure_pa: d.plateau_pressure_mpa * 1e6,
+            friction_coefficient: d.friction_coefficient,
+            gap_form: d.gap_form,
+            force_direction: d.force_direction,
+            roller_angles_rad: d.roller_angles_deg.iter().map(|a| a.to_radians()).collect(),
+        });
+        rotor
     }
 
     /// Builds a rotor from parts (used by tests and by `from_machine`).
@@ -209,6 +256,8 @@ impl Rotor {
                 pedestal_base,
                 n,
             },
+            gear: None,
+            die: None,
         }
     }
 
@@ -342,6 +391,36 @@ impl Rotor {
         f
     }
 
+    /// Adds the steady (time-independent) process loads at state `u` to `f`, and
+    /// their tangent stiffness to `k`: the mean gear mesh stiffness with its
+    /// backlash (no transmission error, friction or unbalance), and the die
+    /// extrusion force times `die_scale` (load stepping).
+    pub fn add_steady_loads(&self, u: &[f64], die_scale: f64, f: &mut [f64], mut k: Option<&mut BandMatrix>) {
+        if let Some(g) = &self.gear {
+            let steady = GearMesh {
+                mesh_stiffness_amplitude_n_per_m: 0.0,
+                transmission_error_amplitude_m: 0.0,
+                ..g.clone()
+            };
+            let (ix, iy) = (self.dofs.node(g.node, DOF_X), self.dofs.node(g.node, DOF_Y));
+            let mf = steady.force(u[ix], u[iy], 0.0, 0.0, 0.0, 0.0, 0.0, false);
+            f[ix] += mf.fx;
+            f[iy] += mf.fy;
+            if let Some(k) = k.as_deref_mut() {
+                add_2x2(k, [ix, iy], &mf.k, 1.0);
+            }
+        }
+        if let (Some(d), true) = (&self.die, die_scale != 0.0) {
+            let (ix, iy) = (self.dofs.node(d.node, DOF_X), self.dofs.node(d.node, DOF_Y));
+            let df = d.force(u[ix], u[iy]);
+            f[ix] += die_scale * df.fx;
+            f[iy] += die_scale * df.fy;
+            if let Some(k) = k {
+                add_2x2(k, [ix, iy], &df.k, die_scale);
+            }
+        }
+    }
+
     /// Relative displacement (inner ring minus outer ring) of bearing `bi` in `u`.
     pub fn bearing_relative_displacement(&self, bi: usize, u: &[f64]) -> (f64, f64) {
         let br = &self.bearings[bi];
@@ -398,6 +477,16 @@ impl Rotor {
             out.push(cf);
         }
         out
+    }
+}
+
+/// Adds `scale * m` on the DOFs `idx` (rows and columns) of a band matrix.
+pub(crate) fn add_2x2(k: &mut BandMatrix, idx: [usize; 2], m: &[[f64; 2]; 2], scale: f64) {
+    for r in 0..2 {
+        for c in 0..2 {
+            k.add(idx[r], idx[c], scale * m[r][c])
+                .expect("node block within band");
+        }
     }
 }
 

@@ -4,6 +4,7 @@
 
 pub mod campbell;
 pub mod modal;
+pub mod newmark;
 pub mod statics;
 
 use crate::model::BandError;
@@ -36,30 +37,45 @@ impl Rotor {
         vec![0.0; self.bearings.len()]
     }
 
-    /// Static equilibrium under gravity: linear for linear supports, Newton
-    /// with the Hertz contacts for the series (pedestal) model.
+    /// Static equilibrium under all steady loads: gravity, the Hertz contacts
+    /// (series model), the mean gear mesh stiffness with backlash and the die
+    /// extrusion force (applied in 10 % load steps). Linear when none of the
+    /// nonlinear parts is present.
     pub fn run_static(&self) -> Result<StaticSolution, SolveError> {
         let mats = self.assemble();
-        statics::equilibrium(
+        statics::equilibrium_with_loads(
             self,
             &mats.k,
             &self.gravity_load(),
             &self.initial_cage_angles(),
             NewtonOptions::default(),
+            &statics::Loads::steady(),
         )
     }
 
-    /// Linearises the model at `speed_rpm` about the state `u0` (the Hertz
-    /// contacts contribute their tangent stiffness there).
+    /// True when the static state depends on the displacement (contacts, mesh, die).
+    pub fn has_nonlinear_statics(&self) -> bool {
+        self.has_pedestals() || self.gear.is_some() || self.die.is_some()
+    }
+
+    /// Linearises the model at `speed_rpm` about the state `u0`: the Hertz
+    /// contacts, the mean mesh stiffness and the die force contribute their
+    /// tangent stiffness there (the die's is not symmetric: its friction is a
+    /// circulatory force), and the mesh damper its damping.
     pub fn linearize(&self, mats: &Matrices, speed_rpm: f64, u0: Option<&[f64]>) -> LinearSystem {
         let omega = speed_rpm * std::f64::consts::PI / 30.0;
         let mut k = mats.k.clone();
         if let Some(u0) = u0 {
             let mut scratch = vec![0.0; self.dofs.n()];
             self.add_contact(u0, &self.initial_cage_angles(), &mut scratch, Some(&mut k));
+            self.add_steady_loads(u0, 1.0, &mut scratch, Some(&mut k));
         }
         let mut d = mats.c.clone();
         d.axpy(omega, &mats.g);
+        if let Some(g) = &self.gear {
+            let iy = self.dofs.node(g.node, DOF_Y);
+            d.add(iy, iy, g.mesh_damping_ns_per_m).expect("diagonal");
+        }
         let node_xy = (0..self.node_count())
             .map(|i| {
                 let n = NodeIndex::from_index(i);
@@ -74,10 +90,10 @@ impl Rotor {
         }
     }
 
-    /// Modal analysis at `speed_rpm`, linearised about the gravity equilibrium.
+    /// Modal analysis at `speed_rpm`, linearised about the static equilibrium.
     pub fn run_modal(&self, speed_rpm: f64, opts: ModalOptions) -> Result<ModalResult, SolveError> {
         let mats = self.assemble();
-        let st = if self.has_pedestals() {
+        let st = if self.has_nonlinear_statics() {
             Some(self.run_static()?)
         } else {
             None
@@ -94,7 +110,7 @@ impl Rotor {
         progress: impl FnMut(usize),
     ) -> Result<campbell::CampbellResult, SolveError> {
         let mats = self.assemble();
-        let st = if self.has_pedestals() {
+        let st = if self.has_nonlinear_statics() {
             Some(self.run_static()?)
         } else {
             None

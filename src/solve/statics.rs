@@ -72,11 +72,52 @@ pub fn equilibrium(
     cage_angles: &[f64],
     opts: NewtonOptions,
 ) -> Result<StaticSolution, SolveError> {
-    if !rotor.has_pedestals() {
+    equilibrium_with_loads(rotor, k, load, cage_angles, opts, &Loads::GravityOnly)
+}
+
+/// Which steady loads act besides the given load vector.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Loads {
+    /// Only the load vector (and the bearing contacts).
+    GravityOnly,
+    /// Also the mean gear mesh stiffness and the die extrusion force, the
+    /// latter applied in the given load steps (fractions ending at 1).
+    Steady { die_steps: Vec<f64> },
+}
+
+impl Loads {
+    /// All steady loads with the die force stepped in 10 % increments.
+    pub fn steady() -> Loads {
+        Loads::Steady {
+            die_steps: (1..=10).map(|i| i as f64 / 10.0).collect(),
+        }
+    }
+}
+
+/// Static equilibrium with the steady process loads: gravity first (with the
+/// contact homotopy), then the die force in load steps, each converged by Newton.
+pub fn equilibrium_with_loads(
+    rotor: &Rotor,
+    k: &BandMatrix,
+    load: &[f64],
+    cage_angles: &[f64],
+    opts: NewtonOptions,
+    loads: &Loads,
+) -> Result<StaticSolution, SolveError> {
+    let (mesh, die_steps): (bool, &[f64]) = match loads {
+        Loads::GravityOnly => (false, &[]),
+        Loads::Steady { die_steps } => (true, die_steps.as_slice()),
+    };
+    if !rotor.has_pedestals() && !mesh {
         return linear(rotor, k, load);
     }
     let n = rotor.dofs.n();
-    let fmax = load.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1.0);
+    let mut fmax = load.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1.0);
+    if mesh {
+        let mut fd = vec![0.0; n];
+        rotor.add_steady_loads(&vec![0.0; n], 1.0, &mut fd, None);
+        fmax = fd.iter().fold(fmax, |a, v| a.max(v.abs()));
+    }
     let tol_r = opts.rel_residual * fmax;
     let mut u = vec![0.0; n];
     let mut total_iter = 0;
@@ -87,14 +128,22 @@ pub fn equilibrium(
         .iter()
         .map(|b| b.stiffness_n_per_m)
         .fold(0.0, f64::max);
-    let stages = [1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 0.0];
+    let contact_stages: &[f64] = if rotor.has_pedestals() {
+        &[1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 0.0]
+    } else {
+        &[0.0]
+    };
+    let mut stages: Vec<(f64, f64)> = contact_stages.iter().map(|&f| (f, 0.0)).collect();
+    stages.extend(die_steps.iter().map(|&s| (0.0, s)));
     let mut last_res = f64::INFINITY;
-    for &frac in &stages {
+    let last_stage = stages.len() - 1;
+    for (si, &(frac, die_scale)) in stages.iter().enumerate() {
         let k_reg = frac * k_ref;
+        let steady = if mesh { Some(die_scale) } else { None };
         let mut converged = false;
         for _ in 0..opts.max_iterations_per_stage {
             total_iter += 1;
-            let (r, j) = residual_and_tangent(rotor, k, load, cage_angles, &u, k_reg, true);
+            let (r, j) = residual_and_tangent(rotor, k, load, cage_angles, &u, k_reg, steady, true);
             let j = j.expect("tangent requested");
             let rn = max_abs(&r);
             let mut du = r.clone();
@@ -104,7 +153,7 @@ pub fn equilibrium(
             let mut accepted = false;
             for _ in 0..30 {
                 let trial: Vec<f64> = u.iter().zip(&du).map(|(a, b)| a + step * b).collect();
-                let (rt, _) = residual_and_tangent(rotor, k, load, cage_angles, &trial, k_reg, false);
+                let (rt, _) = residual_and_tangent(rotor, k, load, cage_angles, &trial, k_reg, steady, false);
                 let rtn = max_abs(&rt);
                 if rtn.is_finite() && (rtn < rn || rtn <= tol_r) {
                     u = trial;
@@ -132,9 +181,9 @@ pub fn equilibrium(
                 break;
             }
         }
-        if !converged && frac == 0.0 {
+        if !converged && (frac == 0.0 && die_scale == 0.0 && die_steps.is_empty() || si == last_stage) {
             return Err(SolveError::NotConverged {
-                what: "static equilibrium with bearing contacts",
+                what: "static equilibrium with bearing contacts and process loads",
                 iterations: total_iter,
                 residual: last_res,
                 hint: "check bearing clearance and contact stiffness, or try bearings.support = \"linear\"",
@@ -159,7 +208,8 @@ fn max_abs(v: &[f64]) -> f64 {
         .fold(0.0f64, |a, x| if x.is_nan() { f64::NAN } else { a.max(x.abs()) })
 }
 
-/// R = F + f_contact(u) - K u - k_reg (relative), and J = K + K_t + k_reg.
+/// R = F + f_contact(u) + f_steady(u) - K u - k_reg (relative), and J = K + K_t + k_reg.
+#[allow(clippy::too_many_arguments)]
 fn residual_and_tangent(
     rotor: &Rotor,
     k: &BandMatrix,
@@ -167,6 +217,7 @@ fn residual_and_tangent(
     cage_angles: &[f64],
     u: &[f64],
     k_reg: f64,
+    steady: Option<f64>,
     want_tangent: bool,
 ) -> (Vec<f64>, Option<BandMatrix>) {
     let n = u.len();
@@ -175,6 +226,9 @@ fn residual_and_tangent(
     let mut r: Vec<f64> = load.iter().zip(&ku).map(|(f, k)| f - k).collect();
     let mut j = if want_tangent { Some(k.clone()) } else { None };
     rotor.add_contact(u, cage_angles, &mut r, j.as_mut());
+    if let Some(die_scale) = steady {
+        rotor.add_steady_loads(u, die_scale, &mut r, j.as_mut());
+    }
     if k_reg > 0.0 {
         for (bi, br) in rotor.bearings.iter().enumerate() {
             for d in 0..2 {

@@ -17,7 +17,10 @@ fn szlh420(sets: &[&str]) -> Rotor {
     Rotor::from_machine(&f)
 }
 
-const LINEAR: &[&str] = &["bearings.support=linear"];
+/// The bare rotor: no mesh stiffness and no die load, so that statics and
+/// modes can be set beside closed forms, the note's linear figures and ROSS.
+const IDLE: [&str; 2] = ["gear.model=rigid-disk", "die.process_load=none"];
+const LINEAR: &[&str] = &["bearings.support=linear", IDLE[0], IDLE[1]];
 
 fn node_y(r: &Rotor, u: &[f64], node: usize) -> f64 {
     u[r.dofs.node(NodeIndex::from_paper(node).unwrap(), DOF_Y)]
@@ -52,7 +55,7 @@ fn linear_static_compliance_at_node_19_should_match_the_note() {
 /// R1 + R2 = W and R1 z2 + R2 z9 = sum(w_i z_i). Tolerance 1e-9 relative.
 #[test]
 fn bearing_reactions_should_balance_force_and_moment_for_both_support_models() {
-    for sets in [LINEAR, &[][..]] {
+    for sets in [LINEAR, &IDLE[..]] {
         let r = szlh420(sets);
         let st = r.run_static().unwrap();
         let w = r.rotor_mass_kg() * 9.81;
@@ -80,7 +83,7 @@ fn bearing_reactions_should_balance_force_and_moment_for_both_support_models() {
 /// agree with the ball loads: the loaded balls carry the reaction.
 #[test]
 fn hertz_equilibrium_should_settle_through_the_clearance() {
-    let r = szlh420(&[]);
+    let r = szlh420(&IDLE);
     let st = r.run_static().unwrap();
     assert!(st.nonlinear && st.residual_n < 1e-6, "residual {}", st.residual_n);
     for (bi, c) in st.contacts.iter().enumerate() {
@@ -93,7 +96,12 @@ fn hertz_equilibrium_should_settle_through_the_clearance() {
         assert!(c.loaded_balls >= 1);
     }
     // Larger clearance: the die end must sag further.
-    let r80 = szlh420(&["bearings.1.clearance_um=80", "bearings.2.clearance_um=80"]);
+    let r80 = szlh420(&[
+        "bearings.1.clearance_um=80",
+        "bearings.2.clearance_um=80",
+        IDLE[0],
+        IDLE[1],
+    ]);
     let s80 = r80.run_static().unwrap();
     assert!(node_y(&r80, &s80.u, 19) < node_y(&r, &st.u, 19));
 }
@@ -178,7 +186,13 @@ fn spinning_disk_should_split_into_the_closed_form_forward_and_backward_whirl() 
 /// and lies 0.5-0.7 % below the note's figures.
 #[test]
 fn linear_support_frequencies_should_match_the_notes_reference_figures() {
-    let r = szlh420(&["bearings.support=linear", "damping.alpha0=0", "damping.beta0=0"]);
+    let r = szlh420(&[
+        "bearings.support=linear",
+        "damping.alpha0=0",
+        "damping.beta0=0",
+        IDLE[0],
+        IDLE[1],
+    ]);
     let m0 = r.run_modal(0.0, ModalOptions::default()).unwrap();
     let f: Vec<f64> = m0.modes.iter().map(|m| m.frequency_hz).collect();
     println!("0 r/min: {:?}", &f[..4]);
@@ -257,4 +271,33 @@ fn campbell_branches_should_diverge_with_speed() {
     assert!(last[0].frequency_hz < first[0].frequency_hz && last[0].whirl == Whirl::Backward);
     // 1X at 3000 r/min is 50 Hz, below the first mode (about 95 Hz): no crossing.
     assert!(c.critical_speeds.is_empty());
+}
+
+/// Note, reference figures: static equilibrium at node 19 with series
+/// supports and a 50 MPa plateau, x = -1.79 mm; tolerance 3 % (issue 3).
+#[test]
+fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
+    let r = szlh420(&[]);
+    let st = r.run_static().unwrap();
+    let i = NodeIndex::from_paper(19).unwrap();
+    let x19 = st.u[r.dofs.node(i, crate::model::DOF_X)];
+    let y19 = st.u[r.dofs.node(i, DOF_Y)];
+    println!(
+        "node 19 equilibrium: x = {:.4} mm, y = {:.4} mm, {} Newton iterations",
+        x19 * 1e3,
+        y19 * 1e3,
+        st.iterations
+    );
+    assert!((x19 / -1.79e-3 - 1.0).abs() < 0.03, "x19 = {x19}");
+    // Force balance: bearing reactions + mesh + die + weight = 0.
+    let mut f = vec![0.0; r.dofs.n()];
+    r.add_steady_loads(&st.u, 1.0, &mut f, None);
+    let ext_x: f64 = (0..r.node_count())
+        .map(|n| f[r.dofs.node(NodeIndex::from_index(n), crate::model::DOF_X)])
+        .sum();
+    let rx: f64 = st.reactions.iter().map(|q| q.fx_n).sum();
+    assert!(
+        (ext_x + rx).abs() < 1e-6 * ext_x.abs(),
+        "x balance {ext_x} + {rx}"
+    );
 }

@@ -1,0 +1,509 @@
+//! Ring-die extrusion force (paper section 2.3, Eqs 18-24), with the
+//! interpretation note's readings as defaults and the printed ones as options.
+//!
+//! For one roller whose centre lies at distance `e` from the die centre, with
+//! theta measured from the nip (the point of smallest gap):
+//! - gap (Eq 18, physical form) `g = r_h - e cos theta - sqrt(r_r^2 - e^2 sin^2 theta)`;
+//! - density ratio `gamma = h / (g - d)`; theta_max is where gamma = 1;
+//! - pressure (Eqs 19-20) `P' = lambda exp(k (gamma - 1)) r_h / (r_h - d)`,
+//!   capped at the plateau P_t (where material flows into the die holes) for
+//!   `pressure_law = "plateau"`; theta_t is where P' reaches P_t (Eq 22);
+//! - resultant (Eq 21) over the compression zone 0 <= theta <= theta_max:
+//!   `F_cx = int b r_h P_t cos + int b (r_h - d) P' cos`, likewise `F_cy` with sin
+//!   (the plateau part is integrated exactly, `P_t b r_h sin theta_t`, where the
+//!   paper writes the chord `P_t b r_h theta_t cos(theta_t / 2)`; they differ by
+//!   0.1 % of the force here);
+//! - friction (Eq 23) `F_hx = F_cx + mu F_cy`, `F_hy = F_cy + mu F_cx`.
+//!
+//! The local frame has x toward the nip and y turned +90 deg from it. The force on
+//! the die points toward the nip (`force_direction = "toward-nip"`), so a die
+//! displacement toward the nip opens the gap and limits the force: the dynamic
+//! eccentricity (Eq 24) is the exact distance between the fixed roller centre
+//! and the displaced die centre.
+
+use crate::machine::{DieForceDirection, GapForm, PressureLaw};
+
+/// Die and roller data in SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Die {
+    pub node: super::NodeIndex,
+    pub eccentricity_m: f64,
+    pub inner_radius_m: f64,
+    pub roller_radius_m: f64,
+    pub compressed_thickness_m: f64,
+    pub feed_thickness_m: f64,
+    pub width_m: f64,
+    pub pressure_coefficient_pa: f64,
+    pub pressure_exponent: f64,
+    pub pressure_law: PressureLaw,
+    pub plateau_pressure_pa: f64,
+    pub friction_coefficient: f64,
+    pub gap_form: GapForm,
+    pub force_direction: DieForceDirection,
+    /// Direction from the die centre to each roller (its nip) [rad], from +x toward +y.
+    pub roller_angles_rad: Vec<f64>,
+}
+
+/// Force on the die in its local frame (x toward the nip) and its derivative
+/// with respect to the eccentricity.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LocalForce {
+    /// F_hx, F_hy of Eq 23 [N].
+    pub fx: f64,
+    pub fy: f64,
+    /// d F_hx / d e, d F_hy / d e [N/m].
+    pub dfx_de: f64,
+    pub dfy_de: f64,
+    pub theta_t_rad: f64,
+    pub theta_max_rad: f64,
+}
+
+/// Force on the die node in the global frame with the tangent stiffness
+/// `K = -dF/du` (not symmetric: the friction part is circulatory).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DieForce {
+    pub fx: f64,
+    pub fy: f64,
+    /// K[row][col] with rows (fx, fy) and columns (u_x, u_y).
+    pub k: [[f64; 2]; 2],
+}
+
+/// 24-point Gauss-Legendre nodes and weights on [-1, 1] (positive half).
+#[allow(clippy::excessive_precision)] // tabulated values, kept as published
+const GL_X: [f64; 12] = [
+    0.064_056_892_862_605_63,
+    0.191_118_867_473_616_3,
+    0.315_042_679_696_163_4,
+    0.433_793_507_626_045_1,
+    0.545_421_471_388_839_5,
+    0.648_093_651_936_975_6,
+    0.740_124_191_578_554_4,
+    0.820_001_985_973_902_9,
+    0.886_415_527_004_401_0,
+    0.938_274_552_002_732_8,
+    0.974_728_555_971_309_5,
+    0.995_187_219_997_021_4,
+];
+#[allow(clippy::excessive_precision)]
+const GL_W: [f64; 12] = [
+    0.127_938_195_346_752_2,
+    0.125_837_456_346_828_3,
+    0.121_670_472_927_803_4,
+    0.115_505_668_053_725_6,
+    0.107_444_270_115_965_6,
+    0.097_618_652_104_113_9,
+    0.086_190_161_531_953_3,
+    0.073_346_481_411_080_3,
+    0.059_298_584_915_436_8,
+    0.044_277_438_817_419_8,
+    0.028_531_388_628_933_7,
+    0.012_341_229_799_987_2,
+];
+
+impl Die {
+    /// Gap between roller and die at angle `theta` from the nip, eccentricity `e`.
+    pub fn gap(&self, theta: f64, e: f64) -> f64 {
+        let (s, c) = theta.sin_cos();
+        let root = (self.roller_radius_m.powi(2) - e * e * s * s).max(0.0).sqrt();
+        match self.gap_form {
+            GapForm::Physical => self.inner_radius_m - e * c - root,
+            GapForm::Paper => self.inner_radius_m + e * c - root,
+        }
+    }
+
+    /// (dg/dtheta, dg/de) of the gap.
+    fn gap_derivatives(&self, theta: f64, e: f64) -> (f64, f64) {
+        let (s, c) = theta.sin_cos();
+        let root = (self.roller_radius_m.powi(2) - e * e * s * s).max(1e-300).sqrt();
+        let sign = match self.gap_form {
+            GapForm::Physical => 1.0,
+            GapForm::Paper => -1.0,
+        };
+        let dth = sign * e * s + e * e * s * c / root;
+        let de = -sign * c + e * s * s / root;
+        (dth, de)
+    }
+
+    /// Density ratio gamma(theta) = h / (g - d) (Eq 18).
+    pub fn density_ratio(&self, theta: f64, e: f64) -> f64 {
+        self.feed_thickness_m / (self.gap(theta, e) - self.compressed_thickness_m)
+    }
+
+    /// Angle where the gap equals `g` (cosine law, the inverse of Eq 18, as in Eq 22),
+    /// for the physical gap form; None when no angle has that gap.
+    fn angle_for_gap(&self, g: f64, e: f64) -> Option<f64> {
+        match self.gap_form {
+            GapForm::Physical => {
+                let a = self.inner_radius_m - g;
+                let c = (a * a + e * e - self.roller_radius_m.powi(2)) / (2.0 * a * e);
+                if c > 1.0 {
+                    None
+                } else {
+                    Some(c.max(-1.0).acos())
+                }
+            }
+            GapForm::Paper => {
+                // Monotonic search on [0, pi/2]: the printed form has no closed inverse we rely on.
+                let f = |t: f64| self.gap(t, e) - g;
+                let (mut lo, mut hi) = (0.0, std::f64::consts::FRAC_PI_2);
+                if f(lo).signum() == f(hi).signum() {
+                    return None;
+                }
+                for _ in 0..80 {
+                    let m = 0.5 * (lo + hi);
+                    if f(m).signum() == f(lo).signum() {
+                        lo = m;
+                    } else {
+                        hi = m;
+                    }
+                }
+                Some(0.5 * (lo + hi))
+            }
+        }
+    }
+
+    /// Corrected surface pressure P'(theta) (Eqs 19-20), uncapped.
+    fn pressure(&self, gamma: f64) -> f64 {
+        self.pressure_coefficient_pa * (self.pressure_exponent * (gamma - 1.0)).exp() * self.inner_radius_m
+            / (self.inner_radius_m - self.compressed_thickness_m)
+    }
+
+    /// The resultant of Eqs 21 and 23 in the local frame at eccentricity `e`.
+    pub fn local_force(&self, e: f64) -> LocalForce {
+        let (d, h, b, rh) = (
+            self.compressed_thickness_m,
+            self.feed_thickness_m,
+            self.width_m,
+            self.inner_radius_m,
+        );
+        // theta_max: gamma = 1, i.e. g = d + h. No contact if the nip gap exceeds that.
+        let Some(th_max) = self.angle_for_gap(d + h, e) else {
+            return LocalForce::default();
+        };
+        let plateau = self.pressure_law == PressureLaw::Plateau;
+        // gamma_t where P' = P_t (Eq 22); theta_t = 0 if P' never reaches P_t.
+        let th_t = if plateau {
+            let gt = ((self.plateau_pressure_pa * (rh - d) / rh) / self.pressure_coefficient_pa).ln()
+                / self.pressure_exponent
+                + 1.0;
+            if gt <= 1.0 {
+                th_max
+            } else {
+                self.angle_for_gap(d + h / gt, e).unwrap_or(0.0).min(th_max)
+            }
+        } else {
+            0.0
+        };
+        // Exponential zone by Gauss-Legendre on [th_t, th_max]; dP'/de inside.
+        let (mut fx, mut fy, mut dfx, mut dfy) = (0.0, 0.0, 0.0, 0.0);
+        let half = 0.5 * (th_max - th_t);
+        let mid = 0.5 * (th_max + th_t);
+        let c_exp = b * (rh - d);
+        if half > 0.0 {
+            for i in 0..24 {
+                let (x, w) = if i < 12 {
+                    (-GL_X[11 - i], GL_W[11 - i])
+                } else {
+                    (GL_X[i - 12], GL_W[i - 12])
+                };
+                let th = mid + half * x;
+                let g = self.gap(th, e);
+                let gamma = h / (g - d);
+                let p = self.pressure(gamma);
+                let (_, dg_de) = self.gap_derivatives(th, e);
+                let dgamma_de = -h / (g - d).powi(2) * dg_de;
+                let dp_de = p * self.pressure_exponent * dgamma_de;
+                let (s, c) = th.sin_cos();
+                let ww = w * half * c_exp;
+                fx += ww * p * c;
+                fy += ww * p * s;
+                dfx += ww * dp_de * c;
+                dfy += ww * dp_de * s;
+            }
+        }
+        // Moving limits (Leibniz): d/de int_{t}^{m} f = f(m) m' - f(t) t' + int df/de.
+        let dth = |th: f64| {
+            let (dg_dth, dg_de) = self.gap_derivatives(th, e);
+            if dg_dth.abs() > 1e-300 {
+                -dg_de / dg_dth
+            } else {
+                0.0
+            }
+        };
+        if half > 0.0 {
+            let pm = self.pressure(1.0);
+            let dm = dth(th_max);
+            dfx += c_exp * pm * th_max.cos() * dm;
+            dfy += c_exp * pm * th_max.sin() * dm;
+            let pt = self.pressure(h / (self.gap(th_t, e) - d));
+            let dt = if th_t > 0.0 { dth(th_t) } else { 0.0 };
+            dfx -= c_exp * pt * th_t.cos() * dt;
+            dfy -= c_exp * pt * th_t.sin() * dt;
+        }
+        // Plateau zone [0, th_t]: exact integral of b r_h P_t (cos, sin).
+        if plateau && th_t > 0.0 {
+            let pt = self.plateau_pressure_pa * b * rh;
+            let dt = dth(th_t);
+            fx += pt * th_t.sin();
+            fy += pt * (1.0 - th_t.cos());
+            dfx += pt * th_t.cos() * dt;
+            dfy += pt * th_t.sin() * dt;
+        }
+        let mu = self.friction_coefficient;
+        LocalForce {
+            fx: fx + mu * fy,
+            fy: fy + mu * fx,
+            dfx_de: dfx + mu * dfy,
+            dfy_de: dfy + mu * dfx,
+            theta_t_rad: th_t,
+            theta_max_rad: th_max,
+        }
+    }
+
+    /// Force of all rollers on the die node displaced by (ux, uy), with its
+    /// tangent stiffness; `scale` multiplies the force (load stepping).
+    pub fn force(&self, ux: f64, uy: f64) -> DieForce {
+        let mut out = DieForce::default();
+        for &phi in &self.roller_angles_rad {
+            let (rx, ry) = (self.eccentricity_m * phi.cos(), self.eccentricity_m * phi.sin());
+            let (f, k) = match self.force_direction {
+                DieForceDirection::TowardNip => {
+                    // Roller centre fixed in space; the die centre moves by u.
+                    let (dx, dy) = (rx - ux, ry - uy);
+                    let e = dx.hypot(dy);
+                    if e <= 0.0 {
+                        continue;
+                    }
+                    let n = [dx / e, dy / e];
+                    let t = [-n[1], n[0]];
+                    let lf = self.local_force(e);
+                    let f = [lf.fx * n[0] + lf.fy * t[0], lf.fx * n[1] + lf.fy * t[1]];
+                    // dF/du = -(dFn/de) n n^T - (dFt/de) t n^T + Fn dn/du + Ft dt/du,
+                    // with de/du = -n, dn/du = -(I - n n^T)/e, dt/du = R90 dn/du.
+                    let mut dfdu = [[0.0; 2]; 2];
+                    for r in 0..2 {
+                        for c in 0..2 {
+                            let id = if r == c { 1.0 } else { 0.0 };
+                            let dn_rc = -(id - n[r] * n[c]) / e;
+                            // t = (-n_y, n_x): dt_x/du_c = -dn_y/du_c, dt_y/du_c = dn_x/du_c.
+                            let dt_rc = if r == 0 {
+                                (id_of(1, c) - n[1] * n[c]) / e
+                            } else {
+                                -(id_of(0, c) - n[0] * n[c]) / e
+                            };
+                            dfdu[r][c] = -lf.dfx_de * n[r] * n[c] - lf.dfy_de * t[r] * n[c]
+                                + lf.fx * dn_rc
+                                + lf.fy * dt_rc;
+                        }
+                    }
+                    (f, dfdu)
+                }
+                DieForceDirection::Paper => {
+                    // Eq 24 as printed: e' = sqrt(e^2 + y^2) + x, force along the roller axis
+                    // of the undisplaced die, pointing away from the nip side as printed.
+                    let (c, s) = (phi.cos(), phi.sin());
+                    // Displacements in the roller frame.
+                    let xl = ux * c + uy * s;
+                    let yl = -ux * s + uy * c;
+                    let root = (self.eccentricity_m.powi(2) + yl * yl).sqrt();
+                    let e = root + xl;
+                    let lf = self.local_force(e);
+                    let de_dxl = 1.0;
+                    let de_dyl = yl / root;
+                    // The printed model pushes the die along +x of the roller frame.
+                    let f = [lf.fx * c - lf.fy * s, lf.fx * s + lf.fy * c];
+                    let de_du = [de_dxl * c - de_dyl * s, de_dxl * s + de_dyl * c];
+                    let mut dfdu = [[0.0; 2]; 2];
+                    for col in 0..2 {
+                        dfdu[0][col] = (lf.dfx_de * c - lf.dfy_de * s) * de_du[col];
+                        dfdu[1][col] = (lf.dfx_de * s + lf.dfy_de * c) * de_du[col];
+                    }
+                    (f, dfdu)
+                }
+            };
+            out.fx += f[0];
+            out.fy += f[1];
+            for r in 0..2 {
+                for c in 0..2 {
+                    out.k[r][c] -= k[r][c];
+                }
+            }
+        }
+        out
+    }
+}
+
+fn id_of(r: usize, c: usize) -> f64 {
+    if r == c {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::machine::{DieForceDirection, GapForm, PressureLaw};
+
+    fn paper_die() -> Die {
+        Die {
+            node: crate::model::NodeIndex::from_paper(19).unwrap(),
+            eccentricity_m: 0.1,
+            inner_radius_m: 0.21,
+            roller_radius_m: 0.103,
+            compressed_thickness_m: 0.004,
+            feed_thickness_m: 0.02,
+            width_m: 0.12,
+            pressure_coefficient_pa: 1e4,
+            pressure_exponent: 3.0,
+            pressure_law: PressureLaw::Plateau,
+            plateau_pressure_pa: 50e6,
+            friction_coefficient: 0.3,
+            gap_form: GapForm::Physical,
+            force_direction: DieForceDirection::TowardNip,
+            roller_angles_rad: vec![std::f64::consts::PI],
+        }
+    }
+
+    /// Note: nip gap 7 mm, gamma(0) = 6.667, theta_max = 23.99 deg (0.1 %).
+    #[test]
+    fn extrusion_zone_should_match_the_notes_geometry() {
+        let d = paper_die();
+        assert!((d.gap(0.0, 0.1) - 0.007).abs() < 1e-12);
+        assert!((d.density_ratio(0.0, 0.1) - 20.0 / 3.0).abs() < 1e-9);
+        let lf = d.local_force(0.1);
+        let deg = lf.theta_max_rad.to_degrees();
+        println!(
+            "theta_max = {deg:.4} deg, theta_t = {:.4} deg",
+            lf.theta_t_rad.to_degrees()
+        );
+        assert!((deg / 23.99 - 1.0).abs() < 1e-3, "{deg}");
+        assert!((d.density_ratio(lf.theta_max_rad, 0.1) - 1.0).abs() < 1e-9);
+    }
+
+    /// Note: die force magnitude with a 50 MPa plateau, e = 0.1 m: 2.29e5 N;
+    /// with lambda = 1 and no plateau: 2.32e4 N; tolerance 1 %.
+    /// (An independent midpoint rule with 20000 points gives 2.2916e5 and 2.3184e4 N.)
+    #[test]
+    fn die_force_should_match_the_notes_reference_figures() {
+        let d = paper_die();
+        let lf = d.local_force(0.1);
+        let mag = lf.fx.hypot(lf.fy);
+        println!("plateau 50 MPa: |F_h| = {mag:.1} N");
+        assert!((mag / 2.29e5 - 1.0).abs() < 0.01, "{mag}");
+        let mut d1 = paper_die();
+        d1.pressure_coefficient_pa = 1.0;
+        d1.pressure_law = PressureLaw::Exponential;
+        let lf = d1.local_force(0.1);
+        let mag = lf.fx.hypot(lf.fy);
+        println!("lambda = 1, no plateau: |F_h| = {mag:.2} N");
+        assert!((mag / 2.32e4 - 1.0).abs() < 0.01, "{mag}");
+    }
+
+    #[test]
+    fn quadrature_should_agree_with_a_fine_midpoint_rule() {
+        let mut d = paper_die();
+        d.pressure_coefficient_pa = 1.0;
+        d.pressure_law = PressureLaw::Exponential;
+        let lf = d.local_force(0.1);
+        let n = 200_000;
+        let h = lf.theta_max_rad / n as f64;
+        let (mut fx, mut fy) = (0.0, 0.0);
+        for i in 0..n {
+            let th = (i as f64 + 0.5) * h;
+            let p = d.pressure(d.density_ratio(th, 0.1));
+            fx += d.width_m * (d.inner_radius_m - d.compressed_thickness_m) * p * th.cos() * h;
+            fy += d.width_m * (d.inner_radius_m - d.compressed_thickness_m) * p * th.sin() * h;
+        }
+        let (hx, hy) = (fx + 0.3 * fy, fy + 0.3 * fx);
+        assert!(
+            (lf.fx / hx - 1.0).abs() < 1e-6 && (lf.fy / hy - 1.0).abs() < 1e-6,
+            "{lf:?} vs {hx} {hy}"
+        );
+    }
+
+    #[test]
+    fn eccentricity_derivative_should_match_finite_differences() {
+        for law in [PressureLaw::Plateau, PressureLaw::Exponential] {
+            let mut d = paper_die();
+            d.pressure_law = law;
+            for e in [0.0995, 0.1, 0.1004] {
+                let h = 1e-8;
+                let (p, m) = (d.local_force(e + h), d.local_force(e - h));
+                let lf = d.local_force(e);
+                let (fdx, fdy) = ((p.fx - m.fx) / (2.0 * h), (p.fy - m.fy) / (2.0 * h));
+                assert!(
+                    (lf.dfx_de / fdx - 1.0).abs() < 1e-4,
+                    "{law:?} e={e}: {} vs {fdx}",
+                    lf.dfx_de
+                );
+                assert!(
+                    (lf.dfy_de / fdy - 1.0).abs() < 1e-4,
+                    "{law:?} e={e}: {} vs {fdy}",
+                    lf.dfy_de
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn tangent_stiffness_should_match_finite_differences_in_both_directions() {
+        for (dir, angles) in [
+            (DieForceDirection::TowardNip, vec![std::f64::consts::PI]),
+            (
+                DieForceDirection::TowardNip,
+                vec![0.7, 0.7 + std::f64::consts::PI],
+            ),
+            (DieForceDirection::Paper, vec![0.3]),
+        ] {
+            let mut d = paper_die();
+            d.force_direction = dir;
+            d.roller_angles_rad = angles;
+            let (ux, uy) = (-3e-4, 2e-4);
+            let f = d.force(ux, uy);
+            let h = 1e-9;
+            let fxp = d.force(ux + h, uy);
+            let fxm = d.force(ux - h, uy);
+            let fyp = d.force(ux, uy + h);
+            let fym = d.force(ux, uy - h);
+            let num = [
+                [-(fxp.fx - fxm.fx) / (2.0 * h), -(fyp.fx - fym.fx) / (2.0 * h)],
+                [-(fxp.fy - fxm.fy) / (2.0 * h), -(fyp.fy - fym.fy) / (2.0 * h)],
+            ];
+            let scale = f.k.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+            for r in 0..2 {
+                for c in 0..2 {
+                    assert!(
+                        (f.k[r][c] - num[r][c]).abs() < 1e-5 * scale,
+                        "{dir:?} k[{r}][{c}] {} vs {}",
+                        f.k[r][c],
+                        num[r][c]
+                    );
+                }
+            }
+        }
+    }
+
+    /// Toward the nip, a die displacement toward the roller opens the gap and
+    /// lowers the force (self-limiting); the printed Eq 24 does the opposite.
+    #[test]
+    fn force_toward_the_nip_should_limit_itself() {
+        let d = paper_die();
+        let f0 = d.force(0.0, 0.0);
+        assert!(f0.fx < 0.0, "roller at 180 deg: force on the die points to -x");
+        let f1 = d.force(-5e-4, 0.0);
+        assert!(f1.fx.abs() < f0.fx.abs());
+        assert!(f0.k[0][0] > 0.0, "positive direct stiffness");
+        // Two rollers at 180 deg: the radial forces cancel.
+        let mut d2 = paper_die();
+        d2.roller_angles_rad = vec![0.0, std::f64::consts::PI];
+        let f2 = d2.force(0.0, 0.0);
+        assert!(f2.fx.abs() < 1e-6 * f0.fx.abs() && f2.fy.abs() < 1e-6 * f0.fx.abs());
+        // The printed direction: pushing the die along its own displacement runs away.
+        let mut dp = paper_die();
+        dp.force_direction = DieForceDirection::Paper;
+        dp.roller_angles_rad = vec![0.0];
+        assert!(dp.force(0.0, 0.0).k[0][0] < 0.0, "negative stiffness");
+    }
+}
