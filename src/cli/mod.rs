@@ -29,7 +29,7 @@ pub enum Command {
     Modes(modes::ModesArgs),
     /// Campbell diagram over a speed range (plot, CSV and JSON).
     Campbell(campbell::CampbellArgs),
-    /// Static deflection under gravity and bearing reactions.
+    /// Static equilibrium (gravity, contacts, mean mesh, die force) and bearing reactions.
     Static(statics::StaticArgs),
     /// Validate a machine file without running anything.
     Check(check::CheckArgs),

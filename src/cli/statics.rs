@@ -1,4 +1,4 @@
-//! `rotortwin static`: static deflection under gravity and bearing reactions.
+//! `rotortwin static`: static equilibrium under the steady loads and bearing reactions.
 
 use super::{to_json, CliError, MachineArgs};
 use crate::model::{NodeIndex, Rotor, DOF_TX, DOF_TY, DOF_X, DOF_Y};
@@ -102,7 +102,7 @@ pub fn run(a: &StaticArgs) -> Result<(), CliError> {
         println!("{}", to_json(&out));
     } else {
         println!(
-            "{}: static deflection under gravity ({} supports{})",
+            "{}: static equilibrium under the steady loads ({} supports{})",
             m.file.name,
             out.support,
             if out.nonlinear {

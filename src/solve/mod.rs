@@ -128,3 +128,102 @@ impl Rotor {
 
 #[cfg(test)]
 mod tests;
+
+/// Options of a time response.
+#[derive(Debug, Clone)]
+pub struct TimeOptions {
+    pub speed_rpm: f64,
+    pub duration_s: f64,
+    pub newmark: newmark::NewmarkOptions,
+    pub start: newmark::Start,
+    /// Ramp of the die load from zero over this time (0 = none; only sensible from rest).
+    pub ramp_s: f64,
+    /// Record every k-th step.
+    pub output_every: usize,
+    /// Nodes to record.
+    pub probes: Vec<NodeIndex>,
+}
+
+/// Recorded displacement and acceleration of one node.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ProbeSeries {
+    /// The paper's node number.
+    pub node: usize,
+    pub x_m: Vec<f64>,
+    pub y_m: Vec<f64>,
+    pub ax_m_per_s2: Vec<f64>,
+    pub ay_m_per_s2: Vec<f64>,
+}
+
+/// A time response: sample times and the probes' series.
+#[derive(Debug, Clone)]
+pub struct TimeResponse {
+    pub t_s: Vec<f64>,
+    pub probes: Vec<ProbeSeries>,
+    pub stats: newmark::Stats,
+    pub speed_rpm: f64,
+}
+
+impl Rotor {
+    /// Integrates the full nonlinear model (bearings, gear mesh, die) at
+    /// constant speed with Newmark-beta, from the steady-load equilibrium or
+    /// from rest, recording the chosen nodes.
+    pub fn run_time_response(&self, o: &TimeOptions) -> Result<TimeResponse, SolveError> {
+        use newmark::{Newmark, RotorForces, Start};
+        let mats = self.assemble();
+        let omega = o.speed_rpm * std::f64::consts::PI / 30.0;
+        let mut d = mats.c.clone();
+        d.axpy(omega, &mats.g);
+        let load = self.gravity_load();
+        let forces = RotorForces::new(self, omega, if o.start == Start::Rest { o.ramp_s } else { 0.0 });
+        let mut nm = Newmark::new(&mats.m, d, &mats.k, forces, o.newmark)?;
+        let n = self.dofs.n();
+        let u0 = match o.start {
+            Start::Equilibrium => self.run_static()?.u,
+            Start::Rest => vec![0.0; n],
+        };
+        let mut s = nm.initial_state(0.0, u0, vec![0.0; n], &load)?;
+        let steps = (o.duration_s / o.newmark.dt_s).round() as usize;
+        let every = o.output_every.max(1);
+        let cap = steps / every + 1;
+        let idx: Vec<(usize, usize)> = o
+            .probes
+            .iter()
+            .map(|&p| (self.dofs.node(p, DOF_X), self.dofs.node(p, DOF_Y)))
+            .collect();
+        let mut probes: Vec<ProbeSeries> = o
+            .probes
+            .iter()
+            .map(|p| ProbeSeries {
+                node: p.paper(),
+                x_m: Vec::with_capacity(cap),
+                y_m: Vec::with_capacity(cap),
+                ax_m_per_s2: Vec::with_capacity(cap),
+                ay_m_per_s2: Vec::with_capacity(cap),
+            })
+            .collect();
+        let mut t_s = Vec::with_capacity(cap);
+        let mut record = |s: &newmark::State, t_s: &mut Vec<f64>| {
+            t_s.push(s.t);
+            for (p, &(ix, iy)) in probes.iter_mut().zip(&idx) {
+                p.x_m.push(s.u[ix]);
+                p.y_m.push(s.u[iy]);
+                p.ax_m_per_s2.push(s.a[ix]);
+                p.ay_m_per_s2.push(s.a[iy]);
+            }
+        };
+        record(&s, &mut t_s);
+        for k in 1..=steps {
+            nm.step(&mut s, &load)?;
+            if k % every == 0 {
+                record(&s, &mut t_s);
+            }
+        }
+        Ok(TimeResponse {
+            t_s,
+            probes,
+            stats: nm.stats,
+            speed_rpm: o.speed_rpm,
+        })
+    }
+}

@@ -301,3 +301,41 @@ fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
         "x balance {ext_x} + {rx}"
     );
 }
+
+/// The full nonlinear model runs from its equilibrium without error, stays
+/// near it (the die offset dominates, the vibration is micrometres), and its
+/// Newton iterations stay few (the note: 2-3 for Hertz contacts).
+#[test]
+fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
+    use super::newmark::{NewmarkOptions, Start};
+    use super::TimeOptions;
+    let r = szlh420(&[]);
+    let st = r.run_static().unwrap();
+    let n19 = NodeIndex::from_paper(19).unwrap();
+    let x_eq = st.u[r.dofs.node(n19, crate::model::DOF_X)];
+    let o = TimeOptions {
+        speed_rpm: 300.0,
+        duration_s: 0.2,
+        newmark: NewmarkOptions {
+            dt_s: 1e-4,
+            ..Default::default()
+        },
+        start: Start::Equilibrium,
+        ramp_s: 0.0,
+        output_every: 1,
+        probes: vec![n19, NodeIndex::from_paper(2).unwrap()],
+    };
+    let res = r.run_time_response(&o).unwrap();
+    assert_eq!(res.t_s.len(), 2001);
+    let x = &res.probes[0].x_m;
+    let dev = x.iter().fold(0.0f64, |a, v| a.max((v - x_eq).abs()));
+    let avg_iter = res.stats.newton_iterations as f64 / res.stats.steps as f64;
+    println!(
+        "node 19: x_eq {:.4} mm, max deviation {:.3} um; Newton {avg_iter:.2} per step, max {}",
+        x_eq * 1e3,
+        dev * 1e6,
+        res.stats.max_newton_iterations
+    );
+    assert!(dev > 0.0 && dev < 0.1 * x_eq.abs(), "deviation {dev}");
+    assert!(avg_iter < 6.0);
+}

@@ -1,0 +1,96 @@
+//! Time-integration benchmarks (issue 3): one simulated second of the full
+//! nonlinear model at 300 r/min with dt = 1e-4 s and 1e-5 s, and a linear 1 s
+//! unbalance response of the linear-support rotor at dt = 1e-5 s.
+//! Run: `cargo bench --bench newmark`. Figures in docs/performance.md.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use rotortwin::machine::{parse_str, Override};
+use rotortwin::model::{NodeIndex, Rotor, DOF_X, DOF_Y};
+use rotortwin::solve::newmark::{Newmark, NewmarkOptions, NoForces, Start};
+use rotortwin::solve::TimeOptions;
+use std::hint::black_box;
+
+fn rotor(sets: &[&str]) -> Rotor {
+    let o: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
+    let f = parse_str(
+        include_str!("../configs/szlh420.toml"),
+        "szlh420.toml".as_ref(),
+        &o,
+    )
+    .unwrap();
+    Rotor::from_machine(&f)
+}
+
+fn full_model(c: &mut Criterion) {
+    let r = rotor(&[]);
+    let mut g = c.benchmark_group("full nonlinear model, 1 simulated s at 300 r/min");
+    g.sample_size(10);
+    for dt in [1e-4, 1e-5] {
+        let o = TimeOptions {
+            speed_rpm: 300.0,
+            duration_s: 1.0,
+            newmark: NewmarkOptions {
+                dt_s: dt,
+                ..Default::default()
+            },
+            start: Start::Equilibrium,
+            ramp_s: 0.0,
+            output_every: 10,
+            probes: vec![
+                NodeIndex::from_paper(19).unwrap(),
+                NodeIndex::from_paper(2).unwrap(),
+            ],
+        };
+        g.bench_function(format!("dt = {dt:e} s"), |b| {
+            b.iter(|| black_box(r.run_time_response(&o).unwrap()))
+        });
+    }
+    g.finish();
+}
+
+fn linear_unbalance(c: &mut Criterion) {
+    let r = rotor(&[
+        "bearings.support=linear",
+        "gear.model=rigid-disk",
+        "die.process_load=none",
+    ]);
+    let mats = r.assemble();
+    let w = 300.0 * std::f64::consts::PI / 30.0;
+    let mut d = mats.c.clone();
+    d.axpy(w, &mats.g);
+    let n = r.dofs.n();
+    let gear = NodeIndex::from_paper(6).unwrap();
+    let (gx, gy) = (r.dofs.node(gear, DOF_X), r.dofs.node(gear, DOF_Y));
+    let fu = 113.0 * 2e-3 * w * w;
+    let mut g = c.benchmark_group("linear rotor, unbalance, 1 simulated s");
+    g.sample_size(10);
+    g.bench_function("dt = 1e-5 s", |b| {
+        b.iter(|| {
+            let dt = 1e-5;
+            let mut nm = Newmark::new(
+                &mats.m,
+                d.clone(),
+                &mats.k,
+                NoForces,
+                NewmarkOptions {
+                    dt_s: dt,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let mut load = vec![0.0; n];
+            let mut s = nm.initial_state(0.0, vec![0.0; n], vec![0.0; n], &load).unwrap();
+            for k in 1..=100_000 {
+                let t = k as f64 * dt;
+                load[gx] = fu * (w * t).cos();
+                load[gy] = fu * (w * t).sin();
+                nm.step(&mut s, &load).unwrap();
+            }
+            black_box(s.u[0])
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(newmark, full_model, linear_unbalance);
+criterion_main!(newmark);
