@@ -69,6 +69,14 @@ pub fn run(a: &ModesArgs) -> Result<(), CliError> {
             "({} overdamped and {} spurious roots not shown)",
             res.overdamped_roots, res.spurious_roots
         );
+        if res.unstable_modes > 0 {
+            println!(
+                "UNSTABLE: {} mode(s) with negative damping (least damping ratio {:.5})",
+                res.unstable_modes, res.min_damping_ratio
+            );
+        } else {
+            println!("stable: least damping ratio {:.5}", res.min_damping_ratio);
+        }
     }
     Ok(())
 }

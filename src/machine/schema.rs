@@ -340,6 +340,9 @@ pub struct Die {
     pub roller_count: usize,
     /// Angular position of each roller's nip, measured from +x toward +y [deg].
     pub roller_angles_deg: Vec<f64>,
+    /// Viscous process damping of the material in the nip, die node to ground,
+    /// in x and y [N s/m] (not in the paper; see docs/model.md).
+    pub process_damping_ns_per_m: f64,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]

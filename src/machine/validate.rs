@@ -268,6 +268,7 @@ pub(super) fn validate(f: &MachineFile) -> Vec<Issue> {
     c.positive("die.pressure_exponent", di.pressure_exponent);
     c.positive("die.plateau_pressure_mpa", di.plateau_pressure_mpa);
     c.range("die.friction_coefficient", di.friction_coefficient, 0.0, 1.0, "");
+    c.non_negative("die.process_damping_ns_per_m", di.process_damping_ns_per_m);
     let nip_gap = di.inner_radius_m - di.eccentricity_m - di.roller_radius_m;
     if nip_gap.is_finite() && nip_gap <= 0.0 {
         c.push(

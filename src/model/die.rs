@@ -42,6 +42,8 @@ pub struct Die {
     pub force_direction: DieForceDirection,
     /// Direction from the die centre to each roller (its nip) [rad], from +x toward +y.
     pub roller_angles_rad: Vec<f64>,
+    /// Process damping at the die node, x and y [N s/m].
+    pub process_damping_ns_per_m: f64,
 }
 
 /// Force on the die in its local frame (x toward the nip) and its derivative
@@ -363,6 +365,7 @@ mod tests {
             gap_form: GapForm::Physical,
             force_direction: DieForceDirection::TowardNip,
             roller_angles_rad: vec![std::f64::consts::PI],
+            process_damping_ns_per_m: 0.0,
         }
     }
 

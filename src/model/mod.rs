@@ -213,6 +213,7 @@ impl Rotor {
             gap_form: d.gap_form,
             force_direction: d.force_direction,
             roller_angles_rad: d.roller_angles_deg.iter().map(|a| a.to_radians()).collect(),
+            process_damping_ns_per_m: d.process_damping_ns_per_m,
         });
         rotor
     }
@@ -362,6 +363,12 @@ impl Rotor {
                         c.add(i, i, br.damping_ns_per_m).expect("band");
                     }
                 }
+            }
+        }
+        if let Some(d) = &self.die {
+            for dof in [DOF_X, DOF_Y] {
+                let i = self.dofs.node(d.node, dof);
+                c.add(i, i, d.process_damping_ns_per_m).expect("band");
             }
         }
         Matrices { m, k, c, g }

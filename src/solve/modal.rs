@@ -78,6 +78,10 @@ pub struct ModalResult {
     pub overdamped_roots: usize,
     /// Oscillatory roots rejected by the backward-error test.
     pub spurious_roots: usize,
+    /// Smallest damping ratio among the reported modes (negative: unstable).
+    pub min_damping_ratio: f64,
+    /// Number of reported modes with a negative damping ratio.
+    pub unstable_modes: usize,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -198,16 +202,23 @@ pub fn modal(sys: &LinearSystem, speed_rpm: f64, opts: ModalOptions) -> Result<M
         i = j;
     }
     accepted.sort_by(|a, b| a.0.im.partial_cmp(&b.0.im).unwrap_or(std::cmp::Ordering::Equal));
-    let modes = accepted
+    let modes: Vec<Mode> = accepted
         .into_iter()
         .take(opts.count)
         .map(|(l, v, eta)| make_mode(l, &v, eta, &s, &sys.node_xy))
         .collect();
+    let min_damping_ratio = modes
+        .iter()
+        .map(|m| m.damping_ratio)
+        .fold(f64::INFINITY, f64::min);
+    let unstable_modes = modes.iter().filter(|m| m.damping_ratio < 0.0).count();
     Ok(ModalResult {
         speed_rpm,
         modes,
         overdamped_roots: overdamped,
         spurious_roots: spurious,
+        min_damping_ratio,
+        unstable_modes,
     })
 }
 

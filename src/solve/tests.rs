@@ -339,3 +339,29 @@ fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
     assert!(dev > 0.0 && dev < 0.1 * x_eq.abs(), "deviation {dev}");
     assert!(avg_iter < 6.0);
 }
+
+/// Note: linearised about the loaded equilibrium, the die friction makes one
+/// support mode unstable; the named process damping of the machine file
+/// (1e4 N s/m) restores stability with a margin.
+#[test]
+fn die_friction_should_destabilise_a_mode_that_process_damping_restores() {
+    let bare = szlh420(&["die.process_damping_ns_per_m=0"])
+        .run_modal(300.0, ModalOptions::default())
+        .unwrap();
+    assert_eq!(
+        bare.unstable_modes,
+        1,
+        "{:?}",
+        bare.modes
+            .iter()
+            .map(|m| (m.frequency_hz, m.damping_ratio))
+            .collect::<Vec<_>>()
+    );
+    let damped = szlh420(&[]).run_modal(300.0, ModalOptions::default()).unwrap();
+    println!(
+        "least damping ratio: {:.5} without, {:.5} with process damping",
+        bare.min_damping_ratio, damped.min_damping_ratio
+    );
+    assert_eq!(damped.unstable_modes, 0);
+    assert!(damped.min_damping_ratio > 0.002);
+}
