@@ -14,6 +14,7 @@
 // Numerical kernels index small matrices by (row, column) on purpose.
 #![allow(clippy::needless_range_loop)]
 
+pub mod analysis;
 pub mod cli;
 pub mod machine;
 pub mod model;
