@@ -48,7 +48,7 @@ fn window(kind: Window, n: usize) -> Vec<f64> {
 /// Amplitude spectrum of `x` sampled at `fs_hz`; the mean is removed first.
 pub fn amplitude_spectrum(x: &[f64], fs_hz: f64, kind: Window) -> Spectrum {
     let n = x.len();
-    if n < 2 || !(fs_hz > 0.0) {
+    if n < 2 || fs_hz.is_nan() || fs_hz <= 0.0 {
         return Spectrum {
             frequency_hz: vec![],
             amplitude: vec![],
@@ -70,7 +70,7 @@ pub fn amplitude_spectrum(x: &[f64], fs_hz: f64, kind: Window) -> Spectrum {
     let frequency_hz = (0..=half).map(|k| k as f64 * df).collect();
     let amplitude = (0..=half)
         .map(|k| {
-            let s = if k == 0 || (n % 2 == 0 && k == half) {
+            let s = if k == 0 || (n.is_multiple_of(2) && k == half) {
                 1.0
             } else {
                 2.0
