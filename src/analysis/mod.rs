@@ -4,9 +4,10 @@
 
 pub mod motion;
 pub mod poincare;
+pub mod response;
 pub mod spectrum;
 
-pub use motion::{classify, Motion, MotionOptions};
+pub use motion::{classify, Classification, Motion, MotionOptions};
 pub use poincare::poincare_section;
 pub use spectrum::{amplitude_spectrum, Peak, Spectrum, Window};
 

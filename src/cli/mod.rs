@@ -6,6 +6,7 @@
 mod campbell;
 mod check;
 mod modes;
+mod simulate;
 mod statics;
 
 use crate::machine::{self, Machine, MachineError, Override};
@@ -33,6 +34,8 @@ pub enum Command {
     Static(statics::StaticArgs),
     /// Validate a machine file without running anything.
     Check(check::CheckArgs),
+    /// Time response of the full nonlinear model (figures, CSV, JSON).
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Options shared by every command that reads a machine file.
@@ -125,6 +128,7 @@ pub fn main() -> ExitCode {
         Command::Campbell(a) => campbell::run(a),
         Command::Static(a) => statics::run(a),
         Command::Check(a) => check::run(a),
+        Command::Simulate(a) => simulate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -4,6 +4,7 @@
 //! is needed.
 
 pub mod campbell;
+pub mod response;
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;

@@ -151,6 +151,8 @@ pub struct ProbeSeries {
     pub node: usize,
     pub x_m: Vec<f64>,
     pub y_m: Vec<f64>,
+    pub vx_m_per_s: Vec<f64>,
+    pub vy_m_per_s: Vec<f64>,
     pub ax_m_per_s2: Vec<f64>,
     pub ay_m_per_s2: Vec<f64>,
 }
@@ -159,6 +161,8 @@ pub struct ProbeSeries {
 #[derive(Debug, Clone)]
 pub struct TimeResponse {
     pub t_s: Vec<f64>,
+    /// Time between recorded samples [s].
+    pub sample_dt_s: f64,
     pub probes: Vec<ProbeSeries>,
     pub stats: newmark::Stats,
     pub speed_rpm: f64,
@@ -198,6 +202,8 @@ impl Rotor {
                 node: p.paper(),
                 x_m: Vec::with_capacity(cap),
                 y_m: Vec::with_capacity(cap),
+                vx_m_per_s: Vec::with_capacity(cap),
+                vy_m_per_s: Vec::with_capacity(cap),
                 ax_m_per_s2: Vec::with_capacity(cap),
                 ay_m_per_s2: Vec::with_capacity(cap),
             })
@@ -208,6 +214,8 @@ impl Rotor {
             for (p, &(ix, iy)) in probes.iter_mut().zip(&idx) {
                 p.x_m.push(s.u[ix]);
                 p.y_m.push(s.u[iy]);
+                p.vx_m_per_s.push(s.v[ix]);
+                p.vy_m_per_s.push(s.v[iy]);
                 p.ax_m_per_s2.push(s.a[ix]);
                 p.ay_m_per_s2.push(s.a[iy]);
             }
@@ -221,6 +229,7 @@ impl Rotor {
         }
         Ok(TimeResponse {
             t_s,
+            sample_dt_s: o.newmark.dt_s * every as f64,
             probes,
             stats: nm.stats,
             speed_rpm: o.speed_rpm,
