@@ -216,20 +216,93 @@ fn simulate_should_write_the_papers_figures_csv_and_the_documented_json() {
     assert_eq!(v["steps"], 3000);
     assert!(v["wall_s"].as_f64().unwrap() > 0.0);
     let nodes = v["nodes"].as_array().unwrap();
-    assert_eq!((nodes[0]["node"].as_u64(), nodes[1]["node"].as_u64()), (Some(19), Some(2)));
-    for k in ["max_abs_x_m", "max_abs_y_m", "mean_x_m", "mean_y_m", "pp_x_m", "pp_y_m"] {
+    assert_eq!(
+        (nodes[0]["node"].as_u64(), nodes[1]["node"].as_u64()),
+        (Some(19), Some(2))
+    );
+    for k in [
+        "max_abs_x_m",
+        "max_abs_y_m",
+        "mean_x_m",
+        "mean_y_m",
+        "pp_x_m",
+        "pp_y_m",
+    ] {
         assert!(nodes[0][k].is_f64(), "{k}");
     }
     let mean_x = nodes[0]["mean_x_m"].as_f64().unwrap();
-    assert!((mean_x / -1.79e-3 - 1.0).abs() < 0.03, "the die sits at its loaded offset: {mean_x}");
+    assert!(
+        (mean_x / -1.79e-3 - 1.0).abs() < 0.03,
+        "the die sits at its loaded offset: {mean_x}"
+    );
     assert!(nodes[0]["peaks_x"].as_array().unwrap()[0]["frequency_hz"].is_f64());
     assert!(nodes[0]["peaks_x"][0]["amplitude_m"].is_f64());
     let motion = nodes[0]["motion"].as_str().unwrap();
-    assert!(["period-1", "period-n", "quasi-periodic", "chaotic", "undetermined"].contains(&motion));
-    for f in ["node19_x.svg", "node19_x.png", "node19_y.png", "node2_x.png", "node2_y.svg", "timeseries.csv", "summary.json"] {
-        assert!(out_dir.join(f).metadata().map(|m| m.len() > 200).unwrap_or(false), "{f}");
+    assert!([
+        "period-1",
+        "period-n",
+        "quasi-periodic",
+        "chaotic",
+        "undetermined"
+    ]
+    .contains(&motion));
+    for f in [
+        "node19_x.svg",
+        "node19_x.png",
+        "node19_y.png",
+        "node2_x.png",
+        "node2_y.svg",
+        "timeseries.csv",
+        "summary.json",
+    ] {
+        assert!(
+            out_dir.join(f).metadata().map(|m| m.len() > 200).unwrap_or(false),
+            "{f}"
+        );
     }
     let csv = std::fs::read_to_string(out_dir.join("timeseries.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 1501);
     assert!(csv.starts_with("t_s,n19_x_m,n19_y_m,n19_ax_m_per_s2,n19_ay_m_per_s2,n2_x_m"));
+}
+
+#[test]
+fn sweep_should_draw_a_bifurcation_diagram_over_any_key() {
+    let m = machine();
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("b");
+    let v = json(&[
+        "sweep",
+        "--machine",
+        m.to_str().unwrap(),
+        "--param",
+        "bearings.1.clearance_um",
+        "--with",
+        "bearings.2.clearance_um",
+        "--from",
+        "10",
+        "--to",
+        "80",
+        "--steps",
+        "3",
+        "--duration-s",
+        "0.6",
+        "--discard-s",
+        "0.2",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--json",
+    ]);
+    let pts = v["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 3);
+    assert_eq!(pts[2]["value"], 80.0);
+    // 0.4 s analysed at 300 r/min: two once-per-revolution points each.
+    assert_eq!(pts[0]["poincare_x_m"].as_array().unwrap().len(), 2);
+    // Larger clearance, larger die response (the paper's trend).
+    assert!(pts[2]["max_abs_x_m"].as_f64().unwrap() > pts[0]["max_abs_x_m"].as_f64().unwrap());
+    for f in ["bifurcation.svg", "bifurcation.png", "bifurcation.csv", "bifurcation.json"] {
+        assert!(out_dir.join(f).exists(), "{f}");
+    }
+    let out = run(&["sweep", "--machine", m.to_str().unwrap(), "--param", "bearings.1.clearence_um", "--from", "1", "--to", "2", "--steps", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("clearence_um"));
 }

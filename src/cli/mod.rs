@@ -8,6 +8,7 @@ mod check;
 mod modes;
 mod simulate;
 mod statics;
+mod sweep;
 
 use crate::machine::{self, Machine, MachineError, Override};
 use clap::{Args, Parser, Subcommand};
@@ -36,6 +37,8 @@ pub enum Command {
     Check(check::CheckArgs),
     /// Time response of the full nonlinear model (figures, CSV, JSON).
     Simulate(simulate::SimulateArgs),
+    /// Bifurcation diagram over a machine-file key (parallel, with progress).
+    Sweep(sweep::SweepArgs),
 }
 
 /// Options shared by every command that reads a machine file.
@@ -129,6 +132,7 @@ pub fn main() -> ExitCode {
         Command::Static(a) => statics::run(a),
         Command::Check(a) => check::run(a),
         Command::Simulate(a) => simulate::run(a),
+        Command::Sweep(a) => sweep::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

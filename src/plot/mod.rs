@@ -3,6 +3,7 @@
 //! font (`assets/fonts`, Bitstream Vera licence), so no system font library
 //! is needed.
 
+pub mod bifurcation;
 pub mod campbell;
 pub mod response;
 

@@ -1,0 +1,212 @@
+//! `rotortwin sweep`: bifurcation diagram over any machine-file key, in
+//! parallel over the cores, with a progress bar.
+
+use super::simulate::parse_nodes;
+use super::{to_json, write_file, CliError, MachineArgs};
+use crate::analysis::response::summarize;
+use crate::analysis::Motion;
+use crate::machine::{self, Override};
+use crate::model::Rotor;
+use crate::solve::newmark::{NewmarkOptions, Start};
+use crate::solve::TimeOptions;
+use clap::Args;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    pub machine: MachineArgs,
+    /// Machine-file key to vary (dotted, 1-based numbers), e.g. bearings.1.clearance_um.
+    #[arg(long)]
+    pub param: String,
+    #[arg(long)]
+    pub from: f64,
+    #[arg(long)]
+    pub to: f64,
+    /// Number of parameter values, from FROM to TO inclusive.
+    #[arg(long)]
+    pub steps: usize,
+    /// Node whose Poincare points are drawn (paper's number).
+    #[arg(long, default_value_t = 19)]
+    pub node: usize,
+    /// Simulated time of each run [s].
+    #[arg(long, default_value_t = 10.0)]
+    pub duration_s: f64,
+    /// Transient left out of each run [s].
+    #[arg(long, default_value_t = 2.0)]
+    pub discard_s: f64,
+    #[arg(long, default_value_t = 1e-4)]
+    pub dt_s: f64,
+    /// Speed [r/min]; default: the machine file's speed_rpm.
+    #[arg(long)]
+    pub speed_rpm: Option<f64>,
+    /// Also vary these keys together with --param (e.g. both bearings' clearance).
+    #[arg(long = "with")]
+    pub with: Vec<String>,
+    #[arg(long, default_value = "out/sweep")]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct PointOut {
+    value: f64,
+    poincare_x_m: Vec<f64>,
+    poincare_y_m: Vec<f64>,
+    max_abs_x_m: f64,
+    max_abs_y_m: f64,
+    mean_x_m: f64,
+    mean_y_m: f64,
+    pp_x_m: f64,
+    pp_y_m: f64,
+    motion: Motion,
+    motion_y: Motion,
+}
+
+#[derive(Serialize)]
+struct SweepOut {
+    param: String,
+    node: usize,
+    speed_rpm: f64,
+    duration_s: f64,
+    discard_s: f64,
+    dt_s: f64,
+    wall_s: f64,
+    points: Vec<PointOut>,
+}
+
+pub fn run(a: &SweepArgs) -> Result<(), CliError> {
+    if a.steps < 2 {
+        return Err(CliError::Argument {
+            arg: "--steps",
+            message: "need at least 2 parameter values".into(),
+        });
+    }
+    if !(a.discard_s >= 0.0 && a.discard_s < a.duration_s) {
+        return Err(CliError::Argument {
+            arg: "--discard-s",
+            message: "must be >= 0 and below --duration-s".into(),
+        });
+    }
+    let base = a.machine.load()?;
+    let values: Vec<f64> = (0..a.steps)
+        .map(|i| a.from + (a.to - a.from) * i as f64 / (a.steps - 1) as f64)
+        .collect();
+    // Validate every variant before running anything, so a bad key fails at once.
+    let mut machines = Vec::with_capacity(values.len());
+    for v in &values {
+        let mut o = base.overrides.clone();
+        for key in std::iter::once(&a.param).chain(&a.with) {
+            o.push(Override::parse(&format!("{key}={v}"))?);
+        }
+        machines.push(machine::load(&base.path, &o)?);
+    }
+    let speed = a.speed_rpm.unwrap_or(base.file.speed_rpm);
+    let node = parse_nodes(&[a.node], &Rotor::from_machine(&base.file))?[0];
+    let bar = indicatif::ProgressBar::new(values.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("sweep {bar:40} {pos}/{len} runs [{elapsed}<{eta}]")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let wall = std::time::Instant::now();
+    let results: Vec<Result<PointOut, CliError>> = machines
+        .par_iter()
+        .zip(values.par_iter())
+        .map(|(m, &value)| {
+            let rotor = Rotor::from_machine(&m.file);
+            let opts = TimeOptions {
+                speed_rpm: speed,
+                duration_s: a.duration_s,
+                newmark: NewmarkOptions {
+                    dt_s: a.dt_s,
+                    ..Default::default()
+                },
+                start: Start::Equilibrium,
+                ramp_s: 0.0,
+                output_every: 1,
+                probes: vec![node],
+            };
+            let resp = rotor.run_time_response(&opts)?;
+            let s = summarize(&resp, a.discard_s, 3).remove(0);
+            bar.inc(1);
+            Ok(PointOut {
+                value,
+                poincare_x_m: s.poincare_x.iter().map(|p| p.0).collect(),
+                poincare_y_m: s.poincare_y.iter().map(|p| p.0).collect(),
+                max_abs_x_m: s.max_abs_x_m,
+                max_abs_y_m: s.max_abs_y_m,
+                mean_x_m: s.mean_x_m,
+                mean_y_m: s.mean_y_m,
+                pp_x_m: s.pp_x_m,
+                pp_y_m: s.pp_y_m,
+                motion: s.motion,
+                motion_y: s.motion_y,
+            })
+        })
+        .collect();
+    bar.finish_and_clear();
+    let points = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let out = SweepOut {
+        param: a.param.clone(),
+        node: a.node,
+        speed_rpm: speed,
+        duration_s: a.duration_s,
+        discard_s: a.discard_s,
+        dt_s: a.dt_s,
+        wall_s: wall.elapsed().as_secs_f64(),
+        points,
+    };
+    let mut csv = String::from("value,axis,poincare_m\n");
+    for p in &out.points {
+        for v in &p.poincare_x_m {
+            let _ = writeln!(csv, "{},x,{:e}", p.value, v);
+        }
+        for v in &p.poincare_y_m {
+            let _ = writeln!(csv, "{},y,{:e}", p.value, v);
+        }
+    }
+    write_file(&a.out.join("bifurcation.csv"), &csv)?;
+    let json = to_json(&out);
+    write_file(&a.out.join("bifurcation.json"), &json)?;
+    let runs: Vec<(f64, Vec<f64>, Vec<f64>)> = out
+        .points
+        .iter()
+        .map(|p| (p.value, p.poincare_x_m.clone(), p.poincare_y_m.clone()))
+        .collect();
+    let fig = crate::plot::bifurcation::BifurcationFigure {
+        title: format!(
+            "{}: bifurcation over {} at node {}, {} r/min",
+            base.file.name, a.param, a.node, speed
+        ),
+        param_label: a.param.clone(),
+        runs: &runs,
+    };
+    let files = crate::plot::bifurcation::draw(&fig, &a.out, "bifurcation")?;
+    if a.json {
+        println!("{json}");
+    } else {
+        for p in &out.points {
+            println!(
+                "{} = {}: max |x| {:.4} mm, max |y| {:.4} mm, p-p ({:.3}, {:.3}) um, {:?}",
+                a.param,
+                p.value,
+                p.max_abs_x_m * 1e3,
+                p.max_abs_y_m * 1e3,
+                p.pp_x_m * 1e6,
+                p.pp_y_m * 1e6,
+                p.motion
+            );
+        }
+        for f in files {
+            println!("wrote {}", f.display());
+        }
+        println!("wrote {}", a.out.join("bifurcation.csv").display());
+        println!("wrote {}", a.out.join("bifurcation.json").display());
+        println!("{} runs in {:.1} s wall", out.points.len(), out.wall_s);
+    }
+    Ok(())
+}
