@@ -295,8 +295,8 @@ fn sweep_should_draw_a_bifurcation_diagram_over_any_key() {
     let pts = v["points"].as_array().unwrap();
     assert_eq!(pts.len(), 3);
     assert_eq!(pts[2]["value"], 80.0);
-    // 0.4 s analysed at 300 r/min: two once-per-revolution points each.
-    assert_eq!(pts[0]["poincare_x_m"].as_array().unwrap().len(), 2);
+    // 0.2-0.6 s analysed at 300 r/min: sections at 0.2, 0.4 and 0.6 s.
+    assert_eq!(pts[0]["poincare_x_m"].as_array().unwrap().len(), 3);
     // Larger clearance, larger die response (the paper's trend).
     assert!(pts[2]["max_abs_x_m"].as_f64().unwrap() > pts[0]["max_abs_x_m"].as_f64().unwrap());
     for f in ["bifurcation.svg", "bifurcation.png", "bifurcation.csv", "bifurcation.json"] {
