@@ -299,10 +299,27 @@ fn sweep_should_draw_a_bifurcation_diagram_over_any_key() {
     assert_eq!(pts[0]["poincare_x_m"].as_array().unwrap().len(), 3);
     // Larger clearance, larger die response (the paper's trend).
     assert!(pts[2]["max_abs_x_m"].as_f64().unwrap() > pts[0]["max_abs_x_m"].as_f64().unwrap());
-    for f in ["bifurcation.svg", "bifurcation.png", "bifurcation.csv", "bifurcation.json"] {
+    for f in [
+        "bifurcation.svg",
+        "bifurcation.png",
+        "bifurcation.csv",
+        "bifurcation.json",
+    ] {
         assert!(out_dir.join(f).exists(), "{f}");
     }
-    let out = run(&["sweep", "--machine", m.to_str().unwrap(), "--param", "bearings.1.clearence_um", "--from", "1", "--to", "2", "--steps", "2"]);
+    let out = run(&[
+        "sweep",
+        "--machine",
+        m.to_str().unwrap(),
+        "--param",
+        "bearings.1.clearence_um",
+        "--from",
+        "1",
+        "--to",
+        "2",
+        "--steps",
+        "2",
+    ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("clearence_um"));
 }
