@@ -40,6 +40,7 @@ fn full_model(c: &mut Criterion) {
                 NodeIndex::from_paper(19).unwrap(),
                 NodeIndex::from_paper(2).unwrap(),
             ],
+            pedestals: vec![],
         };
         g.bench_function(format!("dt = {dt:e} s"), |b| {
             b.iter(|| black_box(r.run_time_response(&o).unwrap()))
@@ -92,5 +93,45 @@ fn linear_unbalance(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(newmark, full_model, linear_unbalance);
+/// A 20-point sweep of the bearing clearance, 1 simulated s each at
+/// dt = 1e-4 s, in parallel over the cores as `rotortwin sweep` runs it.
+fn sweep_20(c: &mut Criterion) {
+    use rayon::prelude::*;
+    let rotors: Vec<Rotor> = (0..20)
+        .map(|i| {
+            let v = 10.0 + 70.0 * i as f64 / 19.0;
+            rotor(&[
+                &format!("bearings.1.clearance_um={v}"),
+                &format!("bearings.2.clearance_um={v}"),
+            ])
+        })
+        .collect();
+    let o = TimeOptions {
+        speed_rpm: 300.0,
+        duration_s: 1.0,
+        newmark: NewmarkOptions {
+            dt_s: 1e-4,
+            ..Default::default()
+        },
+        start: Start::Equilibrium,
+        ramp_s: 0.0,
+        output_every: 1,
+        probes: vec![NodeIndex::from_paper(19).unwrap()],
+        pedestals: vec![],
+    };
+    let mut g = c.benchmark_group("sweep");
+    g.sample_size(10);
+    g.bench_function("20 clearance values x 1 simulated s, all cores", |b| {
+        b.iter(|| {
+            let n: usize = rotors
+                .par_iter()
+                .map(|r| r.run_time_response(&o).unwrap().stats.steps)
+                .sum();
+            black_box(n)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(newmark, full_model, linear_unbalance, sweep_20);
 criterion_main!(newmark);

@@ -14,6 +14,9 @@ pub struct PeakOut {
 #[derive(Debug, Clone, Serialize)]
 pub struct NodeSummary {
     pub node: usize,
+    /// Set when this is the pedestal (housing) of that bearing.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pedestal: Option<usize>,
     pub max_abs_x_m: f64,
     pub max_abs_y_m: f64,
     pub mean_x_m: f64,
@@ -91,6 +94,7 @@ fn summarize_probe(
     let cy = classify(&py, sy.peak_to_peak, MotionOptions::default());
     NodeSummary {
         node: p.node,
+        pedestal: p.pedestal,
         max_abs_x_m: sx.max_abs,
         max_abs_y_m: sy.max_abs,
         mean_x_m: sx.mean,

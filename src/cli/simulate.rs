@@ -42,6 +42,15 @@ pub struct SimulateArgs {
     /// Nodes to record (the paper's numbers); default 19 and 2.
     #[arg(long = "node")]
     pub nodes: Vec<usize>,
+    /// Pedestals (bearing housings) to record, by the paper's bearing number.
+    #[arg(long = "pedestal")]
+    pub pedestals: Vec<usize>,
+    /// Newmark gamma (1/2: average acceleration).
+    #[arg(long, default_value_t = 0.5)]
+    pub gamma: f64,
+    /// Newmark beta (1/4: average acceleration).
+    #[arg(long, default_value_t = 0.25)]
+    pub beta: f64,
     /// Leave out the first seconds from the analysis (transients).
     #[arg(long, default_value_t = 0.0)]
     pub discard_s: f64,
@@ -110,11 +119,26 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
         });
     }
     let probes = parse_nodes(&a.nodes, &rotor)?;
+    let mut pedestals = Vec::new();
+    for &b in &a.pedestals {
+        if b == 0 || b > rotor.bearings.len() || !rotor.has_pedestals() {
+            return Err(CliError::Argument {
+                arg: "--pedestal",
+                message: format!(
+                    "bearing {b} has no pedestal; bearings are 1 to {} and need bearings.support = \"hertz-pedestal\"",
+                    rotor.bearings.len()
+                ),
+            });
+        }
+        pedestals.push(b - 1);
+    }
     let opts = TimeOptions {
         speed_rpm: speed,
         duration_s: a.duration_s,
         newmark: NewmarkOptions {
             dt_s: a.dt_s,
+            gamma: a.gamma,
+            beta: a.beta,
             ..Default::default()
         },
         start: if a.start == StartArg::Rest {
@@ -125,6 +149,7 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
         ramp_s: a.ramp_s,
         output_every: a.output_every.max(1),
         probes,
+        pedestals,
     };
     let wall = std::time::Instant::now();
     let resp = rotor.run_time_response(&opts)?;
@@ -159,9 +184,12 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
             out.newton_iterations_per_step
         );
         for n in &out.nodes {
+            let label = match n.pedestal {
+                Some(b) => format!("pedestal {b}"),
+                None => format!("node {:>2}", n.node),
+            };
             println!(
-                "node {:>2}: max |x| {:.4} mm, max |y| {:.4} mm; mean ({:.4}, {:.4}) mm; p-p ({:.3}, {:.3}) um; x: {:?}",
-                n.node,
+                "{label}: max |x| {:.4} mm, max |y| {:.4} mm; mean ({:.4}, {:.4}) mm; p-p ({:.3}, {:.3}) um; x: {:?}",
                 n.max_abs_x_m * 1e3,
                 n.max_abs_y_m * 1e3,
                 n.mean_x_m * 1e3,
@@ -186,10 +214,19 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// `n19` for node 19, `p1` for the pedestal of bearing 1.
+fn probe_tag(node: usize, pedestal: Option<usize>) -> String {
+    match pedestal {
+        Some(b) => format!("p{b}"),
+        None => format!("n{node}"),
+    }
+}
+
 fn write_csv(resp: &TimeResponse, path: &std::path::Path) -> Result<(), CliError> {
     let mut s = String::from("t_s");
     for p in &resp.probes {
-        let _ = write!(s, ",n{0}_x_m,n{0}_y_m,n{0}_ax_m_per_s2,n{0}_ay_m_per_s2", p.node);
+        let tag = probe_tag(p.node, p.pedestal);
+        let _ = write!(s, ",{tag}_x_m,{tag}_y_m,{tag}_ax_m_per_s2,{tag}_ay_m_per_s2");
     }
     s.push('\n');
     for (i, t) in resp.t_s.iter().enumerate() {
@@ -217,13 +254,17 @@ pub(crate) fn draw_figures(
     let fs = 1.0 / resp.sample_dt_s;
     let mut files = Vec::new();
     for (p, sm) in resp.probes.iter().zip(nodes) {
+        let (what, stem) = match p.pedestal {
+            Some(b) => (format!("pedestal of bearing {b}"), format!("pedestal{b}")),
+            None => (format!("node {}", p.node), format!("node{}", p.node)),
+        };
         for (axis, x, v, pts) in [
             ("x", &p.x_m, &p.vx_m_per_s, &sm.poincare_x),
             ("y", &p.y_m, &p.vy_m_per_s, &sm.poincare_y),
         ] {
             let spec = amplitude_spectrum(&x[i0..], fs, Window::Hann);
             let fig = crate::plot::response::ResponseFigure {
-                title: format!("{name}: node {} {axis}, {} r/min", p.node, resp.speed_rpm),
+                title: format!("{name}: {what} {axis}, {} r/min", resp.speed_rpm),
                 t_s: &resp.t_s[i0..],
                 x_m: &x[i0..],
                 v_m_per_s: &v[i0..],
@@ -232,12 +273,15 @@ pub(crate) fn draw_figures(
                 poincare: pts,
                 f_max_hz: (fs / 2.0).min(1000.0),
             };
-            files.extend(crate::plot::response::draw(
-                &fig,
-                dir,
-                &format!("node{}_{axis}", p.node),
-            )?);
+            files.extend(crate::plot::response::draw(&fig, dir, &format!("{stem}_{axis}"))?);
         }
+        files.extend(crate::plot::response::draw_orbit(
+            &format!("{name}: {what} orbit, {} r/min", resp.speed_rpm),
+            &p.x_m[i0..],
+            &p.y_m[i0..],
+            dir,
+            &format!("{stem}_orbit"),
+        )?);
     }
     Ok(files)
 }

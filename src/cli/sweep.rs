@@ -129,6 +129,7 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
                 ramp_s: 0.0,
                 output_every: 1,
                 probes: vec![node],
+                pedestals: vec![],
             };
             let resp = rotor.run_time_response(&opts)?;
             let s = summarize(&resp, a.discard_s, 3).remove(0);

@@ -158,3 +158,61 @@ fn render<DB: DrawingBackend>(
     )?;
     Ok(())
 }
+
+/// Orbit (y against x, about the mean, in um) of one node.
+pub fn draw_orbit(
+    title: &str,
+    x_m: &[f64],
+    y_m: &[f64],
+    dir: &Path,
+    stem: &str,
+) -> Result<Vec<PathBuf>, PlotError> {
+    both_formats!(
+        dir,
+        stem,
+        (800, 800),
+        |root: &DrawingArea<_, Shift>| render_orbit(root, title, x_m, y_m)
+    )
+}
+
+fn render_orbit<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    x_m: &[f64],
+    y_m: &[f64],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let n = x_m.len().min(y_m.len()).max(1);
+    let (mx, my) = (
+        x_m.iter().sum::<f64>() / n as f64,
+        y_m.iter().sum::<f64>() / n as f64,
+    );
+    let pts: Vec<(f64, f64)> = decimate(
+        &x_m.iter()
+            .zip(y_m)
+            .map(|(x, y)| ((x - mx) * 1e6, (y - my) * 1e6))
+            .collect::<Vec<_>>(),
+        8000,
+    );
+    let r = pts.iter().fold(1e-9f64, |a, p| a.max(p.0.abs()).max(p.1.abs())) * 1.1;
+    let mut c = ChartBuilder::on(root)
+        .caption(
+            format!("{title} (mean x {:.4} mm, y {:.4} mm)", mx * 1e3, my * 1e3),
+            ("sans-serif", 18),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-r..r, -r..r)?;
+    c.configure_mesh()
+        .x_desc("x - mean [um]")
+        .y_desc("y - mean [um]")
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()?;
+    c.draw_series(LineSeries::new(
+        pts,
+        RGBColor(30, 70, 200).mix(0.6).stroke_width(1),
+    ))?;
+    Ok(())
+}

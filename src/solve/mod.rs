@@ -142,13 +142,18 @@ pub struct TimeOptions {
     pub output_every: usize,
     /// Nodes to record.
     pub probes: Vec<NodeIndex>,
+    /// Pedestals to record, by 0-based bearing index (series support model only).
+    pub pedestals: Vec<usize>,
 }
 
 /// Recorded displacement and acceleration of one node.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ProbeSeries {
-    /// The paper's node number.
+    /// The paper's node number (for a pedestal: its bearing's node).
     pub node: usize,
+    /// The paper's bearing number when this is that bearing's pedestal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pedestal: Option<usize>,
     pub x_m: Vec<f64>,
     pub y_m: Vec<f64>,
     pub vx_m_per_s: Vec<f64>,
@@ -190,16 +195,30 @@ impl Rotor {
         let steps = (o.duration_s / o.newmark.dt_s).round() as usize;
         let every = o.output_every.max(1);
         let cap = steps / every + 1;
-        let idx: Vec<(usize, usize)> = o
+        let mut idx: Vec<(usize, usize)> = o
             .probes
             .iter()
             .map(|&p| (self.dofs.node(p, DOF_X), self.dofs.node(p, DOF_Y)))
             .collect();
-        let mut probes: Vec<ProbeSeries> = o
-            .probes
+        let mut labels: Vec<(usize, Option<usize>)> = o.probes.iter().map(|p| (p.paper(), None)).collect();
+        for &b in &o.pedestals {
+            let (Some(px), Some(py)) = (self.dofs.pedestal(b, 0), self.dofs.pedestal(b, 1)) else {
+                return Err(SolveError::Numerical {
+                    what: "time response",
+                    detail: format!(
+                        "bearing {} has no pedestal: use bearings.support = \"hertz-pedestal\"",
+                        b + 1
+                    ),
+                });
+            };
+            idx.push((px, py));
+            labels.push((self.bearings[b].node.paper(), Some(self.bearings[b].number)));
+        }
+        let mut probes: Vec<ProbeSeries> = labels
             .iter()
-            .map(|p| ProbeSeries {
-                node: p.paper(),
+            .map(|&(node, pedestal)| ProbeSeries {
+                node,
+                pedestal,
                 x_m: Vec::with_capacity(cap),
                 y_m: Vec::with_capacity(cap),
                 vx_m_per_s: Vec::with_capacity(cap),

@@ -324,6 +324,7 @@ fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
         ramp_s: 0.0,
         output_every: 1,
         probes: vec![n19, NodeIndex::from_paper(2).unwrap()],
+        pedestals: vec![0],
     };
     let res = r.run_time_response(&o).unwrap();
     assert_eq!(res.t_s.len(), 2001);
