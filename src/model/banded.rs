@@ -104,17 +104,27 @@ impl BandMatrix {
 
     /// y = A x.
     pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
+        y[..self.n].iter_mut().for_each(|v| *v = 0.0);
+        self.mul_vec_add(x, y);
+    }
+
+    /// y += A x, column by column over contiguous band slices (the Newmark hot loop).
+    pub fn mul_vec_add(&self, x: &[f64], y: &mut [f64]) {
         let n = self.n;
-        y.iter_mut().for_each(|v| *v = 0.0);
-        for (j, &xj) in x.iter().enumerate().take(n) {
+        let (kl, ku, ldab) = (self.kl, self.ku, self.ldab);
+        let x = &x[..n];
+        let y = &mut y[..n];
+        for (j, &xj) in x.iter().enumerate() {
             if xj == 0.0 {
                 continue;
             }
-            let lo = j.saturating_sub(self.ku);
-            let hi = (j + self.kl).min(n - 1);
-            let col = j * self.ldab + self.kl + self.ku;
-            for (i, yi) in y.iter_mut().enumerate().take(hi + 1).skip(lo) {
-                *yi += self.ab[col + i - j] * xj;
+            let lo = j.saturating_sub(ku);
+            let hi = (j + kl).min(n - 1);
+            // Entry (i, j) sits at ab[j * ldab + kl + ku + i - j].
+            let start = j * ldab + kl + ku + lo - j;
+            let col = &self.ab[start..start + (hi - lo + 1)];
+            for (yi, a) in y[lo..=hi].iter_mut().zip(col) {
+                *yi += a * xj;
             }
         }
     }
@@ -206,10 +216,11 @@ impl BandLu {
             }
             let km = kl.min(n - 1 - j);
             let bj = b[j];
-            if bj != 0.0 {
+            if bj != 0.0 && km > 0 {
                 let col = j * ldab + kv;
-                for r in 1..=km {
-                    b[j + r] -= ab[col + r] * bj;
+                let l = &ab[col + 1..col + 1 + km];
+                for (bi, li) in b[j + 1..j + 1 + km].iter_mut().zip(l) {
+                    *bi -= li * bj;
                 }
             }
         }
@@ -217,10 +228,12 @@ impl BandLu {
             let col = j * ldab;
             b[j] /= ab[col + kv];
             let bj = b[j];
-            if bj != 0.0 {
+            if bj != 0.0 && j > 0 {
                 let lo = j.saturating_sub(kv);
-                for i in lo..j {
-                    b[i] -= ab[col + kv + i - j] * bj;
+                // U(i, j) for i in lo..j sits at ab[col + kv + i - j].
+                let u = &ab[col + kv + lo - j..col + kv];
+                for (bi, ui) in b[lo..j].iter_mut().zip(u) {
+                    *bi -= ui * bj;
                 }
             }
         }

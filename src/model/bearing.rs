@@ -63,13 +63,16 @@ impl HertzContact {
         let nb = self.ball_count as usize;
         let step = 2.0 * std::f64::consts::PI / nb as f64;
         let n = self.exponent;
+        let hertz = (n - 1.5).abs() < 1e-15;
         let mut out = ContactForce::default();
-        for j in 0..nb {
-            let th = cage_angle + step * j as f64;
-            let (s, c) = th.sin_cos();
+        // Ball angles by rotation: (c, s) of ball j+1 = (c, s) of ball j turned by `step`.
+        // Two sin_cos a call instead of one a ball; the rounding over 25 balls is ~1e-15.
+        let (ss, cs) = step.sin_cos();
+        let (mut s, mut c) = cage_angle.sin_cos();
+        for _ in 0..nb {
             let delta = dx * c + dy * s - self.clearance_m;
             if delta > 0.0 {
-                let dn1 = delta.powf(n - 1.0);
+                let dn1 = if hertz { delta.sqrt() } else { delta.powf(n - 1.0) };
                 let fj = self.contact_stiffness * dn1 * delta;
                 let kj = n * self.contact_stiffness * dn1;
                 out.fx -= fj * c;
@@ -79,6 +82,9 @@ impl HertzContact {
                 out.kyy += kj * s * s;
                 out.loaded_balls += 1;
             }
+            let c2 = c * cs - s * ss;
+            s = s * cs + c * ss;
+            c = c2;
         }
         out
     }

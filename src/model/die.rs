@@ -209,13 +209,17 @@ impl Die {
                     (GL_X[i - 12], GL_W[i - 12])
                 };
                 let th = mid + half * x;
-                let g = self.gap(th, e);
+                // Gap and dg/de with one sin_cos and one sqrt (the hot loop of the die force).
+                let (s, c) = th.sin_cos();
+                let root = (self.roller_radius_m.powi(2) - e * e * s * s).max(1e-300).sqrt();
+                let (g, dg_de) = match self.gap_form {
+                    GapForm::Physical => (self.inner_radius_m - e * c - root, -c + e * s * s / root),
+                    GapForm::Paper => (self.inner_radius_m + e * c - root, c + e * s * s / root),
+                };
                 let gamma = h / (g - d);
                 let p = self.pressure(gamma);
-                let (_, dg_de) = self.gap_derivatives(th, e);
-                let dgamma_de = -h / (g - d).powi(2) * dg_de;
+                let dgamma_de = -gamma * gamma / h * dg_de;
                 let dp_de = p * self.pressure_exponent * dgamma_de;
-                let (s, c) = th.sin_cos();
                 let ww = w * half * c_exp;
                 fx += ww * p * c;
                 fy += ww * p * s;

@@ -21,7 +21,6 @@
 
 use super::SolveError;
 use crate::model::{BandLu, BandMatrix, Rotor, DOF_X, DOF_Y};
-use nalgebra::{DMatrix, DVector};
 
 /// Where the integration starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,9 +40,10 @@ pub struct ForceState<'a> {
     pub v: &'a [f64],
 }
 
-/// Nonlinear forces on a fixed set of DOFs. `eval` writes the force on each of
+/// Nonlinear forces on a fixed set of DOFs. `eval` adds the force on each of
 /// `dofs()` into `f` and, if asked, `K_t = -df/du` and `C_t = -df/dv` as dense
-/// n_s x n_s matrices (row-major) over those DOFs.
+/// n_s x n_s matrices (row-major) over those DOFs. It may read `u` and `v` only
+/// at its own DOFs: the integrator keeps the other entries stale during Newton.
 pub trait NonlinearForces {
     fn dofs(&self) -> &[usize];
     fn eval(&self, s: &ForceState, f: &mut [f64], kt: Option<&mut [f64]>, ct: Option<&mut [f64]>);
@@ -109,12 +109,34 @@ pub struct Newmark<'a, F: NonlinearForces> {
     forces: F,
     /// Z = K_eff^-1 E, column j for nonlinear DOF j (n x n_s, column-major).
     z: Vec<f64>,
-    /// Z_s = E^T Z (n_s x n_s, row-major).
-    zs: DMatrix<f64>,
     opts: NewmarkOptions,
     a0: f64,
     a1: f64,
     pub stats: Stats,
+    work: Work,
+}
+
+/// Buffers reused by every step, so a step allocates nothing.
+struct Work {
+    pm: Vec<f64>,
+    pd: Vec<f64>,
+    w: Vec<f64>,
+    tmp: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+    fs: Vec<f64>,
+    us: Vec<f64>,
+    g: Vec<f64>,
+    kt: Vec<f64>,
+    ct: Vec<f64>,
+    jac: Vec<f64>,
+    /// Z_s row-major.
+    zs: Vec<f64>,
+    /// Z_s^-1 row-major: the Newton system (I + Z_s S) d = g is solved as
+    /// (Z_s^-1 + S) d = Z_s^-1 g, which needs no matrix product per iteration.
+    zs_inv: Vec<f64>,
+    rhs: Vec<f64>,
 }
 
 impl<'a, F: NonlinearForces> Newmark<'a, F> {
@@ -154,7 +176,40 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
             col[dj] = 1.0;
             lu.solve_in_place(col)?;
         }
-        let zs = DMatrix::from_fn(ns, ns, |i, j| z[j * n + dofs[i]]);
+        let zs_rm: Vec<f64> = (0..ns * ns).map(|k| z[(k % ns) * n + dofs[k / ns]]).collect();
+        let mut zs_inv = vec![0.0; ns * ns];
+        for c in 0..ns {
+            let mut a = zs_rm.clone();
+            let mut e = vec![0.0; ns];
+            e[c] = 1.0;
+            if !solve_small(&mut a, &mut e, ns) {
+                return Err(SolveError::Numerical {
+                    what: "Newmark",
+                    detail: "the condensed compliance of the nonlinear DOFs is singular".into(),
+                });
+            }
+            for r in 0..ns {
+                zs_inv[r * ns + c] = e[r];
+            }
+        }
+        let work = Work {
+            pm: vec![0.0; n],
+            pd: vec![0.0; n],
+            w: vec![0.0; n],
+            tmp: vec![0.0; n],
+            u: vec![0.0; n],
+            v: vec![0.0; n],
+            a: vec![0.0; n],
+            fs: vec![0.0; ns],
+            us: vec![0.0; ns],
+            g: vec![0.0; ns],
+            kt: vec![0.0; ns * ns],
+            ct: vec![0.0; ns * ns],
+            jac: vec![0.0; ns * ns],
+            zs: zs_rm,
+            zs_inv,
+            rhs: vec![0.0; ns],
+        };
         Ok(Newmark {
             m,
             d,
@@ -162,11 +217,11 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
             lu,
             forces,
             z,
-            zs,
             opts,
             a0,
             a1,
             stats: Stats::default(),
+            work,
         })
     }
 
@@ -210,81 +265,79 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
         let (beta, gamma) = (self.opts.beta, self.opts.gamma);
         let (a0, a1) = (self.a0, self.a1);
         let t_new = s.t + dt;
-        // Predictor terms: a_{n+1} = a0 (u - u_n) - a2 v_n - a3 a_n,
-        // v_{n+1} = a1 (u - u_n) + b2 v_n + b3 a_n.
+        // a_{n+1} = a0 (u - u_n) - a2 v_n - a3 a_n,  v_{n+1} = a1 (u - u_n) + b2 v_n + b3 a_n.
         let a2 = 1.0 / (beta * dt);
         let a3 = 1.0 / (2.0 * beta) - 1.0;
         let b2 = 1.0 - gamma / beta;
         let b3 = dt * (1.0 - gamma / (2.0 * beta));
-        // r = F + M (a0 u_n + a2 v_n + a3 a_n) + D (a1 u_n - b2 v_n - b3 a_n).
-        let mut pm = vec![0.0; n];
-        let mut pd = vec![0.0; n];
+        let wk = &mut self.work;
+        // Predictor: w = K_eff^-1 (F + M (a0 u_n + a2 v_n + a3 a_n) + D (a1 u_n - b2 v_n - b3 a_n)).
         for i in 0..n {
-            pm[i] = a0 * s.u[i] + a2 * s.v[i] + a3 * s.a[i];
-            pd[i] = a1 * s.u[i] - b2 * s.v[i] - b3 * s.a[i];
+            wk.pm[i] = a0 * s.u[i] + a2 * s.v[i] + a3 * s.a[i];
+            wk.pd[i] = a1 * s.u[i] - b2 * s.v[i] - b3 * s.a[i];
         }
-        let mut w = vec![0.0; n];
-        let mut tmp = vec![0.0; n];
-        self.m.mul_vec(&pm, &mut w);
-        self.d.mul_vec(&pd, &mut tmp);
-        for i in 0..n {
-            w[i] += tmp[i] + load[i];
-        }
-        self.lu.solve_in_place(&mut w)?;
-        // Newton on the condensed DOFs.
-        let dofs = self.forces.dofs().to_vec();
+        wk.w.copy_from_slice(load);
+        self.m.mul_vec_add(&wk.pm, &mut wk.w);
+        self.d.mul_vec_add(&wk.pd, &mut wk.w);
+        self.lu.solve_in_place(&mut wk.w)?;
+        let dofs = self.forces.dofs();
         let ns = dofs.len();
-        let mut fs = vec![0.0; ns];
-        let mut u_new = w.clone();
-        let mut v_new = vec![0.0; n];
-        let velocity = |u_new: &[f64], v_new: &mut [f64]| {
-            for i in 0..n {
-                v_new[i] = a1 * (u_new[i] - s.u[i]) + b2 * s.v[i] + b3 * s.a[i];
-            }
-        };
+        wk.u.copy_from_slice(&wk.w);
         if ns > 0 {
-            let mut us: Vec<f64> = dofs.iter().map(|&d| s.u[d] + dt * s.v[d]).collect();
-            // Start from the explicit predictor on the nonlinear DOFs, rest from w.
-            let mut kt = vec![0.0; ns * ns];
-            let mut ct = vec![0.0; ns * ns];
+            // Newton on the condensed DOFs: G(u_s) = u_s - w_s - Z_s f_s(u_s) = 0.
+            // The force callback reads u and v only at its own DOFs.
+            for (j, &dj) in dofs.iter().enumerate() {
+                wk.us[j] = s.u[dj] + dt * s.v[dj];
+            }
             let mut converged = false;
             let mut last = (f64::INFINITY, f64::INFINITY);
             for it in 1..=self.opts.max_newton {
                 for (j, &dj) in dofs.iter().enumerate() {
-                    u_new[dj] = us[j];
+                    wk.u[dj] = wk.us[j];
+                    wk.v[dj] = a1 * (wk.us[j] - s.u[dj]) + b2 * s.v[dj] + b3 * s.a[dj];
                 }
-                velocity(&u_new, &mut v_new);
-                kt.iter_mut().for_each(|v| *v = 0.0);
-                ct.iter_mut().for_each(|v| *v = 0.0);
-                fs.iter_mut().for_each(|v| *v = 0.0);
+                wk.kt.iter_mut().for_each(|v| *v = 0.0);
+                wk.ct.iter_mut().for_each(|v| *v = 0.0);
+                wk.fs.iter_mut().for_each(|v| *v = 0.0);
                 self.forces.eval(
                     &ForceState {
                         t: t_new,
                         t_prev: s.t,
-                        u: &u_new,
-                        v: &v_new,
+                        u: &wk.u,
+                        v: &wk.v,
                     },
-                    &mut fs,
-                    Some(&mut kt),
-                    Some(&mut ct),
+                    &mut wk.fs,
+                    Some(&mut wk.kt),
+                    Some(&mut wk.ct),
                 );
-                // G(u_s) = u_s - w_s - Z_s f_s.
-                let zf = &self.zs * DVector::from_column_slice(&fs);
-                let g: Vec<f64> = (0..ns).map(|i| us[i] - w[dofs[i]] - zf[i]).collect();
-                // J = I + Z_s (K_t + a1 C_t).
-                let s_mat = DMatrix::from_fn(ns, ns, |i, j| kt[i * ns + j] + a1 * ct[i * ns + j]);
-                let jac = DMatrix::<f64>::identity(ns, ns) + &self.zs * s_mat;
-                let delta =
-                    jac.lu()
-                        .solve(&DVector::from_vec(g.clone()))
-                        .ok_or_else(|| SolveError::Numerical {
-                            what: "Newmark",
-                            detail: format!("singular Newton matrix at t = {t_new:.6} s"),
-                        })?;
-                let gn = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                let dn = delta.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                // S = K_t + a1 C_t (kept in kt); J = I + Z_s S; g = u_s - w_s - Z_s f_s.
+                for k in 0..ns * ns {
+                    wk.kt[k] += a1 * wk.ct[k];
+                }
+                let mut gn = 0.0f64;
+                for r in 0..ns {
+                    let zr = &wk.zs[r * ns..(r + 1) * ns];
+                    let zf: f64 = zr.iter().zip(&wk.fs).map(|(z, f)| z * f).sum();
+                    wk.g[r] = wk.us[r] - wk.w[dofs[r]] - zf;
+                    gn = gn.max(wk.g[r].abs());
+                }
+                for r in 0..ns {
+                    let zi = &wk.zs_inv[r * ns..(r + 1) * ns];
+                    wk.rhs[r] = zi.iter().zip(&wk.g).map(|(a, b)| a * b).sum();
+                    for c in 0..ns {
+                        wk.jac[r * ns + c] = zi[c] + wk.kt[r * ns + c];
+                    }
+                }
+                std::mem::swap(&mut wk.g, &mut wk.rhs);
+                if !solve_small(&mut wk.jac, &mut wk.g, ns) {
+                    return Err(SolveError::Numerical {
+                        what: "Newmark",
+                        detail: format!("singular Newton matrix at t = {t_new:.6} s"),
+                    });
+                }
+                let dn = wk.g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
                 for i in 0..ns {
-                    us[i] -= delta[i];
+                    wk.us[i] -= wk.g[i];
                 }
                 last = (gn, dn);
                 self.stats.newton_iterations += 1;
@@ -292,10 +345,17 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
                 if !(gn.is_finite() && dn.is_finite()) {
                     return Err(SolveError::Numerical {
                         what: "Newmark",
-                        detail: format!("non-finite state at t = {t_new:.6} s (iteration {it}); the response diverged: check the force models' options and dt"),
+                        detail: format!(
+                            "non-finite state at t = {t_new:.6} s (iteration {it}); the response diverged: check the force models' options and dt"
+                        ),
                     });
                 }
                 if gn <= self.opts.tol_residual_m && dn <= self.opts.tol_increment_m {
+                    // Forces at the final iterate to first order: f(u - delta) = f + S delta.
+                    for r in 0..ns {
+                        let sd: f64 = (0..ns).map(|c| wk.kt[r * ns + c] * wk.g[c]).sum();
+                        wk.tmp[r] = wk.fs[r] + sd;
+                    }
                     converged = true;
                     break;
                 }
@@ -309,51 +369,79 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
                     ),
                 });
             }
-            // Final forces at the converged point, and the full state u = w + Z f_s.
-            for (j, &dj) in dofs.iter().enumerate() {
-                u_new[dj] = us[j];
-            }
-            velocity(&u_new, &mut v_new);
-            fs.iter_mut().for_each(|v| *v = 0.0);
-            self.forces.eval(
-                &ForceState {
-                    t: t_new,
-                    t_prev: s.t,
-                    u: &u_new,
-                    v: &v_new,
-                },
-                &mut fs,
-                None,
-                None,
-            );
-            u_new.copy_from_slice(&w);
-            for (j, f) in fs.iter().enumerate() {
-                if *f != 0.0 {
+            // Full state u = w + Z f_s.
+            wk.u.copy_from_slice(&wk.w);
+            for j in 0..ns {
+                let f = wk.tmp[j];
+                if f != 0.0 {
                     let col = &self.z[j * n..(j + 1) * n];
                     for i in 0..n {
-                        u_new[i] += col[i] * f;
+                        wk.u[i] += col[i] * f;
                     }
                 }
             }
         }
-        velocity(&u_new, &mut v_new);
-        let mut a_new = vec![0.0; n];
         for i in 0..n {
-            a_new[i] = a0 * (u_new[i] - s.u[i]) - a2 * s.v[i] - a3 * s.a[i];
+            let du = wk.u[i] - s.u[i];
+            wk.v[i] = a1 * du + b2 * s.v[i] + b3 * s.a[i];
+            wk.a[i] = a0 * du - a2 * s.v[i] - a3 * s.a[i];
         }
-        if !u_new.iter().all(|x| x.is_finite()) {
+        if !wk.u.iter().all(|x| x.is_finite()) {
             return Err(SolveError::Numerical {
                 what: "Newmark",
                 detail: format!("non-finite displacement at t = {t_new:.6} s"),
             });
         }
         s.t = t_new;
-        s.u = u_new;
-        s.v = v_new;
-        s.a = a_new;
+        std::mem::swap(&mut s.u, &mut wk.u);
+        std::mem::swap(&mut s.v, &mut wk.v);
+        std::mem::swap(&mut s.a, &mut wk.a);
         self.stats.steps += 1;
         Ok(())
     }
+}
+
+/// Solves the small dense system `a x = b` in place (Gaussian elimination with
+/// partial pivoting; `a` row-major n x n, overwritten). False if singular.
+fn solve_small(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
+    for k in 0..n {
+        let mut p = k;
+        let mut best = a[k * n + k].abs();
+        for r in k + 1..n {
+            let v = a[r * n + k].abs();
+            if v > best {
+                best = v;
+                p = r;
+            }
+        }
+        if best == 0.0 || !best.is_finite() {
+            return false;
+        }
+        if p != k {
+            for c in 0..n {
+                a.swap(k * n + c, p * n + c);
+            }
+            b.swap(k, p);
+        }
+        let piv = a[k * n + k];
+        for r in k + 1..n {
+            let f = a[r * n + k] / piv;
+            if f != 0.0 {
+                for c in k..n {
+                    a[r * n + c] -= f * a[k * n + c];
+                }
+                b[r] -= f * b[k];
+            }
+        }
+    }
+    for k in (0..n).rev() {
+        let mut acc = b[k];
+        for c in k + 1..n {
+            acc -= a[k * n + c] * b[c];
+        }
+        b[k] = acc / a[k * n + k];
+    }
+    true
 }
 
 /// The rotor's nonlinear forces over its nonlinear DOFs: bearing contacts
