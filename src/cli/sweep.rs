@@ -176,11 +176,18 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
     let runs: Vec<(f64, Vec<f64>, Vec<f64>)> = out
         .points
         .iter()
-        .map(|p| (p.value, p.poincare_x_m.clone(), p.poincare_y_m.clone()))
+        .map(|p| {
+            let about = |v: &[f64], m: f64| v.iter().map(|x| x - m).collect::<Vec<f64>>();
+            (
+                p.value,
+                about(&p.poincare_x_m, p.mean_x_m),
+                about(&p.poincare_y_m, p.mean_y_m),
+            )
+        })
         .collect();
     let fig = crate::plot::bifurcation::BifurcationFigure {
         title: format!(
-            "{}: bifurcation over {} at node {}, {} r/min",
+            "{}: bifurcation over {} at node {}, {} r/min, about each run's mean",
             base.file.name, a.param, a.node, speed
         ),
         param_label: a.param.clone(),

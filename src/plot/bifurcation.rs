@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 pub struct BifurcationFigure<'a> {
     pub title: String,
     pub param_label: String,
-    /// (parameter value, Poincare x [m], Poincare y [m]) per run.
+    /// (parameter value, Poincare x [m], Poincare y [m]) per run, each about
+    /// its run's mean displacement (the static offset), so the vibration shows.
     pub runs: &'a [(f64, Vec<f64>, Vec<f64>)],
 }
 
@@ -40,7 +41,7 @@ fn render<DB: DrawingBackend>(
             .runs
             .iter()
             .flat_map(|r| if k == 0 { r.1.iter() } else { r.2.iter() })
-            .map(|v| v * 1e3);
+            .map(|v| v * 1e6);
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for v in vals {
             lo = lo.min(v);
@@ -57,7 +58,7 @@ fn render<DB: DrawingBackend>(
             .build_cartesian_2d(p0..p1, (lo - pad)..(hi + pad))?;
         c.configure_mesh()
             .x_desc(f.param_label.as_str())
-            .y_desc(format!("Poincare {axis} [mm]"))
+            .y_desc(format!("Poincare {axis} - mean [um]"))
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 17))
             .draw()?;
@@ -65,7 +66,7 @@ fn render<DB: DrawingBackend>(
             let pts = if k == 0 { &r.1 } else { &r.2 };
             c.draw_series(
                 pts.iter()
-                    .map(|v| Circle::new((r.0, v * 1e3), 2, RGBColor(20, 20, 20).filled())),
+                    .map(|v| Circle::new((r.0, v * 1e6), 2, RGBColor(20, 20, 20).filled())),
             )?;
         }
     }
