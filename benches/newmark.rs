@@ -25,7 +25,12 @@ fn full_model(c: &mut Criterion) {
     let r = rotor(&[]);
     let mut g = c.benchmark_group("full nonlinear model, 1 simulated s at 300 r/min");
     g.sample_size(10);
-    for dt in [1e-4, 1e-5] {
+    for (dt, cut) in [
+        (1e-4, None),
+        (1e-5, None),
+        (1e-4, Some(2000.0)),
+        (1e-5, Some(2000.0)),
+    ] {
         let o = TimeOptions {
             speed_rpm: 300.0,
             duration_s: 1.0,
@@ -41,10 +46,13 @@ fn full_model(c: &mut Criterion) {
                 NodeIndex::from_paper(2).unwrap(),
             ],
             pedestals: vec![],
+            reduction_cutoff_hz: cut,
         };
-        g.bench_function(format!("dt = {dt:e} s"), |b| {
-            b.iter(|| black_box(r.run_time_response(&o).unwrap()))
-        });
+        let label = match cut {
+            None => format!("dt = {dt:e} s, full band model"),
+            Some(c) => format!("dt = {dt:e} s, Craig-Bampton to {c} Hz"),
+        };
+        g.bench_function(label, |b| b.iter(|| black_box(r.run_time_response(&o).unwrap())));
     }
     g.finish();
 }
@@ -118,6 +126,7 @@ fn sweep_20(c: &mut Criterion) {
         output_every: 1,
         probes: vec![NodeIndex::from_paper(19).unwrap()],
         pedestals: vec![],
+        reduction_cutoff_hz: None,
     };
     let mut g = c.benchmark_group("sweep");
     g.sample_size(10);

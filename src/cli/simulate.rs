@@ -45,6 +45,11 @@ pub struct SimulateArgs {
     /// Pedestals (bearing housings) to record, by the paper's bearing number.
     #[arg(long = "pedestal")]
     pub pedestals: Vec<usize>,
+    /// Integrate a Craig-Bampton reduced model keeping the fixed-interface
+    /// modes below this frequency [Hz] (faster; see docs/performance.md for its
+    /// accuracy). Default: the full band model.
+    #[arg(long)]
+    pub reduce_hz: Option<f64>,
     /// Newmark gamma (1/2: average acceleration).
     #[arg(long, default_value_t = 0.5)]
     pub gamma: f64,
@@ -150,6 +155,7 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
         output_every: a.output_every.max(1),
         probes,
         pedestals,
+        reduction_cutoff_hz: a.reduce_hz,
     };
     let wall = std::time::Instant::now();
     let resp = rotor.run_time_response(&opts)?;

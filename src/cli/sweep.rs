@@ -46,6 +46,9 @@ pub struct SweepArgs {
     /// Also vary these keys together with --param (e.g. both bearings' clearance).
     #[arg(long = "with")]
     pub with: Vec<String>,
+    /// Integrate a Craig-Bampton reduced model with modes below this frequency [Hz].
+    #[arg(long)]
+    pub reduce_hz: Option<f64>,
     #[arg(long, default_value = "out/sweep")]
     pub out: PathBuf,
     #[arg(long)]
@@ -130,6 +133,7 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
                 output_every: 1,
                 probes: vec![node],
                 pedestals: vec![],
+                reduction_cutoff_hz: a.reduce_hz,
             };
             let resp = rotor.run_time_response(&opts)?;
             let s = summarize(&resp, a.discard_s, 3).remove(0);

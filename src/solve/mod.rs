@@ -5,6 +5,7 @@
 pub mod campbell;
 pub mod modal;
 pub mod newmark;
+pub mod reduced;
 pub mod statics;
 
 use crate::model::BandError;
@@ -144,6 +145,9 @@ pub struct TimeOptions {
     pub probes: Vec<NodeIndex>,
     /// Pedestals to record, by 0-based bearing index (series support model only).
     pub pedestals: Vec<usize>,
+    /// Craig-Bampton reduction of the linear part with fixed-interface modes up
+    /// to this frequency [Hz]; None integrates the full band model.
+    pub reduction_cutoff_hz: Option<f64>,
 }
 
 /// Recorded displacement and acceleration of one node.
@@ -185,13 +189,11 @@ impl Rotor {
         d.axpy(omega, &mats.g);
         let load = self.gravity_load();
         let forces = RotorForces::new(self, omega, if o.start == Start::Rest { o.ramp_s } else { 0.0 });
-        let mut nm = Newmark::new(&mats.m, d, &mats.k, forces, o.newmark)?;
         let n = self.dofs.n();
         let u0 = match o.start {
             Start::Equilibrium => self.run_static()?.u,
             Start::Rest => vec![0.0; n],
         };
-        let mut s = nm.initial_state(0.0, u0, vec![0.0; n], &load)?;
         let steps = (o.duration_s / o.newmark.dt_s).round() as usize;
         let every = o.output_every.max(1);
         let cap = steps / every + 1;
@@ -227,6 +229,9 @@ impl Rotor {
                 ay_m_per_s2: Vec::with_capacity(cap),
             })
             .collect();
+        if let Some(cutoff) = o.reduction_cutoff_hz {
+            return self.run_reduced(o, cutoff, &mats, d, load, u0, idx, probes, steps, every);
+        }
         let mut t_s = Vec::with_capacity(cap);
         let mut record = |s: &newmark::State, t_s: &mut Vec<f64>| {
             t_s.push(s.t);
@@ -239,9 +244,85 @@ impl Rotor {
                 p.ay_m_per_s2.push(s.a[iy]);
             }
         };
+        let mut nm = Newmark::new(&mats.m, d, &mats.k, forces, o.newmark)?;
+        let mut s = nm.initial_state(0.0, u0, vec![0.0; n], &load)?;
         record(&s, &mut t_s);
         for k in 1..=steps {
             nm.step(&mut s, &load)?;
+            if k % every == 0 {
+                record(&s, &mut t_s);
+            }
+        }
+        Ok(TimeResponse {
+            t_s,
+            sample_dt_s: o.newmark.dt_s * every as f64,
+            probes,
+            stats: nm.stats,
+            speed_rpm: o.speed_rpm,
+        })
+    }
+}
+
+impl Rotor {
+    #[allow(clippy::too_many_arguments)]
+    fn run_reduced(
+        &self,
+        o: &TimeOptions,
+        cutoff_hz: f64,
+        mats: &Matrices,
+        d: crate::model::BandMatrix,
+        load: Vec<f64>,
+        u0: Vec<f64>,
+        idx: Vec<(usize, usize)>,
+        mut probes: Vec<ProbeSeries>,
+        steps: usize,
+        every: usize,
+    ) -> Result<TimeResponse, SolveError> {
+        use newmark::{NonlinearForces, RotorForces};
+        let omega = o.speed_rpm * std::f64::consts::PI / 30.0;
+        let forces = RotorForces::new(
+            self,
+            omega,
+            if o.start == newmark::Start::Rest {
+                o.ramp_s
+            } else {
+                0.0
+            },
+        );
+        let boundary = forces.dofs().to_vec();
+        let red = reduced::craig_bampton(&mats.m, &d, &mats.k, &load, &boundary, cutoff_hz)?;
+        let n = self.dofs.n();
+        let mut nm = reduced::ReducedNewmark::new(red, forces, o.newmark, n)?;
+        let q0 = nm.project(&u0);
+        let r = q0.len();
+        let mut s = nm.initial_state(0.0, q0, vec![0.0; r])?;
+        // Rows of T for the recorded DOFs.
+        let rows: Vec<(Vec<f64>, Vec<f64>)> = idx
+            .iter()
+            .map(|&(ix, iy)| {
+                let t = &nm.reduced().t;
+                (
+                    t.row(ix).iter().copied().collect(),
+                    t.row(iy).iter().copied().collect(),
+                )
+            })
+            .collect();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let mut t_s = Vec::with_capacity(steps / every + 1);
+        let mut record = |s: &reduced::ReducedState, t_s: &mut Vec<f64>| {
+            t_s.push(s.t);
+            for (p, (rx, ry)) in probes.iter_mut().zip(&rows) {
+                p.x_m.push(dot(rx, &s.q));
+                p.y_m.push(dot(ry, &s.q));
+                p.vx_m_per_s.push(dot(rx, &s.v));
+                p.vy_m_per_s.push(dot(ry, &s.v));
+                p.ax_m_per_s2.push(dot(rx, &s.a));
+                p.ay_m_per_s2.push(dot(ry, &s.a));
+            }
+        };
+        record(&s, &mut t_s);
+        for k in 1..=steps {
+            nm.step(&mut s)?;
             if k % every == 0 {
                 record(&s, &mut t_s);
             }

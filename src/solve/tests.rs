@@ -325,6 +325,7 @@ fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
         output_every: 1,
         probes: vec![n19, NodeIndex::from_paper(2).unwrap()],
         pedestals: vec![0],
+        reduction_cutoff_hz: None,
     };
     let res = r.run_time_response(&o).unwrap();
     assert_eq!(res.t_s.len(), 2001);
@@ -365,4 +366,86 @@ fn die_friction_should_destabilise_a_mode_that_process_damping_restores() {
     );
     assert_eq!(damped.unstable_modes, 0);
     assert!(damped.min_damping_ratio > 0.002);
+}
+
+/// The Craig-Bampton reduction against the full band model, 0.5 s of the
+/// full nonlinear model from its equilibrium. Printed: the modes kept, the
+/// largest displacement difference relative to the vibration's peak-to-peak,
+/// and the node-2 spectral peaks of both.
+#[test]
+fn reduced_model_should_track_the_full_model() {
+    use super::newmark::{NewmarkOptions, Start};
+    use super::TimeOptions;
+    use crate::analysis::{amplitude_spectrum, Window};
+    let r = szlh420(&[]);
+    let mk = |cut: Option<f64>| TimeOptions {
+        speed_rpm: 300.0,
+        duration_s: 1.0,
+        newmark: NewmarkOptions {
+            dt_s: 1e-4,
+            ..Default::default()
+        },
+        start: Start::Equilibrium,
+        ramp_s: 0.0,
+        output_every: 1,
+        probes: vec![
+            NodeIndex::from_paper(19).unwrap(),
+            NodeIndex::from_paper(2).unwrap(),
+        ],
+        pedestals: vec![0],
+        reduction_cutoff_hz: cut,
+    };
+    let full = r.run_time_response(&mk(None)).unwrap();
+    let peaks = |x: &[f64]| amplitude_spectrum(&x[2000..], 1e4, Window::Hann).peaks(4, 1e-3);
+    for cut in [2000.0, 5000.0, 20000.0] {
+        let red = r.run_time_response(&mk(Some(cut))).unwrap();
+        for (pi, name) in [(0, "node 19"), (1, "node 2"), (2, "pedestal 1")] {
+            let (a, b) = (&full.probes[pi].y_m, &red.probes[pi].y_m);
+            let pp = crate::analysis::stats(a).peak_to_peak;
+            let diff = a.iter().zip(b).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+            let (aa, ab) = (&full.probes[pi].ay_m_per_s2, &red.probes[pi].ay_m_per_s2);
+            let ppa = crate::analysis::stats(&aa[2000..]).peak_to_peak;
+            let diffa = aa[2000..]
+                .iter()
+                .zip(&ab[2000..])
+                .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+            println!(
+                "cut {cut} Hz {name}: y diff {:.3e} of p-p {:.3e} ({:.2} %), accel diff {:.2} % of p-p",
+                diff,
+                pp,
+                100.0 * diff / pp,
+                100.0 * diffa / ppa
+            );
+            // Tolerances: the displacement within 1 % of the vibration with modes to
+            // 2 kHz, and near-exact (0.1 %, 1 % in acceleration) with modes to 20 kHz.
+            assert!(diff < 0.01 * pp, "{cut} {name}");
+            if cut >= 20000.0 {
+                assert!(diff < 1e-3 * pp && diffa < 0.01 * ppa, "{cut} {name}");
+            }
+        }
+        // The housing spectrum's lines within 1 % in frequency and amplitude.
+        for (a, b) in peaks(&full.probes[1].y_m)
+            .iter()
+            .zip(peaks(&red.probes[1].y_m).iter())
+        {
+            assert!(
+                (a.frequency_hz / b.frequency_hz - 1.0).abs() < 0.01
+                    && (a.amplitude / b.amplitude - 1.0).abs() < 0.01
+            );
+        }
+        println!(
+            "  full node 2 y peaks {:?}",
+            peaks(&full.probes[1].y_m)
+                .iter()
+                .map(|p| (p.frequency_hz, p.amplitude))
+                .collect::<Vec<_>>()
+        );
+        println!(
+            "  red  node 2 y peaks {:?}",
+            peaks(&red.probes[1].y_m)
+                .iter()
+                .map(|p| (p.frequency_hz, p.amplitude))
+                .collect::<Vec<_>>()
+        );
+    }
 }

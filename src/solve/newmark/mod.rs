@@ -403,7 +403,9 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
 
 /// Solves the small dense system `a x = b` in place (Gaussian elimination with
 /// partial pivoting; `a` row-major n x n, overwritten). False if singular.
-fn solve_small(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
+pub(crate) fn solve_small(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
+    let a = &mut a[..n * n];
+    let b = &mut b[..n];
     for k in 0..n {
         let mut p = k;
         let mut best = a[k * n + k].abs();
@@ -418,30 +420,56 @@ fn solve_small(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
             return false;
         }
         if p != k {
-            for c in 0..n {
-                a.swap(k * n + c, p * n + c);
-            }
+            let (top, bottom) = a.split_at_mut(p * n);
+            top[k * n..k * n + n].swap_with_slice(&mut bottom[..n]);
             b.swap(k, p);
         }
-        let piv = a[k * n + k];
-        for r in k + 1..n {
-            let f = a[r * n + k] / piv;
+        let (upper, lower) = a.split_at_mut((k + 1) * n);
+        let pivot_row = &upper[k * n + k..k * n + n];
+        let piv = pivot_row[0];
+        let bk = b[k];
+        for (ri, row) in lower.chunks_exact_mut(n).enumerate() {
+            let f = row[k] / piv;
             if f != 0.0 {
-                for c in k..n {
-                    a[r * n + c] -= f * a[k * n + c];
+                for (x, y) in row[k..].iter_mut().zip(pivot_row) {
+                    *x -= f * y;
                 }
-                b[r] -= f * b[k];
+                b[k + 1 + ri] -= f * bk;
             }
         }
     }
     for k in (0..n).rev() {
-        let mut acc = b[k];
-        for c in k + 1..n {
-            acc -= a[k * n + c] * b[c];
-        }
-        b[k] = acc / a[k * n + k];
+        let row = &a[k * n..k * n + n];
+        let acc: f64 = row[k + 1..].iter().zip(&b[k + 1..]).map(|(x, y)| x * y).sum();
+        b[k] = (b[k] - acc) / row[k];
     }
     true
+}
+
+#[cfg(test)]
+mod small_tests {
+    #[test]
+    fn small_solver_should_match_nalgebra_on_a_matrix_that_needs_pivoting() {
+        let n = 12;
+        let mut st = 11u64;
+        let mut rnd = || {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let a: Vec<f64> = (0..n * n)
+            .map(|k| if k % (n + 1) == 0 { 1e-6 * rnd() } else { rnd() })
+            .collect();
+        let b: Vec<f64> = (0..n).map(|_| rnd()).collect();
+        let (mut a2, mut x) = (a.clone(), b.clone());
+        assert!(super::solve_small(&mut a2, &mut x, n));
+        let am = nalgebra::DMatrix::from_row_slice(n, n, &a);
+        let xr = am.lu().solve(&nalgebra::DVector::from_vec(b)).unwrap();
+        for i in 0..n {
+            assert!((x[i] - xr[i]).abs() < 1e-9 * xr.amax(), "{i}");
+        }
+    }
 }
 
 /// The rotor's nonlinear forces over its nonlinear DOFs: bearing contacts
@@ -454,6 +482,8 @@ pub struct RotorForces<'a> {
     pub omega: f64,
     /// Die force ramp: full load after this time [s] (0 = no ramp).
     pub ramp_s: f64,
+    /// The die's resultant tabulated over +-2 mm of eccentricity (1 um steps).
+    die_table: Option<crate::model::die::DieTable>,
 }
 
 impl<'a> RotorForces<'a> {
@@ -475,11 +505,15 @@ impl<'a> RotorForces<'a> {
         if let Some(d) = &rotor.die {
             dofs.extend([rotor.dofs.node(d.node, DOF_X), rotor.dofs.node(d.node, DOF_Y)]);
         }
+        let die_table = rotor.die.as_ref().map(|d| {
+            crate::model::die::DieTable::new(d, d.eccentricity_m - 2e-3, d.eccentricity_m + 2e-3, 1e-6)
+        });
         RotorForces {
             rotor,
             dofs,
             omega,
             ramp_s,
+            die_table,
         }
     }
 
@@ -553,7 +587,12 @@ impl NonlinearForces for RotorForces<'_> {
         if let Some(d) = &r.die {
             let (ix, iy) = (self.dofs[off], self.dofs[off + 1]);
             let scale = self.ramp(s.t);
-            let df = d.force(s.u[ix], s.u[iy]);
+            let df = d.force_with(s.u[ix], s.u[iy], |e| {
+                self.die_table
+                    .as_ref()
+                    .and_then(|t| t.get(e))
+                    .unwrap_or_else(|| d.local_force(e))
+            });
             f[off] += scale * df.fx;
             f[off + 1] += scale * df.fy;
             let idx = [off, off + 1];

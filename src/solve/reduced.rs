@@ -1,0 +1,439 @@
+//! Craig-Bampton reduction of the linear part for fast time integration.
+//!
+//! The DOFs where nonlinear forces act (bearing rings, pedestals, gear, die:
+//! the *boundary*) stay physical; the other DOFs are represented by
+//! - the constraint modes `Psi = -K_ii^-1 K_ib` (static shapes of a unit
+//!   boundary displacement),
+//! - the fixed-interface normal modes of `(K_ii, M_ii)` below a cut-off
+//!   frequency, and
+//! - one load-dependent Ritz vector, the interior's static response to the
+//!   constant load with the boundary held, `K_ii^-1 F_i`, so that the static
+//!   equilibrium (the usual starting point) is represented exactly.
+//!
+//! The reduced matrices `T^T M T`, `T^T (C + Omega G) T`, `T^T K T` are dense
+//! and small (12 + modes + 1). Newmark then runs on them with the same
+//! condensed Newton as the band integrator (`super::newmark`), with the
+//! predictor as two dense products by precomputed matrices. The reduction is
+//! an approximation: its error against the full model is measured in the
+//! tests and reported in docs/performance.md.
+
+use super::newmark::{solve_small, ForceState, NewmarkOptions, NonlinearForces, Stats};
+use super::SolveError;
+use crate::model::BandMatrix;
+use nalgebra::{DMatrix, DVector};
+
+/// A reduced linear model.
+#[derive(Debug, Clone)]
+pub struct Reduced {
+    /// n x r basis; columns: boundary DOFs (identity there), then modes, then the Ritz vector.
+    pub t: DMatrix<f64>,
+    pub m: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+    pub k: DMatrix<f64>,
+    /// Reduced constant load T^T F.
+    pub f: DVector<f64>,
+    /// Global indices of the boundary DOFs (the first coordinates of q).
+    pub boundary: Vec<usize>,
+    /// Number of fixed-interface modes kept, and the highest one's frequency [Hz].
+    pub modes: usize,
+    pub highest_mode_hz: f64,
+}
+
+/// Builds the Craig-Bampton basis with fixed-interface modes up to `cutoff_hz`.
+pub fn craig_bampton(
+    m: &BandMatrix,
+    d: &BandMatrix,
+    k: &BandMatrix,
+    load: &[f64],
+    boundary: &[usize],
+    cutoff_hz: f64,
+) -> Result<Reduced, SolveError> {
+    let n = m.n();
+    let (md, kd, dd) = (m.to_dense(), k.to_dense(), d.to_dense());
+    let interior: Vec<usize> = (0..n).filter(|i| !boundary.contains(i)).collect();
+    let (nb, ni) = (boundary.len(), interior.len());
+    let sub = |a: &DMatrix<f64>, r: &[usize], c: &[usize]| {
+        DMatrix::from_fn(r.len(), c.len(), |i, j| a[(r[i], c[j])])
+    };
+    let kii = sub(&kd, &interior, &interior);
+    let kib = sub(&kd, &interior, boundary);
+    let mii = sub(&md, &interior, &interior);
+    let err = |d: &str| SolveError::Numerical {
+        what: "Craig-Bampton reduction",
+        detail: d.to_string(),
+    };
+    let klu = kii.clone().lu();
+    let psi = -klu
+        .solve(&kib)
+        .ok_or_else(|| err("the interior stiffness is singular: is the shaft held at the boundary DOFs?"))?;
+    let fi = DVector::from_iterator(ni, interior.iter().map(|&i| load[i]));
+    let ritz = klu
+        .solve(&fi)
+        .ok_or_else(|| err("interior static solve failed"))?;
+    // Fixed-interface modes: L^-1 K_ii L^-T y = lambda y with M_ii = L L^T.
+    let chol = mii
+        .clone()
+        .cholesky()
+        .ok_or_else(|| err("the interior mass matrix is not positive definite"))?;
+    let l = chol.l();
+    let linv = l
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| err("singular mass factor"))?;
+    let a = &linv * &kii * linv.transpose();
+    let a = (&a + a.transpose()) * 0.5;
+    let eig = a.symmetric_eigen();
+    let mut order: Vec<usize> = (0..ni).collect();
+    order.sort_by(|&p, &q| {
+        eig.eigenvalues[p]
+            .partial_cmp(&eig.eigenvalues[q])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let wc2 = (2.0 * std::f64::consts::PI * cutoff_hz).powi(2);
+    let kept: Vec<usize> = order
+        .iter()
+        .copied()
+        .filter(|&p| eig.eigenvalues[p] <= wc2)
+        .collect();
+    let highest_mode_hz = kept
+        .last()
+        .map(|&p| eig.eigenvalues[p].max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
+        .unwrap_or(0.0);
+    let nm = kept.len();
+    let r = nb + nm + usize::from(ritz.norm() > 0.0);
+    let mut t = DMatrix::<f64>::zeros(n, r);
+    for (j, &b) in boundary.iter().enumerate() {
+        t[(b, j)] = 1.0;
+        for (ii, &i) in interior.iter().enumerate() {
+            t[(i, j)] = psi[(ii, j)];
+        }
+    }
+    for (c, &p) in kept.iter().enumerate() {
+        let y = eig.eigenvectors.column(p);
+        let phi = linv.transpose() * y; // M-normalised
+        for (ii, &i) in interior.iter().enumerate() {
+            t[(i, nb + c)] = phi[ii];
+        }
+    }
+    if r > nb + nm {
+        for (ii, &i) in interior.iter().enumerate() {
+            t[(i, r - 1)] = ritz[ii];
+        }
+    }
+    let tt = t.transpose();
+    let mr = &tt * &md * &t;
+    let kr = &tt * &kd * &t;
+    let dr = &tt * &dd * &t;
+    let f = &tt * DVector::from_column_slice(load);
+    Ok(Reduced {
+        t,
+        m: mr,
+        d: dr,
+        k: kr,
+        f,
+        boundary: boundary.to_vec(),
+        modes: nm,
+        highest_mode_hz,
+    })
+}
+
+/// State in reduced coordinates.
+#[derive(Debug, Clone)]
+pub struct ReducedState {
+    pub t: f64,
+    pub q: Vec<f64>,
+    pub v: Vec<f64>,
+    pub a: Vec<f64>,
+}
+
+/// Newmark-beta on a reduced model with the condensed Newton on the boundary.
+/// The load is the constant `Reduced::f`.
+pub struct ReducedNewmark<F: NonlinearForces> {
+    red: Reduced,
+    forces: F,
+    opts: NewmarkOptions,
+    a0: f64,
+    a1: f64,
+    /// K_eff^-1 M_r, K_eff^-1 D_r (row-major r x r) and K_eff^-1 f.
+    p1: Vec<f64>,
+    p2: Vec<f64>,
+    g0: Vec<f64>,
+    /// Columns of K_eff^-1 for the boundary coordinates (r x nb, column-major).
+    z: Vec<f64>,
+    zs_inv: Vec<f64>,
+    zs: Vec<f64>,
+    /// Scratch global vectors the force callback reads at its DOFs.
+    ug: Vec<f64>,
+    vg: Vec<f64>,
+    /// Per-step buffers (r: pm, pd, w; nb: us, fs, g, rhs, f_final; nb^2: kt, ct, jac).
+    buf_r: [Vec<f64>; 3],
+    buf_b: [Vec<f64>; 5],
+    buf_bb: [Vec<f64>; 3],
+    pub stats: Stats,
+}
+
+impl<F: NonlinearForces> ReducedNewmark<F> {
+    /// `forces.dofs()` must be exactly `red.boundary`, in the same order.
+    pub fn new(red: Reduced, forces: F, opts: NewmarkOptions, n_global: usize) -> Result<Self, SolveError> {
+        if forces.dofs() != red.boundary.as_slice() {
+            return Err(SolveError::Numerical {
+                what: "reduced Newmark",
+                detail: "force DOFs differ from the boundary".into(),
+            });
+        }
+        let dt = opts.dt_s;
+        let a0 = 1.0 / (opts.beta * dt * dt);
+        let a1 = opts.gamma / (opts.beta * dt);
+        let keff = &red.k + &red.m * a0 + &red.d * a1;
+        let inv = keff.try_inverse().ok_or_else(|| SolveError::Numerical {
+            what: "reduced Newmark",
+            detail: "the reduced effective matrix is singular".into(),
+        })?;
+        let r = red.m.nrows();
+        let nb = red.boundary.len();
+        let rm = |a: &DMatrix<f64>| (0..r * r).map(|k| a[(k / r, k % r)]).collect::<Vec<f64>>();
+        let p1 = rm(&(&inv * &red.m));
+        let p2 = rm(&(&inv * &red.d));
+        let g0: Vec<f64> = (&inv * &red.f).iter().copied().collect();
+        let mut z = vec![0.0; r * nb];
+        for j in 0..nb {
+            for i in 0..r {
+                z[j * r + i] = inv[(i, j)];
+            }
+        }
+        let zs: Vec<f64> = (0..nb * nb).map(|k| inv[(k / nb, k % nb)]).collect();
+        let mut zs_inv = vec![0.0; nb * nb];
+        for c in 0..nb {
+            let mut a = zs.clone();
+            let mut e = vec![0.0; nb];
+            e[c] = 1.0;
+            if !solve_small(&mut a, &mut e, nb) {
+                return Err(SolveError::Numerical {
+                    what: "reduced Newmark",
+                    detail: "singular boundary compliance".into(),
+                });
+            }
+            for rr in 0..nb {
+                zs_inv[rr * nb + c] = e[rr];
+            }
+        }
+        Ok(ReducedNewmark {
+            red,
+            forces,
+            opts,
+            a0,
+            a1,
+            p1,
+            p2,
+            g0,
+            z,
+            zs_inv,
+            zs,
+            ug: vec![0.0; n_global],
+            vg: vec![0.0; n_global],
+            buf_r: [vec![0.0; r], vec![0.0; r], vec![0.0; r]],
+            buf_b: [
+                vec![0.0; nb],
+                vec![0.0; nb],
+                vec![0.0; nb],
+                vec![0.0; nb],
+                vec![0.0; nb],
+            ],
+            buf_bb: [vec![0.0; nb * nb], vec![0.0; nb * nb], vec![0.0; nb * nb]],
+            stats: Stats::default(),
+        })
+    }
+
+    pub fn reduced(&self) -> &Reduced {
+        &self.red
+    }
+
+    /// Reduced coordinates of a global state that lies in the basis' span
+    /// (the static equilibrium does): least squares in the mass metric.
+    pub fn project(&self, u: &[f64]) -> Vec<f64> {
+        let tt = self.red.t.transpose();
+        let md = &self.red.t; // T^T M T is red.m; project with the Euclidean metric on T
+        let a = &tt * md;
+        let b = &tt * DVector::from_column_slice(u);
+        a.lu()
+            .solve(&b)
+            .map(|x| x.iter().copied().collect())
+            .unwrap_or_else(|| vec![0.0; self.red.m.nrows()])
+    }
+
+    /// Consistent initial acceleration: M_r a = f - D_r v - K_r q + T^T E f_s.
+    pub fn initial_state(&mut self, t: f64, q: Vec<f64>, v: Vec<f64>) -> Result<ReducedState, SolveError> {
+        let r = q.len();
+        let qv = DVector::from_column_slice(&q);
+        let vv = DVector::from_column_slice(&v);
+        let mut rhs = &self.red.f - &self.red.k * &qv - &self.red.d * &vv;
+        let nb = self.red.boundary.len();
+        let mut fs = vec![0.0; nb];
+        for (j, &g) in self.red.boundary.iter().enumerate() {
+            self.ug[g] = q[j];
+            self.vg[g] = v[j];
+        }
+        self.forces.eval(
+            &ForceState {
+                t,
+                t_prev: t,
+                u: &self.ug,
+                v: &self.vg,
+            },
+            &mut fs,
+            None,
+            None,
+        );
+        for j in 0..nb {
+            rhs[j] += fs[j];
+        }
+        let a = self
+            .red
+            .m
+            .clone()
+            .lu()
+            .solve(&rhs)
+            .ok_or_else(|| SolveError::Numerical {
+                what: "reduced Newmark",
+                detail: "singular reduced mass".into(),
+            })?;
+        let _ = r;
+        Ok(ReducedState {
+            t,
+            q,
+            v,
+            a: a.iter().copied().collect(),
+        })
+    }
+
+    /// One step (see `super::newmark::Newmark::step`, of which this is the dense twin).
+    pub fn step(&mut self, s: &mut ReducedState) -> Result<(), SolveError> {
+        let r = s.q.len();
+        let nb = self.red.boundary.len();
+        let dt = self.opts.dt_s;
+        let (beta, gamma) = (self.opts.beta, self.opts.gamma);
+        let (a0, a1) = (self.a0, self.a1);
+        let a2 = 1.0 / (beta * dt);
+        let a3 = 1.0 / (2.0 * beta) - 1.0;
+        let b2 = 1.0 - gamma / beta;
+        let b3 = dt * (1.0 - gamma / (2.0 * beta));
+        let t_new = s.t + dt;
+        let [pm, pd, w] = &mut self.buf_r;
+        let [us, fs, g, rhs, f_final] = &mut self.buf_b;
+        let [kt, ct, jac] = &mut self.buf_bb;
+        for i in 0..r {
+            pm[i] = a0 * s.q[i] + a2 * s.v[i] + a3 * s.a[i];
+            pd[i] = a1 * s.q[i] - b2 * s.v[i] - b3 * s.a[i];
+        }
+        w.copy_from_slice(&self.g0);
+        for i in 0..r {
+            let (r1, r2) = (&self.p1[i * r..(i + 1) * r], &self.p2[i * r..(i + 1) * r]);
+            w[i] += r1.iter().zip(pm.iter()).map(|(a, b)| a * b).sum::<f64>()
+                + r2.iter().zip(pd.iter()).map(|(a, b)| a * b).sum::<f64>();
+        }
+        for j in 0..nb {
+            us[j] = s.q[j] + dt * s.v[j];
+        }
+        let mut converged = nb == 0;
+        let mut last = (0.0, 0.0);
+        for it in 1..=self.opts.max_newton {
+            if nb == 0 {
+                break;
+            }
+            for (j, &gi) in self.red.boundary.iter().enumerate() {
+                self.ug[gi] = us[j];
+                self.vg[gi] = a1 * (us[j] - s.q[j]) + b2 * s.v[j] + b3 * s.a[j];
+            }
+            fs.iter_mut().for_each(|v| *v = 0.0);
+            kt.iter_mut().for_each(|v| *v = 0.0);
+            ct.iter_mut().for_each(|v| *v = 0.0);
+            self.forces.eval(
+                &ForceState {
+                    t: t_new,
+                    t_prev: s.t,
+                    u: &self.ug,
+                    v: &self.vg,
+                },
+                fs,
+                Some(kt),
+                Some(ct),
+            );
+            for k in 0..nb * nb {
+                kt[k] += a1 * ct[k];
+            }
+            let mut gn = 0.0f64;
+            for i in 0..nb {
+                let zr = &self.zs[i * nb..(i + 1) * nb];
+                g[i] = us[i] - w[i] - zr.iter().zip(fs.iter()).map(|(a, b)| a * b).sum::<f64>();
+                gn = gn.max(g[i].abs());
+            }
+            for i in 0..nb {
+                let zi = &self.zs_inv[i * nb..(i + 1) * nb];
+                rhs[i] = zi.iter().zip(g.iter()).map(|(a, b)| a * b).sum();
+                for c in 0..nb {
+                    jac[i * nb + c] = zi[c] + kt[i * nb + c];
+                }
+            }
+            if !solve_small(jac, rhs, nb) {
+                return Err(SolveError::Numerical {
+                    what: "reduced Newmark",
+                    detail: format!("singular Newton matrix at t = {t_new:.6} s"),
+                });
+            }
+            let dn = rhs.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            for i in 0..nb {
+                us[i] -= rhs[i];
+            }
+            self.stats.newton_iterations += 1;
+            self.stats.max_newton_iterations = self.stats.max_newton_iterations.max(it);
+            last = (gn, dn);
+            if !(gn.is_finite() && dn.is_finite()) {
+                return Err(SolveError::Numerical {
+                    what: "reduced Newmark",
+                    detail: format!("non-finite state at t = {t_new:.6} s"),
+                });
+            }
+            if gn <= self.opts.tol_residual_m && dn <= self.opts.tol_increment_m {
+                for i in 0..nb {
+                    f_final[i] = fs[i] + (0..nb).map(|c| kt[i * nb + c] * rhs[c]).sum::<f64>();
+                }
+                converged = true;
+                break;
+            }
+        }
+        if !converged {
+            return Err(SolveError::Numerical {
+                what: "reduced Newmark",
+                detail: format!(
+                    "Newton did not converge at t = {t_new:.6} s (residual {:.2e}, increment {:.2e})",
+                    last.0, last.1
+                ),
+            });
+        }
+        for j in 0..nb {
+            let f = f_final[j];
+            if f != 0.0 {
+                for i in 0..r {
+                    w[i] += self.z[j * r + i] * f;
+                }
+            }
+        }
+        for i in 0..r {
+            let dq = w[i] - s.q[i];
+            let vn = a1 * dq + b2 * s.v[i] + b3 * s.a[i];
+            let an = a0 * dq - a2 * s.v[i] - a3 * s.a[i];
+            s.v[i] = vn;
+            s.a[i] = an;
+            s.q[i] = w[i];
+        }
+        s.t = t_new;
+        self.stats.steps += 1;
+        Ok(())
+    }
+
+    /// Global value of DOF `i` from reduced coordinates.
+    pub fn global(&self, i: usize, q: &[f64]) -> f64 {
+        let row = self.red.t.row(i);
+        row.iter().zip(q).map(|(a, b)| a * b).sum()
+    }
+}
