@@ -17,7 +17,10 @@
 //! an approximation: its error against the full model is measured in the
 //! tests and reported in docs/performance.md.
 
-use super::newmark::{solve_small, ForceState, NewmarkOptions, NonlinearForces, Stats};
+use super::newmark::{
+    boundary_newton, solve_small, BoundaryStep, BoundaryWork, ForceState, NewmarkOptions, NonlinearForces,
+    Stats,
+};
 use super::SolveError;
 use crate::model::BandMatrix;
 use nalgebra::{DMatrix, DVector};
@@ -165,10 +168,9 @@ pub struct ReducedNewmark<F: NonlinearForces> {
     /// Scratch global vectors the force callback reads at its DOFs.
     ug: Vec<f64>,
     vg: Vec<f64>,
-    /// Per-step buffers (r: pm, pd, w; nb: us, fs, g, rhs, f_final; nb^2: kt, ct, jac).
+    /// Per-step buffers (pm, pd, w) and the Newton's scratch.
     buf_r: [Vec<f64>; 3],
-    buf_b: [Vec<f64>; 5],
-    buf_bb: [Vec<f64>; 3],
+    bnd: BoundaryWork,
     pub stats: Stats,
 }
 
@@ -232,14 +234,7 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
             ug: vec![0.0; n_global],
             vg: vec![0.0; n_global],
             buf_r: [vec![0.0; r], vec![0.0; r], vec![0.0; r]],
-            buf_b: [
-                vec![0.0; nb],
-                vec![0.0; nb],
-                vec![0.0; nb],
-                vec![0.0; nb],
-                vec![0.0; nb],
-            ],
-            buf_bb: [vec![0.0; nb * nb], vec![0.0; nb * nb], vec![0.0; nb * nb]],
+            bnd: BoundaryWork::new(nb),
             stats: Stats::default(),
         })
     }
@@ -319,8 +314,6 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
         let b3 = dt * (1.0 - gamma / (2.0 * beta));
         let t_new = s.t + dt;
         let [pm, pd, w] = &mut self.buf_r;
-        let [us, fs, g, rhs, f_final] = &mut self.buf_b;
-        let [kt, ct, jac] = &mut self.buf_bb;
         for i in 0..r {
             pm[i] = a0 * s.q[i] + a2 * s.v[i] + a3 * s.a[i];
             pd[i] = a1 * s.q[i] - b2 * s.v[i] - b3 * s.a[i];
@@ -331,85 +324,33 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
             w[i] += r1.iter().zip(pm.iter()).map(|(a, b)| a * b).sum::<f64>()
                 + r2.iter().zip(pd.iter()).map(|(a, b)| a * b).sum::<f64>();
         }
-        for j in 0..nb {
-            us[j] = s.q[j] + dt * s.v[j];
+        if nb > 0 {
+            let bs = BoundaryStep {
+                zs: &self.zs,
+                zs_inv: &self.zs_inv,
+                w: &w[..nb],
+                u: &s.q[..nb],
+                v: &s.v[..nb],
+                a: &s.a[..nb],
+                a1,
+                b2,
+                b3,
+                dt,
+                t_prev: s.t,
+                t_new,
+                opts: &self.opts,
+            };
+            boundary_newton(
+                &self.forces,
+                &self.red.boundary,
+                &mut self.ug,
+                &mut self.vg,
+                &bs,
+                &mut self.bnd,
+                &mut self.stats,
+            )?;
         }
-        let mut converged = nb == 0;
-        let mut last = (0.0, 0.0);
-        for it in 1..=self.opts.max_newton {
-            if nb == 0 {
-                break;
-            }
-            for (j, &gi) in self.red.boundary.iter().enumerate() {
-                self.ug[gi] = us[j];
-                self.vg[gi] = a1 * (us[j] - s.q[j]) + b2 * s.v[j] + b3 * s.a[j];
-            }
-            fs.iter_mut().for_each(|v| *v = 0.0);
-            kt.iter_mut().for_each(|v| *v = 0.0);
-            ct.iter_mut().for_each(|v| *v = 0.0);
-            self.forces.eval(
-                &ForceState {
-                    t: t_new,
-                    t_prev: s.t,
-                    u: &self.ug,
-                    v: &self.vg,
-                },
-                fs,
-                Some(kt),
-                Some(ct),
-            );
-            for k in 0..nb * nb {
-                kt[k] += a1 * ct[k];
-            }
-            let mut gn = 0.0f64;
-            for i in 0..nb {
-                let zr = &self.zs[i * nb..(i + 1) * nb];
-                g[i] = us[i] - w[i] - zr.iter().zip(fs.iter()).map(|(a, b)| a * b).sum::<f64>();
-                gn = gn.max(g[i].abs());
-            }
-            for i in 0..nb {
-                let zi = &self.zs_inv[i * nb..(i + 1) * nb];
-                rhs[i] = zi.iter().zip(g.iter()).map(|(a, b)| a * b).sum();
-                for c in 0..nb {
-                    jac[i * nb + c] = zi[c] + kt[i * nb + c];
-                }
-            }
-            if !solve_small(jac, rhs, nb) {
-                return Err(SolveError::Numerical {
-                    what: "reduced Newmark",
-                    detail: format!("singular Newton matrix at t = {t_new:.6} s"),
-                });
-            }
-            let dn = rhs.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            for i in 0..nb {
-                us[i] -= rhs[i];
-            }
-            self.stats.newton_iterations += 1;
-            self.stats.max_newton_iterations = self.stats.max_newton_iterations.max(it);
-            last = (gn, dn);
-            if !(gn.is_finite() && dn.is_finite()) {
-                return Err(SolveError::Numerical {
-                    what: "reduced Newmark",
-                    detail: format!("non-finite state at t = {t_new:.6} s"),
-                });
-            }
-            if gn <= self.opts.tol_residual_m && dn <= self.opts.tol_increment_m {
-                for i in 0..nb {
-                    f_final[i] = fs[i] + (0..nb).map(|c| kt[i * nb + c] * rhs[c]).sum::<f64>();
-                }
-                converged = true;
-                break;
-            }
-        }
-        if !converged {
-            return Err(SolveError::Numerical {
-                what: "reduced Newmark",
-                detail: format!(
-                    "Newton did not converge at t = {t_new:.6} s (residual {:.2e}, increment {:.2e})",
-                    last.0, last.1
-                ),
-            });
-        }
+        let f_final = &self.bnd.f_final;
         for j in 0..nb {
             let f = f_final[j];
             if f != 0.0 {

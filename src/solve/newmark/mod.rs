@@ -121,22 +121,19 @@ struct Work {
     pm: Vec<f64>,
     pd: Vec<f64>,
     w: Vec<f64>,
-    tmp: Vec<f64>,
     u: Vec<f64>,
     v: Vec<f64>,
     a: Vec<f64>,
-    fs: Vec<f64>,
-    us: Vec<f64>,
-    g: Vec<f64>,
-    kt: Vec<f64>,
-    ct: Vec<f64>,
-    jac: Vec<f64>,
-    /// Z_s row-major.
+    /// Boundary gathers of w, u, v and a of the previous step.
+    bw: Vec<f64>,
+    bu: Vec<f64>,
+    bv: Vec<f64>,
+    ba: Vec<f64>,
+    /// Z_s and Z_s^-1 row-major: the Newton system (I + Z_s S) d = g is solved
+    /// as (Z_s^-1 + S) d = Z_s^-1 g, which needs no matrix product per iteration.
     zs: Vec<f64>,
-    /// Z_s^-1 row-major: the Newton system (I + Z_s S) d = g is solved as
-    /// (Z_s^-1 + S) d = Z_s^-1 g, which needs no matrix product per iteration.
     zs_inv: Vec<f64>,
-    rhs: Vec<f64>,
+    bnd: BoundaryWork,
 }
 
 impl<'a, F: NonlinearForces> Newmark<'a, F> {
@@ -196,19 +193,16 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
             pm: vec![0.0; n],
             pd: vec![0.0; n],
             w: vec![0.0; n],
-            tmp: vec![0.0; n],
             u: vec![0.0; n],
             v: vec![0.0; n],
             a: vec![0.0; n],
-            fs: vec![0.0; ns],
-            us: vec![0.0; ns],
-            g: vec![0.0; ns],
-            kt: vec![0.0; ns * ns],
-            ct: vec![0.0; ns * ns],
-            jac: vec![0.0; ns * ns],
+            bw: vec![0.0; ns],
+            bu: vec![0.0; ns],
+            bv: vec![0.0; ns],
+            ba: vec![0.0; ns],
             zs: zs_rm,
             zs_inv,
-            rhs: vec![0.0; ns],
+            bnd: BoundaryWork::new(ns),
         };
         Ok(Newmark {
             m,
@@ -284,95 +278,40 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
         let ns = dofs.len();
         wk.u.copy_from_slice(&wk.w);
         if ns > 0 {
-            // Newton on the condensed DOFs: G(u_s) = u_s - w_s - Z_s f_s(u_s) = 0.
-            // The force callback reads u and v only at its own DOFs.
             for (j, &dj) in dofs.iter().enumerate() {
-                wk.us[j] = s.u[dj] + dt * s.v[dj];
+                wk.bw[j] = wk.w[dj];
+                wk.bu[j] = s.u[dj];
+                wk.bv[j] = s.v[dj];
+                wk.ba[j] = s.a[dj];
             }
-            let mut converged = false;
-            let mut last = (f64::INFINITY, f64::INFINITY);
-            for it in 1..=self.opts.max_newton {
-                for (j, &dj) in dofs.iter().enumerate() {
-                    wk.u[dj] = wk.us[j];
-                    wk.v[dj] = a1 * (wk.us[j] - s.u[dj]) + b2 * s.v[dj] + b3 * s.a[dj];
-                }
-                wk.kt.iter_mut().for_each(|v| *v = 0.0);
-                wk.ct.iter_mut().for_each(|v| *v = 0.0);
-                wk.fs.iter_mut().for_each(|v| *v = 0.0);
-                self.forces.eval(
-                    &ForceState {
-                        t: t_new,
-                        t_prev: s.t,
-                        u: &wk.u,
-                        v: &wk.v,
-                    },
-                    &mut wk.fs,
-                    Some(&mut wk.kt),
-                    Some(&mut wk.ct),
-                );
-                // S = K_t + a1 C_t (kept in kt); J = I + Z_s S; g = u_s - w_s - Z_s f_s.
-                for k in 0..ns * ns {
-                    wk.kt[k] += a1 * wk.ct[k];
-                }
-                let mut gn = 0.0f64;
-                for r in 0..ns {
-                    let zr = &wk.zs[r * ns..(r + 1) * ns];
-                    let zf: f64 = zr.iter().zip(&wk.fs).map(|(z, f)| z * f).sum();
-                    wk.g[r] = wk.us[r] - wk.w[dofs[r]] - zf;
-                    gn = gn.max(wk.g[r].abs());
-                }
-                for r in 0..ns {
-                    let zi = &wk.zs_inv[r * ns..(r + 1) * ns];
-                    wk.rhs[r] = zi.iter().zip(&wk.g).map(|(a, b)| a * b).sum();
-                    for c in 0..ns {
-                        wk.jac[r * ns + c] = zi[c] + wk.kt[r * ns + c];
-                    }
-                }
-                std::mem::swap(&mut wk.g, &mut wk.rhs);
-                if !solve_small(&mut wk.jac, &mut wk.g, ns) {
-                    return Err(SolveError::Numerical {
-                        what: "Newmark",
-                        detail: format!("singular Newton matrix at t = {t_new:.6} s"),
-                    });
-                }
-                let dn = wk.g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                for i in 0..ns {
-                    wk.us[i] -= wk.g[i];
-                }
-                last = (gn, dn);
-                self.stats.newton_iterations += 1;
-                self.stats.max_newton_iterations = self.stats.max_newton_iterations.max(it);
-                if !(gn.is_finite() && dn.is_finite()) {
-                    return Err(SolveError::Numerical {
-                        what: "Newmark",
-                        detail: format!(
-                            "non-finite state at t = {t_new:.6} s (iteration {it}); the response diverged: check the force models' options and dt"
-                        ),
-                    });
-                }
-                if gn <= self.opts.tol_residual_m && dn <= self.opts.tol_increment_m {
-                    // Forces at the final iterate to first order: f(u - delta) = f + S delta.
-                    for r in 0..ns {
-                        let sd: f64 = (0..ns).map(|c| wk.kt[r * ns + c] * wk.g[c]).sum();
-                        wk.tmp[r] = wk.fs[r] + sd;
-                    }
-                    converged = true;
-                    break;
-                }
-            }
-            if !converged {
-                return Err(SolveError::Numerical {
-                    what: "Newmark",
-                    detail: format!(
-                        "Newton did not converge at t = {t_new:.6} s after {} iterations (residual {:.2e} m, increment {:.2e} m); try a smaller dt",
-                        self.opts.max_newton, last.0, last.1
-                    ),
-                });
-            }
+            let bs = BoundaryStep {
+                zs: &wk.zs,
+                zs_inv: &wk.zs_inv,
+                w: &wk.bw,
+                u: &wk.bu,
+                v: &wk.bv,
+                a: &wk.ba,
+                a1,
+                b2,
+                b3,
+                dt,
+                t_prev: s.t,
+                t_new,
+                opts: &self.opts,
+            };
+            boundary_newton(
+                &self.forces,
+                dofs,
+                &mut wk.u,
+                &mut wk.v,
+                &bs,
+                &mut wk.bnd,
+                &mut self.stats,
+            )?;
             // Full state u = w + Z f_s.
             wk.u.copy_from_slice(&wk.w);
             for j in 0..ns {
-                let f = wk.tmp[j];
+                let f = wk.bnd.f_final[j];
                 if f != 0.0 {
                     let col = &self.z[j * n..(j + 1) * n];
                     for i in 0..n {
@@ -399,6 +338,147 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
         self.stats.steps += 1;
         Ok(())
     }
+}
+
+/// Scratch space of the condensed Newton.
+pub(crate) struct BoundaryWork {
+    us: Vec<f64>,
+    fs: Vec<f64>,
+    g: Vec<f64>,
+    rhs: Vec<f64>,
+    /// Forces at the converged boundary state (first order from the last iterate).
+    pub(crate) f_final: Vec<f64>,
+    kt: Vec<f64>,
+    ct: Vec<f64>,
+    jac: Vec<f64>,
+}
+
+impl BoundaryWork {
+    pub(crate) fn new(nb: usize) -> Self {
+        BoundaryWork {
+            us: vec![0.0; nb],
+            fs: vec![0.0; nb],
+            g: vec![0.0; nb],
+            rhs: vec![0.0; nb],
+            f_final: vec![0.0; nb],
+            kt: vec![0.0; nb * nb],
+            ct: vec![0.0; nb * nb],
+            jac: vec![0.0; nb * nb],
+        }
+    }
+}
+
+/// One step's data for the condensed Newton on the boundary (nonlinear) DOFs.
+pub(crate) struct BoundaryStep<'a> {
+    /// Z_s and its inverse, row-major nb x nb.
+    pub zs: &'a [f64],
+    pub zs_inv: &'a [f64],
+    /// The linear predictor and the previous state at the boundary.
+    pub w: &'a [f64],
+    pub u: &'a [f64],
+    pub v: &'a [f64],
+    pub a: &'a [f64],
+    pub a1: f64,
+    pub b2: f64,
+    pub b3: f64,
+    pub dt: f64,
+    pub t_prev: f64,
+    pub t_new: f64,
+    pub opts: &'a NewmarkOptions,
+}
+
+/// Newton on `G(u_s) = u_s - w_s - Z_s f_s(u_s, v_s(u_s)) = 0`, shared by the
+/// band and the reduced integrator. `ug`, `vg` are global scratch vectors the
+/// force callback reads at `dofs`. On success `wk.f_final` holds the forces.
+pub(crate) fn boundary_newton<F: NonlinearForces>(
+    forces: &F,
+    dofs: &[usize],
+    ug: &mut [f64],
+    vg: &mut [f64],
+    st: &BoundaryStep,
+    wk: &mut BoundaryWork,
+    stats: &mut Stats,
+) -> Result<(), SolveError> {
+    let nb = dofs.len();
+    let t_new = st.t_new;
+    for j in 0..nb {
+        wk.us[j] = st.u[j] + st.dt * st.v[j];
+    }
+    let mut last = (f64::INFINITY, f64::INFINITY);
+    for it in 1..=st.opts.max_newton {
+        for (j, &dj) in dofs.iter().enumerate() {
+            ug[dj] = wk.us[j];
+            vg[dj] = st.a1 * (wk.us[j] - st.u[j]) + st.b2 * st.v[j] + st.b3 * st.a[j];
+        }
+        wk.kt.iter_mut().for_each(|v| *v = 0.0);
+        wk.ct.iter_mut().for_each(|v| *v = 0.0);
+        wk.fs.iter_mut().for_each(|v| *v = 0.0);
+        forces.eval(
+            &ForceState {
+                t: t_new,
+                t_prev: st.t_prev,
+                u: ug,
+                v: vg,
+            },
+            &mut wk.fs,
+            Some(&mut wk.kt),
+            Some(&mut wk.ct),
+        );
+        // S = K_t + a1 C_t (kept in kt); solve (Z_s^-1 + S) d = Z_s^-1 g.
+        for k in 0..nb * nb {
+            wk.kt[k] += st.a1 * wk.ct[k];
+        }
+        let mut gn = 0.0f64;
+        for r in 0..nb {
+            let zr = &st.zs[r * nb..(r + 1) * nb];
+            let zf: f64 = zr.iter().zip(&wk.fs).map(|(z, f)| z * f).sum();
+            wk.g[r] = wk.us[r] - st.w[r] - zf;
+            gn = gn.max(wk.g[r].abs());
+        }
+        for r in 0..nb {
+            let zi = &st.zs_inv[r * nb..(r + 1) * nb];
+            wk.rhs[r] = zi.iter().zip(&wk.g).map(|(a, b)| a * b).sum();
+            for c in 0..nb {
+                wk.jac[r * nb + c] = zi[c] + wk.kt[r * nb + c];
+            }
+        }
+        if !solve_small(&mut wk.jac, &mut wk.rhs, nb) {
+            return Err(SolveError::Numerical {
+                what: "Newmark",
+                detail: format!("singular Newton matrix at t = {t_new:.6} s"),
+            });
+        }
+        let dn = wk.rhs.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for i in 0..nb {
+            wk.us[i] -= wk.rhs[i];
+        }
+        last = (gn, dn);
+        stats.newton_iterations += 1;
+        stats.max_newton_iterations = stats.max_newton_iterations.max(it);
+        if !(gn.is_finite() && dn.is_finite()) {
+            return Err(SolveError::Numerical {
+                what: "Newmark",
+                detail: format!(
+                    "non-finite state at t = {t_new:.6} s (iteration {it}); the response diverged: check the force models' options and dt"
+                ),
+            });
+        }
+        if gn <= st.opts.tol_residual_m && dn <= st.opts.tol_increment_m {
+            // Forces at the final iterate to first order: f(u - d) = f + S d.
+            for r in 0..nb {
+                let sd: f64 = (0..nb).map(|c| wk.kt[r * nb + c] * wk.rhs[c]).sum();
+                wk.f_final[r] = wk.fs[r] + sd;
+            }
+            return Ok(());
+        }
+    }
+    Err(SolveError::Numerical {
+        what: "Newmark",
+        detail: format!(
+            "Newton did not converge at t = {t_new:.6} s after {} iterations (residual {:.2e} m, increment {:.2e} m); try a smaller dt",
+            st.opts.max_newton, last.0, last.1
+        ),
+    })
 }
 
 /// Solves the small dense system `a x = b` in place (Gaussian elimination with
