@@ -16,7 +16,9 @@
 
 pub mod analysis;
 pub mod cli;
+pub mod ingest;
 pub mod machine;
 pub mod model;
+pub mod monitor;
 pub mod plot;
 pub mod solve;

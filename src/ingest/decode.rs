@@ -1,0 +1,313 @@
+//! rotortwin's own JSON payloads (docs/ingest.md, configs/schemas/):
+//! - acceleration block v1: `{"sensor", "seq", "t0_ns", "fs_hz", "unit": "m/s2" | "g", "x"?, "y"?, "z"?}`;
+//! - speed v1: `{"t_ns", "speed_rpm"}`.
+//!
+//! Every failure is a [`DecodeError`] with a bounded `reason()` label for
+//! metrics; nothing here panics on any input (fuzzing targets come with the
+//! daemon).
+
+use serde::Deserialize;
+use thiserror::Error;
+
+/// Standard gravity, for payloads in g [m/s^2].
+pub const G0: f64 = 9.806_65;
+
+/// A decoded block of accelerations in m/s^2.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AccelBlock {
+    pub sensor: String,
+    pub seq: u64,
+    /// UTC time of the first sample [ns].
+    pub t0_ns: i64,
+    pub fs_hz: f64,
+    /// Per axis (x, y, z); None when the axis is absent.
+    pub axes: [Option<Vec<f64>>; 3],
+}
+
+impl AccelBlock {
+    pub fn len(&self) -> usize {
+        self.axes.iter().flatten().map(Vec::len).next().unwrap_or(0)
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// A speed reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedSample {
+    pub t_ns: i64,
+    pub speed_rpm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decoded {
+    Accel(AccelBlock),
+    Speed(SpeedSample),
+}
+
+/// Bounds on what a payload may carry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecodeLimits {
+    pub max_payload_bytes: usize,
+    pub max_samples_per_axis: usize,
+}
+
+impl Default for DecodeLimits {
+    fn default() -> Self {
+        DecodeLimits {
+            max_payload_bytes: 4 << 20,
+            max_samples_per_axis: 65_536,
+        }
+    }
+}
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum DecodeError {
+    #[error("payload of {0} bytes exceeds the {1}-byte limit")]
+    PayloadTooLarge(usize, usize),
+    #[error("not valid JSON: {0}")]
+    Malformed(String),
+    #[error("JSON does not match the schema: {0}")]
+    Schema(String),
+    #[error("sample rate {0} Hz is not a positive finite number")]
+    BadSampleRate(f64),
+    #[error("unknown unit `{0}`; use \"m/s2\" or \"g\"")]
+    UnknownUnit(String),
+    #[error("the block carries no axis (x, y or z)")]
+    NoAxes,
+    #[error("axes have unequal lengths: {0:?}")]
+    UnequalAxes([usize; 3]),
+    #[error("axis has {0} samples, over the limit of {1}")]
+    TooManySamples(usize, usize),
+    #[error("sample {index} of axis {axis} is not finite")]
+    NonFinite { axis: char, index: usize },
+    #[error("speed {0} r/min is not a finite number >= 0")]
+    BadSpeed(f64),
+}
+
+impl DecodeError {
+    /// Bounded label for the `reason` of the decode-error metric.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            DecodeError::PayloadTooLarge(..) => "too_large",
+            DecodeError::Malformed(_) => "malformed",
+            DecodeError::Schema(_) => "schema",
+            DecodeError::BadSampleRate(_) => "bad_sample_rate",
+            DecodeError::UnknownUnit(_) => "unknown_unit",
+            DecodeError::NoAxes => "no_axes",
+            DecodeError::UnequalAxes(_) => "unequal_axes",
+            DecodeError::TooManySamples(..) => "too_many_samples",
+            DecodeError::NonFinite { .. } => "non_finite",
+            DecodeError::BadSpeed(_) => "bad_speed",
+        }
+    }
+}
+
+/// One payload format. A real gateway's format is one more implementation.
+pub trait Decoder {
+    fn decode(&self, payload: &[u8]) -> Result<Decoded, DecodeError>;
+}
+
+/// rotortwin's JSON v1 formats; tells block from speed by its keys.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JsonV1 {
+    pub limits: DecodeLimits,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BlockV1 {
+    sensor: String,
+    seq: u64,
+    t0_ns: i64,
+    fs_hz: f64,
+    unit: String,
+    #[serde(default)]
+    x: Option<Vec<f64>>,
+    #[serde(default)]
+    y: Option<Vec<f64>>,
+    #[serde(default)]
+    z: Option<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpeedV1 {
+    t_ns: i64,
+    speed_rpm: f64,
+}
+
+impl Decoder for JsonV1 {
+    fn decode(&self, payload: &[u8]) -> Result<Decoded, DecodeError> {
+        if payload.len() > self.limits.max_payload_bytes {
+            return Err(DecodeError::PayloadTooLarge(
+                payload.len(),
+                self.limits.max_payload_bytes,
+            ));
+        }
+        let value: serde_json::Value =
+            serde_json::from_slice(payload).map_err(|e| DecodeError::Malformed(e.to_string()))?;
+        let is_speed = value.get("speed_rpm").is_some();
+        if is_speed {
+            let s: SpeedV1 = serde_json::from_value(value).map_err(|e| DecodeError::Schema(e.to_string()))?;
+            if !(s.speed_rpm.is_finite() && s.speed_rpm >= 0.0) {
+                return Err(DecodeError::BadSpeed(s.speed_rpm));
+            }
+            return Ok(Decoded::Speed(SpeedSample {
+                t_ns: s.t_ns,
+                speed_rpm: s.speed_rpm,
+            }));
+        }
+        let b: BlockV1 = serde_json::from_value(value).map_err(|e| DecodeError::Schema(e.to_string()))?;
+        if !(b.fs_hz.is_finite() && b.fs_hz > 0.0) {
+            return Err(DecodeError::BadSampleRate(b.fs_hz));
+        }
+        let scale = match b.unit.as_str() {
+            "m/s2" => 1.0,
+            "g" => G0,
+            other => return Err(DecodeError::UnknownUnit(other.chars().take(32).collect())),
+        };
+        let mut axes = [b.x, b.y, b.z];
+        let lens = [0, 1, 2].map(|i| axes[i].as_ref().map(Vec::len).unwrap_or(0));
+        let present: Vec<usize> = (0..3).filter(|&i| axes[i].is_some()).collect();
+        if present.is_empty() {
+            return Err(DecodeError::NoAxes);
+        }
+        let n = lens[present[0]];
+        if present.iter().any(|&i| lens[i] != n) {
+            return Err(DecodeError::UnequalAxes(lens));
+        }
+        if n > self.limits.max_samples_per_axis {
+            return Err(DecodeError::TooManySamples(n, self.limits.max_samples_per_axis));
+        }
+        for (ai, axis) in axes.iter_mut().enumerate() {
+            if let Some(v) = axis {
+                for (index, s) in v.iter_mut().enumerate() {
+                    if !s.is_finite() {
+                        return Err(DecodeError::NonFinite {
+                            axis: ['x', 'y', 'z'][ai],
+                            index,
+                        });
+                    }
+                    *s *= scale;
+                }
+            }
+        }
+        Ok(Decoded::Accel(AccelBlock {
+            sensor: b.sensor,
+            seq: b.seq,
+            t0_ns: b.t0_ns,
+            fs_hz: b.fs_hz,
+            axes,
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dec(s: &str) -> Result<Decoded, DecodeError> {
+        JsonV1::default().decode(s.as_bytes())
+    }
+
+    #[test]
+    fn a_good_block_in_g_should_come_out_in_m_per_s2() {
+        let d = dec(r#"{"sensor":"A302-0017","seq":1234,"t0_ns":1700000000000000000,"fs_hz":2560.0,"unit":"g","x":[1.0,-0.5],"y":[0.0,2.0]}"#)
+            .unwrap();
+        let Decoded::Accel(b) = d else {
+            panic!("not a block")
+        };
+        assert_eq!((b.sensor.as_str(), b.seq, b.len()), ("A302-0017", 1234, 2));
+        assert_eq!(b.axes[0].as_ref().unwrap(), &vec![G0, -0.5 * G0]);
+        assert!(b.axes[2].is_none());
+    }
+
+    #[test]
+    fn a_speed_reading_should_decode() {
+        assert_eq!(
+            dec(r#"{"t_ns":5,"speed_rpm":300.0}"#).unwrap(),
+            Decoded::Speed(SpeedSample {
+                t_ns: 5,
+                speed_rpm: 300.0
+            })
+        );
+        assert_eq!(
+            dec(r#"{"t_ns":5,"speed_rpm":-3.0}"#).unwrap_err().reason(),
+            "bad_speed"
+        );
+    }
+
+    #[test]
+    fn every_kind_of_bad_payload_should_give_its_reason_without_panicking() {
+        let base = |extra: &str| format!(r#"{{"sensor":"s","seq":1,"t0_ns":0,"unit":"m/s2",{extra}}}"#);
+        let cases: Vec<(String, &str)> = vec![
+            ("{not json".into(), "malformed"),
+            (
+                r#"{"sensor":1,"seq":1,"t0_ns":0,"fs_hz":1.0,"unit":"g","x":[1]}"#.into(),
+                "schema",
+            ),
+            (base(r#""fs_hz":"fast","x":[1]"#), "schema"),
+            (base(r#""fs_hz":0.0,"x":[1]"#), "bad_sample_rate"),
+            (base(r#""fs_hz":-2560.0,"x":[1]"#), "bad_sample_rate"),
+            (base(r#""fs_hz":2560.0,"x":[1,2],"y":[1]"#), "unequal_axes"),
+            (base(r#""fs_hz":2560.0"#), "no_axes"),
+            (base(r#""fs_hz":2560.0,"x":[1e999]"#), "malformed"),
+            (base(r#""fs_hz":2560.0,"x":[1],"extra":3"#), "schema"),
+            (
+                r#"{"sensor":"s","seq":1,"t0_ns":0,"fs_hz":1.0,"unit":"mm/s","x":[1]}"#.into(),
+                "unknown_unit",
+            ),
+            (
+                r#"{"sensor":"s","seq":-1,"t0_ns":0,"fs_hz":1.0,"unit":"g","x":[1]}"#.into(),
+                "schema",
+            ),
+            ("[]".into(), "schema"),
+            ("".into(), "malformed"),
+        ];
+        for (payload, reason) in cases {
+            let e = dec(&payload).unwrap_err();
+            assert_eq!(e.reason(), reason, "{payload}: {e}");
+        }
+    }
+
+    #[test]
+    fn limits_should_bound_payload_and_samples() {
+        let small = JsonV1 {
+            limits: DecodeLimits {
+                max_payload_bytes: 1 << 20,
+                max_samples_per_axis: 4,
+            },
+        };
+        let p = r#"{"sensor":"s","seq":1,"t0_ns":0,"fs_hz":1.0,"unit":"g","x":[1,2,3,4,5]}"#;
+        assert_eq!(
+            small.decode(p.as_bytes()).unwrap_err().reason(),
+            "too_many_samples"
+        );
+        let tiny = JsonV1 {
+            limits: DecodeLimits {
+                max_payload_bytes: 10,
+                max_samples_per_axis: 4,
+            },
+        };
+        assert_eq!(tiny.decode(p.as_bytes()).unwrap_err().reason(), "too_large");
+    }
+
+    #[test]
+    fn arbitrary_bytes_should_never_panic() {
+        const ALPHABET: &[u8] = b"{}[]\":,0123456789.eE-+ xyzfs_hzunitgseq";
+        let mut st = 1u64;
+        for len in 0..300 {
+            let bytes: Vec<u8> = (0..len)
+                .map(|_| {
+                    st = st
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    ALPHABET[(st >> 33) as usize % ALPHABET.len()]
+                })
+                .collect();
+            let _ = JsonV1::default().decode(&bytes);
+        }
+    }
+}

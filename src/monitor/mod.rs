@@ -1,0 +1,7 @@
+//! Condition-monitoring indicators of a vibration monitor, as pure functions:
+//! velocity RMS over the ISO 10816/20816 band, the ISO 20816-3 zone, and the
+//! bearing defect frequencies. The per-sensor pipeline (issue 4) builds on these.
+
+pub mod defects;
+pub mod iso;
+pub mod velocity;
