@@ -4,4 +4,5 @@
 
 pub mod defects;
 pub mod iso;
+pub mod pipeline;
 pub mod velocity;

@@ -1,0 +1,331 @@
+//! Per-sensor pipeline, a pure state machine: a bounded reorder buffer, gap
+//! and duplicate detection by sequence number, continuity by time, and
+//! windows of configurable length and overlap. Time comes in with the data;
+//! nothing here reads a clock.
+
+use crate::ingest::AccelBlock;
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelineConfig {
+    /// Samples per analysis window.
+    pub window_samples: usize,
+    /// Fraction of a window shared with the next one, in [0, 1).
+    pub overlap: f64,
+    /// Blocks held back waiting for a missing sequence number.
+    pub reorder_depth: usize,
+    /// A block whose start differs from the expected time by more than this
+    /// many sample periods breaks continuity.
+    pub time_tolerance_samples: f64,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            window_samples: 4096,
+            overlap: 0.5,
+            reorder_depth: 4,
+            time_tolerance_samples: 0.5,
+        }
+    }
+}
+
+/// A complete, contiguous analysis window.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Window {
+    /// UTC time of the first sample [ns].
+    pub t0_ns: i64,
+    pub fs_hz: f64,
+    /// Accelerations [m/s^2] per axis (x, y, z); None for absent axes.
+    pub axes: [Option<Vec<f64>>; 3],
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    Window(Window),
+    /// Blocks that never arrived (sequence numbers skipped).
+    Gap {
+        missing: u64,
+    },
+    Duplicate {
+        seq: u64,
+    },
+    /// A block arrived out of order and was put back in sequence.
+    Reordered {
+        seq: u64,
+    },
+    /// The time of a block did not follow its predecessor (or fs changed): the
+    /// partial window was dropped.
+    Discontinuity {
+        seq: u64,
+        jump_ns: i64,
+    },
+}
+
+/// Counters by outcome, for the ingest metrics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    pub blocks: u64,
+    pub windows: u64,
+    pub duplicates: u64,
+    pub reordered: u64,
+    pub missing_blocks: u64,
+    pub discontinuities: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct SensorPipeline {
+    cfg: PipelineConfig,
+    next_seq: Option<u64>,
+    pending: BTreeMap<u64, AccelBlock>,
+    buf: [Vec<f64>; 3],
+    present: [bool; 3],
+    buf_t0_ns: i64,
+    fs_hz: f64,
+    expected_t_ns: Option<i64>,
+    pub counters: Counters,
+}
+
+impl SensorPipeline {
+    pub fn new(cfg: PipelineConfig) -> Self {
+        SensorPipeline {
+            cfg,
+            next_seq: None,
+            pending: BTreeMap::new(),
+            buf: [Vec::new(), Vec::new(), Vec::new()],
+            present: [false; 3],
+            buf_t0_ns: 0,
+            fs_hz: 0.0,
+            expected_t_ns: None,
+            counters: Counters::default(),
+        }
+    }
+
+    fn hop(&self) -> usize {
+        ((self.cfg.window_samples as f64 * (1.0 - self.cfg.overlap.clamp(0.0, 0.95))).round() as usize).max(1)
+    }
+
+    /// Feeds one decoded block; returns what happened, in order.
+    pub fn push(&mut self, block: AccelBlock) -> Vec<Event> {
+        let mut ev = Vec::new();
+        self.counters.blocks += 1;
+        let seq = block.seq;
+        match self.next_seq {
+            Some(next) if seq < next || self.pending.contains_key(&seq) => {
+                self.counters.duplicates += 1;
+                ev.push(Event::Duplicate { seq });
+                return ev;
+            }
+            Some(next) if seq > next => {
+                self.pending.insert(seq, block);
+                if self.pending.len() > self.cfg.reorder_depth {
+                    // Give up on the missing ones: jump to the oldest held block.
+                    let first = *self.pending.keys().next().expect("non-empty");
+                    let missing = first - next;
+                    self.counters.missing_blocks += missing;
+                    ev.push(Event::Gap { missing });
+                    self.reset_window();
+                    self.next_seq = Some(first);
+                    self.drain(&mut ev);
+                }
+                return ev;
+            }
+            _ => {}
+        }
+        self.consume(block, &mut ev);
+        self.drain(&mut ev);
+        ev
+    }
+
+    fn drain(&mut self, ev: &mut Vec<Event>) {
+        while let Some(next) = self.next_seq {
+            match self.pending.remove(&next) {
+                Some(b) => {
+                    self.counters.reordered += 1;
+                    ev.push(Event::Reordered { seq: next });
+                    self.consume(b, ev);
+                }
+                None => break,
+            }
+        }
+    }
+
+    fn reset_window(&mut self) {
+        self.buf.iter_mut().for_each(Vec::clear);
+        self.expected_t_ns = None;
+    }
+
+    fn consume(&mut self, b: AccelBlock, ev: &mut Vec<Event>) {
+        self.next_seq = Some(b.seq + 1);
+        let present = [0, 1, 2].map(|i| b.axes[i].is_some());
+        let period_ns = 1e9 / b.fs_hz;
+        if let Some(exp) = self.expected_t_ns {
+            let jump = b.t0_ns - exp;
+            let broken = (jump as f64).abs() > self.cfg.time_tolerance_samples * period_ns
+                || b.fs_hz != self.fs_hz
+                || present != self.present;
+            if broken {
+                self.counters.discontinuities += 1;
+                ev.push(Event::Discontinuity {
+                    seq: b.seq,
+                    jump_ns: jump,
+                });
+                self.reset_window();
+            }
+        }
+        if self.buf.iter().all(Vec::is_empty) {
+            self.buf_t0_ns = b.t0_ns;
+            self.fs_hz = b.fs_hz;
+            self.present = present;
+        }
+        let n = b.len();
+        for (i, axis) in b.axes.into_iter().enumerate() {
+            if let Some(v) = axis {
+                self.buf[i].extend_from_slice(&v);
+            }
+        }
+        self.expected_t_ns = Some(b.t0_ns + (n as f64 * period_ns).round() as i64);
+        let w = self.cfg.window_samples;
+        let hop = self.hop();
+        while self
+            .buf
+            .iter()
+            .zip(&self.present)
+            .any(|(v, &p)| p && v.len() >= w)
+        {
+            let axes = [0, 1, 2].map(|i| {
+                if self.present[i] {
+                    Some(self.buf[i][..w].to_vec())
+                } else {
+                    None
+                }
+            });
+            ev.push(Event::Window(Window {
+                t0_ns: self.buf_t0_ns,
+                fs_hz: self.fs_hz,
+                axes,
+            }));
+            self.counters.windows += 1;
+            for v in self.buf.iter_mut() {
+                let k = hop.min(v.len());
+                v.drain(..k);
+            }
+            self.buf_t0_ns += (hop as f64 * 1e9 / self.fs_hz).round() as i64;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FS: f64 = 1000.0;
+
+    fn block(seq: u64, n: usize) -> AccelBlock {
+        let t0 = (seq as f64 * n as f64 * 1e9 / FS) as i64;
+        let x: Vec<f64> = (0..n).map(|i| (seq as usize * n + i) as f64).collect();
+        AccelBlock {
+            sensor: "s".into(),
+            seq,
+            t0_ns: t0,
+            fs_hz: FS,
+            axes: [Some(x.clone()), Some(x), None],
+        }
+    }
+
+    fn cfg() -> PipelineConfig {
+        PipelineConfig {
+            window_samples: 100,
+            overlap: 0.5,
+            reorder_depth: 2,
+            time_tolerance_samples: 0.5,
+        }
+    }
+
+    fn windows(ev: &[Event]) -> Vec<&Window> {
+        ev.iter()
+            .filter_map(|e| if let Event::Window(w) = e { Some(w) } else { None })
+            .collect()
+    }
+
+    #[test]
+    fn in_order_blocks_should_give_overlapping_contiguous_windows() {
+        let mut p = SensorPipeline::new(cfg());
+        let mut all = Vec::new();
+        for s in 0..10 {
+            all.extend(p.push(block(s, 50)));
+        }
+        let w = windows(&all);
+        // 500 samples, windows of 100 with hop 50: starts at 0, 50, ..., 400.
+        assert_eq!(w.len(), 9);
+        assert_eq!(w[1].axes[0].as_ref().unwrap()[0], 50.0);
+        assert_eq!(w[1].t0_ns, 50_000_000);
+        assert!(w[0].axes[2].is_none());
+        assert_eq!(p.counters.windows, 9);
+    }
+
+    #[test]
+    fn out_of_order_block_should_be_put_back_in_sequence() {
+        let mut p = SensorPipeline::new(cfg());
+        let mut all = Vec::new();
+        for s in [0, 2, 1, 3] {
+            all.extend(p.push(block(s, 50)));
+        }
+        assert!(all.contains(&Event::Reordered { seq: 2 }));
+        let w = windows(&all);
+        assert_eq!(w.len(), 3);
+        // Contiguous data: each window is 100 consecutive sample indices.
+        for win in w {
+            let x = win.axes[0].as_ref().unwrap();
+            assert!(x.windows(2).all(|p| p[1] - p[0] == 1.0));
+        }
+    }
+
+    #[test]
+    fn duplicates_should_be_counted_and_dropped() {
+        let mut p = SensorPipeline::new(cfg());
+        p.push(block(0, 50));
+        p.push(block(1, 50));
+        let ev = p.push(block(1, 50));
+        assert_eq!(ev, vec![Event::Duplicate { seq: 1 }]);
+        p.push(block(3, 50));
+        assert_eq!(p.push(block(3, 50)), vec![Event::Duplicate { seq: 3 }]);
+        assert_eq!(p.counters.duplicates, 2);
+    }
+
+    #[test]
+    fn a_lost_block_should_be_reported_as_a_gap_and_break_the_window() {
+        let mut p = SensorPipeline::new(cfg());
+        let mut all = Vec::new();
+        for s in [0, 1, 3, 4, 5, 6, 7] {
+            all.extend(p.push(block(s, 50)));
+        }
+        assert!(all.contains(&Event::Gap { missing: 1 }), "{all:?}");
+        assert_eq!(p.counters.missing_blocks, 1);
+        for win in windows(&all) {
+            let x = win.axes[0].as_ref().unwrap();
+            assert!(x.windows(2).all(|p| p[1] - p[0] == 1.0), "a window spans the gap");
+        }
+    }
+
+    #[test]
+    fn a_time_jump_should_break_continuity() {
+        let mut p = SensorPipeline::new(cfg());
+        p.push(block(0, 50));
+        let mut b = block(1, 50);
+        b.t0_ns += 5_000_000; // 5 samples late
+        let ev = p.push(b);
+        assert!(matches!(
+            ev[0],
+            Event::Discontinuity {
+                seq: 1,
+                jump_ns: 5_000_000
+            }
+        ));
+        assert_eq!(p.counters.discontinuities, 1);
+        let mut b = block(2, 50);
+        b.t0_ns += 5_000_000;
+        b.fs_hz = 2000.0;
+        assert!(matches!(p.push(b)[0], Event::Discontinuity { .. }));
+    }
+}
