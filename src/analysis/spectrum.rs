@@ -110,6 +110,11 @@ impl Spectrum {
         out
     }
 
+    /// The peak interpolation at bin `k` (1 <= k < len - 1).
+    pub fn refine_at(&self, k: usize) -> Peak {
+        self.refine(k)
+    }
+
     fn refine(&self, k: usize) -> Peak {
         let a = &self.amplitude;
         let df = self.resolution_hz;

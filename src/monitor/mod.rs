@@ -3,6 +3,7 @@
 //! bearing defect frequencies. The per-sensor pipeline (issue 4) builds on these.
 
 pub mod defects;
+pub mod indicators;
 pub mod iso;
 pub mod pipeline;
 pub mod velocity;
