@@ -1,0 +1,69 @@
+//! Ingest and DSP throughput (issue 4): decode JSON blocks, run the
+//! per-sensor pipeline and the window indicators, in samples per second on
+//! one core. Run: `cargo bench --bench monitor`.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use rotortwin::ingest::{Decoded, Decoder, JsonV1};
+use rotortwin::monitor::defects::DefectFrequencies;
+use rotortwin::monitor::indicators::{indicators, IndicatorConfig};
+use rotortwin::monitor::iso::{Foundation, MachineGroup};
+use rotortwin::monitor::pipeline::{Event, PipelineConfig, SensorPipeline};
+use std::hint::black_box;
+
+fn payloads(blocks: usize, n: usize) -> Vec<Vec<u8>> {
+    (0..blocks)
+        .map(|s| {
+            let x: Vec<String> = (0..n).map(|i| format!("{:.5}", ((s * n + i) as f64 * 0.37).sin())).collect();
+            format!(
+                r#"{{"sensor":"A302-0017","seq":{s},"t0_ns":{},"fs_hz":2560.0,"unit":"g","x":[{}],"y":[{}]}}"#,
+                (s * n) as u64 * 390_625,
+                x.join(","),
+                x.join(",")
+            )
+            .into_bytes()
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let (blocks, n) = (40, 256);
+    let p = payloads(blocks, n);
+    let samples = (blocks * n * 2) as u64;
+    let cfg = IndicatorConfig {
+        group: MachineGroup::Group2,
+        foundation: Foundation::Rigid,
+        gear_teeth: 120,
+        envelope_band_hz: (500.0, 1200.0),
+        search_bins: 3,
+    };
+    let d = DefectFrequencies { ftf_hz: 2.1128, bpfo_hz: 40.143, bpfi_hz: 54.857, bsf_hz: 15.754 };
+    let mut g = c.benchmark_group("ingest");
+    g.throughput(Throughput::Elements(samples));
+    g.bench_function("decode JSON v1 (2 axes x 256 samples a block)", |b| {
+        b.iter(|| {
+            for q in &p {
+                black_box(JsonV1::default().decode(q).unwrap());
+            }
+        })
+    });
+    g.bench_function("decode + pipeline + indicators (windows of 4096, 50 % overlap)", |b| {
+        b.iter(|| {
+            let mut pipe = SensorPipeline::new(PipelineConfig::default());
+            for q in &p {
+                if let Ok(Decoded::Accel(blk)) = JsonV1::default().decode(q) {
+                    for e in pipe.push(blk) {
+                        if let Event::Window(w) = e {
+                            for a in w.axes.iter().flatten() {
+                                black_box(indicators(a, w.fs_hz, 5.0, &d, &cfg));
+                            }
+                        }
+                    }
+                }
+            }
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(monitor, bench);
+criterion_main!(monitor);
