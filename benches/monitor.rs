@@ -36,7 +36,12 @@ fn bench(c: &mut Criterion) {
         envelope_band_hz: (500.0, 1200.0),
         search_bins: 3,
     };
-    let d = DefectFrequencies { ftf_hz: 2.1128, bpfo_hz: 40.143, bpfi_hz: 54.857, bsf_hz: 15.754 };
+    let d = DefectFrequencies {
+        ftf_hz: 2.1128,
+        bpfo_hz: 40.143,
+        bpfi_hz: 54.857,
+        bsf_hz: 15.754,
+    };
     let mut g = c.benchmark_group("ingest");
     g.throughput(Throughput::Elements(samples));
     g.bench_function("decode JSON v1 (2 axes x 256 samples a block)", |b| {
@@ -46,22 +51,25 @@ fn bench(c: &mut Criterion) {
             }
         })
     });
-    g.bench_function("decode + pipeline + indicators (windows of 4096, 50 % overlap)", |b| {
-        b.iter(|| {
-            let mut pipe = SensorPipeline::new(PipelineConfig::default());
-            for q in &p {
-                if let Ok(Decoded::Accel(blk)) = JsonV1::default().decode(q) {
-                    for e in pipe.push(blk) {
-                        if let Event::Window(w) = e {
-                            for a in w.axes.iter().flatten() {
-                                black_box(indicators(a, w.fs_hz, 5.0, &d, &cfg));
+    g.bench_function(
+        "decode + pipeline + indicators (windows of 4096, 50 % overlap)",
+        |b| {
+            b.iter(|| {
+                let mut pipe = SensorPipeline::new(PipelineConfig::default());
+                for q in &p {
+                    if let Ok(Decoded::Accel(blk)) = JsonV1::default().decode(q) {
+                        for e in pipe.push(blk) {
+                            if let Event::Window(w) = e {
+                                for a in w.axes.iter().flatten() {
+                                    black_box(indicators(a, w.fs_hz, 5.0, &d, &cfg));
+                                }
                             }
                         }
                     }
                 }
-            }
-        })
-    });
+            })
+        },
+    );
     g.finish();
 }
 
