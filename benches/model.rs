@@ -3,20 +3,12 @@
 //! Run: `cargo bench --bench model`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use rotortwin::machine::{parse_str, Override};
 use rotortwin::model::Rotor;
 use rotortwin::solve::modal::ModalOptions;
 use std::hint::black_box;
 
 fn rotor(sets: &[&str]) -> Rotor {
-    let o: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
-    let f = parse_str(
-        include_str!("../configs/szlh420.toml"),
-        "szlh420.toml".as_ref(),
-        &o,
-    )
-    .unwrap();
-    Rotor::from_machine(&f)
+    Rotor::from_machine(&rotortwin::machine::bundled(sets).unwrap())
 }
 
 fn benches(c: &mut Criterion) {

@@ -4,21 +4,13 @@
 //! Run: `cargo bench --bench newmark`. Figures in docs/performance.md.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use rotortwin::machine::{parse_str, Override};
 use rotortwin::model::{NodeIndex, Rotor, DOF_X, DOF_Y};
 use rotortwin::solve::newmark::{Newmark, NewmarkOptions, NoForces, Start};
 use rotortwin::solve::TimeOptions;
 use std::hint::black_box;
 
 fn rotor(sets: &[&str]) -> Rotor {
-    let o: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
-    let f = parse_str(
-        include_str!("../configs/szlh420.toml"),
-        "szlh420.toml".as_ref(),
-        &o,
-    )
-    .unwrap();
-    Rotor::from_machine(&f)
+    Rotor::from_machine(&rotortwin::machine::bundled(sets).unwrap())
 }
 
 fn full_model(c: &mut Criterion) {

@@ -89,6 +89,19 @@ impl Damping {
     }
 }
 
+/// The bundled SZLH420 machine file (`configs/szlh420.toml`), compiled in.
+pub const BUNDLED_SZLH420: &str = include_str!("../../configs/szlh420.toml");
+
+/// The bundled SZLH420 machine file with `KEY=VALUE` overrides applied, for
+/// tests, benchmarks and examples.
+pub fn bundled(sets: &[&str]) -> Result<MachineFile, MachineError> {
+    let o = sets
+        .iter()
+        .map(|s| Override::parse(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    parse_str(BUNDLED_SZLH420, Path::new("configs/szlh420.toml"), &o)
+}
+
 /// Reads, overrides and validates a machine file.
 pub fn load(path: &Path, overrides: &[Override]) -> Result<Machine, MachineError> {
     let bytes = std::fs::read(path).map_err(|source| MachineError::Io {

@@ -105,13 +105,7 @@ fn free_free_beam_should_have_exactly_four_rigid_body_modes() {
 }
 
 fn szlh420() -> Rotor {
-    let f = crate::machine::parse_str(
-        include_str!("../../configs/szlh420.toml"),
-        "szlh420.toml".as_ref(),
-        &[],
-    )
-    .expect("bundled machine file is valid");
-    Rotor::from_machine(&f)
+    Rotor::from_machine(&crate::machine::bundled(&[]).expect("bundled machine file is valid"))
 }
 
 #[test]

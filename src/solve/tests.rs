@@ -2,19 +2,11 @@
 //! interpretation note's reference figures.
 
 use super::modal::{self, LinearSystem, ModalOptions, Whirl};
-use crate::machine::{parse_str, Override};
 use crate::model::{NodeIndex, Rotor, DOF_Y};
 use nalgebra::DMatrix;
 
 fn szlh420(sets: &[&str]) -> Rotor {
-    let o: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
-    let f = parse_str(
-        include_str!("../../configs/szlh420.toml"),
-        "szlh420.toml".as_ref(),
-        &o,
-    )
-    .unwrap();
-    Rotor::from_machine(&f)
+    Rotor::from_machine(&crate::machine::bundled(sets).unwrap())
 }
 
 /// The bare rotor: no mesh stiffness and no die load, so that statics and

@@ -2,19 +2,11 @@
 //! the observed order of convergence, and energy conservation.
 
 use super::*;
-use crate::machine::{parse_str, Override};
 use crate::model::{NodeIndex, DOF_X, DOF_Y};
 use nalgebra::Complex;
 
 fn rotor(sets: &[&str]) -> Rotor {
-    let o: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
-    let f = parse_str(
-        include_str!("../../../configs/szlh420.toml"),
-        "szlh420.toml".as_ref(),
-        &o,
-    )
-    .unwrap();
-    Rotor::from_machine(&f)
+    Rotor::from_machine(&crate::machine::bundled(sets).unwrap())
 }
 
 const LINEAR_IDLE: [&str; 3] = [
