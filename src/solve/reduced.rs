@@ -18,7 +18,7 @@
 //! tests and reported in docs/performance.md.
 
 use super::newmark::{
-    boundary_newton, solve_small, BoundaryStep, BoundaryWork, ForceState, NewmarkOptions, NonlinearForces,
+    boundary_newton, invert_small, BoundaryStep, BoundaryWork, ForceState, NewmarkOptions, NonlinearForces,
     Stats,
 };
 use super::SolveError;
@@ -204,21 +204,10 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
             }
         }
         let zs: Vec<f64> = (0..nb * nb).map(|k| inv[(k / nb, k % nb)]).collect();
-        let mut zs_inv = vec![0.0; nb * nb];
-        for c in 0..nb {
-            let mut a = zs.clone();
-            let mut e = vec![0.0; nb];
-            e[c] = 1.0;
-            if !solve_small(&mut a, &mut e, nb) {
-                return Err(SolveError::Numerical {
-                    what: "reduced Newmark",
-                    detail: "singular boundary compliance".into(),
-                });
-            }
-            for rr in 0..nb {
-                zs_inv[rr * nb + c] = e[rr];
-            }
-        }
+        let zs_inv = invert_small(&zs, nb).ok_or_else(|| SolveError::Numerical {
+            what: "reduced Newmark",
+            detail: "singular boundary compliance".into(),
+        })?;
         Ok(ReducedNewmark {
             red,
             forces,
@@ -244,11 +233,11 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
     }
 
     /// Reduced coordinates of a global state that lies in the basis' span
-    /// (the static equilibrium does): least squares in the mass metric.
+    /// (the static equilibrium does): least squares.
     pub fn project(&self, u: &[f64]) -> Vec<f64> {
+        // Least squares in the Euclidean metric: (T^T T) q = T^T u.
         let tt = self.red.t.transpose();
-        let md = &self.red.t; // T^T M T is red.m; project with the Euclidean metric on T
-        let a = &tt * md;
+        let a = &tt * &self.red.t;
         let b = &tt * DVector::from_column_slice(u);
         a.lu()
             .solve(&b)

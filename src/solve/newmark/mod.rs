@@ -174,21 +174,10 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
             lu.solve_in_place(col)?;
         }
         let zs_rm: Vec<f64> = (0..ns * ns).map(|k| z[(k % ns) * n + dofs[k / ns]]).collect();
-        let mut zs_inv = vec![0.0; ns * ns];
-        for c in 0..ns {
-            let mut a = zs_rm.clone();
-            let mut e = vec![0.0; ns];
-            e[c] = 1.0;
-            if !solve_small(&mut a, &mut e, ns) {
-                return Err(SolveError::Numerical {
-                    what: "Newmark",
-                    detail: "the condensed compliance of the nonlinear DOFs is singular".into(),
-                });
-            }
-            for r in 0..ns {
-                zs_inv[r * ns + c] = e[r];
-            }
-        }
+        let zs_inv = invert_small(&zs_rm, ns).ok_or_else(|| SolveError::Numerical {
+            what: "Newmark",
+            detail: "the condensed compliance of the nonlinear DOFs is singular".into(),
+        })?;
         let work = Work {
             pm: vec![0.0; n],
             pd: vec![0.0; n],
@@ -479,6 +468,24 @@ pub(crate) fn boundary_newton<F: NonlinearForces>(
             st.opts.max_newton, last.0, last.1
         ),
     })
+}
+
+/// Inverse of a small dense row-major n x n matrix, column by column with
+/// [`solve_small`]; None if singular.
+pub(crate) fn invert_small(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut inv = vec![0.0; n * n];
+    for c in 0..n {
+        let mut m = a.to_vec();
+        let mut e = vec![0.0; n];
+        e[c] = 1.0;
+        if !solve_small(&mut m, &mut e, n) {
+            return None;
+        }
+        for r in 0..n {
+            inv[r * n + c] = e[r];
+        }
+    }
+    Some(inv)
 }
 
 /// Solves the small dense system `a x = b` in place (Gaussian elimination with
