@@ -47,7 +47,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("decode JSON v1 (2 axes x 256 samples a block)", |b| {
         b.iter(|| {
             for q in &p {
-                black_box(JsonV1::default().decode(q).unwrap());
+                black_box(JsonV1::default().decode("t", q).unwrap());
             }
         })
     });
@@ -57,7 +57,7 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 let mut pipe = SensorPipeline::new(PipelineConfig::default());
                 for q in &p {
-                    if let Ok(Decoded::Accel(blk)) = JsonV1::default().decode(q) {
+                    if let Ok(Decoded::Accel(blk)) = JsonV1::default().decode("t", q) {
                         for e in pipe.push(blk) {
                             if let Event::Window(w) = e {
                                 for a in w.axes.iter().flatten() {

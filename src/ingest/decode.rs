@@ -44,6 +44,9 @@ pub struct SpeedSample {
 pub enum Decoded {
     Accel(AccelBlock),
     Speed(SpeedSample),
+    /// A valid message that carries no samples (a Sparkplug birth or death
+    /// certificate); counted, not an error.
+    Control,
 }
 
 /// Bounds on what a payload may carry.
@@ -84,6 +87,12 @@ pub enum DecodeError {
     NonFinite { axis: char, index: usize },
     #[error("speed {0} r/min is not a finite number >= 0")]
     BadSpeed(f64),
+    #[error("not a valid Sparkplug B protobuf payload: {0}")]
+    Protobuf(String),
+    #[error("topic `{0}` is not a Sparkplug B device topic spBv1.0/<group>/<type>/<edge>/<device>")]
+    BadTopic(String),
+    #[error("metric `{0}` has the wrong data type or value; see docs/ingest.md")]
+    BadMetric(String),
 }
 
 impl DecodeError {
@@ -100,13 +109,21 @@ impl DecodeError {
             DecodeError::TooManySamples(..) => "too_many_samples",
             DecodeError::NonFinite { .. } => "non_finite",
             DecodeError::BadSpeed(_) => "bad_speed",
+            DecodeError::Protobuf(_) => "protobuf",
+            DecodeError::BadTopic(_) => "bad_topic",
+            DecodeError::BadMetric(_) => "bad_metric",
         }
     }
 }
 
 /// One payload format. A real gateway's format is one more implementation.
+///
+/// `topic` is where the payload arrived (MQTT topic or MCAP channel topic);
+/// formats that carry the sensor id in the topic (Sparkplug B) read it there.
+/// A decoder may keep state between payloads (Sparkplug B metric aliases
+/// declared in a birth certificate), so `decode` takes `&mut self`.
 pub trait Decoder {
-    fn decode(&self, payload: &[u8]) -> Result<Decoded, DecodeError>;
+    fn decode(&mut self, topic: &str, payload: &[u8]) -> Result<Decoded, DecodeError>;
 }
 
 /// rotortwin's JSON v1 formats; tells block from speed by its keys.
@@ -139,7 +156,7 @@ struct SpeedV1 {
 }
 
 impl Decoder for JsonV1 {
-    fn decode(&self, payload: &[u8]) -> Result<Decoded, DecodeError> {
+    fn decode(&mut self, _topic: &str, payload: &[u8]) -> Result<Decoded, DecodeError> {
         if payload.len() > self.limits.max_payload_bytes {
             return Err(DecodeError::PayloadTooLarge(
                 payload.len(),
@@ -209,7 +226,7 @@ mod tests {
     use super::*;
 
     fn dec(s: &str) -> Result<Decoded, DecodeError> {
-        JsonV1::default().decode(s.as_bytes())
+        JsonV1::default().decode("t", s.as_bytes())
     }
 
     #[test]
@@ -274,7 +291,7 @@ mod tests {
 
     #[test]
     fn limits_should_bound_payload_and_samples() {
-        let small = JsonV1 {
+        let mut small = JsonV1 {
             limits: DecodeLimits {
                 max_payload_bytes: 1 << 20,
                 max_samples_per_axis: 4,
@@ -282,16 +299,16 @@ mod tests {
         };
         let p = r#"{"sensor":"s","seq":1,"t0_ns":0,"fs_hz":1.0,"unit":"g","x":[1,2,3,4,5]}"#;
         assert_eq!(
-            small.decode(p.as_bytes()).unwrap_err().reason(),
+            small.decode("t", p.as_bytes()).unwrap_err().reason(),
             "too_many_samples"
         );
-        let tiny = JsonV1 {
+        let mut tiny = JsonV1 {
             limits: DecodeLimits {
                 max_payload_bytes: 10,
                 max_samples_per_axis: 4,
             },
         };
-        assert_eq!(tiny.decode(p.as_bytes()).unwrap_err().reason(), "too_large");
+        assert_eq!(tiny.decode("t", p.as_bytes()).unwrap_err().reason(), "too_large");
     }
 
     #[test]
@@ -307,7 +324,7 @@ mod tests {
                     ALPHABET[(st >> 33) as usize % ALPHABET.len()]
                 })
                 .collect();
-            let _ = JsonV1::default().decode(&bytes);
+            let _ = JsonV1::default().decode("t", &bytes);
         }
     }
 }
