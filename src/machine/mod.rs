@@ -143,10 +143,12 @@ pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<Mach
 }
 
 /// Strict deserialisation that collects as many schema errors as it can.
-fn deserialize_collecting(mut tree: Value) -> (Option<MachineFile>, Vec<Issue>) {
+pub(crate) fn deserialize_collecting<T: serde::de::DeserializeOwned>(
+    mut tree: Value,
+) -> (Option<T>, Vec<Issue>) {
     let mut issues: Vec<Issue> = Vec::new();
     for _ in 0..64 {
-        let attempt: Result<MachineFile, _> = serde_path_to_error::deserialize(tree.clone());
+        let attempt: Result<T, _> = serde_path_to_error::deserialize(tree.clone());
         match attempt {
             // Renamed misspellings still let the semantic checks run on the rest.
             Ok(f) => return (Some(f), issues),
@@ -230,7 +232,7 @@ fn describe(segs: &[Seg], inner: &str) -> (String, String, String, bool) {
         return (
             join(&field),
             "required key is missing".into(),
-            format!("add `{field} = ...` (see configs/szlh420.toml for an example)"),
+            format!("add `{field} = ...` (see the bundled examples in configs/)"),
             false,
         );
     }

@@ -31,6 +31,18 @@ pub enum Zone {
     D,
 }
 
+impl Zone {
+    /// 1 = A, 2 = B, 3 = C, 4 = D (for gauges).
+    pub fn number(self) -> u8 {
+        match self {
+            Zone::A => 1,
+            Zone::B => 2,
+            Zone::C => 3,
+            Zone::D => 4,
+        }
+    }
+}
+
 /// Zone boundaries A/B, B/C, C/D [mm/s].
 pub fn boundaries_mm_per_s(group: MachineGroup, foundation: Foundation) -> [f64; 3] {
     match (group, foundation) {

@@ -7,3 +7,6 @@ pub mod indicators;
 pub mod iso;
 pub mod pipeline;
 pub mod velocity;
+
+pub use iso::{Foundation, MachineGroup, Zone};
+pub use pipeline::PipelineConfig;
