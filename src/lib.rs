@@ -16,6 +16,7 @@
 
 pub mod analysis;
 pub mod cli;
+pub mod daemon;
 pub mod ingest;
 pub mod machine;
 pub mod model;

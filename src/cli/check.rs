@@ -4,14 +4,95 @@ use super::{CliError, MachineArgs};
 use crate::model::Rotor;
 use clap::Args;
 
+/// Validate a machine file (`--machine`) or a daemon config and every
+/// machine file it names (`--config`), without running anything.
 #[derive(Debug, Args)]
 pub struct CheckArgs {
-    #[command(flatten)]
-    pub machine: MachineArgs,
+    /// The machine file to check.
+    #[arg(
+        long,
+        value_name = "FILE",
+        required_unless_present = "config",
+        conflicts_with = "config"
+    )]
+    pub machine: Option<std::path::PathBuf>,
+    /// Machine-file overrides KEY=VALUE (with --machine).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// The daemon config to check (configs/rotortwin.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
+}
+
+fn check_config(path: &std::path::Path) -> Result<(), CliError> {
+    let s = crate::daemon::load(path)?;
+    println!("{}: OK", path.display());
+    match &s.mqtt {
+        Some(m) => println!(
+            "  mqtt             {}:{} ({:?}{}), client id {}",
+            m.host,
+            m.port,
+            m.protocol,
+            if m.tls.is_some() { ", TLS" } else { "" },
+            m.client_id
+        ),
+        None => println!("  mqtt             none (replay only)"),
+    }
+    match s.metrics_listen {
+        Some(a) => println!("  metrics          http://{a}/metrics"),
+        None => println!("  metrics          off"),
+    }
+    println!("  state dir        {}", s.state_dir.display());
+    for a in &s.assets {
+        println!(
+            "  asset {:<10} machine {} (sha256 {}), speed {}",
+            a.name,
+            a.machine.path.display(),
+            &a.machine.source_sha256[..12],
+            a.speed_topic
+                .as_deref()
+                .map(|t| format!("from {t}"))
+                .unwrap_or(format!("fixed {} r/min", a.fixed_rpm))
+        );
+        for sn in &a.sensors {
+            let axes: Vec<String> = sn
+                .axes
+                .iter()
+                .map(|m| {
+                    format!(
+                        "{}->{}{}",
+                        ['x', 'y', 'z'][m.sensor_axis],
+                        if m.sign < 0.0 { "-" } else { "+" },
+                        m.direction.label()
+                    )
+                })
+                .collect();
+            println!(
+                "    sensor {} node {} ({:?}) on {} [{:?}] axes {}",
+                sn.id,
+                sn.node,
+                sn.location,
+                sn.topic,
+                sn.format,
+                axes.join(" ")
+            );
+        }
+    }
+    Ok(())
 }
 
 pub fn run(a: &CheckArgs) -> Result<(), CliError> {
-    let m = a.machine.load()?;
+    if let Some(c) = &a.config {
+        return check_config(c);
+    }
+    let machine = MachineArgs {
+        machine: a
+            .machine
+            .clone()
+            .expect("clap requires --machine without --config"),
+        set: a.set.clone(),
+    };
+    let m = machine.load()?;
     let rotor = Rotor::from_machine(&m.file);
     let (alpha, beta) = m.rayleigh();
     let f = &m.file;

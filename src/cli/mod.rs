@@ -6,6 +6,9 @@
 mod campbell;
 mod check;
 mod modes;
+mod record;
+mod replay;
+mod run;
 mod simulate;
 mod statics;
 mod sweep;
@@ -39,6 +42,9 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Bifurcation diagram over a machine-file key (parallel, with progress).
     Sweep(sweep::SweepArgs),
+    Run(run::RunArgs),
+    Record(record::RecordArgs),
+    Replay(replay::ReplayArgs),
 }
 
 /// Options shared by every command that reads a machine file.
@@ -74,6 +80,12 @@ pub enum CliError {
     Solve(#[from] crate::solve::SolveError),
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    #[error(transparent)]
+    Config(#[from] crate::daemon::config::ConfigError),
+    #[error(transparent)]
+    Session(#[from] crate::ingest::recording::SessionError),
+    #[error("{0:#}")]
+    Runtime(#[from] anyhow::Error),
     #[error("cannot write {path}: {source}")]
     Write {
         path: PathBuf,
@@ -85,7 +97,7 @@ pub enum CliError {
 impl CliError {
     fn exit_code(&self) -> u8 {
         match self {
-            CliError::Machine(_) | CliError::Argument { .. } => 2,
+            CliError::Machine(_) | CliError::Argument { .. } | CliError::Config(_) => 2,
             _ => 1,
         }
     }
@@ -119,6 +131,7 @@ fn init_logging(verbose: u8) {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
 }
 
@@ -133,6 +146,9 @@ pub fn main() -> ExitCode {
         Command::Check(a) => check::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Sweep(a) => sweep::run(a),
+        Command::Run(a) => run::run(a),
+        Command::Record(a) => record::run(a),
+        Command::Replay(a) => replay::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,7 +1,15 @@
-//! Sensor data on the wire: payload decoders behind one trait. Pure code:
-//! bytes in, typed blocks or typed errors out (no network, no clock).
-//! The MQTT and MCAP sources (issue 4) will feed the same decoders.
+//! Sensor data on the wire and on disk: payload decoders behind one trait
+//! (JSON v1, Sparkplug B), the MQTT source, and MCAP recording and replay.
+//! The decoders are pure (bytes in, typed blocks or typed errors out); MQTT
+//! and MCAP feed the same decoders.
 
 pub mod decode;
+pub mod mqtt;
+pub mod recording;
+pub mod sparkplug;
 
 pub use decode::{AccelBlock, DecodeError, DecodeLimits, Decoded, Decoder, JsonV1, SpeedSample};
+pub use recording::{
+    ChannelKind, RecordedMessage, Recorder, RecorderOptions, ReplayOptions, SessionHeader, SessionReader,
+};
+pub use sparkplug::SparkplugB;

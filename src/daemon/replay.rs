@@ -1,0 +1,107 @@
+//! Replay of a recording through the same core as live data, synchronously
+//! and deterministically: each message's receive time is its log time.
+
+use super::config::Settings;
+use super::core::{Core, Incoming, Output, WindowReport};
+use super::run::WindowSink;
+use crate::ingest::{ReplayOptions, SessionHeader, SessionReader};
+use crate::labels;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Default)]
+pub struct ReplaySettings {
+    pub session: ReplayOptions,
+    /// None: as fast as possible; Some(k): k times the recorded pace.
+    pub pace: Option<f64>,
+}
+
+/// The result of a replay.
+pub struct Replay {
+    pub core: Core,
+    pub header: SessionHeader,
+    pub messages: u64,
+    pub windows: u64,
+    /// A corrupt or truncated file: what was read before it still counts.
+    pub error: Option<String>,
+    pub wall: Duration,
+}
+
+/// Replays `path`; `on_window` sees each window report as it is made.
+pub fn replay(
+    s: &Settings,
+    path: &Path,
+    opts: &ReplaySettings,
+    mut on_window: impl FnMut(&WindowReport, &mut Core),
+) -> Result<Replay, crate::ingest::recording::SessionError> {
+    let mut reader = SessionReader::open(path, opts.session.clone())?;
+    let mut core = Core::new(s);
+    let started = Instant::now();
+    let mut first_log: Option<u64> = None;
+    let (mut messages, mut windows) = (0u64, 0u64);
+    let mut error = None;
+    while let Some(m) = reader.next_message() {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                tracing::warn!(error = %e, "replay stopped early");
+                core.metrics.inc(
+                    "rotortwin_replay_errors_total",
+                    labels!["reason" => e.reason()],
+                    1.0,
+                );
+                error = Some(e.to_string());
+                break;
+            }
+        };
+        if let Some(k) = opts.pace.filter(|k| *k > 0.0) {
+            let first = *first_log.get_or_insert(m.log_time_ns);
+            let due = Duration::from_secs_f64(m.log_time_ns.saturating_sub(first) as f64 * 1e-9 / k);
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        messages += 1;
+        let outs = core.handle(Incoming {
+            topic: &m.topic,
+            payload: &m.payload,
+            recv_ns: m.log_time_ns as i64,
+        });
+        for o in outs {
+            if let Output::Window(r, _) = o {
+                windows += 1;
+                on_window(&r, &mut core);
+            }
+        }
+    }
+    Ok(Replay {
+        core,
+        header: reader.header.clone(),
+        messages,
+        windows,
+        error,
+        wall: started.elapsed(),
+    })
+}
+
+/// Replays into a JSON-lines file of window reports (the same format as
+/// `run --windows-out`).
+pub fn replay_to_file(
+    s: &Settings,
+    path: &Path,
+    opts: &ReplaySettings,
+    out: &Path,
+) -> anyhow::Result<Replay> {
+    let mut sink = WindowSink::create(out)?;
+    let mut err = None;
+    let r = replay(s, path, opts, |w, _| {
+        if let Err(e) = sink.write(w) {
+            err.get_or_insert(e);
+        }
+    })?;
+    sink.flush()?;
+    if let Some(e) = err {
+        return Err(e.into());
+    }
+    Ok(r)
+}

@@ -1,0 +1,359 @@
+//! The MQTT source: one task polls rumqttc's event loop (MQTT 5 or 3.1.1)
+//! and forwards what arrives into a bounded channel.
+//!
+//! What rumqttc leaves to its user, handled here:
+//! - it reconnects only because we keep polling after an error, with no
+//!   backoff of its own: errors sleep with exponential backoff ([`Backoff`]);
+//! - it does not restore subscriptions when the broker kept no session: on
+//!   every ConnAck without `session_present` we subscribe again;
+//! - a persistent session (fixed client id, clean session off; MQTT 5 with a
+//!   session expiry) lets the broker keep QoS 1 messages while we are away;
+//! - publishing from inside the polling task can deadlock: health and state
+//!   are published from other tasks through [`Publisher`] with `try_publish`.
+//!
+//! Messages go into the channel with `send().await`: when the core falls
+//! behind, the broker is back-pressured through TCP instead of data being
+//! dropped.
+
+use bytes::Bytes;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use tokio::sync::{mpsc, watch};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Protocol {
+    V5,
+    V311,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TlsSettings {
+    /// PEM of the CA that signed the broker's certificate.
+    pub ca_pem: Vec<u8>,
+    /// PEM certificate chain and private key, for client-certificate auth.
+    pub client_auth: Option<(Vec<u8>, Vec<u8>)>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct MqttSettings {
+    pub host: String,
+    pub port: u16,
+    pub protocol: Protocol,
+    pub client_id: String,
+    pub clean_session: bool,
+    /// MQTT 5: how long the broker keeps the session after a disconnect.
+    pub session_expiry_s: u32,
+    pub keep_alive_s: u64,
+    pub username: Option<String>,
+    pub password: Option<String>,
+    pub tls: Option<TlsSettings>,
+    pub reconnect_initial_ms: u64,
+    pub reconnect_max_ms: u64,
+    pub max_packet_bytes: usize,
+}
+
+/// What the source reports.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SourceEvent {
+    Connected {
+        session_present: bool,
+    },
+    Disconnected {
+        error: String,
+        retry_in_ms: u64,
+    },
+    Message {
+        topic: String,
+        payload: Bytes,
+        recv_ns: i64,
+    },
+}
+
+/// Exponential reconnect backoff: initial, doubling, capped; reset on a
+/// successful connection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Backoff {
+    initial_ms: u64,
+    max_ms: u64,
+    next_ms: u64,
+}
+
+impl Backoff {
+    pub fn new(initial_ms: u64, max_ms: u64) -> Self {
+        let initial_ms = initial_ms.max(1);
+        Backoff {
+            initial_ms,
+            max_ms: max_ms.max(initial_ms),
+            next_ms: initial_ms,
+        }
+    }
+    /// The delay before the next attempt; doubles the one after.
+    pub fn next_delay_ms(&mut self) -> u64 {
+        let d = self.next_ms;
+        self.next_ms = (self.next_ms.saturating_mul(2)).min(self.max_ms);
+        d
+    }
+    pub fn reset(&mut self) {
+        self.next_ms = self.initial_ms;
+    }
+}
+
+/// Publishes from any task without blocking the polling task.
+#[derive(Clone)]
+pub enum Publisher {
+    V5(rumqttc::v5::AsyncClient),
+    V311(rumqttc::AsyncClient),
+}
+
+impl Publisher {
+    /// QoS 1 publish; fails at once (without waiting) if the request queue
+    /// is full, for instance while disconnected.
+    pub fn try_publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), String> {
+        match self {
+            Publisher::V5(c) => c
+                .try_publish(topic, rumqttc::v5::mqttbytes::QoS::AtLeastOnce, retain, payload)
+                .map_err(|e| e.to_string()),
+            Publisher::V311(c) => c
+                .try_publish(topic, rumqttc::QoS::AtLeastOnce, retain, payload)
+                .map_err(|e| e.to_string()),
+        }
+    }
+
+    /// Publishes, waiting for room in the request queue (not for the ack).
+    pub async fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), String> {
+        match self {
+            Publisher::V5(c) => c
+                .publish(topic, rumqttc::v5::mqttbytes::QoS::AtLeastOnce, retain, payload)
+                .await
+                .map_err(|e| e.to_string()),
+            Publisher::V311(c) => c
+                .publish(topic, rumqttc::QoS::AtLeastOnce, retain, payload)
+                .await
+                .map_err(|e| e.to_string()),
+        }
+    }
+
+    pub async fn disconnect(&self) {
+        let _ = match self {
+            Publisher::V5(c) => c.disconnect().await.map_err(|e| e.to_string()),
+            Publisher::V311(c) => c.disconnect().await.map_err(|e| e.to_string()),
+        };
+    }
+}
+
+/// Installs the process-wide rustls crypto provider (ring) once; without it
+/// rustls' `ClientConfig::builder()` panics.
+///
+/// ring rather than aws-lc-rs: it builds without cmake in a third of the
+/// time. rustls 0.23 marks ring's provider deprecated only because it lacks
+/// post-quantum key exchange, which a plant-floor broker does not offer.
+pub fn install_crypto_provider() {
+    #[allow(deprecated)]
+    let _ = rustls::crypto::ring::default_provider().install_default();
+}
+
+fn now_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0)
+}
+
+fn transport(s: &MqttSettings) -> rumqttc::Transport {
+    match &s.tls {
+        None => rumqttc::Transport::Tcp,
+        Some(t) => rumqttc::Transport::tls_with_config(rumqttc::TlsConfiguration::Simple {
+            ca: t.ca_pem.clone(),
+            alpn: None,
+            client_auth: t.client_auth.clone(),
+        }),
+    }
+}
+
+/// A last will: `<will_topic>` gets `{"online":false}` retained if we vanish.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Will {
+    pub topic: String,
+    pub payload: Vec<u8>,
+}
+
+/// Starts the source. Returns the publisher and the polling task; the task
+/// ends when `stop` turns true or the receiver of `tx` is dropped.
+pub fn spawn(
+    s: MqttSettings,
+    topics: Vec<String>,
+    will: Option<Will>,
+    tx: mpsc::Sender<SourceEvent>,
+    mut stop: watch::Receiver<bool>,
+) -> (Publisher, tokio::task::JoinHandle<()>) {
+    install_crypto_provider();
+    let cap = 256;
+    match s.protocol {
+        Protocol::V311 => {
+            let mut o = rumqttc::MqttOptions::new(&s.client_id, &s.host, s.port);
+            o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
+                .set_clean_session(s.clean_session)
+                .set_max_packet_size(s.max_packet_bytes, s.max_packet_bytes)
+                .set_transport(transport(&s));
+            if let Some(u) = &s.username {
+                o.set_credentials(u.clone(), s.password.clone().unwrap_or_default());
+            }
+            if let Some(w) = will {
+                o.set_last_will(rumqttc::LastWill::new(
+                    w.topic,
+                    w.payload,
+                    rumqttc::QoS::AtLeastOnce,
+                    true,
+                ));
+            }
+            let (client, mut el) = rumqttc::AsyncClient::new(o, cap);
+            let sub = client.clone();
+            let task = tokio::spawn(async move {
+                let mut backoff = Backoff::new(s.reconnect_initial_ms, s.reconnect_max_ms);
+                loop {
+                    let ev = tokio::select! {
+                        ev = el.poll() => ev,
+                        _ = stop.changed() => { if *stop.borrow() { break } else { continue } }
+                    };
+                    use rumqttc::{Event, Outgoing, Packet};
+                    let out = match ev {
+                        Ok(Event::Incoming(Packet::ConnAck(ack))) => {
+                            backoff.reset();
+                            if !ack.session_present {
+                                for t in &topics {
+                                    let _ = sub.try_subscribe(t.clone(), rumqttc::QoS::AtLeastOnce);
+                                }
+                            }
+                            SourceEvent::Connected {
+                                session_present: ack.session_present,
+                            }
+                        }
+                        Ok(Event::Incoming(Packet::Publish(p))) => SourceEvent::Message {
+                            topic: p.topic,
+                            payload: p.payload,
+                            recv_ns: now_ns(),
+                        },
+                        // Our own DISCONNECT went out: a deliberate end.
+                        Ok(Event::Outgoing(Outgoing::Disconnect)) => break,
+                        Ok(_) => continue,
+                        Err(e) => {
+                            let d = backoff.next_delay_ms();
+                            if tx
+                                .send(SourceEvent::Disconnected {
+                                    error: e.to_string(),
+                                    retry_in_ms: d,
+                                })
+                                .await
+                                .is_err()
+                            {
+                                break;
+                            }
+                            tokio::select! {
+                                _ = tokio::time::sleep(Duration::from_millis(d)) => {}
+                                _ = stop.changed() => { if *stop.borrow() { break } }
+                            }
+                            continue;
+                        }
+                    };
+                    if tx.send(out).await.is_err() {
+                        break;
+                    }
+                }
+            });
+            (Publisher::V311(client), task)
+        }
+        Protocol::V5 => {
+            use rumqttc::v5::mqttbytes::v5::{LastWill, Packet};
+            use rumqttc::v5::mqttbytes::QoS;
+            use rumqttc::v5::{AsyncClient, Event, MqttOptions};
+            use rumqttc::Outgoing;
+            let mut o = MqttOptions::new(&s.client_id, &s.host, s.port);
+            o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
+                .set_clean_start(s.clean_session)
+                .set_max_packet_size(Some(s.max_packet_bytes as u32))
+                .set_transport(transport(&s));
+            if !s.clean_session {
+                o.set_session_expiry_interval(Some(s.session_expiry_s));
+            }
+            if let Some(u) = &s.username {
+                o.set_credentials(u.clone(), s.password.clone().unwrap_or_default());
+            }
+            if let Some(w) = will {
+                o.set_last_will(LastWill::new(w.topic, w.payload, QoS::AtLeastOnce, true, None));
+            }
+            let (client, mut el) = AsyncClient::new(o, cap);
+            let sub = client.clone();
+            let task = tokio::spawn(async move {
+                let mut backoff = Backoff::new(s.reconnect_initial_ms, s.reconnect_max_ms);
+                loop {
+                    let ev = tokio::select! {
+                        ev = el.poll() => ev,
+                        _ = stop.changed() => { if *stop.borrow() { break } else { continue } }
+                    };
+                    let out = match ev {
+                        Ok(Event::Incoming(Packet::ConnAck(ack))) => {
+                            backoff.reset();
+                            if !ack.session_present {
+                                for t in &topics {
+                                    let _ = sub.try_subscribe(t.clone(), QoS::AtLeastOnce);
+                                }
+                            }
+                            SourceEvent::Connected {
+                                session_present: ack.session_present,
+                            }
+                        }
+                        Ok(Event::Incoming(Packet::Publish(p))) => SourceEvent::Message {
+                            topic: String::from_utf8_lossy(&p.topic).into_owned(),
+                            payload: p.payload,
+                            recv_ns: now_ns(),
+                        },
+                        // Our own DISCONNECT went out: a deliberate end.
+                        Ok(Event::Outgoing(Outgoing::Disconnect)) => break,
+                        Ok(_) => continue,
+                        Err(e) => {
+                            let d = backoff.next_delay_ms();
+                            if tx
+                                .send(SourceEvent::Disconnected {
+                                    error: e.to_string(),
+                                    retry_in_ms: d,
+                                })
+                                .await
+                                .is_err()
+                            {
+                                break;
+                            }
+                            tokio::select! {
+                                _ = tokio::time::sleep(Duration::from_millis(d)) => {}
+                                _ = stop.changed() => { if *stop.borrow() { break } }
+                            }
+                            continue;
+                        }
+                    };
+                    if tx.send(out).await.is_err() {
+                        break;
+                    }
+                }
+            });
+            (Publisher::V5(client), task)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backoff_should_double_up_to_the_cap_and_reset_on_connect() {
+        let mut b = Backoff::new(100, 1000);
+        let d: Vec<u64> = (0..6).map(|_| b.next_delay_ms()).collect();
+        assert_eq!(d, vec![100, 200, 400, 800, 1000, 1000]);
+        b.reset();
+        assert_eq!(b.next_delay_ms(), 100);
+    }
+
+    #[test]
+    fn a_zero_backoff_should_still_wait_a_millisecond() {
+        let mut b = Backoff::new(0, 0);
+        assert_eq!((b.next_delay_ms(), b.next_delay_ms()), (1, 1));
+    }
+}

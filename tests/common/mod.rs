@@ -1,0 +1,429 @@
+//! Test harness for the end-to-end daemon tests: a real Mosquitto broker on a
+//! free loopback port, the `rotortwin` binary as a child process, a test
+//! publisher, and synthetic sensor blocks.
+//!
+//! Mosquitto is found through `ROTORTWIN_MOSQUITTO`, then `PATH`, then
+//! `/usr/sbin/mosquitto` (Debian's package). `.ci/run` installs it. When it
+//! is absent, [`Mosquitto::start`] returns None and the broker tests print
+//! why and return: `cargo test` passes on a machine without the package,
+//! and CI (which has it) runs them.
+#![allow(dead_code)]
+
+use std::f64::consts::PI;
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+pub fn wait_port(port: u16, timeout: Duration) -> bool {
+    let t = Instant::now();
+    while t.elapsed() < timeout {
+        if TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
+
+pub fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
+}
+
+pub fn find_mosquitto() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("ROTORTWIN_MOSQUITTO") {
+        return Some(PathBuf::from(p));
+    }
+    if let Ok(path) = std::env::var("PATH") {
+        for d in path.split(':') {
+            let p = Path::new(d).join("mosquitto");
+            if p.is_file() {
+                return Some(p);
+            }
+        }
+    }
+    let p = PathBuf::from("/usr/sbin/mosquitto");
+    p.is_file().then_some(p)
+}
+
+pub struct Mosquitto {
+    bin: PathBuf,
+    child: Option<Child>,
+    pub port: u16,
+    /// TLS listener with password authentication (when started with TLS).
+    pub tls_port: Option<u16>,
+    conf: PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+pub const TLS_USER: &str = "rotortwin";
+pub const TLS_PASSWORD: &str = "s3cret-test-only";
+
+impl Mosquitto {
+    /// Starts a broker: a plain anonymous listener, and with `tls` a second
+    /// listener with TLS and a password file.
+    pub fn start(tls: bool) -> Option<Mosquitto> {
+        let Some(bin) = find_mosquitto() else {
+            eprintln!("SKIPPED: mosquitto not found (apt-get install mosquitto; .ci/run installs it)");
+            return None;
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let port = free_port();
+        // Started as root, mosquitto drops to user `mosquitto`, which could not
+        // read the password file in our private temp dir: stay who we are.
+        let me = Command::new("id")
+            .arg("-un")
+            .output()
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+            .unwrap_or_default();
+        let user = if me.is_empty() {
+            String::new()
+        } else {
+            format!("user {me}\n")
+        };
+        let mut conf = format!(
+            "{user}per_listener_settings true\npersistence false\nlog_dest stderr\nlog_type error\nlog_type warning\n\
+             listener {port} 127.0.0.1\nallow_anonymous true\n"
+        );
+        let mut tls_port = None;
+        if tls {
+            let p = free_port();
+            let pw = dir.path().join("passwd");
+            let st = Command::new(bin.with_file_name("mosquitto_passwd"))
+                .args(["-c", "-b"])
+                .arg(&pw)
+                .args([TLS_USER, TLS_PASSWORD])
+                .status();
+            let pw_ok = st.map(|s| s.success()).unwrap_or(false);
+            if !pw_ok {
+                // Debian puts mosquitto_passwd in /usr/bin beside /usr/sbin/mosquitto.
+                let st = Command::new("mosquitto_passwd")
+                    .args(["-c", "-b"])
+                    .arg(&pw)
+                    .args([TLS_USER, TLS_PASSWORD])
+                    .status()
+                    .expect("mosquitto_passwd (package mosquitto) is needed for the TLS test");
+                assert!(st.success());
+            }
+            let f = fixtures().join("tls");
+            conf += &format!(
+                "listener {p} 127.0.0.1\nallow_anonymous false\npassword_file {}\ncafile {}\ncertfile {}\nkeyfile {}\n",
+                pw.display(),
+                f.join("ca.pem").display(),
+                f.join("server.pem").display(),
+                f.join("server.key").display()
+            );
+            tls_port = Some(p);
+        }
+        let conf_path = dir.path().join("mosquitto.conf");
+        std::fs::write(&conf_path, conf).unwrap();
+        let mut m = Mosquitto {
+            bin,
+            child: None,
+            port,
+            tls_port,
+            conf: conf_path,
+            _dir: dir,
+        };
+        m.restart();
+        Some(m)
+    }
+
+    /// Kills the broker at once (SIGKILL): no goodbye to the clients.
+    pub fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
+    /// (Re)starts the broker on the same ports.
+    pub fn restart(&mut self) {
+        self.kill();
+        let child = Command::new(&self.bin)
+            .arg("-c")
+            .arg(&self.conf)
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start mosquitto");
+        self.child = Some(child);
+        assert!(
+            wait_port(self.port, Duration::from_secs(10)),
+            "mosquitto did not listen"
+        );
+        if let Some(p) = self.tls_port {
+            assert!(
+                wait_port(p, Duration::from_secs(10)),
+                "mosquitto TLS listener did not come up"
+            );
+        }
+    }
+}
+
+impl Drop for Mosquitto {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The daemon as a child process.
+pub struct Daemon {
+    child: Option<Child>,
+    pub metrics: SocketAddr,
+}
+
+impl Daemon {
+    pub fn start(config: &Path, metrics_port: u16, extra: &[&str]) -> Daemon {
+        let child = Command::new(env!("CARGO_BIN_EXE_rotortwin"))
+            .args(["run", "--config"])
+            .arg(config)
+            .args(extra)
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::inherit())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start rotortwin");
+        let d = Daemon {
+            child: Some(child),
+            metrics: SocketAddr::from(([127, 0, 0, 1], metrics_port)),
+        };
+        assert!(
+            wait_port(metrics_port, Duration::from_secs(20)),
+            "metrics endpoint did not come up"
+        );
+        d
+    }
+
+    pub fn scrape(&self) -> String {
+        rotortwin::daemon::http::get(self.metrics, "/metrics").unwrap_or_default()
+    }
+
+    /// The value of a series (labels as written in the exposition), or 0.
+    pub fn metric(&self, series: &str) -> f64 {
+        metric_in(&self.scrape(), series)
+    }
+
+    /// Waits until `pred(value of series)` holds.
+    pub fn wait_metric(&self, series: &str, timeout: Duration, pred: impl Fn(f64) -> bool) -> f64 {
+        let t = Instant::now();
+        loop {
+            let v = self.metric(series);
+            if pred(v) {
+                return v;
+            }
+            if t.elapsed() > timeout {
+                panic!(
+                    "timed out waiting on {series} (last value {v})\n{}",
+                    self.scrape()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// SIGTERM, then wait for a clean exit.
+    pub fn stop(&mut self) -> std::process::ExitStatus {
+        let mut c = self.child.take().expect("running");
+        let _ = Command::new("kill").args(["-TERM", &c.id().to_string()]).status();
+        let t = Instant::now();
+        loop {
+            if let Some(st) = c.try_wait().unwrap() {
+                return st;
+            }
+            if t.elapsed() > Duration::from_secs(30) {
+                let _ = c.kill();
+                panic!("rotortwin did not stop within 30 s of SIGTERM");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+pub fn metric_in(text: &str, series: &str) -> f64 {
+    text.lines()
+        .find_map(|l| {
+            l.strip_prefix(series)
+                .and_then(|r| r.strip_prefix(' '))
+                .and_then(|v| v.trim().parse().ok())
+        })
+        .unwrap_or(0.0)
+}
+
+pub const FS: f64 = 2560.0;
+pub const BLOCK: usize = 256;
+pub const T0_NS: i64 = 1_765_000_000_000_000_000;
+
+/// Samples of a sum of tones (Hz, m/s^2) at sample index i.
+pub fn tone(tones: &[(f64, f64)], i: usize) -> f64 {
+    let t = i as f64 / FS;
+    tones.iter().map(|(f, a)| a * (2.0 * PI * f * t).sin()).sum()
+}
+
+/// A JSON v1 block `seq` of a two-axis sensor (y carries half the x tones).
+pub fn json_block(sensor: &str, seq: u64, tones: &[(f64, f64)]) -> String {
+    let i0 = seq as usize * BLOCK;
+    let t0 = T0_NS + (i0 as f64 * 1e9 / FS).round() as i64;
+    let x: Vec<String> = (0..BLOCK)
+        .map(|k| format!("{:.9}", tone(tones, i0 + k)))
+        .collect();
+    let y: Vec<String> = (0..BLOCK)
+        .map(|k| format!("{:.9}", 0.5 * tone(tones, i0 + k)))
+        .collect();
+    format!(
+        r#"{{"sensor":"{sensor}","seq":{seq},"t0_ns":{t0},"fs_hz":{FS},"unit":"m/s2","x":[{}],"y":[{}]}}"#,
+        x.join(","),
+        y.join(",")
+    )
+}
+
+/// A Sparkplug B DDATA payload of the same block.
+pub fn sparkplug_block(sensor: &str, seq: u64, tones: &[(f64, f64)]) -> Vec<u8> {
+    let i0 = seq as usize * BLOCK;
+    let t0 = T0_NS + (i0 as f64 * 1e9 / FS).round() as i64;
+    let x: Vec<f64> = (0..BLOCK).map(|k| tone(tones, i0 + k)).collect();
+    let b = rotortwin::ingest::AccelBlock {
+        sensor: sensor.into(),
+        seq,
+        t0_ns: t0,
+        fs_hz: FS,
+        axes: [Some(x), None, None],
+    };
+    rotortwin::ingest::sparkplug::encode_block(&b, (t0 / 1_000_000) as u64, false)
+}
+
+/// Publishes every message at QoS 1 and waits for all acknowledgements.
+pub fn publish(port: u16, msgs: &[(String, Vec<u8>)]) {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let id = format!("test-pub-{}", free_port());
+        let mut o = rumqttc::MqttOptions::new(id, "127.0.0.1", port);
+        o.set_max_packet_size(8 << 20, 8 << 20)
+            .set_keep_alive(Duration::from_secs(30));
+        let (client, mut el) = rumqttc::AsyncClient::new(o, 64);
+        let n = msgs.len();
+        let c2 = client.clone();
+        let msgs = msgs.to_vec();
+        let feeder = tokio::spawn(async move {
+            for (t, p) in msgs {
+                c2.publish(t, rumqttc::QoS::AtLeastOnce, false, p).await.unwrap();
+            }
+        });
+        let mut acked = 0;
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while acked < n {
+            assert!(
+                Instant::now() < deadline,
+                "publisher: only {acked} of {n} acknowledged"
+            );
+            match tokio::time::timeout(Duration::from_secs(10), el.poll()).await {
+                Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::PubAck(_)))) => acked += 1,
+                Ok(Ok(_)) => {}
+                Ok(Err(e)) => panic!("publisher connection failed: {e}"),
+                Err(_) => panic!("publisher stalled after {acked} acks"),
+            }
+        }
+        feeder.await.unwrap();
+        let _ = client.disconnect().await;
+        let _ = tokio::time::timeout(Duration::from_millis(200), el.poll()).await;
+    });
+}
+
+/// A daemon config for the tests, written into `dir`.
+pub fn write_config(dir: &Path, mqtt: &str, metrics_port: u16, extra_sensors: &str) -> PathBuf {
+    let machine = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/szlh420.toml");
+    let text = format!(
+        r#"
+[daemon]
+state_dir = "{state}"
+health_interval_s = 0.5
+
+{mqtt}
+
+[metrics]
+listen = "127.0.0.1:{metrics_port}"
+
+[[asset]]
+name = "mill-1"
+machine = "{machine}"
+[asset.speed]
+topic = "plant/mill-1/speed"
+[asset.analysis]
+window_samples = 1024
+overlap = 0.5
+
+[[asset.sensor]]
+id = "A302-0017"
+topic = "bs951/gw-01/A302-0017/accel"
+node = 2
+axes = {{ x = "+x", y = "+y" }}
+{extra_sensors}
+"#,
+        state = dir.join("state").display(),
+        machine = machine.display()
+    );
+    let p = dir.join("rotortwin.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Subscribes and returns the first message on `topic` (a retained one
+/// arrives at once), or None after `timeout`.
+pub fn first_message(port: u16, topic: &str, timeout: Duration) -> Option<Vec<u8>> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let mut o = rumqttc::MqttOptions::new(format!("test-sub-{}", free_port()), "127.0.0.1", port);
+        o.set_max_packet_size(8 << 20, 8 << 20);
+        let (client, mut el) = rumqttc::AsyncClient::new(o, 16);
+        client.subscribe(topic, rumqttc::QoS::AtLeastOnce).await.unwrap();
+        let r = tokio::time::timeout(timeout, async {
+            loop {
+                match el.poll().await {
+                    Ok(rumqttc::Event::Incoming(rumqttc::Packet::Publish(p))) => {
+                        return Some(p.payload.to_vec())
+                    }
+                    Ok(_) => {}
+                    Err(_) => return None,
+                }
+            }
+        })
+        .await
+        .ok()
+        .flatten();
+        let _ = client.disconnect().await;
+        r
+    })
+}
+
+/// Runs the rotortwin binary to completion; returns (status, stdout).
+pub fn rotortwin(args: &[&str]) -> (std::process::ExitStatus, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_rotortwin"))
+        .args(args)
+        .stderr(Stdio::inherit())
+        .output()
+        .expect("run rotortwin");
+    (out.status, String::from_utf8_lossy(&out.stdout).into_owned())
+}
