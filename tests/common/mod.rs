@@ -15,6 +15,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// A missing optional test dependency: a skip, or a failure when
+/// `ROTORTWIN_REQUIRE_E2E` is set (as .ci/run does).
+pub fn skip(why: &str) {
+    if std::env::var_os("ROTORTWIN_REQUIRE_E2E").is_some() {
+        panic!("ROTORTWIN_REQUIRE_E2E is set but {why}");
+    }
+    eprintln!("SKIPPED: {why}");
+}
+
 pub fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0")
         .unwrap()
@@ -72,7 +81,7 @@ impl Mosquitto {
     /// listener with TLS and a password file.
     pub fn start(tls: bool) -> Option<Mosquitto> {
         let Some(bin) = find_mosquitto() else {
-            eprintln!("SKIPPED: mosquitto not found (apt-get install mosquitto; .ci/run installs it)");
+            skip("mosquitto not found (apt-get install mosquitto; .ci/run installs it)");
             return None;
         };
         let dir = tempfile::tempdir().unwrap();
