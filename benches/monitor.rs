@@ -73,5 +73,61 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(monitor, bench);
+/// MCAP replay speed: read a zstd recording of `blocks` JSON blocks (two
+/// axes of 256 samples at 2560 Hz), alone and through the daemon's core
+/// (decode, pipeline, indicators), in samples per second on one core. The
+/// recorded span divided by the wall time is the real-time factor.
+fn replay(c: &mut Criterion) {
+    use rotortwin::daemon::{config, Core, Incoming};
+    use rotortwin::ingest::recording::reader_from_bytes;
+    use rotortwin::ingest::{ChannelKind, Recorder, RecorderOptions, ReplayOptions, SessionHeader};
+    let (blocks, n) = (400, 256);
+    let p = payloads(blocks, n);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bench.mcap");
+    let topic = "bs951/gw-01/A302-0017/accel";
+    let kinds = std::collections::HashMap::from([(topic.to_string(), ChannelKind::AccelJsonV1)]);
+    let mut r = Recorder::create(&path, RecorderOptions::default(), SessionHeader::default(), kinds).unwrap();
+    for (i, q) in p.iter().enumerate() {
+        r.write(topic, i as u64 * 100_000_000, q).unwrap();
+    }
+    r.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let cfg_path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/rotortwin.toml");
+    let settings = config::load(&cfg_path).unwrap();
+    let samples = (blocks * n * 2) as u64;
+    let mut g = c.benchmark_group("replay");
+    g.throughput(Throughput::Elements(samples));
+    g.sample_size(20);
+    g.bench_function("read MCAP (zstd), 400 blocks = 40 s of 2 axes at 2560 Hz", |b| {
+        b.iter(|| {
+            let mut rd = reader_from_bytes(&bytes, ReplayOptions::default());
+            black_box(rd.by_ref().map(|m| m.unwrap().payload.len()).sum::<usize>())
+        })
+    });
+    g.bench_function(
+        "replay MCAP through the core (decode, windows of 4096, indicators)",
+        |b| {
+            b.iter(|| {
+                let mut core = Core::new(&settings);
+                let mut rd = reader_from_bytes(&bytes, ReplayOptions::default());
+                let mut w = 0;
+                for m in rd.by_ref() {
+                    let m = m.unwrap();
+                    w += core
+                        .handle(Incoming {
+                            topic: &m.topic,
+                            payload: &m.payload,
+                            recv_ns: m.log_time_ns as i64,
+                        })
+                        .len();
+                }
+                black_box(w)
+            })
+        },
+    );
+    g.finish();
+}
+
+criterion_group!(monitor, bench, replay);
 criterion_main!(monitor);

@@ -540,6 +540,21 @@ impl<R: Read> SessionReader<R> {
                     }
                 }
                 LinearReadEvent::Record { opcode, data } => {
+                    // Only the records replay uses are parsed, and only after their
+                    // length prefixes are checked against the record: mcap 0.26
+                    // reserves a string's claimed length before reading it, so a
+                    // hostile 60-byte record could ask for gigabytes (found by
+                    // fuzz/fuzz_targets/replay_mcap.rs).
+                    if !matches!(opcode, OP_CHANNEL | OP_MESSAGE | OP_ATTACHMENT | OP_METADATA) {
+                        continue;
+                    }
+                    if !lengths_fit(opcode, data) {
+                        self.done = true;
+                        return Some(Err(SessionError::Corrupt {
+                            path: self.path.clone(),
+                            source: mcap::McapError::UnexpectedEof,
+                        }));
+                    }
                     let rec = match mcap::parse_record(opcode, data) {
                         Ok(r) => r,
                         Err(source) => {
@@ -601,6 +616,72 @@ impl<R: Read> Iterator for SessionReader<R> {
     fn next(&mut self) -> Option<Self::Item> {
         self.next_message()
     }
+}
+
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
+const OP_ATTACHMENT: u8 = 0x09;
+const OP_METADATA: u8 = 0x0C;
+
+/// Walks a record's fields and checks that every length prefix fits in what
+/// is left of the record (MCAP spec: strings and byte arrays are u32-length
+/// prefixed, maps u32 byte-length prefixed; attachment data u64).
+fn lengths_fit(opcode: u8, data: &[u8]) -> bool {
+    struct Cur<'a>(&'a [u8]);
+    impl Cur<'_> {
+        fn skip(&mut self, n: usize) -> Option<()> {
+            self.0 = self.0.get(n..)?;
+            Some(())
+        }
+        fn u32(&mut self) -> Option<usize> {
+            let b = self.0.get(..4)?;
+            let v = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize;
+            self.skip(4)?;
+            Some(v)
+        }
+        fn u64(&mut self) -> Option<u64> {
+            let b: [u8; 8] = self.0.get(..8)?.try_into().ok()?;
+            self.skip(8)?;
+            Some(u64::from_le_bytes(b))
+        }
+        fn string(&mut self) -> Option<()> {
+            let n = self.u32()?;
+            self.skip(n)
+        }
+        fn map(&mut self) -> Option<()> {
+            let n = self.u32()?;
+            let mut inner = Cur(self.0.get(..n)?);
+            while !inner.0.is_empty() {
+                inner.string()?;
+                inner.string()?;
+            }
+            self.skip(n)
+        }
+    }
+    let mut c = Cur(data);
+    let ok = match opcode {
+        OP_CHANNEL => (|| {
+            c.skip(4)?;
+            c.string()?;
+            c.string()?;
+            c.map()
+        })(),
+        OP_MESSAGE => c.skip(2 + 4 + 8 + 8),
+        OP_ATTACHMENT => (|| {
+            c.skip(16)?;
+            c.string()?;
+            c.string()?;
+            let n = c.u64()?;
+            c.skip(usize::try_from(n).ok()?)?;
+            c.skip(4)
+        })(),
+        OP_METADATA => (|| {
+            c.string()?;
+            c.map()
+        })(),
+        _ => Some(()),
+    };
+    ok.is_some()
 }
 
 /// A reader over bytes in memory (tests, fuzzing).
@@ -764,6 +845,28 @@ mod tests {
                 assert!(m.log_time_ns < 400);
             }
         }
+    }
+
+    #[test]
+    fn a_metadata_record_claiming_a_huge_string_should_be_corrupt_not_an_allocation() {
+        // The fuzzer's find, reduced: a metadata record of 17 bytes whose map
+        // entry claims a 2.8 GB string.
+        let mut b = b"\x89MCAP0\r\n".to_vec();
+        let mut body = Vec::new();
+        body.extend_from_slice(&4u32.to_le_bytes());
+        body.extend_from_slice(b"name");
+        body.extend_from_slice(&13u32.to_le_bytes()); // map of 13 bytes
+        body.extend_from_slice(&2_818_572_296u32.to_le_bytes()); // a key "of 2.8 GB"
+        body.extend_from_slice(&[0u8; 9]);
+        b.push(OP_METADATA);
+        b.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        b.extend_from_slice(&body);
+        let mut rd = reader_from_bytes(&b, ReplayOptions::default());
+        let r: Vec<_> = rd.by_ref().collect();
+        assert!(
+            matches!(r.as_slice(), [Err(SessionError::Corrupt { .. })]),
+            "{r:?}"
+        );
     }
 
     #[test]
