@@ -14,6 +14,7 @@
 // Numerical kernels index small matrices by (row, column) on purpose.
 #![allow(clippy::needless_range_loop)]
 
+pub mod alarm;
 pub mod analysis;
 pub mod cli;
 pub mod daemon;
@@ -23,3 +24,5 @@ pub mod model;
 pub mod monitor;
 pub mod plot;
 pub mod solve;
+pub mod synth;
+pub mod twin;

@@ -12,6 +12,7 @@ mod run;
 mod simulate;
 mod statics;
 mod sweep;
+mod synth;
 
 use crate::machine::{self, Machine, MachineError, Override};
 use clap::{Args, Parser, Subcommand};
@@ -45,6 +46,7 @@ pub enum Command {
     Run(run::RunArgs),
     Record(record::RecordArgs),
     Replay(replay::ReplayArgs),
+    Synth(synth::SynthArgs),
 }
 
 /// Options shared by every command that reads a machine file.
@@ -149,6 +151,7 @@ pub fn main() -> ExitCode {
         Command::Run(a) => run::run(a),
         Command::Record(a) => record::run(a),
         Command::Replay(a) => replay::run(a),
+        Command::Synth(a) => synth::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

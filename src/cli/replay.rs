@@ -2,9 +2,12 @@
 //! pipeline over a recording, as fast as it can (or paced).
 
 use super::CliError;
-use crate::daemon::replay::{replay, ReplaySettings};
+use crate::alarm::Transition;
+use crate::daemon::replay::{replay_with, ReplaySettings};
 use crate::daemon::run::WindowSink;
+use crate::daemon::{Core, Output};
 use crate::ingest::ReplayOptions;
+use crate::twin::AlarmEvent;
 use clap::Args;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -38,6 +41,18 @@ pub struct ReplayArgs {
     /// Write each window's report as a JSON line to this file.
     #[arg(long, value_name = "FILE.jsonl")]
     pub windows_out: Option<PathBuf>,
+    /// Leave the twin out (windows and indicators only).
+    #[arg(long)]
+    pub no_twin: bool,
+}
+
+#[derive(Serialize, Clone)]
+struct AlarmRecord {
+    asset: String,
+    kind: &'static str,
+    severity: &'static str,
+    raised_ns: i64,
+    cleared_ns: Option<i64>,
 }
 
 #[derive(Serialize)]
@@ -45,6 +60,12 @@ struct Summary {
     session: String,
     messages: u64,
     windows: u64,
+    /// Windows whose conformance checks all passed, over windows evaluated
+    /// (null without a twin).
+    conformance_pass_ratio: Option<f64>,
+    estimates: Option<crate::twin::Estimates>,
+    alarms: Vec<AlarmRecord>,
+    twin_windows: u64,
     wall_s: f64,
     decode_errors: BTreeMap<String, u64>,
     missing_blocks: u64,
@@ -72,12 +93,49 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
         pace: a.pace,
     };
     let mut sink = a.windows_out.as_deref().map(WindowSink::create).transpose()?;
-    let r = replay(&s, &a.session, &opts, |w, _| {
-        if let Some(sink) = &mut sink {
-            if let Err(e) = sink.write(w) {
-                tracing::error!(error = %e, "cannot write the window report");
+    let maps = if a.no_twin {
+        s.assets.iter().map(|_| None).collect()
+    } else {
+        crate::daemon::twin::maps(&s, true)?
+    };
+    let core = Core::with_twins(&s, maps);
+    let mut alarms: Vec<AlarmRecord> = Vec::new();
+    let mut on_events = |ev: &[AlarmEvent]| {
+        for e in ev {
+            println!("{}", serde_json::to_string(e).expect("events serialise"));
+            match e.transition {
+                Transition::Raised => alarms.push(AlarmRecord {
+                    asset: e.asset.clone(),
+                    kind: e.kind.label(),
+                    severity: e.severity.label(),
+                    raised_ns: e.time_ns,
+                    cleared_ns: None,
+                }),
+                Transition::Cleared => {
+                    if let Some(r) = alarms.iter_mut().rev().find(|r| {
+                        r.asset == e.asset
+                            && r.kind == e.kind.label()
+                            && r.severity == e.severity.label()
+                            && r.cleared_ns.is_none()
+                    }) {
+                        r.cleared_ns = Some(e.time_ns);
+                    }
+                }
+                _ => {}
             }
         }
+    };
+    let r = replay_with(core, &a.session, &opts, |o, _| match o {
+        Output::Window(w, _) => {
+            if let Some(sink) = &mut sink {
+                if let Err(e) = sink.write(w) {
+                    tracing::error!(error = %e, "cannot write the window report");
+                }
+            }
+        }
+        Output::Twin(step) => on_events(&step.events),
+        Output::Alarms(ev) => on_events(ev),
+        Output::Speed { .. } => {}
     })?;
     if let Some(sink) = &mut sink {
         sink.flush().map_err(|source| CliError::Write {
@@ -98,10 +156,15 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
             *decode_errors.entry(reason.to_string()).or_insert(0) += v as u64;
         }
     }
+    let twin = (0..s.assets.len()).find_map(|i| r.core.twin(i));
     let summary = Summary {
         session: a.session.display().to_string(),
         messages: r.messages,
         windows: r.windows,
+        conformance_pass_ratio: twin.map(|t| t.pass_ratio()).filter(|v| v.is_finite()),
+        estimates: twin.map(|t| t.estimates()),
+        alarms: alarms.clone(),
+        twin_windows: twin.map(|t| t.windows).unwrap_or(0),
         wall_s: r.wall.as_secs_f64(),
         decode_errors,
         missing_blocks: r.core.metrics.sum("rotortwin_ingest_missing_blocks_total", &[]) as u64,
@@ -126,6 +189,29 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
             println!("decode errors    {k}: {v}");
         }
         println!("wall time        {:.3} s", summary.wall_s);
+        if let Some(e) = &summary.estimates {
+            println!(
+                "estimates        clearance {:.1} +- {:.1} um, eccentricity {:.5} +- {:.5} m",
+                e.clearance_um.value, e.clearance_um.sigma, e.eccentricity_m.value, e.eccentricity_m.sigma
+            );
+        }
+        if let Some(p) = summary.conformance_pass_ratio {
+            println!(
+                "conformance      {:.1} % of {} windows within the paper's tolerances",
+                p * 100.0,
+                summary.twin_windows
+            );
+        }
+        for al in &summary.alarms {
+            println!(
+                "alarm            {} {} {}: raised {} cleared {}",
+                al.asset,
+                al.kind,
+                al.severity,
+                al.raised_ns,
+                al.cleared_ns.map(|c| c.to_string()).unwrap_or("-".into())
+            );
+        }
         for h in r.core.health(0) {
             for sn in h.sensors {
                 if let Some(w) = sn.last_window {

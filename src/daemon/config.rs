@@ -176,6 +176,8 @@ pub struct AssetSection {
     #[serde(default)]
     pub analysis: AnalysisSection,
     #[serde(default)]
+    pub twin: crate::twin::TwinSettings,
+    #[serde(default)]
     pub sensor: Vec<SensorSection>,
 }
 
@@ -324,6 +326,9 @@ pub struct Asset {
     pub envelope_band_hz: (f64, f64),
     pub search_bins: usize,
     pub sensors: Vec<Sensor>,
+    pub twin: crate::twin::TwinSettings,
+    /// The sensor (0-based) the twin follows: the first with x and y mapped.
+    pub twin_sensor: Option<usize>,
 }
 
 /// Runtime settings built from a valid file.
@@ -735,6 +740,49 @@ fn build(f: &DaemonFile, base: &Path, path: &Path, text: &str, issues: &mut Vec<
         if !(1..=64).contains(&an.search_bins) {
             issues.push(issue(k("analysis.search_bins"), "outside 1..=64", "use 3"));
         }
+        let t = &a.twin;
+        for (key, v) in [
+            ("clearance_alert_um", t.clearance_alert_um),
+            ("clearance_danger_um", t.clearance_danger_um),
+            ("eccentricity_alert_mm", t.eccentricity_alert_mm),
+            ("eccentricity_danger_mm", t.eccentricity_danger_mm),
+            ("frequency_tolerance", t.frequency_tolerance),
+            ("amplitude_tolerance", t.amplitude_tolerance),
+            ("time_amplitude_tolerance", t.time_amplitude_tolerance),
+            ("dead_axis_rms_m_per_s2", t.dead_axis_rms_m_per_s2),
+            ("saturation_m_per_s2", t.saturation_m_per_s2),
+            ("no_data_s", t.no_data_s),
+            ("model_floor", t.model_floor),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                issues.push(issue(
+                    k(&format!("twin.{key}")),
+                    format!("{v} is not positive"),
+                    "use a positive number",
+                ));
+            }
+        }
+        if t.clearance_danger_um <= t.clearance_alert_um {
+            issues.push(issue(
+                k("twin.clearance_danger_um"),
+                "danger must be above alert",
+                "e.g. clearance_alert_um = 40, clearance_danger_um = 70",
+            ));
+        }
+        if t.eccentricity_danger_mm <= t.eccentricity_alert_mm {
+            issues.push(issue(
+                k("twin.eccentricity_danger_mm"),
+                "danger must be above alert",
+                "e.g. eccentricity_alert_mm = 0.5, eccentricity_danger_mm = 1.5",
+            ));
+        }
+        if t.persistence == 0 || t.conformance_persistence == 0 {
+            issues.push(issue(
+                k("twin.persistence"),
+                "persistence counts start at 1",
+                "use 3",
+            ));
+        }
         let s = &a.speed;
         let fixed_rpm = s
             .fixed_rpm
@@ -916,7 +964,12 @@ fn build(f: &DaemonFile, base: &Path, path: &Path, text: &str, issues: &mut Vec<
                 },
                 envelope_band_hz: (lo, hi),
                 search_bins: an.search_bins,
+                twin_sensor: sensors.iter().position(|sn| {
+                    sn.axes.iter().any(|m| m.direction == Direction::X)
+                        && sn.axes.iter().any(|m| m.direction == Direction::Y)
+                }),
                 sensors,
+                twin: a.twin.clone(),
             });
         }
     }

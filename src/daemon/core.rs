@@ -13,8 +13,11 @@ use crate::model::Rotor;
 use crate::monitor::defects::{from_contact, DefectFrequencies};
 use crate::monitor::indicators::{indicators, IndicatorConfig, Indicators};
 use crate::monitor::pipeline::{Event, SensorPipeline};
+use crate::twin::map::SensitivityMap;
+use crate::twin::AssetTwin;
 use serde::Serialize;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// One message as it arrived.
 #[derive(Debug, Clone, Copy)]
@@ -63,7 +66,14 @@ pub struct MappedWindow {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Output {
     Window(Box<WindowReport>, Box<MappedWindow>),
-    Speed { asset: usize, speed_rpm: f64 },
+    Speed {
+        asset: usize,
+        speed_rpm: f64,
+    },
+    /// The twin's result for a window (with its alarm transitions).
+    Twin(Box<crate::twin::TwinStep>),
+    /// Alarm transitions not tied to a window (no data, acknowledgements).
+    Alarms(Vec<crate::twin::AlarmEvent>),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -80,6 +90,8 @@ struct SensorState {
     bearing: crate::model::HertzContact,
     last_recv_ns: Option<i64>,
     last_sample_ns: Option<i64>,
+    /// (missing, blocks) counters at the previous window, for per-window loss.
+    at_last_window: (u64, u64),
 }
 
 struct AssetState {
@@ -128,6 +140,7 @@ pub struct Core {
     assets: Vec<AssetState>,
     routes: HashMap<String, Route>,
     pub metrics: Metrics,
+    twins: Vec<Option<AssetTwin>>,
 }
 
 impl Core {
@@ -166,6 +179,7 @@ impl Core {
                         bearing,
                         last_recv_ns: None,
                         last_sample_ns: None,
+                        at_last_window: (0, 0),
                     }
                 })
                 .collect::<Vec<_>>();
@@ -188,10 +202,190 @@ impl Core {
                 last: vec![None; n],
             });
         }
+        let twins = assets.iter().map(|_| None).collect();
         Core {
             assets,
             routes,
             metrics,
+            twins,
+        }
+    }
+
+    /// A core with the twin of each asset that has a map (in asset order).
+    pub fn with_twins(s: &Settings, maps: Vec<Option<Arc<SensitivityMap>>>) -> Self {
+        let mut core = Core::new(s);
+        for (ai, (a, map)) in s.assets.iter().zip(maps).enumerate() {
+            let (Some(map), Some(si)) = (map, a.twin_sensor) else {
+                continue;
+            };
+            if !a.twin.enabled {
+                continue;
+            }
+            let node = a.sensors[si].node;
+            let lines = crate::twin::map::lines_at(
+                &a.machine.file,
+                node,
+                map.spec.speed_rpm[map.spec.speed_rpm.len() / 2],
+            );
+            let b = crate::monitor::iso::boundaries_mm_per_s(a.group, a.foundation);
+            core.twins[ai] = Some(AssetTwin::new(
+                &a.name,
+                a.twin.clone(),
+                map,
+                lines,
+                crate::twin::model::nominal(&a.machine.file),
+                (b[1], b[2]),
+            ));
+        }
+        for ai in 0..core.twins.len() {
+            core.twin_metrics(ai);
+        }
+        core
+    }
+
+    pub fn twin(&self, asset: usize) -> Option<&AssetTwin> {
+        self.twins.get(asset).and_then(Option::as_ref)
+    }
+
+    pub fn twin_mut(&mut self, asset: usize) -> Option<&mut AssetTwin> {
+        self.twins.get_mut(asset).and_then(Option::as_mut)
+    }
+
+    pub fn asset_index(&self, name: &str) -> Option<usize> {
+        self.assets.iter().position(|a| a.cfg.name == name)
+    }
+
+    /// Time passing (the daemon's tick; every message in a replay): the
+    /// twins' no-data checks.
+    pub fn tick(&mut self, now_ns: i64) -> Vec<Output> {
+        let mut out = Vec::new();
+        for ai in 0..self.twins.len() {
+            let ev = match &mut self.twins[ai] {
+                Some(t) => t.on_time(now_ns),
+                None => continue,
+            };
+            if !ev.is_empty() {
+                self.alarm_metrics(&ev);
+                self.twin_metrics(ai);
+                out.push(Output::Alarms(ev));
+            }
+        }
+        out
+    }
+
+    /// Acknowledges alarms of an asset (all kinds/severities when None).
+    pub fn acknowledge(
+        &mut self,
+        asset: usize,
+        kind: Option<crate::twin::Kind>,
+        severity: Option<crate::twin::Severity>,
+        by: &str,
+        comment: &str,
+        now_ns: i64,
+    ) -> Vec<crate::twin::AlarmEvent> {
+        let ev = match self.twin_mut(asset) {
+            Some(t) => t.acknowledge(kind, severity, by, comment, now_ns),
+            None => return Vec::new(),
+        };
+        self.alarm_metrics(&ev);
+        self.twin_metrics(asset);
+        ev
+    }
+
+    /// Every twin's state, for the state directory.
+    pub fn snapshots(&self) -> Vec<(String, crate::twin::Snapshot)> {
+        self.twins
+            .iter()
+            .flatten()
+            .map(|t| (t.asset.clone(), t.snapshot()))
+            .collect()
+    }
+
+    /// Restores twins' states by asset name; unknown assets are ignored.
+    pub fn restore(&mut self, snaps: Vec<(String, crate::twin::Snapshot)>) {
+        for (name, snap) in snaps {
+            if let Some(ai) = self.asset_index(&name) {
+                if let Some(t) = self.twin_mut(ai) {
+                    t.restore(snap);
+                }
+                self.twin_metrics(ai);
+            }
+        }
+    }
+
+    fn alarm_metrics(&mut self, ev: &[crate::twin::AlarmEvent]) {
+        for e in ev {
+            let tr = serde_json::to_value(e.transition)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default();
+            self.metrics.inc(
+                "rotortwin_alarm_transitions_total",
+                labels!["asset" => e.asset.clone(), "kind" => e.kind.label(), "severity" => e.severity.label(), "transition" => tr],
+                1.0,
+            );
+            tracing::warn!(
+                asset = %e.asset,
+                kind = e.kind.label(),
+                severity = e.severity.label(),
+                transition = ?e.transition,
+                state = ?e.state,
+                value = ?e.value,
+                limit = e.limit,
+                "alarm"
+            );
+        }
+    }
+
+    fn twin_metrics(&mut self, ai: usize) {
+        let Some(t) = self.twins.get(ai).and_then(Option::as_ref) else {
+            return;
+        };
+        let asset = t.asset.clone();
+        let est = t.estimates();
+        let m = &mut self.metrics;
+        for (p, v, sg) in [
+            (
+                "clearance_meters",
+                est.clearance_um.value * 1e-6,
+                est.clearance_um.sigma * 1e-6,
+            ),
+            (
+                "eccentricity_meters",
+                est.eccentricity_m.value,
+                est.eccentricity_m.sigma,
+            ),
+        ] {
+            m.set(
+                "rotortwin_estimate",
+                labels!["asset" => asset.clone(), "parameter" => p],
+                v,
+            );
+            m.set(
+                "rotortwin_estimate_sigma",
+                labels!["asset" => asset.clone(), "parameter" => p],
+                sg,
+            );
+        }
+        for (k, sv, a) in t.alarms() {
+            let l = labels!["asset" => asset.clone(), "kind" => k.label(), "severity" => sv.label()];
+            m.set(
+                "rotortwin_alarm_active",
+                l.clone(),
+                if a.active() { 1.0 } else { 0.0 },
+            );
+            m.set(
+                "rotortwin_alarm_unacknowledged",
+                l,
+                if a.unacknowledged() { 1.0 } else { 0.0 },
+            );
+        }
+        if let Some(c) = t.last_step().and_then(|s| s.conformance.as_ref()) {
+            for ch in &c.checks {
+                let l = labels!["asset" => asset.clone(), "check" => ch.name];
+                m.set("rotortwin_conformance_ratio", l.clone(), ch.ratio);
+                m.set("rotortwin_conformance_pass", l, if ch.pass { 1.0 } else { 0.0 });
+            }
         }
     }
 
@@ -391,6 +585,60 @@ impl Core {
                     };
                     self.window_metrics(&report, started.elapsed().as_secs_f64());
                     self.assets[ai].last[si] = Some(report.clone());
+                    if self.assets[ai].cfg.twin_sensor == Some(si) && self.twins[ai].is_some() {
+                        let c = self.assets[ai].sensors[si].pipeline.counters;
+                        let (m0, b0) = self.assets[ai].sensors[si].at_last_window;
+                        self.assets[ai].sensors[si].at_last_window = (c.missing_blocks, c.blocks);
+                        let get =
+                            |d: Direction| accel.iter().find(|(dd, _)| *dd == d).map(|(_, v)| v.as_slice());
+                        let vmax = report
+                            .axes
+                            .iter()
+                            .map(|a| a.indicators.velocity_rms_m_per_s)
+                            .fold(0.0, f64::max);
+                        if let (Some(x), Some(y)) = (get(Direction::X), get(Direction::Y)) {
+                            let twin_started = std::time::Instant::now();
+                            let twin = self.twins[ai].as_mut().expect("checked");
+                            let step = twin.on_window(
+                                w.t0_ns,
+                                x,
+                                y,
+                                w.fs_hz,
+                                speed_rpm,
+                                vmax,
+                                c.missing_blocks - m0,
+                                c.blocks - b0,
+                                m.recv_ns,
+                            );
+                            self.metrics.set(
+                                "rotortwin_twin_lag_seconds",
+                                labels!["asset" => asset.clone()],
+                                twin_started.elapsed().as_secs_f64(),
+                            );
+                            if tracing::enabled!(tracing::Level::DEBUG) {
+                                let failed: Vec<String> = step
+                                    .conformance
+                                    .iter()
+                                    .flat_map(|c| c.checks.iter())
+                                    .filter(|c| !c.pass)
+                                    .map(|c| format!("{}={:.3}/{:.3}", c.name, c.measured, c.predicted))
+                                    .collect();
+                                tracing::debug!(
+                                    asset = %asset,
+                                    t0_ns = w.t0_ns,
+                                    clearance_um = step.estimates.clearance_um.value,
+                                    clearance_sigma_um = step.estimates.clearance_um.sigma,
+                                    eccentricity_m = step.estimates.eccentricity_m.value,
+                                    fault = ?step.sensor_fault,
+                                    failed = ?failed,
+                                    "twin step"
+                                );
+                            }
+                            self.alarm_metrics(&step.events);
+                            self.twin_metrics(ai);
+                            out.push(Output::Twin(Box::new(step)));
+                        }
+                    }
                     out.push(Output::Window(
                         Box::new(report),
                         Box::new(MappedWindow {

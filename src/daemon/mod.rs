@@ -8,6 +8,7 @@ pub mod http;
 pub mod metrics;
 pub mod replay;
 pub mod run;
+pub mod twin;
 
 pub use config::{load, Settings};
 pub use core::{Core, Incoming, Output, WindowReport};

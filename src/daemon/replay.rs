@@ -27,15 +27,14 @@ pub struct Replay {
     pub wall: Duration,
 }
 
-/// Replays `path`; `on_window` sees each window report as it is made.
-pub fn replay(
-    s: &Settings,
+/// Replays `path` through `core`; `on_output` sees every output as it is made.
+pub fn replay_with(
+    mut core: Core,
     path: &Path,
     opts: &ReplaySettings,
-    mut on_window: impl FnMut(&WindowReport, &mut Core),
+    mut on_output: impl FnMut(&Output, &mut Core),
 ) -> Result<Replay, crate::ingest::recording::SessionError> {
     let mut reader = SessionReader::open(path, opts.session.clone())?;
-    let mut core = Core::new(s);
     let started = Instant::now();
     let mut first_log: Option<u64> = None;
     let (mut messages, mut windows) = (0u64, 0u64);
@@ -67,11 +66,12 @@ pub fn replay(
             payload: &m.payload,
             recv_ns: m.log_time_ns as i64,
         });
-        for o in outs {
-            if let Output::Window(r, _) = o {
+        let ticks = core.tick(m.log_time_ns as i64);
+        for o in outs.into_iter().chain(ticks) {
+            if let Output::Window(..) = o {
                 windows += 1;
-                on_window(&r, &mut core);
             }
+            on_output(&o, &mut core);
         }
     }
     Ok(Replay {
@@ -81,6 +81,21 @@ pub fn replay(
         windows,
         error,
         wall: started.elapsed(),
+    })
+}
+
+/// Replays `path` through a core without twins; `on_window` sees each
+/// window report.
+pub fn replay(
+    s: &Settings,
+    path: &Path,
+    opts: &ReplaySettings,
+    mut on_window: impl FnMut(&WindowReport, &mut Core),
+) -> Result<Replay, crate::ingest::recording::SessionError> {
+    replay_with(Core::new(s), path, opts, |o, c| {
+        if let Output::Window(r, _) = o {
+            on_window(r, c)
+        }
     })
 }
 

@@ -1,0 +1,93 @@
+//! Start-up of the twins: each asset's sensitivity map, loaded from the
+//! cache in the state directory (keyed by the SHA-256 of the machine file
+//! and the map's grid) or computed with a progress bar and cached.
+
+use super::config::{Location, Settings};
+use crate::twin::map::{key, MapSpec, SensitivityMap};
+use anyhow::Context;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The map spec of an asset's twin (None: no twin for this asset).
+pub fn spec_for(s: &Settings, asset: usize) -> Option<MapSpec> {
+    let a = &s.assets[asset];
+    let si = a.twin_sensor?;
+    if !a.twin.enabled {
+        return None;
+    }
+    let sn = &a.sensors[si];
+    let mut spec = MapSpec::default_for(a.fixed_rpm, sn.node, sn.location == Location::Pedestal);
+    spec.samples = a.pipeline.window_samples;
+    spec.fs_hz = a.twin.sample_rate_hz;
+    Some(spec)
+}
+
+pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
+    dir.join(format!("map-{}.json", &key[..16]))
+}
+
+/// Loads or computes every asset's map.
+pub fn maps(s: &Settings, show_progress: bool) -> anyhow::Result<Vec<Option<Arc<SensitivityMap>>>> {
+    let dir = s.state_dir.join("cache");
+    let mut out = Vec::new();
+    for (ai, a) in s.assets.iter().enumerate() {
+        let Some(spec) = spec_for(s, ai) else {
+            out.push(None);
+            continue;
+        };
+        let k = key(&a.machine.source_sha256, &spec);
+        let path = cache_path(&dir, &k);
+        if let Ok(bytes) = std::fs::read(&path) {
+            match serde_json::from_slice::<SensitivityMap>(&bytes) {
+                Ok(m) if m.key == k => {
+                    tracing::info!(asset = %a.name, file = %path.display(), "twin map from cache");
+                    out.push(Some(Arc::new(m)));
+                    continue;
+                }
+                _ => {
+                    tracing::warn!(file = %path.display(), "stale or unreadable twin map cache; recomputing")
+                }
+            }
+        }
+        let n = spec.speed_rpm.len() * spec.clearance_um.len() * spec.eccentricity_m.len();
+        tracing::info!(asset = %a.name, points = n, "computing the twin's sensitivity map (cached afterwards)");
+        let bar = if show_progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            let b = indicatif::ProgressBar::new(n as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg} [{bar:40}] {pos}/{len} model runs, {eta} left",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b.set_message(format!("twin map for {}", a.name));
+            Some(b)
+        } else {
+            None
+        };
+        let tick = || {
+            if let Some(b) = &bar {
+                b.inc(1);
+            }
+        };
+        let m = SensitivityMap::compute(&a.machine.file, &a.machine.source_sha256, spec, &tick)
+            .with_context(|| format!("the twin's model run failed for asset {}", a.name))?;
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
+        if let Err(e) = write_atomic(&path, &serde_json::to_vec(&m)?) {
+            tracing::warn!(error = %e, file = %path.display(), "cannot cache the twin map");
+        }
+        out.push(Some(Arc::new(m)));
+    }
+    Ok(out)
+}
+
+/// Writes via a temporary file and a rename, so a crash leaves the old file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d)?;
+    }
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
+}
