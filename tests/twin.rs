@@ -1,0 +1,244 @@
+//! The twin end to end on recorded sessions: the four bundled sessions in
+//! replay/ and sessions generated here with other seeds, drift shapes and
+//! speeds. Replay runs in-process through the daemon's core with the twin
+//! (the same path as `rotortwin replay`); the model map is computed once per
+//! test binary and cached under target/tmp.
+
+use rotortwin::alarm::Transition;
+use rotortwin::daemon::replay::{replay_with, ReplaySettings};
+use rotortwin::daemon::{config, Core, Output, Settings};
+use rotortwin::ingest::{ChannelKind, Recorder, RecorderOptions, SessionHeader};
+use rotortwin::synth::{self, Scenario, Truth};
+use rotortwin::twin::map::SensitivityMap;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn settings() -> Settings {
+    let text = std::fs::read_to_string(root().join("configs/rotortwin.toml")).unwrap();
+    let state = Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-state");
+    let text = text.replacen(
+        "[daemon]",
+        &format!("[daemon]\nstate_dir = \"{}\"", state.display()),
+        1,
+    );
+    config::parse(&text, &root().join("configs/rotortwin.toml")).unwrap()
+}
+
+fn maps() -> Vec<Option<Arc<SensitivityMap>>> {
+    static MAPS: OnceLock<Vec<Option<Arc<SensitivityMap>>>> = OnceLock::new();
+    MAPS.get_or_init(|| rotortwin::daemon::twin::maps(&settings(), false).unwrap())
+        .clone()
+}
+
+#[derive(Debug, Default)]
+struct Outcome {
+    raised: Vec<(String, String, i64)>,
+    cleared: Vec<(String, String, i64)>,
+    clearance_um: (f64, f64),
+    eccentricity_m: (f64, f64),
+    pass_ratio: f64,
+    twin_windows: u64,
+    truth: Vec<Truth>,
+    scenario: Option<Scenario>,
+}
+
+fn replay_session(path: &Path) -> Outcome {
+    let s = settings();
+    let core = Core::with_twins(&s, maps());
+    let mut o = Outcome::default();
+    let r = replay_with(core, path, &ReplaySettings::default(), |out, _| {
+        let ev = match out {
+            Output::Twin(step) => step.events.clone(),
+            Output::Alarms(ev) => ev.clone(),
+            _ => return,
+        };
+        for e in ev {
+            let key = (
+                e.kind.label().to_string(),
+                e.severity.label().to_string(),
+                e.time_ns,
+            );
+            match e.transition {
+                Transition::Raised => o.raised.push(key),
+                Transition::Cleared => o.cleared.push(key),
+                _ => {}
+            }
+        }
+    })
+    .unwrap();
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let t = r.core.twin(0).expect("the bundled config has a twin");
+    let est = t.estimates();
+    o.clearance_um = (est.clearance_um.value, est.clearance_um.sigma);
+    o.eccentricity_m = (est.eccentricity_m.value, est.eccentricity_m.sigma);
+    o.pass_ratio = t.pass_ratio();
+    o.twin_windows = t.windows;
+    let md = &r.header.metadata["rotortwin.session"];
+    assert_eq!(md["synthetic"], "true", "bundled sessions say they are synthetic");
+    o.truth = serde_json::from_str(&md["truth"]).unwrap();
+    o.scenario = Some(synth::parse(&md["scenario"]).unwrap());
+    o
+}
+
+/// Latency bound: persistence (3 windows) plus the drift filter's lag; at
+/// 12 h of plant time per capture, 8 captures are 4 days.
+const MAX_LATENCY_CAPTURES: f64 = 8.0;
+
+/// The first capture time at which the truth crosses `limit` (by `f`).
+fn crossing(truth: &[Truth], f: impl Fn(&Truth) -> f64, limit: f64) -> Option<i64> {
+    truth.iter().find(|t| f(t) >= limit).map(|t| t.t_ns)
+}
+
+fn check(o: &Outcome, name: &str) {
+    let sc = o.scenario.as_ref().unwrap();
+    let raised: BTreeSet<(String, String)> =
+        o.raised.iter().map(|(k, s, _)| (k.clone(), s.clone())).collect();
+    let want: BTreeSet<(String, String)> = sc
+        .expect
+        .alarm
+        .iter()
+        .map(|a| (a.kind.clone(), a.severity.clone()))
+        .collect();
+    println!(
+        "{name}: raised {:?}; clearance {:.1} +- {:.1} um, eccentricity {:.5} +- {:.5} m, conformance {:.1} % of {} windows",
+        o.raised,
+        o.clearance_um.0,
+        o.clearance_um.1,
+        o.eccentricity_m.0,
+        o.eccentricity_m.1,
+        o.pass_ratio * 100.0,
+        o.twin_windows
+    );
+    assert_eq!(raised, want, "{name}: exactly the expected alarms");
+    let interval_ns = (sc.session.capture_interval_s * 1e9) as i64;
+    let s = settings();
+    let tw = &s.assets[0].twin;
+    for (k, sev, t) in &o.raised {
+        let cross = match (k.as_str(), sev.as_str()) {
+            ("clearance", "alert") => crossing(&o.truth, |t| t.clearance_um, tw.clearance_alert_um),
+            ("clearance", "danger") => crossing(&o.truth, |t| t.clearance_um, tw.clearance_danger_um),
+            ("eccentricity", "alert") => crossing(
+                &o.truth,
+                |t| (t.eccentricity_m - 0.1).abs() * 1e3,
+                tw.eccentricity_alert_mm,
+            ),
+            ("sensor", _) => o.truth.iter().find(|t| t.fault).map(|t| t.t_ns),
+            _ => None,
+        };
+        let cross = cross.unwrap_or_else(|| panic!("{name}: {k} {sev} raised but the truth never crossed"));
+        let lat = (*t - cross) as f64 / interval_ns as f64;
+        println!("{name}: {k} {sev} latency {lat:.1} captures");
+        assert!(
+            (0.0..=MAX_LATENCY_CAPTURES).contains(&lat),
+            "{name}: {k} {sev} raised {lat:.1} captures after the truth crossed"
+        );
+    }
+    let last = o.truth.last().unwrap();
+    let e_err = (o.eccentricity_m.0 - last.eccentricity_m).abs() / last.eccentricity_m;
+    assert!(e_err < 0.10, "{name}: eccentricity error {e_err}");
+    // Clearance: within 10 % where the varying-compliance line stands out of
+    // the noise (truth >= 40 um); below that the data hold only a few um of
+    // information (docs/twin.md): within 2 sigma, with sigma under 5 um.
+    let c_err = (o.clearance_um.0 - last.clearance_um).abs();
+    if last.clearance_um >= 40.0 {
+        assert!(
+            c_err / last.clearance_um < 0.10,
+            "{name}: clearance error {c_err} um"
+        );
+    } else {
+        assert!(
+            c_err <= 2.0 * o.clearance_um.1 && o.clearance_um.1 < 5.0,
+            "{name}: clearance {:?} vs truth {}",
+            o.clearance_um,
+            last.clearance_um
+        );
+    }
+}
+
+#[test]
+fn the_bundled_sessions_should_raise_exactly_their_expected_alarms() {
+    for name in ["baseline", "clearance-wear", "eccentricity-drift", "sensor-fault"] {
+        let o = replay_session(&root().join(format!("replay/{name}.mcap")));
+        check(&o, name);
+        if name == "baseline" {
+            assert!(o.pass_ratio > 0.9, "baseline conformance {}", o.pass_ratio);
+        }
+    }
+}
+
+fn generate(sc: &Scenario, dir: &Path) -> PathBuf {
+    let m = rotortwin::machine::load(&root().join("configs/szlh420.toml"), &[]).unwrap();
+    let (msgs, truth) = synth::generate(&m.file, sc, &|| {}).unwrap();
+    let out = dir.join(format!("{}.mcap", sc.name));
+    let md = BTreeMap::from([
+        ("synthetic".to_string(), "true".to_string()),
+        ("truth".to_string(), serde_json::to_string(&truth).unwrap()),
+        ("scenario".to_string(), toml::to_string(sc).unwrap()),
+    ]);
+    let header = SessionHeader {
+        metadata: BTreeMap::from([("rotortwin.session".to_string(), md)]),
+        attachments: vec![],
+    };
+    let kinds = HashMap::from([
+        (sc.sensor.topic.clone(), ChannelKind::AccelJsonV1),
+        ("plant/mill-1/speed".to_string(), ChannelKind::SpeedJsonV1),
+    ]);
+    let mut r = Recorder::create(&out, RecorderOptions::default(), header, kinds).unwrap();
+    for msg in msgs {
+        r.write(&msg.topic, msg.log_time_ns, &msg.payload).unwrap();
+    }
+    r.finish().unwrap();
+    out
+}
+
+fn scenario(base: &str, edit: impl FnOnce(&mut Scenario)) -> Scenario {
+    let text = std::fs::read_to_string(root().join(format!("replay/scenarios/{base}.toml"))).unwrap();
+    let mut sc = synth::parse(&text).unwrap();
+    edit(&mut sc);
+    sc
+}
+
+#[test]
+fn unseen_sessions_with_other_seeds_shapes_and_speeds_should_behave_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    // Faster wear, an earlier start and a hold, at 294 r/min, 40 captures.
+    let wear = scenario("clearance-wear", |s| {
+        s.name = "unseen-wear".into();
+        s.seed = 9001;
+        s.session.captures = 40;
+        s.speed.rpm = 294.0;
+        s.drift.clearance_um.from = 12.0;
+        s.drift.clearance_um.to = Some(85.0);
+        s.drift.clearance_um.start = 0.05;
+        s.drift.clearance_um.end = 0.6;
+    });
+    // A smaller eccentricity step (+0.7 mm), earlier, at 305 r/min.
+    let ecc = scenario("eccentricity-drift", |s| {
+        s.name = "unseen-eccentricity".into();
+        s.seed = 9002;
+        s.session.captures = 40;
+        s.speed.rpm = 305.0;
+        s.drift.eccentricity_m.to = Some(0.1007);
+        s.drift.eccentricity_m.start = 0.3;
+    });
+    // A different sensor fault: the x axis saturating.
+    let fault = scenario("sensor-fault", |s| {
+        s.name = "unseen-fault".into();
+        s.seed = 9003;
+        s.session.captures = 40;
+        s.fault.kind = "saturation".into();
+        s.fault.axis = "x".into();
+        s.fault.start = 0.3;
+        s.fault.end = 0.6;
+    });
+    for sc in [wear, ecc, fault] {
+        let p = generate(&sc, dir.path());
+        let o = replay_session(&p);
+        check(&o, &sc.name);
+    }
+}
