@@ -23,7 +23,13 @@ fn settings() -> Settings {
     let state = Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-state");
     let text = text.replacen(
         "[daemon]",
-        &format!("[daemon]\nstate_dir = \"{}\"", state.display()),
+        &format!(
+            "[daemon]\nstate_dir = \"{}\"\ncache_dir = \"{}\"",
+            state.display(),
+            Path::new(env!("CARGO_TARGET_TMPDIR"))
+                .join("twin-cache")
+                .display()
+        ),
         1,
     );
     config::parse(&text, &root().join("configs/rotortwin.toml")).unwrap()

@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 an analysis failed, 2 the input (machine file,
 //! `--set`, arguments) is invalid.
 
+mod ack;
 mod campbell;
 mod check;
 mod modes;
@@ -47,6 +48,7 @@ pub enum Command {
     Record(record::RecordArgs),
     Replay(replay::ReplayArgs),
     Synth(synth::SynthArgs),
+    Ack(ack::AckArgs),
 }
 
 /// Options shared by every command that reads a machine file.
@@ -152,6 +154,7 @@ pub fn main() -> ExitCode {
         Command::Record(a) => record::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Synth(a) => synth::run(a),
+        Command::Ack(a) => ack::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

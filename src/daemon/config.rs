@@ -35,6 +35,8 @@ pub struct DaemonFile {
 #[serde(deny_unknown_fields, default)]
 pub struct DaemonSection {
     pub state_dir: Option<String>,
+    /// Where the twins' model maps are cached (default: <state_dir>/cache).
+    pub cache_dir: Option<String>,
     pub health_interval_s: f64,
     pub queue_capacity: usize,
 }
@@ -43,6 +45,7 @@ impl Default for DaemonSection {
     fn default() -> Self {
         DaemonSection {
             state_dir: None,
+            cache_dir: None,
             health_interval_s: 10.0,
             queue_capacity: 4096,
         }
@@ -338,6 +341,7 @@ pub struct Settings {
     /// The config text as read, for recordings.
     pub text: String,
     pub state_dir: PathBuf,
+    pub cache_dir: PathBuf,
     pub health_interval_s: f64,
     pub queue_capacity: usize,
     pub mqtt: Option<MqttSettings>,
@@ -979,6 +983,11 @@ fn build(f: &DaemonFile, base: &Path, path: &Path, text: &str, issues: &mut Vec<
     Some(Settings {
         path: path.to_path_buf(),
         text: text.to_string(),
+        cache_dir: d
+            .cache_dir
+            .as_deref()
+            .map(|c| resolve(base, c))
+            .unwrap_or_else(|| state_dir.join("cache")),
         state_dir,
         health_interval_s: d.health_interval_s,
         queue_capacity: d.queue_capacity,

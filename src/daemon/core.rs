@@ -111,6 +111,9 @@ pub struct AssetHealth {
     pub speed_rpm: f64,
     pub speed_source: &'static str,
     pub sensors: Vec<SensorHealth>,
+    /// Estimates, conformance and alarms (when the asset has a twin).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub twin: Option<serde_json::Value>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -290,6 +293,29 @@ impl Core {
         self.alarm_metrics(&ev);
         self.twin_metrics(asset);
         ev
+    }
+
+    /// The retained alarm state of an asset (published on
+    /// `<prefix>/<asset>/alarms`).
+    pub fn alarm_state(&self, ai: usize, now_ns: i64) -> Option<serde_json::Value> {
+        let t = self.twin(ai)?;
+        let alarms: Vec<serde_json::Value> = t
+            .alarms()
+            .iter()
+            .map(|(k, sv, a)| {
+                serde_json::json!({
+                    "kind": k, "severity": sv, "state": a.state, "active": a.active(),
+                    "condition": a.condition, "raised_ns": a.raised_ns, "cleared_ns": a.cleared_ns,
+                    "shelved_until_ns": a.shelved_until_ns, "suppressed": a.suppressed,
+                    "last_ack": a.last_ack, "value": a.value, "limit": a.cfg.limit,
+                })
+            })
+            .collect();
+        Some(serde_json::json!({
+            "asset": t.asset, "time_ns": now_ns, "estimates": t.estimates(),
+            "conformance_pass_ratio": Some(t.pass_ratio()).filter(|v| v.is_finite()),
+            "windows": t.windows, "alarms": alarms,
+        }))
     }
 
     /// Every twin's state, for the state directory.
@@ -736,7 +762,8 @@ impl Core {
     pub fn health(&self, now_ns: i64) -> Vec<AssetHealth> {
         self.assets
             .iter()
-            .map(|a| {
+            .enumerate()
+            .map(|(ai, a)| {
                 let (speed_rpm, speed_source) = Self::speed(a, now_ns);
                 let window_ns = (a.cfg.pipeline.window_samples as f64 / 2560.0 * 1e9) as i64;
                 AssetHealth {
@@ -773,6 +800,7 @@ impl Core {
                             }
                         })
                         .collect(),
+                    twin: self.alarm_state(ai, now_ns),
                 }
             })
             .collect()

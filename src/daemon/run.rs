@@ -39,6 +39,7 @@ pub struct RunOptions {
 pub struct RunSummary {
     pub messages: u64,
     pub windows: u64,
+    pub twin_windows: u64,
     pub recorded_files: Vec<PathBuf>,
     pub recorded_messages: u64,
 }
@@ -145,7 +146,145 @@ impl WindowSink {
 }
 
 /// What the processor thread owns.
+/// Where alarm transitions go: MQTT events and retained state, and the
+/// state file that a restart reads back.
+pub struct AlarmSink {
+    pub publisher: Option<Publisher>,
+    pub prefix: String,
+    pub state_file: PathBuf,
+}
+
+impl AlarmSink {
+    pub fn emit(&self, core: &mut Core, events: &[crate::twin::AlarmEvent], now: i64) {
+        if events.is_empty() {
+            return;
+        }
+        let mut assets: Vec<usize> = Vec::new();
+        for e in events {
+            if let Some(p) = &self.publisher {
+                let topic = format!("{}/{}/alarms/events", self.prefix, e.asset);
+                if let Err(err) = p.try_publish(&topic, serde_json::to_vec(e).unwrap_or_default(), false) {
+                    tracing::warn!(error = %err, "alarm event not published (queue full or disconnected)");
+                }
+            }
+            if let Some(ai) = core.asset_index(&e.asset) {
+                if !assets.contains(&ai) {
+                    assets.push(ai);
+                }
+            }
+        }
+        for ai in assets {
+            self.publish_state(core, ai, now);
+        }
+        self.persist(core);
+    }
+
+    pub fn publish_state(&self, core: &Core, ai: usize, now: i64) {
+        let (Some(p), Some(state)) = (&self.publisher, core.alarm_state(ai, now)) else {
+            return;
+        };
+        let asset = state["asset"].as_str().unwrap_or_default().to_string();
+        let _ = p.try_publish(
+            &format!("{}/{asset}/alarms", self.prefix),
+            serde_json::to_vec(&state).unwrap_or_default(),
+            true,
+        );
+    }
+
+    pub fn persist(&self, core: &Core) {
+        let snaps = core.snapshots();
+        match serde_json::to_vec(&snaps) {
+            Ok(b) => {
+                if let Err(e) = super::twin::write_atomic(&self.state_file, &b) {
+                    tracing::error!(error = %e, file = %self.state_file.display(), "cannot persist the alarm state");
+                }
+            }
+            Err(e) => tracing::error!(error = %e, "cannot serialise the alarm state"),
+        }
+    }
+
+    /// Reads back the persisted state (missing or unreadable: fresh state).
+    pub fn restore(&self, core: &mut Core) {
+        let Ok(bytes) = std::fs::read(&self.state_file) else {
+            return;
+        };
+        match serde_json::from_slice::<Vec<(String, crate::twin::Snapshot)>>(&bytes) {
+            Ok(snaps) => {
+                tracing::info!(file = %self.state_file.display(), assets = snaps.len(), "alarm state restored");
+                core.restore(snaps);
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, file = %self.state_file.display(), "alarm state unreadable; starting fresh")
+            }
+        }
+    }
+}
+
+/// An operator command on `<prefix>/<asset>/alarms/ack` or `/alarms/shelve`.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Command {
+    #[serde(default)]
+    pub kind: Option<crate::twin::Kind>,
+    #[serde(default)]
+    pub severity: Option<crate::twin::Severity>,
+    pub by: String,
+    #[serde(default)]
+    pub comment: String,
+    /// Shelve only: for how long [s].
+    #[serde(default)]
+    pub duration_s: Option<f64>,
+}
+
+/// Handles a command topic; returns false when `topic` is not one.
+pub fn handle_command(core: &mut Core, sink: &AlarmSink, topic: &str, payload: &[u8], now: i64) -> bool {
+    let Some(rest) = topic.strip_prefix(&format!("{}/", sink.prefix)) else {
+        return false;
+    };
+    let mut parts = rest.split('/');
+    let (Some(asset), Some("alarms"), Some(verb), None) =
+        (parts.next(), parts.next(), parts.next(), parts.next())
+    else {
+        return false;
+    };
+    if verb != "ack" && verb != "shelve" {
+        return false;
+    }
+    let Some(ai) = core.asset_index(asset) else {
+        return false;
+    };
+    let cmd: Command = match serde_json::from_slice(payload) {
+        Ok(c) => c,
+        Err(e) => {
+            tracing::warn!(topic, error = %e, "alarm command rejected");
+            core.metrics.inc(
+                "rotortwin_decode_errors_total",
+                labels!["asset" => asset, "reason" => "command"],
+                1.0,
+            );
+            return true;
+        }
+    };
+    let events = if verb == "ack" {
+        tracing::info!(asset, by = %cmd.by, kind = ?cmd.kind, severity = ?cmd.severity, comment = %cmd.comment, "acknowledgement");
+        core.acknowledge(ai, cmd.kind, cmd.severity, &cmd.by, &cmd.comment, now)
+    } else {
+        let (Some(k), Some(sv), Some(d)) = (cmd.kind, cmd.severity, cmd.duration_s) else {
+            tracing::warn!(topic, "shelve needs kind, severity and duration_s");
+            return true;
+        };
+        tracing::info!(asset, by = %cmd.by, kind = ?k, severity = ?sv, duration_s = d, "shelved");
+        match core.twin_mut(ai) {
+            Some(t) => t.shelve(k, sv, now + (d * 1e9) as i64, now),
+            None => Vec::new(),
+        }
+    };
+    sink.emit(core, &events, now);
+    true
+}
+
 struct Processor {
+    sink: AlarmSink,
     core: Arc<Mutex<Core>>,
     recorder: Option<Recorder>,
     windows: Option<WindowSink>,
@@ -197,22 +336,36 @@ impl Processor {
                         }
                     }
                 }
+                if handle_command(&mut core, &self.sink, &topic, &payload, recv_ns) {
+                    self.busy_since_ns.store(0, Ordering::Relaxed);
+                    return;
+                }
                 let outs = core.handle(Incoming {
                     topic: &topic,
                     payload: &payload,
                     recv_ns,
                 });
-                drop(core);
+                let mut events = Vec::new();
                 for o in outs {
-                    if let Output::Window(r, _) = o {
-                        self.summary.windows += 1;
-                        if let Some(w) = &mut self.windows {
-                            if let Err(e) = w.write(&r) {
-                                tracing::error!(error = %e, "cannot write the window report");
+                    match o {
+                        Output::Window(r, _) => {
+                            self.summary.windows += 1;
+                            if let Some(w) = &mut self.windows {
+                                if let Err(e) = w.write(&r) {
+                                    tracing::error!(error = %e, "cannot write the window report");
+                                }
                             }
                         }
+                        Output::Twin(step) => {
+                            self.summary.twin_windows += 1;
+                            events.extend(step.events);
+                        }
+                        Output::Alarms(ev) => events.extend(ev),
+                        Output::Speed { .. } => {}
                     }
                 }
+                self.sink.emit(&mut core, &events, recv_ns);
+                drop(core);
                 self.busy_since_ns.store(0, Ordering::Relaxed);
             }
         }
@@ -243,10 +396,24 @@ fn health_json(core: &Core, now: i64) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
-async fn publish_health(core: &Arc<Mutex<Core>>, publisher: &Publisher, prefix: &str) {
+async fn publish_health(core: &Arc<Mutex<Core>>, publisher: &Publisher, prefix: &str, state_file: &Path) {
     let items = {
-        let c = core.lock().unwrap_or_else(|p| p.into_inner());
-        health_json(&c, now_ns())
+        let mut c = core.lock().unwrap_or_else(|p| p.into_inner());
+        let now = now_ns();
+        // Time passing without data: the twins' no-data checks.
+        let mut events = Vec::new();
+        for o in c.tick(now) {
+            if let Output::Alarms(ev) = o {
+                events.extend(ev);
+            }
+        }
+        AlarmSink {
+            publisher: Some(publisher.clone()),
+            prefix: prefix.to_string(),
+            state_file: state_file.to_path_buf(),
+        }
+        .emit(&mut c, &events, now);
+        health_json(&c, now)
     };
     for (asset, body) in items {
         let topic = format!("{prefix}/{asset}/health");
@@ -287,8 +454,23 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
             s.path.display()
         );
     };
-    let core = Arc::new(Mutex::new(Core::new(&s)));
-    let topics = core.lock().map(|c| c.topics()).unwrap_or_default();
+    // The twins' model maps first (cached in the state directory; the first
+    // start computes them, with a progress bar on a terminal).
+    let maps = super::twin::maps(&s, true)?;
+    let mut core0 = Core::with_twins(&s, maps);
+    let state_file = s.state_dir.join("alarms.json");
+    AlarmSink {
+        publisher: None,
+        prefix: s.topic_prefix.clone(),
+        state_file: state_file.clone(),
+    }
+    .restore(&mut core0);
+    let core = Arc::new(Mutex::new(core0));
+    let mut topics = core.lock().map(|c| c.topics()).unwrap_or_default();
+    for a in &s.assets {
+        topics.push(format!("{}/{}/alarms/ack", s.topic_prefix, a.name));
+        topics.push(format!("{}/{}/alarms/shelve", s.topic_prefix, a.name));
+    }
     {
         let mut c = core.lock().unwrap_or_else(|p| p.into_inner());
         c.metrics
@@ -343,7 +525,20 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
     tracing::info!(topics = ?topics, "subscribing");
 
     let busy = Arc::new(AtomicI64::new(0));
+    let sink = AlarmSink {
+        publisher: Some(publisher.clone()),
+        prefix: s.topic_prefix.clone(),
+        state_file,
+    };
+    {
+        // Retained state right away: a restart shows the restored alarms.
+        let c = core.lock().unwrap_or_else(|p| p.into_inner());
+        for ai in 0..s.assets.len() {
+            sink.publish_state(&c, ai, now_ns());
+        }
+    }
     let mut processor = Processor {
+        sink,
         core: core.clone(),
         recorder,
         windows,
@@ -378,7 +573,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
         tokio::select! {
             _ = &mut signal => break,
             _ = &mut deadline => { tracing::info!("duration reached; shutting down"); break }
-            _ = health_tick.tick() => publish_health(&core, &publisher, &s.topic_prefix).await,
+            _ = health_tick.tick() => publish_health(&core, &publisher, &s.topic_prefix, &s.state_dir.join("alarms.json")).await,
             _ = wd_tick.tick(), if watchdog.is_some() => {
                 // Ping only while the analysis thread is not stuck on one message.
                 let since = busy.load(Ordering::Relaxed);
@@ -403,7 +598,13 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    publish_health(&core, &publisher, &s.topic_prefix).await;
+    publish_health(
+        &core,
+        &publisher,
+        &s.topic_prefix,
+        &s.state_dir.join("alarms.json"),
+    )
+    .await;
     let _ = publisher.try_publish(&online_topic, b"false".to_vec(), true);
     let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
     // Give the event loop a moment to send what is queued, then stop it.

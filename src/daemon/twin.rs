@@ -28,7 +28,7 @@ pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
 
 /// Loads or computes every asset's map.
 pub fn maps(s: &Settings, show_progress: bool) -> anyhow::Result<Vec<Option<Arc<SensitivityMap>>>> {
-    let dir = s.state_dir.join("cache");
+    let dir = s.cache_dir.clone();
     let mut out = Vec::new();
     for (ai, a) in s.assets.iter().enumerate() {
         let Some(spec) = spec_for(s, ai) else {

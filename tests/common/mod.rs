@@ -360,11 +360,29 @@ pub fn publish(port: u16, msgs: &[(String, Vec<u8>)]) {
 
 /// A daemon config for the tests, written into `dir`.
 pub fn write_config(dir: &Path, mqtt: &str, metrics_port: u16, extra_sensors: &str) -> PathBuf {
+    write_config_twin(dir, mqtt, metrics_port, extra_sensors, false)
+}
+
+/// The twin's model map is cached in one folder for all tests.
+pub fn twin_cache() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-cache")
+}
+
+/// As `write_config`, with the twin on (windows of 4096, as the bundled
+/// sessions) or off.
+pub fn write_config_twin(
+    dir: &Path,
+    mqtt: &str,
+    metrics_port: u16,
+    extra_sensors: &str,
+    twin: bool,
+) -> PathBuf {
     let machine = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/szlh420.toml");
     let text = format!(
         r#"
 [daemon]
 state_dir = "{state}"
+cache_dir = "{cache}"
 health_interval_s = 0.5
 
 {mqtt}
@@ -378,8 +396,10 @@ machine = "{machine}"
 [asset.speed]
 topic = "plant/mill-1/speed"
 [asset.analysis]
-window_samples = 1024
+window_samples = {window}
 overlap = 0.5
+[asset.twin]
+enabled = {twin}
 
 [[asset.sensor]]
 id = "A302-0017"
@@ -389,7 +409,9 @@ axes = {{ x = "+x", y = "+y" }}
 {extra_sensors}
 "#,
         state = dir.join("state").display(),
-        machine = machine.display()
+        cache = twin_cache().display(),
+        machine = machine.display(),
+        window = if twin { 4096 } else { 1024 },
     );
     let p = dir.join("rotortwin.toml");
     std::fs::write(&p, text).unwrap();

@@ -1,0 +1,221 @@
+//! The twin live: a bundled session's messages published over a real
+//! Mosquitto broker at an accelerated pace; `run` raises the same alarms as
+//! `replay`; Prometheus shows the estimates and alarm states; a restart of
+//! the daemon mid-session keeps the active alarms; acknowledgement works
+//! through the CLI and the MQTT command topic.
+
+mod common;
+
+use common::*;
+use rotortwin::alarm::Transition;
+use rotortwin::daemon::replay::{replay_with, ReplaySettings};
+use rotortwin::daemon::{config, Core, Output};
+use rotortwin::ingest::{ReplayOptions, SessionReader};
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+fn collect_events(
+    port: u16,
+    topic: &str,
+) -> (Arc<Mutex<Vec<serde_json::Value>>>, std::thread::JoinHandle<()>) {
+    let out = Arc::new(Mutex::new(Vec::new()));
+    let o2 = out.clone();
+    let topic = topic.to_string();
+    let h = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            let mut opts =
+                rumqttc::MqttOptions::new(format!("test-events-{}", free_port()), "127.0.0.1", port);
+            opts.set_keep_alive(Duration::from_secs(30));
+            let (client, mut el) = rumqttc::AsyncClient::new(opts, 64);
+            client.subscribe(&topic, rumqttc::QoS::AtLeastOnce).await.unwrap();
+            let end = tokio::time::Instant::now() + Duration::from_secs(240);
+            while tokio::time::Instant::now() < end {
+                match tokio::time::timeout(Duration::from_secs(1), el.poll()).await {
+                    Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::Publish(p)))) => {
+                        if let Ok(v) = serde_json::from_slice(&p.payload) {
+                            o2.lock().unwrap().push(v);
+                        }
+                        if p.payload.as_ref() == b"stop" {
+                            break;
+                        }
+                    }
+                    Ok(Err(_)) => tokio::time::sleep(Duration::from_millis(100)).await,
+                    _ => {}
+                }
+            }
+        });
+    });
+    (out, h)
+}
+
+fn raised(events: &[serde_json::Value]) -> Vec<(String, String, i64)> {
+    let mut v: Vec<(String, String, i64)> = events
+        .iter()
+        .filter(|e| e["transition"] == "raised")
+        .map(|e| {
+            (
+                e["kind"].as_str().unwrap().to_string(),
+                e["severity"].as_str().unwrap().to_string(),
+                e["time_ns"].as_i64().unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_restart() {
+    let Some(broker) = Mosquitto::start(false) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    let mqtt = format!(
+        "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"rt-twin\"\nreconnect_max_ms = 1000",
+        broker.port
+    );
+    let cfg = write_config_twin(dir.path(), &mqtt, mport, "", true);
+    let settings = config::load(&cfg).unwrap();
+    // The model map, computed or loaded once into the shared test cache, so
+    // the daemon starts from the cache.
+    let maps = rotortwin::daemon::twin::maps(&settings, false).unwrap();
+
+    let session = Path::new(env!("CARGO_MANIFEST_DIR")).join("replay/clearance-wear.mcap");
+    // Replay: the reference.
+    let mut want = Vec::new();
+    replay_with(
+        Core::with_twins(&settings, maps),
+        &session,
+        &ReplaySettings::default(),
+        |o, _| {
+            let ev = match o {
+                Output::Twin(s) => s.events.clone(),
+                Output::Alarms(e) => e.clone(),
+                _ => return,
+            };
+            for e in ev.into_iter().filter(|e| e.transition == Transition::Raised) {
+                want.push((
+                    e.kind.label().to_string(),
+                    e.severity.label().to_string(),
+                    e.time_ns,
+                ));
+            }
+        },
+    )
+    .unwrap();
+    want.sort();
+    assert_eq!(want.len(), 2, "{want:?}");
+
+    let msgs: Vec<(String, Vec<u8>)> = SessionReader::open(&session, ReplayOptions::default())
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.topic, m.payload)
+        })
+        .collect();
+    // Split at a capture boundary (a speed reading) after 60 % of the session.
+    let split = (msgs.len() * 6 / 10..msgs.len())
+        .find(|&i| msgs[i].0 == "plant/mill-1/speed")
+        .unwrap();
+
+    let (events, _h) = collect_events(broker.port, "rotortwin/mill-1/alarms/events");
+    let mut d = Daemon::start(&cfg, mport, &[]);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(120), |v| v == 1.0);
+    std::thread::sleep(Duration::from_millis(500));
+    // 600 s of session in a few seconds: an accelerated pace.
+    for chunk in msgs[..split].chunks(100) {
+        publish(broker.port, chunk);
+    }
+    let accepted = |d: &Daemon| d.metric(r#"rotortwin_ingest_messages_total{outcome="accepted"}"#);
+    let n1 = split as f64;
+    d.wait_metric(
+        r#"rotortwin_ingest_messages_total{outcome="accepted"}"#,
+        Duration::from_secs(60),
+        |v| v >= n1,
+    );
+    let alert = r#"rotortwin_alarm_active{asset="mill-1",kind="clearance",severity="alert"}"#;
+    assert_eq!(
+        d.metric(alert),
+        1.0,
+        "the clearance alert is active before the restart\n{}",
+        d.scrape()
+    );
+    let est = d.metric(r#"rotortwin_estimate{asset="mill-1",parameter="clearance_meters"}"#);
+    assert!(est > 40e-6 && est < 80e-6, "clearance estimate {est}");
+    assert!(d.metric(r#"rotortwin_estimate_sigma{asset="mill-1",parameter="clearance_meters"}"#) > 0.0);
+    assert!(d.stop().success());
+
+    // Restart: the active alarm is back before any new data.
+    let mut d = Daemon::start(&cfg, mport, &[]);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(60), |v| v == 1.0);
+    assert_eq!(
+        d.metric(alert),
+        1.0,
+        "restart keeps the active alarm\n{}",
+        d.scrape()
+    );
+    assert_eq!(accepted(&d), 0.0);
+    std::thread::sleep(Duration::from_millis(500));
+    for chunk in msgs[split..].chunks(100) {
+        publish(broker.port, chunk);
+    }
+    let n2 = (msgs.len() - split) as f64;
+    d.wait_metric(
+        r#"rotortwin_ingest_messages_total{outcome="accepted"}"#,
+        Duration::from_secs(60),
+        |v| v >= n2,
+    );
+    let danger = r#"rotortwin_alarm_active{asset="mill-1",kind="clearance",severity="danger"}"#;
+    assert_eq!(d.metric(danger), 1.0);
+    let unack = r#"rotortwin_alarm_unacknowledged{asset="mill-1",kind="clearance",severity="danger"}"#;
+    assert_eq!(d.metric(unack), 1.0);
+
+    // Acknowledge through the CLI (MQTT command topic).
+    let (st, out) = rotortwin(&[
+        "ack",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--asset",
+        "mill-1",
+        "--kind",
+        "clearance",
+        "--severity",
+        "danger",
+        "--by",
+        "test-operator",
+        "--comment",
+        "bearing replacement planned",
+    ]);
+    assert!(st.success(), "{out}");
+    d.wait_metric(unack, Duration::from_secs(10), |v| v == 0.0);
+    assert_eq!(d.metric(danger), 1.0, "acknowledged, still active");
+    assert!(d.stop().success());
+
+    std::thread::sleep(Duration::from_millis(500));
+    let got = raised(&events.lock().unwrap());
+    assert_eq!(got, want, "run (with a restart) raised the same alarms as replay");
+    let acked = events
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|e| e["transition"] == "acknowledged" && e["kind"] == "clearance");
+    assert!(acked, "the acknowledgement was published as an event");
+    // The retained state carries the acknowledgement for the audit trail.
+    let st = first_message(broker.port, "rotortwin/mill-1/alarms", Duration::from_secs(5)).unwrap();
+    let st: serde_json::Value = serde_json::from_slice(&st).unwrap();
+    let danger = st["alarms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["kind"] == "clearance" && a["severity"] == "danger")
+        .unwrap()
+        .clone();
+    assert_eq!(danger["state"], "acknowledged");
+    assert_eq!(danger["last_ack"]["by"], "test-operator");
+}
