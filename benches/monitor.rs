@@ -129,5 +129,44 @@ fn replay(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(monitor, bench, replay);
+/// Replay with the twin (issue 5): the bundled clearance-wear session (60
+/// captures of 4096 samples on two axes at 2560 Hz = 96 s of data) through
+/// the core with the twin's fit, filters, conformance and alarms. The real-
+/// time factor is 96 s over the time per iteration.
+fn twin(c: &mut Criterion) {
+    use rotortwin::daemon::replay::{replay_with, ReplaySettings};
+    use rotortwin::daemon::{config, Core};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("configs/rotortwin.toml")).unwrap();
+    let cache = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-cache");
+    let state = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("bench-state");
+    let text = text.replacen(
+        "[daemon]",
+        &format!(
+            "[daemon]\nstate_dir = \"{}\"\ncache_dir = \"{}\"",
+            state.display(),
+            cache.display()
+        ),
+        1,
+    );
+    let settings = config::parse(&text, &root.join("configs/rotortwin.toml")).unwrap();
+    let maps = rotortwin::daemon::twin::maps(&settings, false).unwrap();
+    let session = root.join("replay/clearance-wear.mcap");
+    let mut g = c.benchmark_group("twin");
+    g.throughput(Throughput::Elements(60 * 4096 * 2));
+    g.sample_size(20);
+    g.bench_function(
+        "replay the clearance-wear session with the twin (96 s of 2-axis data at 2560 Hz)",
+        |b| {
+            b.iter(|| {
+                let core = Core::with_twins(&settings, maps.clone());
+                let r = replay_with(core, &session, &ReplaySettings::default(), |_, _| {}).unwrap();
+                black_box(r.windows)
+            })
+        },
+    );
+    g.finish();
+}
+
+criterion_group!(monitor, bench, replay, twin);
 criterion_main!(monitor);

@@ -14,6 +14,7 @@ mod simulate;
 mod statics;
 mod sweep;
 mod synth;
+mod twinmap;
 
 use crate::machine::{self, Machine, MachineError, Override};
 use clap::{Args, Parser, Subcommand};
@@ -49,6 +50,7 @@ pub enum Command {
     Replay(replay::ReplayArgs),
     Synth(synth::SynthArgs),
     Ack(ack::AckArgs),
+    TwinMap(twinmap::TwinMapArgs),
 }
 
 /// Options shared by every command that reads a machine file.
@@ -155,6 +157,7 @@ pub fn main() -> ExitCode {
         Command::Replay(a) => replay::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Ack(a) => ack::run(a),
+        Command::TwinMap(a) => twinmap::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

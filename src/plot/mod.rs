@@ -6,6 +6,7 @@
 pub mod bifurcation;
 pub mod campbell;
 pub mod response;
+pub mod twin;
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
