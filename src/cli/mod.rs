@@ -122,6 +122,22 @@ pub(crate) fn write_file(path: &std::path::Path, contents: &str) -> Result<(), C
     })
 }
 
+/// A progress bar on a terminal (None otherwise: logs and pipes stay clean).
+pub fn progress_bar(len: u64, unit: &str, msg: String) -> Option<indicatif::ProgressBar> {
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return None;
+    }
+    let b = indicatif::ProgressBar::new(len);
+    b.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{msg}} [{{bar:40}}] {{pos}}/{{len}} {unit}, {{eta}} left"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    b.set_message(msg);
+    Some(b)
+}
+
 pub(crate) fn to_json<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string_pretty(v).expect("results serialise")
 }

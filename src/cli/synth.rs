@@ -38,17 +38,7 @@ pub fn run(a: &SynthArgs) -> Result<(), CliError> {
         sc.seed = seed;
     }
     let n = sc.session.captures as u64;
-    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        let b = indicatif::ProgressBar::new(n);
-        b.set_style(
-            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} captures, {eta} left")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        b.set_message(format!("synth {}", sc.name));
-        Some(b)
-    } else {
-        None
-    };
+    let bar = super::progress_bar(n, "captures", format!("synth {}", sc.name));
     let tick = || {
         if let Some(b) = &bar {
             b.inc(1);

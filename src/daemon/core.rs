@@ -808,7 +808,7 @@ impl Core {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::daemon::config;
     use std::f64::consts::PI;

@@ -120,3 +120,49 @@ pub fn replay_to_file(
     }
     Ok(r)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ingest::{ChannelKind, Recorder, RecorderOptions, SessionHeader};
+    use std::collections::HashMap;
+
+    #[test]
+    fn a_truncated_recording_should_count_its_error_and_keep_the_good_part() {
+        let s = crate::daemon::core::tests::settings();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.mcap");
+        let topic = "bs951/A302-0017/accel";
+        let kinds = HashMap::from([(topic.to_string(), ChannelKind::AccelJsonV1)]);
+        let opts = RecorderOptions {
+            chunk_bytes: 4096,
+            ..Default::default()
+        };
+        let mut r = Recorder::create(&path, opts, SessionHeader::default(), kinds).unwrap();
+        for seq in 0..64u64 {
+            let x: Vec<String> = (0..256)
+                .map(|i| format!("{:.4}", ((seq * 256 + i) as f64 * 0.3).sin()))
+                .collect();
+            let t0 = seq * 100_000_000;
+            let xs = x.join(",");
+            let p = format!(
+                r#"{{"sensor":"A302-0017","seq":{seq},"t0_ns":{t0},"fs_hz":2560.0,"unit":"m/s2","x":[{xs}],"y":[{xs}]}}"#
+            );
+            r.write(topic, seq * 100_000_000, p.as_bytes()).unwrap();
+        }
+        r.finish().unwrap();
+        let full = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &full[..full.len() * 2 / 3]).unwrap();
+        let rep = replay(&s, &path, &ReplaySettings::default(), |_, _| {}).unwrap();
+        assert!(rep.error.is_some());
+        assert!(rep.messages > 10 && rep.messages < 64, "{}", rep.messages);
+        assert!(rep.windows > 0);
+        let m = &rep.core.metrics;
+        let counted = m
+            .get("rotortwin_replay_errors_total", &[("reason", "truncated")])
+            .unwrap_or(0.0)
+            + m.get("rotortwin_replay_errors_total", &[("reason", "corrupt")])
+                .unwrap_or(0.0);
+        assert_eq!(counted, 1.0);
+    }
+}

@@ -51,16 +51,8 @@ pub fn maps(s: &Settings, show_progress: bool) -> anyhow::Result<Vec<Option<Arc<
         }
         let n = spec.speed_rpm.len() * spec.clearance_um.len() * spec.eccentricity_m.len();
         tracing::info!(asset = %a.name, points = n, "computing the twin's sensitivity map (cached afterwards)");
-        let bar = if show_progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-            let b = indicatif::ProgressBar::new(n as u64);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{msg} [{bar:40}] {pos}/{len} model runs, {eta} left",
-                )
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-            );
-            b.set_message(format!("twin map for {}", a.name));
-            Some(b)
+        let bar = if show_progress {
+            crate::cli::progress_bar(n as u64, "model runs", format!("twin map for {}", a.name))
         } else {
             None
         };

@@ -116,6 +116,25 @@ impl DecodeError {
     }
 }
 
+/// Checks every sample is finite and scales the axes to m/s^2 (shared by the
+/// decoders).
+pub(crate) fn scale_finite(axes: &mut [Option<Vec<f64>>; 3], scale: f64) -> Result<(), DecodeError> {
+    for (ai, axis) in axes.iter_mut().enumerate() {
+        if let Some(v) = axis {
+            for (index, s) in v.iter_mut().enumerate() {
+                if !s.is_finite() {
+                    return Err(DecodeError::NonFinite {
+                        axis: ['x', 'y', 'z'][ai],
+                        index,
+                    });
+                }
+                *s *= scale;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// One payload format. A real gateway's format is one more implementation.
 ///
 /// `topic` is where the payload arrived (MQTT topic or MCAP channel topic);
@@ -198,19 +217,7 @@ impl Decoder for JsonV1 {
         if n > self.limits.max_samples_per_axis {
             return Err(DecodeError::TooManySamples(n, self.limits.max_samples_per_axis));
         }
-        for (ai, axis) in axes.iter_mut().enumerate() {
-            if let Some(v) = axis {
-                for (index, s) in v.iter_mut().enumerate() {
-                    if !s.is_finite() {
-                        return Err(DecodeError::NonFinite {
-                            axis: ['x', 'y', 'z'][ai],
-                            index,
-                        });
-                    }
-                    *s *= scale;
-                }
-            }
-        }
+        scale_finite(&mut axes, scale)?;
         Ok(Decoded::Accel(AccelBlock {
             sensor: b.sensor,
             seq: b.seq,

@@ -158,6 +158,31 @@ fn now_ns() -> i64 {
         .unwrap_or(0)
 }
 
+/// After a connection error: report it, then wait out the backoff (or a
+/// stop). Returns false when the source should end.
+async fn after_error(
+    tx: &mpsc::Sender<SourceEvent>,
+    backoff: &mut Backoff,
+    stop: &mut watch::Receiver<bool>,
+    error: String,
+) -> bool {
+    let d = backoff.next_delay_ms();
+    if tx
+        .send(SourceEvent::Disconnected {
+            error,
+            retry_in_ms: d,
+        })
+        .await
+        .is_err()
+    {
+        return false;
+    }
+    tokio::select! {
+        _ = tokio::time::sleep(Duration::from_millis(d)) => true,
+        _ = stop.changed() => !*stop.borrow(),
+    }
+}
+
 fn transport(s: &MqttSettings) -> rumqttc::Transport {
     match &s.tls {
         None => rumqttc::Transport::Tcp,
@@ -236,20 +261,8 @@ pub fn spawn(
                         Ok(Event::Outgoing(Outgoing::Disconnect)) => break,
                         Ok(_) => continue,
                         Err(e) => {
-                            let d = backoff.next_delay_ms();
-                            if tx
-                                .send(SourceEvent::Disconnected {
-                                    error: e.to_string(),
-                                    retry_in_ms: d,
-                                })
-                                .await
-                                .is_err()
-                            {
+                            if !after_error(&tx, &mut backoff, &mut stop, e.to_string()).await {
                                 break;
-                            }
-                            tokio::select! {
-                                _ = tokio::time::sleep(Duration::from_millis(d)) => {}
-                                _ = stop.changed() => { if *stop.borrow() { break } }
                             }
                             continue;
                         }
@@ -310,20 +323,8 @@ pub fn spawn(
                         Ok(Event::Outgoing(Outgoing::Disconnect)) => break,
                         Ok(_) => continue,
                         Err(e) => {
-                            let d = backoff.next_delay_ms();
-                            if tx
-                                .send(SourceEvent::Disconnected {
-                                    error: e.to_string(),
-                                    retry_in_ms: d,
-                                })
-                                .await
-                                .is_err()
-                            {
+                            if !after_error(&tx, &mut backoff, &mut stop, e.to_string()).await {
                                 break;
-                            }
-                            tokio::select! {
-                                _ = tokio::time::sleep(Duration::from_millis(d)) => {}
-                                _ = stop.changed() => { if *stop.borrow() { break } }
                             }
                             continue;
                         }

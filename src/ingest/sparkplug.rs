@@ -20,7 +20,7 @@
 //! A DBIRTH declares metric aliases; DDATA may then name metrics by alias
 //! only. Birth and death certificates are [`Decoded::Control`].
 
-use super::decode::{AccelBlock, DecodeError, DecodeLimits, Decoded, Decoder, SpeedSample, G0};
+use super::decode::{scale_finite, AccelBlock, DecodeError, DecodeLimits, Decoded, Decoder, SpeedSample, G0};
 use prost::Message;
 use std::collections::HashMap;
 
@@ -264,19 +264,7 @@ impl Decoder for SparkplugB {
         let t0_ns = t0_ns
             .or(ts_ns)
             .ok_or_else(|| DecodeError::BadMetric("t0_ns".into()))?;
-        for (ai, axis) in axes.iter_mut().enumerate() {
-            if let Some(v) = axis {
-                for (index, s) in v.iter_mut().enumerate() {
-                    if !s.is_finite() {
-                        return Err(DecodeError::NonFinite {
-                            axis: ['x', 'y', 'z'][ai],
-                            index,
-                        });
-                    }
-                    *s *= scale;
-                }
-            }
-        }
+        scale_finite(&mut axes, scale)?;
         Ok(Decoded::Accel(AccelBlock {
             sensor: device.chars().take(128).collect(),
             seq,

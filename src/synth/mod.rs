@@ -495,10 +495,9 @@ mod tests {
             start: 0.2,
             end: 0.8,
         };
-        assert_eq!(
-            (r.at(0.0), r.at(0.2), r.at(0.5), r.at(0.8), r.at(1.0)),
-            (10.0, 10.0, 45.0, 80.0, 80.0)
-        );
+        for (f, want) in [(0.0, 10.0), (0.2, 10.0), (0.5, 45.0), (0.8, 80.0), (1.0, 80.0)] {
+            assert!((r.at(f) - want).abs() < 1e-12, "{f}: {}", r.at(f));
+        }
         let s = Course {
             kind: "step".into(),
             from: 0.1,

@@ -97,6 +97,9 @@ pub fn key(machine_sha256: &str, spec: &MapSpec) -> String {
     h.update(machine_sha256.as_bytes());
     h.update(serde_json::to_vec(spec).unwrap_or_default());
     h.update(env!("CARGO_PKG_VERSION").as_bytes());
+    // Bumped whenever the sensor model or the features change, so a cache
+    // made by other code is never reused.
+    h.update(b"rotortwin-map-format-2");
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 

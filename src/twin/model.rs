@@ -153,8 +153,10 @@ pub fn sensor_accel(
         what: "twin probe",
         detail: "the time response recorded no probe".into(),
     })?;
-    // Cut-off at 0.4 fs: flat to 1 kHz at 2560 Hz, stop band past Nyquist.
-    let h = lowpass_fir(0.4 / k as f64, 16 * k + 1);
+    // Cut-off at 0.45 fs with 64 k + 1 taps: flat (0.5 %) to 1 kHz at
+    // 2560 Hz, the ISO band, and past -70 dB well before 1.8 kHz (the third
+    // mesh harmonic, which would alias to 760 Hz).
+    let h = lowpass_fir(0.45 / k as f64, 64 * k + 1);
     let take = |a: &[f64]| -> Vec<f64> {
         let y = decimate(a, &h, k);
         let start = y.len().saturating_sub(spec.samples + filter_pad / 2);
@@ -172,7 +174,7 @@ mod tests {
         // At 4 x 2560 Hz: a 1000 Hz tone passes within 0.5 %, 1800 Hz (the
         // third mesh harmonic, which would alias to 760 Hz) is down > 60 dB.
         let fs = 10_240.0;
-        let h = lowpass_fir(0.1, 65);
+        let h = lowpass_fir(0.45 / 4.0, 257);
         let gain = |f: f64| {
             let (mut re, mut im) = (0.0, 0.0);
             for (i, v) in h.iter().enumerate() {
@@ -192,8 +194,8 @@ mod tests {
         let x: Vec<f64> = (0..4096)
             .map(|i| (2.0 * PI * 600.0 * i as f64 / fs).sin())
             .collect();
-        let y = decimate(&x, &lowpass_fir(0.1, 65), 4);
-        for (j, v) in y.iter().enumerate().skip(20).take(900) {
+        let y = decimate(&x, &lowpass_fir(0.45 / 4.0, 257), 4);
+        for (j, v) in y.iter().enumerate().skip(40).take(900) {
             let want = (2.0 * PI * 600.0 * (4 * j) as f64 / fs).sin();
             assert!((v - want).abs() < 0.01, "{j}: {v} vs {want}");
         }
