@@ -194,6 +194,128 @@ fn transport(s: &MqttSettings) -> rumqttc::Transport {
     }
 }
 
+/// One poll of an event loop, in protocol-neutral terms.
+enum Polled {
+    ConnAck {
+        session_present: bool,
+    },
+    Publish {
+        topic: String,
+        payload: Bytes,
+    },
+    /// Our own DISCONNECT went out: a deliberate end.
+    Disconnected,
+    Other,
+    Error(String),
+}
+
+/// What the polling task needs of an MQTT 3.1.1 or 5 event loop.
+trait EventLoop: Send {
+    fn poll(&mut self) -> impl std::future::Future<Output = Polled> + Send;
+    fn subscribe(&self, topic: &str);
+}
+
+struct V311Loop {
+    el: rumqttc::EventLoop,
+    client: rumqttc::AsyncClient,
+}
+
+impl EventLoop for V311Loop {
+    async fn poll(&mut self) -> Polled {
+        use rumqttc::{Event, Outgoing, Packet};
+        match self.el.poll().await {
+            Ok(Event::Incoming(Packet::ConnAck(ack))) => Polled::ConnAck {
+                session_present: ack.session_present,
+            },
+            Ok(Event::Incoming(Packet::Publish(p))) => Polled::Publish {
+                topic: p.topic,
+                payload: p.payload,
+            },
+            Ok(Event::Outgoing(Outgoing::Disconnect)) => Polled::Disconnected,
+            Ok(_) => Polled::Other,
+            Err(e) => Polled::Error(e.to_string()),
+        }
+    }
+    fn subscribe(&self, topic: &str) {
+        let _ = self.client.try_subscribe(topic, rumqttc::QoS::AtLeastOnce);
+    }
+}
+
+struct V5Loop {
+    el: rumqttc::v5::EventLoop,
+    client: rumqttc::v5::AsyncClient,
+}
+
+impl EventLoop for V5Loop {
+    async fn poll(&mut self) -> Polled {
+        use rumqttc::v5::mqttbytes::v5::Packet;
+        use rumqttc::v5::Event;
+        use rumqttc::Outgoing;
+        match self.el.poll().await {
+            Ok(Event::Incoming(Packet::ConnAck(ack))) => Polled::ConnAck {
+                session_present: ack.session_present,
+            },
+            Ok(Event::Incoming(Packet::Publish(p))) => Polled::Publish {
+                topic: String::from_utf8_lossy(&p.topic).into_owned(),
+                payload: p.payload,
+            },
+            Ok(Event::Outgoing(Outgoing::Disconnect)) => Polled::Disconnected,
+            Ok(_) => Polled::Other,
+            Err(e) => Polled::Error(e.to_string()),
+        }
+    }
+    fn subscribe(&self, topic: &str) {
+        let _ = self
+            .client
+            .try_subscribe(topic, rumqttc::v5::mqttbytes::QoS::AtLeastOnce);
+    }
+}
+
+/// The polling task, the same for both protocols: resubscribe on a ConnAck
+/// without a session, forward messages, back off after errors, end on stop.
+async fn drive<L: EventLoop>(
+    mut el: L,
+    s: MqttSettings,
+    topics: Vec<String>,
+    tx: mpsc::Sender<SourceEvent>,
+    mut stop: watch::Receiver<bool>,
+) {
+    let mut backoff = Backoff::new(s.reconnect_initial_ms, s.reconnect_max_ms);
+    loop {
+        let ev = tokio::select! {
+            ev = el.poll() => ev,
+            _ = stop.changed() => { if *stop.borrow() { break } else { continue } }
+        };
+        let out = match ev {
+            Polled::ConnAck { session_present } => {
+                backoff.reset();
+                if !session_present {
+                    for t in &topics {
+                        el.subscribe(t);
+                    }
+                }
+                SourceEvent::Connected { session_present }
+            }
+            Polled::Publish { topic, payload } => SourceEvent::Message {
+                topic,
+                payload,
+                recv_ns: now_ns(),
+            },
+            Polled::Disconnected => break,
+            Polled::Other => continue,
+            Polled::Error(e) => {
+                if !after_error(&tx, &mut backoff, &mut stop, e).await {
+                    break;
+                }
+                continue;
+            }
+        };
+        if tx.send(out).await.is_err() {
+            break;
+        }
+    }
+}
+
 /// A last will: `<will_topic>` gets `{"online":false}` retained if we vanish.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Will {
@@ -208,7 +330,7 @@ pub fn spawn(
     topics: Vec<String>,
     will: Option<Will>,
     tx: mpsc::Sender<SourceEvent>,
-    mut stop: watch::Receiver<bool>,
+    stop: watch::Receiver<bool>,
 ) -> (Publisher, tokio::task::JoinHandle<()>) {
     install_crypto_provider();
     let cap = 256;
@@ -230,55 +352,23 @@ pub fn spawn(
                     true,
                 ));
             }
-            let (client, mut el) = rumqttc::AsyncClient::new(o, cap);
-            let sub = client.clone();
-            let task = tokio::spawn(async move {
-                let mut backoff = Backoff::new(s.reconnect_initial_ms, s.reconnect_max_ms);
-                loop {
-                    let ev = tokio::select! {
-                        ev = el.poll() => ev,
-                        _ = stop.changed() => { if *stop.borrow() { break } else { continue } }
-                    };
-                    use rumqttc::{Event, Outgoing, Packet};
-                    let out = match ev {
-                        Ok(Event::Incoming(Packet::ConnAck(ack))) => {
-                            backoff.reset();
-                            if !ack.session_present {
-                                for t in &topics {
-                                    let _ = sub.try_subscribe(t.clone(), rumqttc::QoS::AtLeastOnce);
-                                }
-                            }
-                            SourceEvent::Connected {
-                                session_present: ack.session_present,
-                            }
-                        }
-                        Ok(Event::Incoming(Packet::Publish(p))) => SourceEvent::Message {
-                            topic: p.topic,
-                            payload: p.payload,
-                            recv_ns: now_ns(),
-                        },
-                        // Our own DISCONNECT went out: a deliberate end.
-                        Ok(Event::Outgoing(Outgoing::Disconnect)) => break,
-                        Ok(_) => continue,
-                        Err(e) => {
-                            if !after_error(&tx, &mut backoff, &mut stop, e.to_string()).await {
-                                break;
-                            }
-                            continue;
-                        }
-                    };
-                    if tx.send(out).await.is_err() {
-                        break;
-                    }
-                }
-            });
+            let (client, el) = rumqttc::AsyncClient::new(o, cap);
+            let task = tokio::spawn(drive(
+                V311Loop {
+                    el,
+                    client: client.clone(),
+                },
+                s,
+                topics,
+                tx,
+                stop,
+            ));
             (Publisher::V311(client), task)
         }
         Protocol::V5 => {
-            use rumqttc::v5::mqttbytes::v5::{LastWill, Packet};
+            use rumqttc::v5::mqttbytes::v5::LastWill;
             use rumqttc::v5::mqttbytes::QoS;
-            use rumqttc::v5::{AsyncClient, Event, MqttOptions};
-            use rumqttc::Outgoing;
+            use rumqttc::v5::{AsyncClient, MqttOptions};
             let mut o = MqttOptions::new(&s.client_id, &s.host, s.port);
             o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
                 .set_clean_start(s.clean_session)
@@ -293,47 +383,17 @@ pub fn spawn(
             if let Some(w) = will {
                 o.set_last_will(LastWill::new(w.topic, w.payload, QoS::AtLeastOnce, true, None));
             }
-            let (client, mut el) = AsyncClient::new(o, cap);
-            let sub = client.clone();
-            let task = tokio::spawn(async move {
-                let mut backoff = Backoff::new(s.reconnect_initial_ms, s.reconnect_max_ms);
-                loop {
-                    let ev = tokio::select! {
-                        ev = el.poll() => ev,
-                        _ = stop.changed() => { if *stop.borrow() { break } else { continue } }
-                    };
-                    let out = match ev {
-                        Ok(Event::Incoming(Packet::ConnAck(ack))) => {
-                            backoff.reset();
-                            if !ack.session_present {
-                                for t in &topics {
-                                    let _ = sub.try_subscribe(t.clone(), QoS::AtLeastOnce);
-                                }
-                            }
-                            SourceEvent::Connected {
-                                session_present: ack.session_present,
-                            }
-                        }
-                        Ok(Event::Incoming(Packet::Publish(p))) => SourceEvent::Message {
-                            topic: String::from_utf8_lossy(&p.topic).into_owned(),
-                            payload: p.payload,
-                            recv_ns: now_ns(),
-                        },
-                        // Our own DISCONNECT went out: a deliberate end.
-                        Ok(Event::Outgoing(Outgoing::Disconnect)) => break,
-                        Ok(_) => continue,
-                        Err(e) => {
-                            if !after_error(&tx, &mut backoff, &mut stop, e.to_string()).await {
-                                break;
-                            }
-                            continue;
-                        }
-                    };
-                    if tx.send(out).await.is_err() {
-                        break;
-                    }
-                }
-            });
+            let (client, el) = AsyncClient::new(o, cap);
+            let task = tokio::spawn(drive(
+                V5Loop {
+                    el,
+                    client: client.clone(),
+                },
+                s,
+                topics,
+                tx,
+                stop,
+            ));
             (Publisher::V5(client), task)
         }
     }
