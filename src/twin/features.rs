@@ -95,6 +95,16 @@ fn half_peak_to_peak(x: &[f64]) -> f64 {
 
 /// Features of a two-direction window (x, y) [m/s^2] at `fs_hz`.
 pub fn features(x: &[f64], y: &[f64], fs_hz: f64, lines: Lines) -> Features {
+    let spectra = [
+        amplitude_spectrum(x, fs_hz, Window::Hann),
+        amplitude_spectrum(y, fs_hz, Window::Hann),
+    ];
+    from_spectra(x, y, &spectra, lines)
+}
+
+/// Features from the windows' Hann amplitude spectra (computed once by the
+/// caller, who may need them for more than the features).
+pub fn from_spectra(x: &[f64], y: &[f64], spectra: &[Spectrum; 2], lines: Lines) -> Features {
     let mut out = Features {
         values: [0.0; N],
         noise: [0.0; N],
@@ -103,21 +113,20 @@ pub fn features(x: &[f64], y: &[f64], fs_hz: f64, lines: Lines) -> Features {
         amplitude: [half_peak_to_peak(x), half_peak_to_peak(y)],
         spread: [0.0; N],
     };
-    for (d, sig) in [x, y].iter().enumerate() {
-        let s = amplitude_spectrum(sig, fs_hz, Window::Hann);
+    for (d, s) in spectra.iter().enumerate() {
         // The mesh line is searched over +-1.5 % (speed error, wander within
         // the window); it is the strongest line, so the largest bin is it.
         let search = ((0.015 * lines.mesh_hz / s.resolution_hz.max(1e-9)).round() as usize).max(3);
-        let mesh = line_near(&s, lines.mesh_hz, search);
-        let vc = line_near(&s, lines.vc_hz, 2);
-        let (band, mode, nb) = band_rms(&s, BAND_HZ.0, BAND_HZ.1);
-        let (rms, _, nr) = band_rms(&s, 10.0, 1000.0);
+        let mesh = line_near(s, lines.mesh_hz, search);
+        let vc = line_near(s, lines.vc_hz, 2);
+        let (band, mode, nb) = band_rms(s, BAND_HZ.0, BAND_HZ.1);
+        let (rms, _, nr) = band_rms(s, 10.0, 1000.0);
         // Noise of a line: the local floor (Rayleigh-distributed bins: their
         // median is close to the noise amplitude); of a band RMS: the floor
         // spread over the band's bins.
-        let fl_mesh = floor_near(&s, lines.mesh_hz);
-        let fl_vc = floor_near(&s, lines.vc_hz);
-        let fl_band = floor_near(&s, (BAND_HZ.0 + BAND_HZ.1) / 2.0);
+        let fl_mesh = floor_near(s, lines.mesh_hz);
+        let fl_vc = floor_near(s, lines.vc_hz);
+        let fl_band = floor_near(s, (BAND_HZ.0 + BAND_HZ.1) / 2.0);
         out.values[d] = mesh.amplitude_m_per_s2;
         out.values[2 + d] = vc.amplitude_m_per_s2;
         out.values[4 + d] = band;

@@ -14,7 +14,7 @@ pub mod model;
 
 use crate::alarm::{Alarm, AlarmConfig, Direction, State, Transition};
 use estimator::{fit, FitConfig, Tracker};
-use features::{features, Features};
+use features::Features;
 use map::SensitivityMap;
 use model::Params;
 use serde::{Deserialize, Serialize};
@@ -430,7 +430,11 @@ impl AssetTwin {
                 mesh_hz: self.lines.mesh_hz * speed_rpm / self.nominal_speed(),
                 vc_hz: self.lines.vc_hz * speed_rpm / self.nominal_speed(),
             };
-            let m = features(x, y, fs_hz, lines);
+            let spectra = [
+                crate::analysis::amplitude_spectrum(x, fs_hz, crate::analysis::Window::Hann),
+                crate::analysis::amplitude_spectrum(y, fs_hz, crate::analysis::Window::Hann),
+            ];
+            let m = features::from_spectra(x, y, &spectra, lines);
             let cfg = FitConfig {
                 model_floor: self.cfg.model_floor,
                 ..Default::default()
@@ -443,10 +447,6 @@ impl AssetTwin {
             let est = self.tracker.params();
             let pred = self.map.predict(speed_rpm, est);
             let near = *self.map.nearest(speed_rpm, est);
-            let spectra = [
-                crate::analysis::amplitude_spectrum(x, fs_hz, crate::analysis::Window::Hann),
-                crate::analysis::amplitude_spectrum(y, fs_hz, crate::analysis::Window::Hann),
-            ];
             let c = self.conformance(&m, &pred, &near, &spectra);
             self.evaluated += 1;
             if c.pass {
