@@ -147,23 +147,20 @@ fn check(o: &Outcome, name: &str) {
     let last = o.truth.last().unwrap();
     let e_err = (o.eccentricity_m.0 - last.eccentricity_m).abs() / last.eccentricity_m;
     assert!(e_err < 0.10, "{name}: eccentricity error {e_err}");
-    // Clearance: within 10 % where the varying-compliance line stands out of
-    // the noise (truth >= 40 um); below that the data hold only a few um of
-    // information (docs/twin.md): within 2 sigma, with sigma under 5 um.
+    // Clearance: within 10 % of the truth (the acceptance figure), with a
+    // sigma that covers the error.
     let c_err = (o.clearance_um.0 - last.clearance_um).abs();
-    if last.clearance_um >= 40.0 {
-        assert!(
-            c_err / last.clearance_um < 0.10,
-            "{name}: clearance error {c_err} um"
-        );
-    } else {
-        assert!(
-            c_err <= 2.0 * o.clearance_um.1 && o.clearance_um.1 < 5.0,
-            "{name}: clearance {:?} vs truth {}",
-            o.clearance_um,
-            last.clearance_um
-        );
-    }
+    assert!(
+        c_err / last.clearance_um < 0.10,
+        "{name}: clearance {:?} vs truth {}",
+        o.clearance_um,
+        last.clearance_um
+    );
+    assert!(
+        c_err <= 2.0 * o.clearance_um.1,
+        "{name}: clearance error {c_err} um is beyond 2 sigma ({} um)",
+        o.clearance_um.1
+    );
 }
 
 #[test]

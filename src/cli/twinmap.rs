@@ -27,8 +27,10 @@ pub fn run(a: &TwinMapArgs) -> Result<(), CliError> {
         let dir = a.out.join(&asset.name);
         crate::plot::twin::draw(&map, speed, &dir, "features_vs_clearance")?;
         // Sensitivities: d ln(feature) per +10 um of clearance and per +0.5 mm
-        // of eccentricity, by central differences on the map.
-        let mut csv = String::from("clearance_um,eccentricity_m,feature,value_m_per_s2,dln_per_10um_clearance,dln_per_0p5mm_eccentricity\n");
+        // of eccentricity, by central differences on the map, and the map's
+        // spread (window-to-window and roughness, ln units) at the point:
+        // a sensitivity well under the spread carries little information.
+        let mut csv = String::from("clearance_um,eccentricity_m,feature,value_m_per_s2,dln_per_10um_clearance,dln_per_0p5mm_eccentricity,spread_ln\n");
         let mut rows = Vec::new();
         for c in [10.0, 40.0, 70.0] {
             let e = 0.1;
@@ -47,9 +49,13 @@ pub fn run(a: &TwinMapArgs) -> Result<(), CliError> {
             for k in 0..N {
                 let dc = fc1.values[k].max(1e-12).ln() - fc0.values[k].max(1e-12).ln();
                 let de = fe1.values[k].max(1e-12).ln() - fe0.values[k].max(1e-12).ln();
-                let _ = writeln!(csv, "{c},{e},{},{:.6e},{dc:.4},{de:.4}", NAMES[k], f0.values[k]);
+                let _ = writeln!(
+                    csv,
+                    "{c},{e},{},{:.6e},{dc:.4},{de:.4},{:.4}",
+                    NAMES[k], f0.values[k], f0.spread[k]
+                );
                 rows.push(serde_json::json!({"clearance_um": c, "eccentricity_m": e, "feature": NAMES[k],
-                    "value_m_per_s2": f0.values[k], "dln_per_10um_clearance": dc, "dln_per_0p5mm_eccentricity": de}));
+                    "value_m_per_s2": f0.values[k], "dln_per_10um_clearance": dc, "dln_per_0p5mm_eccentricity": de, "spread_ln": f0.spread[k]}));
             }
         }
         super::write_file(&dir.join("sensitivity.csv"), &csv)?;

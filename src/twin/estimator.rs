@@ -1,6 +1,7 @@
 //! Drift estimation: a weighted least-squares fit of (clearance,
 //! eccentricity) to one window's features through the sensitivity map, then
-//! a Kalman filter (random walk) over the windows.
+//! filters over the windows: a grid Bayes filter for clearance (its
+//! likelihood is far from Gaussian), a Kalman filter for eccentricity.
 //!
 //! Residual of feature i, in log: `(ln m_i - ln p_i) / sigma_i` with
 //! `sigma_i^2 = model_floor^2 + (n_i / m_i)^2` (n_i: the noise under the
@@ -36,7 +37,7 @@ impl Default for FitConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fit {
     pub params: Params,
     /// Covariance of (clearance [m], eccentricity [m]).
@@ -44,6 +45,12 @@ pub struct Fit {
     pub chi2: f64,
     /// Features that took part uncensored.
     pub used: usize,
+    /// The window's log-likelihood of clearance, marginal over
+    /// eccentricity (0 at its maximum), on a uniform grid from `c0_m` in
+    /// steps of `dc_m`.
+    pub clearance_loglik: Vec<f64>,
+    pub c0_m: f64,
+    pub dc_m: f64,
 }
 
 fn chi2(map: &SensitivityMap, m: &Features, speed: f64, p: Params, cfg: &FitConfig) -> f64 {
@@ -88,7 +95,20 @@ fn used(m: &Features, cfg: &FitConfig) -> usize {
 /// varying-compliance line rising out of the noise), so chi^2 can have
 /// several minima; the posterior spread then says so, where a curvature at
 /// one minimum would claim a precision the data do not have.
-pub fn fit(map: &SensitivityMap, m: &Features, speed_rpm: f64, cfg: &FitConfig) -> Option<Fit> {
+///
+/// `e_belief`: the eccentricity filter's prediction (mean, sigma) [m]. The
+/// window's likelihood of clearance is the joint one weighted by it, so
+/// that the clearance filter sees the clearances that go with the
+/// eccentricity the windows so far support (the two trade off in the
+/// support band). The fit's own mean and covariance do not use it: the
+/// eccentricity filter would count it twice.
+pub fn fit(
+    map: &SensitivityMap,
+    m: &Features,
+    speed_rpm: f64,
+    cfg: &FitConfig,
+    e_belief: Option<(f64, f64)>,
+) -> Option<Fit> {
     let n_used = used(m, cfg);
     if n_used == 0 {
         return None;
@@ -120,12 +140,17 @@ pub fn fit(map: &SensitivityMap, m: &Features, speed_rpm: f64, cfg: &FitConfig) 
     }
     let birge = (best.0 / n_used as f64).max(1.0);
     let (mut sw, mut mc, mut me) = (0.0, 0.0, 0.0);
-    for &(c, e, v) in &pts {
+    let mut marginal = vec![0.0; nc + 1];
+    for (k, &(c, e, v)) in pts.iter().enumerate() {
         let w = (-(v - best.0) / (2.0 * birge)).exp();
         sw += w;
         mc += w * c;
         me += w * e;
+        let prior = e_belief.map_or(1.0, |(em, es)| (-0.5 * ((e - em) / es.max(1e-9)).powi(2)).exp());
+        marginal[k / (ne + 1)] += w * prior;
     }
+    let top = marginal.iter().cloned().fold(0.0, f64::max).max(1e-300);
+    let clearance_loglik = marginal.iter().map(|w| (w / top).max(1e-300).ln()).collect();
     mc /= sw;
     me /= sw;
     let (mut vcc, mut vee, mut vce) = (0.0, 0.0, 0.0);
@@ -150,19 +175,200 @@ pub fn fit(map: &SensitivityMap, m: &Features, speed_rpm: f64, cfg: &FitConfig) 
         cov,
         chi2: best.0,
         used: n_used,
+        clearance_loglik,
+        c0_m: c0,
+        dc_m: (c1 - c0) / nc as f64,
     })
 }
 
-/// The drift filters: clearance with a constant-rate (wear) model, state
-/// (c, dc per window) with white rate changes of `q[0]` per window^2;
-/// eccentricity with a random walk of `q[1]` per window (it moves in steps,
-/// when a roller is reset or worn). Each takes the fit's marginal variance;
-/// a fit more than 5 sigma from the prediction is down-weighted, not trusted.
+/// The clearance filter: a grid over (clearance, wear rate per window),
+/// with the probability of each cell.
+///
+/// Why a grid and not a Kalman filter: at small clearance one window's
+/// likelihood of clearance has a narrow peak and a long, shallow tail (the
+/// support band and the VC line say little above the peak; chi^2 rises by
+/// only 3-5 over 40-100 um). A Kalman filter must take each window as a mean
+/// and a variance. The mean of such a likelihood sits far up the tail (it
+/// read 20 um for a true 10 um), and a filter of those means is biased by as
+/// much. Multiplying the likelihoods instead lets the tails die out: five
+/// windows that each put the tail 5 chi^2 above the peak put it 25 above.
+///
+/// - **Predict.** Each cell moves by its rate (a constant-rate wear model);
+///   the rate diffuses by `q_rate` per window (white rate changes); a share
+///   [`JUMP`] of the probability is spread uniformly, so a step the model
+///   does not foresee (a bearing changed, a re-shimmed housing) is found
+///   within a few windows.
+/// - **Update.** Each cell is weighted by the window's likelihood of its
+///   clearance, with a floor of exp(-8) (4 sigma): one wild window can
+///   lower a clearance by at most that factor, as the Kalman filter's gate
+///   did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClearanceGrid {
+    pub c0_m: f64,
+    pub dc_m: f64,
+    pub nc: usize,
+    pub r0_m: f64,
+    pub dr_m: f64,
+    pub nr: usize,
+    /// Probability of each cell, clearance-major.
+    pub p: Vec<f64>,
+}
+
+/// Share of the probability spread uniformly at each prediction.
+pub const JUMP: f64 = 1e-6;
+/// Floor of a window's log-likelihood.
+pub const LOGLIK_FLOOR: f64 = -8.0;
+
+impl ClearanceGrid {
+    /// Clearance `0..=c_max_m` in steps of `dc_m`, rate `r_min..=r_max`
+    /// [m per window] in steps of `dr_m`; Gaussian prior.
+    pub fn new(
+        c_max_m: f64,
+        dc_m: f64,
+        rate: (f64, f64, f64),
+        prior_c: (f64, f64),
+        prior_r_sigma: f64,
+    ) -> Self {
+        let nc = (c_max_m / dc_m).round() as usize + 1;
+        let (r_min, r_max, dr_m) = rate;
+        let nr = ((r_max - r_min) / dr_m).round() as usize + 1;
+        let mut p = vec![0.0; nc * nr];
+        for i in 0..nc {
+            let c = i as f64 * dc_m;
+            for j in 0..nr {
+                let r = r_min + j as f64 * dr_m;
+                p[i * nr + j] =
+                    (-0.5 * ((c - prior_c.0) / prior_c.1).powi(2) - 0.5 * (r / prior_r_sigma).powi(2)).exp();
+            }
+        }
+        let mut g = ClearanceGrid {
+            c0_m: 0.0,
+            dc_m,
+            nc,
+            r0_m: r_min,
+            dr_m,
+            nr,
+            p,
+        };
+        g.normalise();
+        g
+    }
+
+    fn normalise(&mut self) {
+        let s: f64 = self.p.iter().sum();
+        if s > 0.0 && s.is_finite() {
+            self.p.iter_mut().for_each(|v| *v /= s);
+        } else {
+            let u = 1.0 / self.p.len() as f64;
+            self.p.iter_mut().for_each(|v| *v = u);
+        }
+    }
+
+    fn clearance(&self, i: usize) -> f64 {
+        self.c0_m + i as f64 * self.dc_m
+    }
+
+    fn rate(&self, j: usize) -> f64 {
+        self.r0_m + j as f64 * self.dr_m
+    }
+
+    /// One window of wear, with rate changes of `q_rate` [m/window^2].
+    pub fn predict(&mut self, q_rate: f64) {
+        let (nc, nr) = (self.nc, self.nr);
+        let mut moved = vec![0.0; nc * nr];
+        // Move each rate's column by its rate (mass split between the two
+        // cells it lands between; kept within the grid at its ends).
+        for j in 0..nr {
+            let shift = self.rate(j) / self.dc_m;
+            let (whole, frac) = (shift.floor(), shift - shift.floor());
+            for i in 0..nc {
+                let v = self.p[i * nr + j];
+                if v == 0.0 {
+                    continue;
+                }
+                let to = i as f64 + whole;
+                for (t, w) in [(to, 1.0 - frac), (to + 1.0, frac)] {
+                    let t = t.clamp(0.0, (nc - 1) as f64) as usize;
+                    moved[t * nr + j] += w * v;
+                }
+            }
+        }
+        // Rate diffusion: a Gaussian kernel over the rate cells, renormalised
+        // at the grid's ends.
+        let s = (q_rate / self.dr_m).max(1e-9);
+        let half = (3.0 * s).ceil() as isize;
+        let kernel: Vec<f64> = (-half..=half)
+            .map(|k| (-0.5 * (k as f64 / s).powi(2)).exp())
+            .collect();
+        for i in 0..nc {
+            let row = &moved[i * nr..(i + 1) * nr];
+            for j in 0..nr {
+                let (mut acc, mut wsum) = (0.0, 0.0);
+                for (kk, w) in kernel.iter().enumerate() {
+                    let src = j as isize + kk as isize - half;
+                    if src >= 0 && (src as usize) < nr {
+                        acc += w * row[src as usize];
+                        wsum += w;
+                    }
+                }
+                self.p[i * nr + j] = if wsum > 0.0 { acc / wsum } else { 0.0 };
+            }
+        }
+        self.normalise();
+        let u = JUMP / self.p.len() as f64;
+        self.p.iter_mut().for_each(|v| *v = (1.0 - JUMP) * *v + u);
+    }
+
+    /// Weights each cell by a window's likelihood of its clearance.
+    pub fn update(&mut self, loglik: &[f64], c0_m: f64, dc_m: f64) {
+        if loglik.is_empty() {
+            return;
+        }
+        let last = loglik.len() - 1;
+        for i in 0..self.nc {
+            let x = ((self.clearance(i) - c0_m) / dc_m).clamp(0.0, last as f64);
+            let k = (x.floor() as usize).min(last.saturating_sub(1));
+            let w = x - k as f64;
+            let l = if last == 0 {
+                loglik[0]
+            } else {
+                (1.0 - w) * loglik[k] + w * loglik[k + 1]
+            };
+            let f = l.max(LOGLIK_FLOOR).exp();
+            for j in 0..self.nr {
+                self.p[i * self.nr + j] *= f;
+            }
+        }
+        self.normalise();
+    }
+
+    /// Posterior mean and variance of clearance [m, m^2], and the mean rate
+    /// [m per window].
+    pub fn moments(&self) -> (f64, f64, f64) {
+        let (mut m, mut m2, mut r) = (0.0, 0.0, 0.0);
+        for i in 0..self.nc {
+            let c = self.clearance(i);
+            for j in 0..self.nr {
+                let v = self.p[i * self.nr + j];
+                m += v * c;
+                m2 += v * c * c;
+                r += v * self.rate(j);
+            }
+        }
+        (m, (m2 - m * m).max(0.0), r)
+    }
+}
+
+/// The drift filters: clearance on a grid ([`ClearanceGrid`]) with a
+/// constant-rate (wear) model and white rate changes of `q[0]` per
+/// window^2; eccentricity with a Kalman filter, a random walk of `q[1]` per
+/// window (it moves in steps, when a roller is reset or worn), which takes
+/// the fit's marginal variance and down-weights a fit more than 5 sigma from
+/// its prediction. Eccentricity's fits are tight and near Gaussian, which
+/// clearance's are not.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Tracker {
-    /// Clearance [m] and its rate [m per window].
-    pub c: [f64; 2],
-    pub pc: [[f64; 2]; 2],
+    pub grid: ClearanceGrid,
     /// Eccentricity [m] and its variance.
     pub e: f64,
     pub pe: f64,
@@ -171,11 +377,25 @@ pub struct Tracker {
     pub updates: u64,
 }
 
+/// The clearance grid: 0.5 um steps up to the map's largest clearance,
+/// wear rates of -1 to +6 um per window in 0.25 um steps.
+const GRID_DC_M: f64 = 0.5e-6;
+const GRID_RATE: (f64, f64, f64) = (-1e-6, 6e-6, 0.25e-6);
+
 impl Tracker {
-    pub fn new(start: Params, sigma0: [f64; 2], q: [f64; 2]) -> Self {
+    /// `sigma0`: prior standard deviations of (clearance, eccentricity);
+    /// the wear rate's prior is a tenth of clearance's per window.
+    /// `c_max_m`: the largest clearance the filter may reach (the map's
+    /// upper end: beyond it a window's likelihood is not known).
+    pub fn new(start: Params, sigma0: [f64; 2], q: [f64; 2], c_max_m: f64) -> Self {
         Tracker {
-            c: [start.clearance_m, 0.0],
-            pc: [[sigma0[0] * sigma0[0], 0.0], [0.0, (sigma0[0] / 10.0).powi(2)]],
+            grid: ClearanceGrid::new(
+                c_max_m,
+                GRID_DC_M,
+                GRID_RATE,
+                (start.clearance_m, sigma0[0]),
+                sigma0[0] / 10.0,
+            ),
             e: start.eccentricity_m,
             pe: sigma0[1] * sigma0[1],
             q,
@@ -185,45 +405,46 @@ impl Tracker {
 
     pub fn params(&self) -> Params {
         Params {
-            clearance_m: self.c[0],
+            clearance_m: self.grid.moments().0,
             eccentricity_m: self.e,
         }
     }
 
     pub fn sigma(&self) -> [f64; 2] {
-        [self.pc[0][0].max(0.0).sqrt(), self.pe.max(0.0).sqrt()]
+        [self.grid.moments().1.sqrt(), self.pe.max(0.0).sqrt()]
+    }
+
+    /// Whether a restored state can be used: the grid's size matches its
+    /// cells and every number is finite.
+    pub fn is_valid(&self) -> bool {
+        let g = &self.grid;
+        g.nc > 0
+            && g.nr > 0
+            && g.nc.checked_mul(g.nr) == Some(g.p.len())
+            && g.dc_m > 0.0
+            && g.dr_m > 0.0
+            && [
+                g.c0_m, g.dc_m, g.r0_m, g.dr_m, self.e, self.pe, self.q[0], self.q[1],
+            ]
+            .iter()
+            .all(|v| v.is_finite())
+            && g.p.iter().all(|v| v.is_finite() && *v >= 0.0)
+    }
+
+    /// The eccentricity filter's prediction for the next window (mean,
+    /// sigma) [m].
+    pub fn e_belief(&self) -> (f64, f64) {
+        (self.e, (self.pe + self.q[1] * self.q[1]).sqrt())
+    }
+
+    /// The clearance filter's mean wear rate [m per window].
+    pub fn rate(&self) -> f64 {
+        self.grid.moments().2
     }
 
     pub fn update(&mut self, z: &Fit) {
-        // Clearance: predict with F = [[1, 1], [0, 1]], Q = q^2 [[1/4, 1/2], [1/2, 1]].
-        let q2 = self.q[0] * self.q[0];
-        let [c, v] = self.c;
-        let p = self.pc;
-        let mut pp = [
-            [
-                p[0][0] + 2.0 * p[0][1] + p[1][1] + q2 / 4.0,
-                p[0][1] + p[1][1] + q2 / 2.0,
-            ],
-            [p[1][0] + p[1][1] + q2 / 2.0, p[1][1] + q2],
-        ];
-        let mut xp = [c + v, v];
-        let mut r = z.cov[0][0];
-        let y = z.params.clearance_m - xp[0];
-        if y * y > 25.0 * (pp[0][0] + r) {
-            r *= y * y / (25.0 * (pp[0][0] + r));
-        }
-        let s = pp[0][0] + r;
-        let k = [pp[0][0] / s, pp[1][0] / s];
-        xp[0] += k[0] * y;
-        xp[1] += k[1] * y;
-        pp = [
-            [(1.0 - k[0]) * pp[0][0], (1.0 - k[0]) * pp[0][1]],
-            [pp[1][0] - k[1] * pp[0][0], pp[1][1] - k[1] * pp[0][1]],
-        ];
-        // Clearance cannot be negative.
-        xp[0] = xp[0].max(0.0);
-        self.c = xp;
-        self.pc = pp;
+        self.grid.predict(self.q[0]);
+        self.grid.update(&z.clearance_loglik, z.c0_m, z.dc_m);
         // Eccentricity: random walk.
         let pe = self.pe + self.q[1] * self.q[1];
         let mut re = z.cov[1][1];
@@ -242,7 +463,20 @@ impl Tracker {
 mod tests {
     use super::*;
 
+    /// A fit with a Gaussian likelihood of clearance (mean c, sigma sc) on
+    /// the map's 2 um grid over 0-100 um, and an eccentricity (e, se).
     fn z(c: f64, e: f64, sc: f64, se: f64) -> Fit {
+        z_with(c, e, sc, se, |_| f64::NEG_INFINITY)
+    }
+
+    /// As [`z`], with the log-likelihood at least `tail(c)`.
+    fn z_with(c: f64, e: f64, sc: f64, se: f64, tail: impl Fn(f64) -> f64) -> Fit {
+        let loglik = (0..=50)
+            .map(|k| {
+                let x = k as f64 * 2e-6;
+                (-0.5 * ((x - c) / sc).powi(2)).max(tail(x))
+            })
+            .collect();
         Fit {
             params: Params {
                 clearance_m: c,
@@ -251,29 +485,39 @@ mod tests {
             cov: [[sc * sc, 0.0], [0.0, se * se]],
             chi2: 0.0,
             used: 8,
+            clearance_loglik: loglik,
+            c0_m: 0.0,
+            dc_m: 2e-6,
+        }
+    }
+
+    fn start() -> Params {
+        Params {
+            clearance_m: 10e-6,
+            eccentricity_m: 0.1,
         }
     }
 
     #[test]
     fn the_tracker_should_average_repeated_fits_down_by_root_n() {
-        let start = Params {
-            clearance_m: 10e-6,
-            eccentricity_m: 0.1,
-        };
-        let mut t = Tracker::new(start, [1.0, 1.0], [0.0, 0.0]);
+        let mut t = Tracker::new(start(), [1.0, 1.0], [1e-12, 0.0], 100e-6);
         for _ in 0..16 {
             t.update(&z(50e-6, 0.1005, 4e-6, 2e-4));
         }
+        let c = t.params().clearance_m;
         assert!(
-            (t.c[0] - 50e-6).abs() < 1e-9 && (t.e - 0.1005).abs() < 1e-9,
-            "{t:?}"
+            (c - 50e-6).abs() < 0.1e-6 && (t.e - 0.1005).abs() < 1e-9,
+            "{c} {}",
+            t.e
         );
         // Eccentricity: 16 equal measurements give sigma / 4.
         assert!((t.sigma()[1] / 5e-5 - 1.0).abs() < 1e-3, "{:?}", t.sigma());
-        // Clearance with a rate state: a straight-line fit of 16 points has
-        // sigma_end = sigma sqrt(2 (2n - 1) / (n (n + 1))) = 0.486 sigma.
+        // Clearance with an unknown constant rate: a straight-line fit of 16
+        // points has sigma_end = sigma sqrt(2 (2n - 1) / (n (n + 1))) =
+        // 0.486 sigma. The grid's 0.25 um/window rate cells are about the
+        // rate's own sigma here (0.22 um/window), so allow 10 %.
         assert!(
-            (t.sigma()[0] / (4e-6 * 0.4859) - 1.0).abs() < 0.02,
+            (t.sigma()[0] / (4e-6 * 0.4859) - 1.0).abs() < 0.10,
             "{:?}",
             t.sigma()
         );
@@ -281,18 +525,51 @@ mod tests {
 
     #[test]
     fn the_clearance_filter_should_follow_a_wear_ramp_without_lag() {
-        let start = Params {
-            clearance_m: 10e-6,
-            eccentricity_m: 0.1,
-        };
-        let mut t = Tracker::new(start, [30e-6, 1e-3], [0.3e-6, 0.1e-3]);
-        // Exact fits of a ramp of 1.5 um per window: after the filter has
-        // learnt the rate, the estimate sits on the ramp.
+        let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+        // Fits of a ramp of 1.5 um per window: after the filter has learnt
+        // the rate, the estimate sits on the ramp.
         for k in 0..40 {
             t.update(&z(10e-6 + 1.5e-6 * k as f64, 0.1, 5e-6, 2e-4));
         }
         let truth = 10e-6 + 1.5e-6 * 39.0;
-        assert!((t.c[0] - truth).abs() < 1e-6, "{} vs {truth}", t.c[0]);
-        assert!((t.c[1] - 1.5e-6).abs() < 0.1e-6, "rate {}", t.c[1]);
+        let c = t.params().clearance_m;
+        assert!((c - truth).abs() < 1e-6, "{c} vs {truth}");
+        assert!((t.rate() - 1.5e-6).abs() < 0.1e-6, "rate {}", t.rate());
+    }
+
+    #[test]
+    fn a_long_shallow_likelihood_tail_should_die_out_as_windows_multiply() {
+        // A peak at 10 um (sigma 2 um) over a tail only 2.5 below it from 30
+        // to 100 um: one window's mean is far up the tail.
+        let tail = |c: f64| if c >= 30e-6 { -2.5 } else { f64::NEG_INFINITY };
+        let one = z_with(10e-6, 0.1, 2e-6, 2e-4, tail);
+        let (mut sw, mut sc) = (0.0, 0.0);
+        for (k, l) in one.clearance_loglik.iter().enumerate() {
+            sw += l.exp();
+            sc += l.exp() * k as f64 * 2e-6;
+        }
+        assert!(sc / sw > 25e-6, "one window's mean {}", sc / sw);
+        let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+        for _ in 0..10 {
+            t.update(&one);
+        }
+        let c = t.params().clearance_m;
+        assert!((c - 10e-6).abs() < 0.5e-6, "{c}");
+        assert!(t.sigma()[0] < 2e-6, "{:?}", t.sigma());
+    }
+
+    #[test]
+    fn a_clearance_step_should_be_found_within_a_few_windows() {
+        // 20 windows at 80 um, then a new bearing at 10 um.
+        let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+        for _ in 0..20 {
+            t.update(&z(80e-6, 0.1, 3e-6, 2e-4));
+        }
+        assert!((t.params().clearance_m - 80e-6).abs() < 1e-6);
+        for _ in 0..5 {
+            t.update(&z(10e-6, 0.1, 3e-6, 2e-4));
+        }
+        let c = t.params().clearance_m;
+        assert!((c - 10e-6).abs() < 2e-6, "{c}");
     }
 }

@@ -34,7 +34,15 @@ impl MapSpec {
             // by 10-15 % between 295 and 300 r/min (a resonance near the mesh
             // frequency), which a coarser grid does not interpolate.
             speed_rpm: (-3..=3).map(|k| speed_rpm * (1.0 + 0.0125 * k as f64)).collect(),
-            clearance_um: vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0],
+            // Every 2 um up to 20 um: below about 20 um the support band is
+            // not a smooth function of clearance (it changes by a factor of 2
+            // between 0 and 2 um, and again between 18 and 20 um), and the
+            // roughness estimate below needs grid points at that scale to see
+            // it. Every 5 um to 40 um, then every 10 um.
+            clearance_um: vec![
+                0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0,
+                60.0, 70.0, 80.0, 90.0, 100.0,
+            ],
             eccentricity_m: vec![0.0995, 0.1000, 0.1005, 0.1010, 0.1015],
             fs_hz: 2560.0,
             samples: 4096,
@@ -88,6 +96,76 @@ pub struct SensitivityMap {
     pub key: String,
     /// Features at each grid point (speed-major, then clearance, then eccentricity).
     pub points: Vec<Features>,
+    /// The map's own interpolation error at each grid point, per feature
+    /// (log units): see [`roughness`].
+    pub roughness: Vec<[f64; N]>,
+}
+
+/// How far each feature departs from a smooth function of the parameters
+/// around each grid point, in log units: the leave-one-out residual of a
+/// node (its value against the linear interpolation of its two neighbours,
+/// along speed and along clearance), as an RMS over the node and its
+/// neighbours in both axes.
+///
+/// Where a feature is smooth this is its curvature over two grid steps,
+/// which bounds the linear interpolation's error between nodes. Where it is
+/// rough (the support band below 20 um, every feature in the resonant region
+/// above 60 um), the values between nodes are as uncertain as the scatter
+/// between them, and the residual measures that scatter: for independent
+/// scatter of variance s^2 its variance is 1.5 s^2, and a value interpolated
+/// between two nodes is off by about the same. The fit and the conformance
+/// checks take it as part of the model's spread, so they do not trust an
+/// interpolated value the model itself does not support.
+pub fn roughness(spec: &MapSpec, points: &[Features]) -> Vec<[f64; N]> {
+    let (ns, nc, ne) = (
+        spec.speed_rpm.len(),
+        spec.clearance_um.len(),
+        spec.eccentricity_m.len(),
+    );
+    let idx = |a: usize, b: usize, c: usize| a * nc * ne + b * ne + c;
+    let lv = |i: usize, k: usize| points[i].values[k].max(1e-12).ln();
+    // Squared leave-one-out residual at each node, summed over the two axes.
+    let loo = |g: &[f64], at: usize, f: &dyn Fn(usize) -> f64| -> f64 {
+        if at == 0 || at + 1 >= g.len() {
+            return 0.0;
+        }
+        let (x0, x1, x2) = (g[at - 1], g[at], g[at + 1]);
+        let interp = (f(at - 1) * (x2 - x1) + f(at + 1) * (x1 - x0)) / (x2 - x0);
+        (f(at) - interp).powi(2)
+    };
+    let mut r2 = vec![[0.0; N]; points.len()];
+    for a in 0..ns {
+        for b in 0..nc {
+            for c in 0..ne {
+                for k in 0..N {
+                    let along_s = loo(&spec.speed_rpm, a, &|i| lv(idx(i, b, c), k));
+                    let along_c = loo(&spec.clearance_um, b, &|i| lv(idx(a, i, c), k));
+                    r2[idx(a, b, c)][k] = along_s + along_c;
+                }
+            }
+        }
+    }
+    let mut out = vec![[0.0; N]; points.len()];
+    for a in 0..ns {
+        for b in 0..nc {
+            for c in 0..ne {
+                let mut acc = [0.0; N];
+                let mut n = 0.0;
+                for da in a.saturating_sub(1)..=(a + 1).min(ns - 1) {
+                    for db in b.saturating_sub(1)..=(b + 1).min(nc - 1) {
+                        for k in 0..N {
+                            acc[k] += r2[idx(da, db, c)][k];
+                        }
+                        n += 1.0;
+                    }
+                }
+                for k in 0..N {
+                    out[idx(a, b, c)][k] = (acc[k] / n).sqrt();
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The cache key of a map.
@@ -99,7 +177,7 @@ pub fn key(machine_sha256: &str, spec: &MapSpec) -> String {
     h.update(env!("CARGO_PKG_VERSION").as_bytes());
     // Bumped whenever the sensor model or the features change, so a cache
     // made by other code is never reused.
-    h.update(b"rotortwin-map-format-2");
+    h.update(b"rotortwin-map-format-3");
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
@@ -149,6 +227,7 @@ impl SensitivityMap {
             .collect::<Result<Vec<_>, SolveError>>()?;
         Ok(SensitivityMap {
             key: key(machine_sha256, &spec),
+            roughness: roughness(&spec, &points),
             spec,
             points,
         })
@@ -175,22 +254,25 @@ impl SensitivityMap {
         ((c[0] * 1e-6, c[c.len() - 1] * 1e-6), (e[0], e[e.len() - 1]))
     }
 
-    /// The features of the grid point nearest to a speed and parameter point
-    /// (for quantities that do not interpolate, such as which peak dominates).
-    pub fn nearest(&self, speed_rpm: f64, p: Params) -> &Features {
+    /// The grid points whose cell holds a speed and parameter point (up to
+    /// eight; one at a node).
+    pub fn bracketing(&self, speed_rpm: f64, p: Params) -> Vec<&Features> {
         let s = &self.spec;
-        let near = |g: &[f64], v: f64| {
-            (0..g.len())
-                .min_by(|&a, &b| (g[a] - v).abs().total_cmp(&(g[b] - v).abs()))
-                .unwrap_or(0)
-        };
-        let (a, b, c) = (
-            near(&s.speed_rpm, speed_rpm),
-            near(&s.clearance_um, p.clearance_m * 1e6),
-            near(&s.eccentricity_m, p.eccentricity_m),
-        );
+        let (s0, s1, ws) = Self::bracket(&s.speed_rpm, speed_rpm);
+        let (c0, c1, wc) = Self::bracket(&s.clearance_um, p.clearance_m * 1e6);
+        let (e0, e1, we) = Self::bracket(&s.eccentricity_m, p.eccentricity_m);
         let (nc, ne) = (s.clearance_um.len(), s.eccentricity_m.len());
-        &self.points[a * nc * ne + b * ne + c]
+        let mut out = Vec::with_capacity(8);
+        for (a, wa) in [(s0, 1.0 - ws), (s1, ws)] {
+            for (b, wb) in [(c0, 1.0 - wc), (c1, wc)] {
+                for (c, wcc) in [(e0, 1.0 - we), (e1, we)] {
+                    if wa * wb * wcc > 0.0 {
+                        out.push(&self.points[a * nc * ne + b * ne + c]);
+                    }
+                }
+            }
+        }
+        out
     }
 
     /// Predicted features at a speed and parameter point (trilinear).
@@ -230,21 +312,19 @@ impl SensitivityMap {
                 }
             }
         }
-        // Interpolation uncertainty: where neighbouring grid points differ
-        // a lot (the sensitive, non-periodic regime at large clearance), the
-        // interpolated value is uncertain by their weighted spread; it adds
-        // to the model's own window-to-window spread.
-        let mut var = [0.0; N];
+        // Interpolation uncertainty: the map's roughness around the
+        // bracketing nodes (largest of them), added to the model's own
+        // window-to-window spread.
+        let mut var = [0.0f64; N];
         for (a, wa) in [(s0, 1.0 - ws), (s1, ws)] {
             for (b, wb) in [(c0, 1.0 - wc), (c1, wc)] {
                 for (c, wcc) in [(e0, 1.0 - we), (e1, we)] {
-                    let w = wa * wb * wcc;
-                    if w == 0.0 {
+                    if wa * wb * wcc == 0.0 {
                         continue;
                     }
-                    let f = &self.points[idx(a, b, c)];
+                    let r = &self.roughness[idx(a, b, c)];
                     for k in 0..N {
-                        var[k] += w * (f.values[k].max(1e-12).ln() - logv[k]).powi(2);
+                        var[k] = var[k].max(r[k] * r[k]);
                     }
                 }
             }

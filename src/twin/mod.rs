@@ -191,11 +191,21 @@ pub struct TwinStep {
 /// What a restart must keep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Snapshot {
-    pub tracker: Tracker,
+    /// None when the state file's filter state is of another version or
+    /// malformed: the alarms are still restored, the filters start afresh.
+    #[serde(default, deserialize_with = "lenient_tracker")]
+    pub tracker: Option<Tracker>,
     pub alarms: Vec<(Kind, Severity, Alarm)>,
     pub windows: u64,
     pub passes: u64,
     pub evaluated: u64,
+}
+
+fn lenient_tracker<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Tracker>, D::Error> {
+    let v = serde_json::Value::deserialize(d)?;
+    Ok(serde_json::from_value::<Tracker>(v)
+        .ok()
+        .filter(Tracker::is_valid))
 }
 
 pub struct AssetTwin {
@@ -282,6 +292,7 @@ impl AssetTwin {
                 cfg.clearance_rate_change_um * 1e-6,
                 cfg.eccentricity_walk_mm * 1e-3,
             ],
+            map.range().0 .1,
         );
         AssetTwin {
             asset: asset.to_string(),
@@ -440,14 +451,14 @@ impl AssetTwin {
                 ..Default::default()
             };
             tracing::trace!(values = ?m.values, noise = ?m.noise, speed_rpm, "twin features");
-            if let Some(f) = fit(&self.map, &m, speed_rpm, &cfg) {
+            if let Some(f) = fit(&self.map, &m, speed_rpm, &cfg, Some(self.tracker.e_belief())) {
                 tracing::trace!(fit = ?f, "twin fit");
                 self.tracker.update(&f);
             }
             let est = self.tracker.params();
             let pred = self.map.predict(speed_rpm, est);
-            let near = *self.map.nearest(speed_rpm, est);
-            let c = self.conformance(&m, &pred, &near, &spectra);
+            let cell = self.map.bracketing(speed_rpm, est);
+            let c = self.conformance(&m, &pred, &cell, &spectra);
             self.evaluated += 1;
             if c.pass {
                 self.passes += 1;
@@ -482,8 +493,13 @@ impl AssetTwin {
 
     /// The checks of paper section 3 on one window:
     /// - peak frequencies within 5 %: the gear-mesh line, and the support
-    ///   mode (the model's largest peak in 150-350 Hz at the nearest grid
-    ///   point, looked for in the measured spectrum within +-10 %);
+    ///   mode (the model's largest peak in 150-350 Hz, looked for in the
+    ///   measured spectrum within +-10 %). Which peak is the largest is not
+    ///   a quantity that interpolates: below about 20 um of clearance it
+    ///   changes from one grid point to the next. The prediction is the
+    ///   peak of whichever grid point of the estimate's cell matches best,
+    ///   so the check asks whether the measurement shows a peak the model
+    ///   predicts for parameters within that cell;
     /// - peak amplitudes within 5 %: the mesh and varying-compliance lines,
     ///   when they stand `amplitude_check_snr` above the noise (below that
     ///   noise alone moves them by more than the tolerance);
@@ -494,7 +510,7 @@ impl AssetTwin {
         &self,
         m: &Features,
         p: &Features,
-        near: &Features,
+        cell: &[&Features],
         spectra: &[crate::analysis::Spectrum; 2],
     ) -> Conformance {
         let mut checks = Vec::new();
@@ -535,18 +551,25 @@ impl AssetTwin {
             if snr(d) > 3.0 {
                 push(NAMES[d][0], m.mesh_hz[d], p.mesh_hz[d], c.frequency_tolerance);
             }
-            if snr(4 + d) > 3.0 && near.values[4 + d] > 3.0 * m.noise[4 + d] && near.mode_hz[d] > 0.0 {
-                let f0 = near.mode_hz[d];
+            if snr(4 + d) > 3.0 {
                 let sp = &spectra[d];
-                let found = sp
-                    .frequency_hz
+                let peak_near = |f0: f64| {
+                    sp.frequency_hz
+                        .iter()
+                        .zip(&sp.amplitude)
+                        .filter(|(f, _)| (**f - f0).abs() <= 0.1 * f0)
+                        .max_by(|a, b| a.1.total_cmp(b.1))
+                        .map(|(f, _)| *f)
+                        .unwrap_or(0.0)
+                };
+                let best = cell
                     .iter()
-                    .zip(&sp.amplitude)
-                    .filter(|(f, _)| (**f - f0).abs() <= 0.1 * f0)
-                    .max_by(|a, b| a.1.total_cmp(b.1))
-                    .map(|(f, _)| *f)
-                    .unwrap_or(0.0);
-                push(NAMES[d][1], found, f0, c.frequency_tolerance);
+                    .filter(|n| n.values[4 + d] > 3.0 * m.noise[4 + d] && n.mode_hz[d] > 0.0)
+                    .map(|n| (peak_near(n.mode_hz[d]), n.mode_hz[d]))
+                    .min_by(|a, b| ((a.0 - a.1).abs() / a.1).total_cmp(&((b.0 - b.1).abs() / b.1)));
+                if let Some((found, f0)) = best {
+                    push(NAMES[d][1], found, f0, c.frequency_tolerance);
+                }
             }
             // Where the model itself varies from window to window (a
             // non-periodic response), a single window can only be expected
@@ -636,7 +659,7 @@ impl AssetTwin {
 
     pub fn snapshot(&self) -> Snapshot {
         Snapshot {
-            tracker: self.tracker.clone(),
+            tracker: Some(self.tracker.clone()),
             alarms: self.alarms.clone(),
             windows: self.windows,
             passes: self.passes,
@@ -647,7 +670,13 @@ impl AssetTwin {
     /// Restores a snapshot taken with the same alarm set; alarms whose kind
     /// and severity are not in it keep their fresh state.
     pub fn restore(&mut self, s: Snapshot) {
-        self.tracker = s.tracker;
+        match s.tracker {
+            Some(t) if t.is_valid() => self.tracker = t,
+            _ => tracing::warn!(
+                asset = %self.asset,
+                "the saved drift-filter state is of another version or malformed; the filters start afresh (alarms are restored)"
+            ),
+        }
         for (k, sv, a) in s.alarms {
             if let Some(slot) = self.alarms.iter_mut().find(|(k2, s2, _)| *k2 == k && *s2 == sv) {
                 // Keep the configured limits; take the state.
@@ -663,5 +692,41 @@ impl AssetTwin {
 
     pub fn iso_limits(&self) -> (f64, f64) {
         self.iso_limits_mm_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_state_file_from_another_version_should_keep_its_alarms_and_drop_the_filters() {
+        // The 0.1 Kalman-filter state: no clearance grid.
+        let old = r#"{"tracker": {"c": [1e-5, 0.0], "pc": [[1e-12, 0.0], [0.0, 1e-14]], "e": 0.1,
+            "pe": 1e-8, "q": [3e-7, 1e-4], "updates": 40},
+            "alarms": [], "windows": 40, "passes": 39, "evaluated": 40}"#;
+        let s: Snapshot = serde_json::from_str(old).unwrap();
+        assert!(s.tracker.is_none());
+        assert_eq!((s.windows, s.passes), (40, 39));
+    }
+
+    #[test]
+    fn a_malformed_filter_state_should_be_refused_not_used() {
+        let p = model::Params {
+            clearance_m: 10e-6,
+            eccentricity_m: 0.1,
+        };
+        let t = Tracker::new(p, [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+        assert!(t.is_valid());
+        let mut v = serde_json::to_value(&t).unwrap();
+        // A grid whose cells do not match its size would index out of range.
+        v["grid"]["nc"] = serde_json::json!(5000);
+        let snap = serde_json::json!({"tracker": v, "alarms": [], "windows": 1, "passes": 1, "evaluated": 1});
+        let s: Snapshot = serde_json::from_value(snap).unwrap();
+        assert!(s.tracker.is_none());
+        let good = serde_json::json!({"tracker": serde_json::to_value(&t).unwrap(), "alarms": [],
+            "windows": 1, "passes": 1, "evaluated": 1});
+        let s: Snapshot = serde_json::from_value(good).unwrap();
+        assert_eq!(s.tracker, Some(t));
     }
 }
