@@ -44,8 +44,11 @@ pub fn maps(s: &Settings, show_progress: bool) -> anyhow::Result<Vec<Option<Arc<
                     out.push(Some(Arc::new(m)));
                     continue;
                 }
-                _ => {
-                    tracing::warn!(file = %path.display(), "stale or unreadable twin map cache; recomputing")
+                Ok(_) => {
+                    tracing::warn!(file = %path.display(), "stale twin map cache (other key); recomputing")
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, file = %path.display(), "unreadable twin map cache; recomputing")
                 }
             }
         }

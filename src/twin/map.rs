@@ -90,6 +90,7 @@ pub fn lines_at(f: &MachineFile, node: usize, speed_rpm: f64) -> Lines {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "MapFile")]
 pub struct SensitivityMap {
     pub spec: MapSpec,
     /// SHA-256 of the machine file and the spec: the cache key.
@@ -97,8 +98,45 @@ pub struct SensitivityMap {
     /// Features at each grid point (speed-major, then clearance, then eccentricity).
     pub points: Vec<Features>,
     /// The map's own interpolation error at each grid point, per feature
-    /// (log units): see [`roughness`].
+    /// (log units): see [`roughness`]. Derived from the points whenever a
+    /// map is made or read, so it is not stored.
+    #[serde(skip_serializing)]
     pub roughness: Vec<[f64; N]>,
+}
+
+/// A map as stored in the cache. Reading one checks that its grid is usable
+/// and that it has a point for every grid node, so a damaged cache file is
+/// refused (and recomputed) instead of indexing out of range later.
+#[derive(Deserialize)]
+struct MapFile {
+    spec: MapSpec,
+    key: String,
+    points: Vec<Features>,
+}
+
+impl TryFrom<MapFile> for SensitivityMap {
+    type Error = String;
+
+    fn try_from(f: MapFile) -> Result<Self, String> {
+        let s = &f.spec;
+        for (name, g) in [
+            ("speed_rpm", &s.speed_rpm),
+            ("clearance_um", &s.clearance_um),
+            ("eccentricity_m", &s.eccentricity_m),
+        ] {
+            if g.is_empty() || g.iter().any(|v| !v.is_finite()) || g.windows(2).any(|w| w[1] <= w[0]) {
+                return Err(format!("map grid {name} is empty, not finite or not ascending"));
+            }
+        }
+        if f.points.len() != s.len() {
+            return Err(format!(
+                "map has {} points for a grid of {}",
+                f.points.len(),
+                s.len()
+            ));
+        }
+        Ok(SensitivityMap::assemble(f.key, f.spec, f.points))
+    }
 }
 
 /// How far each feature departs from a smooth function of the parameters
@@ -225,12 +263,17 @@ impl SensitivityMap {
                 Ok(m)
             })
             .collect::<Result<Vec<_>, SolveError>>()?;
-        Ok(SensitivityMap {
-            key: key(machine_sha256, &spec),
+        Ok(SensitivityMap::assemble(key(machine_sha256, &spec), spec, points))
+    }
+
+    /// A map from its grid and points (which must match).
+    fn assemble(key: String, spec: MapSpec, points: Vec<Features>) -> Self {
+        SensitivityMap {
             roughness: roughness(&spec, &points),
+            key,
             spec,
             points,
-        })
+        }
     }
 
     /// Bracketing index and weight of `v` on an ascending grid (clamped).
@@ -254,36 +297,46 @@ impl SensitivityMap {
         ((c[0] * 1e-6, c[c.len() - 1] * 1e-6), (e[0], e[e.len() - 1]))
     }
 
-    /// The grid points whose cell holds a speed and parameter point (up to
-    /// eight; one at a node).
-    pub fn bracketing(&self, speed_rpm: f64, p: Params) -> Vec<&Features> {
+    /// The grid points of the cell that holds a speed and parameter point,
+    /// with their trilinear weights: up to eight (index into `points`,
+    /// weight > 0), one at a node.
+    fn corners(&self, speed_rpm: f64, p: Params) -> ([(usize, f64); 8], usize) {
         let s = &self.spec;
         let (s0, s1, ws) = Self::bracket(&s.speed_rpm, speed_rpm);
         let (c0, c1, wc) = Self::bracket(&s.clearance_um, p.clearance_m * 1e6);
         let (e0, e1, we) = Self::bracket(&s.eccentricity_m, p.eccentricity_m);
         let (nc, ne) = (s.clearance_um.len(), s.eccentricity_m.len());
-        let mut out = Vec::with_capacity(8);
+        let mut out = [(0, 0.0); 8];
+        let mut n = 0;
         for (a, wa) in [(s0, 1.0 - ws), (s1, ws)] {
             for (b, wb) in [(c0, 1.0 - wc), (c1, wc)] {
                 for (c, wcc) in [(e0, 1.0 - we), (e1, we)] {
-                    if wa * wb * wcc > 0.0 {
-                        out.push(&self.points[a * nc * ne + b * ne + c]);
+                    let w = wa * wb * wcc;
+                    if w > 0.0 {
+                        out[n] = (a * nc * ne + b * ne + c, w);
+                        n += 1;
                     }
                 }
             }
         }
-        out
+        (out, n)
     }
 
-    /// Predicted features at a speed and parameter point (trilinear).
+    /// The grid points whose cell holds a speed and parameter point (up to
+    /// eight; one at a node).
+    pub fn bracketing(&self, speed_rpm: f64, p: Params) -> Vec<&Features> {
+        let (corners, n) = self.corners(speed_rpm, p);
+        corners[..n].iter().map(|&(i, _)| &self.points[i]).collect()
+    }
+
+    /// Predicted features at a speed and parameter point: values trilinear
+    /// in log, frequencies and amplitudes linear. The spread is the model's
+    /// own window-to-window spread (interpolated) with the map's roughness
+    /// added: the largest of the cell's nodes, as the interpolation's
+    /// uncertainty.
     pub fn predict(&self, speed_rpm: f64, p: Params) -> Features {
-        let s = &self.spec;
-        let (s0, s1, ws) = Self::bracket(&s.speed_rpm, speed_rpm);
-        let (c0, c1, wc) = Self::bracket(&s.clearance_um, p.clearance_m * 1e6);
-        let (e0, e1, we) = Self::bracket(&s.eccentricity_m, p.eccentricity_m);
-        let (nc, ne) = (s.clearance_um.len(), s.eccentricity_m.len());
-        let idx = |a: usize, b: usize, c: usize| a * nc * ne + b * ne + c;
         let mut logv = [0.0; N];
+        let mut var = [0.0f64; N];
         let mut out = Features {
             values: [0.0; N],
             noise: [0.0; N],
@@ -292,41 +345,18 @@ impl SensitivityMap {
             amplitude: [0.0; 2],
             spread: [0.0; N],
         };
-        for (a, wa) in [(s0, 1.0 - ws), (s1, ws)] {
-            for (b, wb) in [(c0, 1.0 - wc), (c1, wc)] {
-                for (c, wcc) in [(e0, 1.0 - we), (e1, we)] {
-                    let w = wa * wb * wcc;
-                    if w == 0.0 {
-                        continue;
-                    }
-                    let f = &self.points[idx(a, b, c)];
-                    for k in 0..N {
-                        logv[k] += w * f.values[k].max(1e-12).ln();
-                        out.spread[k] += w * f.spread[k];
-                    }
-                    for d in 0..2 {
-                        out.mesh_hz[d] += w * f.mesh_hz[d];
-                        out.mode_hz[d] += w * f.mode_hz[d];
-                        out.amplitude[d] += w * f.amplitude[d];
-                    }
-                }
+        let (corners, n) = self.corners(speed_rpm, p);
+        for &(i, w) in &corners[..n] {
+            let (f, r) = (&self.points[i], &self.roughness[i]);
+            for k in 0..N {
+                logv[k] += w * f.values[k].max(1e-12).ln();
+                out.spread[k] += w * f.spread[k];
+                var[k] = var[k].max(r[k] * r[k]);
             }
-        }
-        // Interpolation uncertainty: the map's roughness around the
-        // bracketing nodes (largest of them), added to the model's own
-        // window-to-window spread.
-        let mut var = [0.0f64; N];
-        for (a, wa) in [(s0, 1.0 - ws), (s1, ws)] {
-            for (b, wb) in [(c0, 1.0 - wc), (c1, wc)] {
-                for (c, wcc) in [(e0, 1.0 - we), (e1, we)] {
-                    if wa * wb * wcc == 0.0 {
-                        continue;
-                    }
-                    let r = &self.roughness[idx(a, b, c)];
-                    for k in 0..N {
-                        var[k] = var[k].max(r[k] * r[k]);
-                    }
-                }
+            for d in 0..2 {
+                out.mesh_hz[d] += w * f.mesh_hz[d];
+                out.mode_hz[d] += w * f.mode_hz[d];
+                out.amplitude[d] += w * f.amplitude[d];
             }
         }
         for k in 0..N {
@@ -334,5 +364,93 @@ impl SensitivityMap {
             out.spread[k] = (out.spread[k].powi(2) + var[k]).sqrt();
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small map whose feature 0 is exp(a speed + b clearance) (smooth,
+    /// linear in log) and feature 1 alternates between two values along
+    /// clearance (rough).
+    fn small_map() -> SensitivityMap {
+        let mut spec = MapSpec::default_for(300.0, 2, true);
+        spec.speed_rpm = vec![295.0, 300.0, 305.0];
+        spec.clearance_um = vec![0.0, 10.0, 20.0, 30.0];
+        spec.eccentricity_m = vec![0.1, 0.101];
+        let points = (0..spec.len())
+            .map(|i| {
+                let (speed, p) = spec.point(i);
+                let mut values = [1e-3; N];
+                values[0] = (0.01 * speed + 0.05 * p.clearance_m * 1e6).exp() * 1e-3;
+                let ic = (p.clearance_m * 1e6 / 10.0).round() as usize;
+                values[1] = if ic.is_multiple_of(2) { 1e-3 } else { 2e-3 };
+                Features {
+                    values,
+                    noise: [0.0; N],
+                    mesh_hz: [0.0; 2],
+                    mode_hz: [0.0; 2],
+                    amplitude: [0.0; 2],
+                    spread: [0.0; N],
+                }
+            })
+            .collect();
+        SensitivityMap::assemble("k".into(), spec, points)
+    }
+
+    #[test]
+    fn roughness_should_be_zero_for_a_feature_linear_in_log_and_the_scatter_for_an_alternating_one() {
+        let m = small_map();
+        let p = Params {
+            clearance_m: 15e-6,
+            eccentricity_m: 0.1,
+        };
+        let f = m.predict(300.0, p);
+        // Linear in log: interpolation is exact, no roughness.
+        let exact = (0.01 * 300.0 + 0.05 * 15.0f64).exp() * 1e-3;
+        assert!((f.values[0] / exact - 1.0).abs() < 1e-9);
+        assert!(f.spread[0] < 1e-9, "{}", f.spread[0]);
+        // Alternating by ln 2 along clearance: each interior node is ln 2 off
+        // its neighbours' interpolation, so the spread is of that order.
+        assert!(f.spread[1] > 0.3 && f.spread[1] < 0.7, "{}", f.spread[1]);
+    }
+
+    #[test]
+    fn a_map_read_back_from_its_cache_should_predict_as_the_map_written() {
+        let m = small_map();
+        let bytes = serde_json::to_vec(&m).unwrap();
+        let text = String::from_utf8(bytes.clone()).unwrap();
+        assert!(!text.contains("roughness"), "the derived roughness is not stored");
+        let back: SensitivityMap = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(
+            (&back.spec, &back.key, back.points.len()),
+            (&m.spec, &m.key, m.points.len())
+        );
+        // JSON keeps floats to the last bit or so; predictions, spread and
+        // all, agree to far better than any tolerance downstream.
+        for (speed, c) in [(297.0, 5e-6), (300.0, 15e-6), (304.0, 27e-6)] {
+            let p = Params {
+                clearance_m: c,
+                eccentricity_m: 0.1004,
+            };
+            let (a, b) = (m.predict(speed, p), back.predict(speed, p));
+            for k in 0..N {
+                assert!((a.values[k] / b.values[k] - 1.0).abs() < 1e-12);
+                assert!((a.spread[k] - b.spread[k]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn a_damaged_cache_file_should_be_refused_not_indexed() {
+        let m = small_map();
+        let mut v = serde_json::to_value(&m).unwrap();
+        v["points"].as_array_mut().unwrap().pop();
+        let e = serde_json::from_value::<SensitivityMap>(v).unwrap_err();
+        assert!(e.to_string().contains("points for a grid of"), "{e}");
+        let mut v = serde_json::to_value(&m).unwrap();
+        v["spec"]["clearance_um"] = serde_json::json!([0.0, 20.0, 10.0, 30.0]);
+        assert!(serde_json::from_value::<SensitivityMap>(v).is_err());
     }
 }
