@@ -139,23 +139,32 @@ pub fn fit(
         }
     }
     let birge = (best.0 / n_used as f64).max(1.0);
+    // Posterior weights (replacing chi^2 in place), and the eccentricity
+    // belief's weight of each eccentricity column.
+    for p in pts.iter_mut() {
+        p.2 = (-(p.2 - best.0) / (2.0 * birge)).exp();
+    }
+    let e_weight: Vec<f64> = (0..=ne)
+        .map(|j| {
+            let e = e0 + (e1 - e0) * j as f64 / ne as f64;
+            e_belief.map_or(1.0, |(em, es)| (-0.5 * ((e - em) / es.max(1e-9)).powi(2)).exp())
+        })
+        .collect();
     let (mut sw, mut mc, mut me) = (0.0, 0.0, 0.0);
     let mut marginal = vec![0.0; nc + 1];
-    for (k, &(c, e, v)) in pts.iter().enumerate() {
-        let w = (-(v - best.0) / (2.0 * birge)).exp();
+    for (k, &(c, e, w)) in pts.iter().enumerate() {
         sw += w;
         mc += w * c;
         me += w * e;
-        let prior = e_belief.map_or(1.0, |(em, es)| (-0.5 * ((e - em) / es.max(1e-9)).powi(2)).exp());
-        marginal[k / (ne + 1)] += w * prior;
+        marginal[k / (ne + 1)] += w * e_weight[k % (ne + 1)];
     }
     let top = marginal.iter().cloned().fold(0.0, f64::max).max(1e-300);
     let clearance_loglik = marginal.iter().map(|w| (w / top).max(1e-300).ln()).collect();
     mc /= sw;
     me /= sw;
     let (mut vcc, mut vee, mut vce) = (0.0, 0.0, 0.0);
-    for &(c, e, v) in &pts {
-        let w = (-(v - best.0) / (2.0 * birge)).exp() / sw;
+    for &(c, e, w) in &pts {
+        let w = w / sw;
         vcc += w * (c - mc) * (c - mc);
         vee += w * (e - me) * (e - me);
         vce += w * (c - mc) * (e - me);
@@ -177,7 +186,7 @@ pub fn fit(
         used: n_used,
         clearance_loglik,
         c0_m: c0,
-        dc_m: (c1 - c0) / nc as f64,
+        dc_m: cell_c,
     })
 }
 

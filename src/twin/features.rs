@@ -47,20 +47,29 @@ pub struct Features {
     pub spread: [f64; N],
 }
 
-fn band_rms(s: &Spectrum, lo: f64, hi: f64) -> (f64, f64, usize) {
-    let mut p = 0.0;
-    let mut vals = Vec::new();
+/// The frequency of the largest bin in `lo..=hi` [Hz] (0 when the range
+/// holds no bin).
+pub fn largest_bin_hz(s: &Spectrum, lo: f64, hi: f64) -> f64 {
     let mut best = (0.0, 0.0);
+    for (f, a) in s.frequency_hz.iter().zip(&s.amplitude) {
+        if *f >= lo && *f <= hi && *a > best.1 {
+            best = (*f, *a);
+        }
+    }
+    best.0
+}
+
+/// RMS over `lo..=hi` (window-corrected), the frequency of its largest bin,
+/// and the number of bins.
+fn band_rms(s: &Spectrum, lo: f64, hi: f64) -> (f64, f64, usize) {
+    let (mut p, mut n) = (0.0, 0);
     for (f, a) in s.frequency_hz.iter().zip(&s.amplitude) {
         if *f >= lo && *f <= hi {
             p += a * a / 2.0;
-            vals.push(*a);
-            if *a > best.1 {
-                best = (*f, *a);
-            }
+            n += 1;
         }
     }
-    ((p / ENBW).sqrt(), best.0, vals.len())
+    ((p / ENBW).sqrt(), largest_bin_hz(s, lo, hi), n)
 }
 
 /// The median amplitude of the bins 6 to 40 bins away from `f` (the local

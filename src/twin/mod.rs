@@ -552,16 +552,7 @@ impl AssetTwin {
                 push(NAMES[d][0], m.mesh_hz[d], p.mesh_hz[d], c.frequency_tolerance);
             }
             if snr(4 + d) > 3.0 {
-                let sp = &spectra[d];
-                let peak_near = |f0: f64| {
-                    sp.frequency_hz
-                        .iter()
-                        .zip(&sp.amplitude)
-                        .filter(|(f, _)| (**f - f0).abs() <= 0.1 * f0)
-                        .max_by(|a, b| a.1.total_cmp(b.1))
-                        .map(|(f, _)| *f)
-                        .unwrap_or(0.0)
-                };
+                let peak_near = |f0: f64| features::largest_bin_hz(&spectra[d], 0.9 * f0, 1.1 * f0);
                 let best = cell
                     .iter()
                     .filter(|n| n.values[4 + d] > 3.0 * m.noise[4 + d] && n.mode_hz[d] > 0.0)
@@ -670,9 +661,10 @@ impl AssetTwin {
     /// Restores a snapshot taken with the same alarm set; alarms whose kind
     /// and severity are not in it keep their fresh state.
     pub fn restore(&mut self, s: Snapshot) {
+        // Snapshot's reader has checked it (`lenient_tracker`).
         match s.tracker {
-            Some(t) if t.is_valid() => self.tracker = t,
-            _ => tracing::warn!(
+            Some(t) => self.tracker = t,
+            None => tracing::warn!(
                 asset = %self.asset,
                 "the saved drift-filter state is of another version or malformed; the filters start afresh (alarms are restored)"
             ),
