@@ -159,10 +159,10 @@ impl Alarm {
         }
         self.value = Some(value);
         if self.violates(value) {
-            self.over += 1;
+            self.over = self.over.saturating_add(1);
             self.under = 0;
         } else if self.inside(value) {
-            self.under += 1;
+            self.under = self.under.saturating_add(1);
             self.over = 0;
         } else {
             // In the deadband: neither raises nor clears.

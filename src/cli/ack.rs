@@ -64,6 +64,23 @@ pub fn run(a: &AckArgs) -> Result<(), CliError> {
             }
         }
     }
+    if let Some(d) = a.shelve_s {
+        if a.kind.is_none() || a.severity.is_none() {
+            return Err(CliError::Argument {
+                arg: "--shelve-s",
+                message: "shelving needs --kind and --severity".into(),
+            });
+        }
+        if crate::twin::AssetTwin::shelve_until(0, d).is_none() {
+            return Err(CliError::Argument {
+                arg: "--shelve-s",
+                message: format!(
+                    "{d} is not a positive number of seconds up to {} (30 days)",
+                    crate::twin::MAX_SHELVE_S
+                ),
+            });
+        }
+    }
     // Never the daemon's own client id: the broker would disconnect it.
     m.client_id = format!("{}-cli-{}", m.client_id, std::process::id());
     m.clean_session = true;

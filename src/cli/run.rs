@@ -27,11 +27,13 @@ pub struct RunArgs {
 pub(crate) fn duration(d: Option<f64>) -> Result<Option<Duration>, CliError> {
     match d {
         None => Ok(None),
-        Some(t) if t.is_finite() && t > 0.0 => Ok(Some(Duration::from_secs_f64(t))),
-        Some(t) => Err(CliError::Argument {
-            arg: "--duration-s",
-            message: format!("{t} is not a positive number of seconds"),
-        }),
+        Some(t) => match Duration::try_from_secs_f64(t) {
+            Ok(d) if t > 0.0 => Ok(Some(d)),
+            _ => Err(CliError::Argument {
+                arg: "--duration-s",
+                message: format!("{t} is not a positive number of seconds"),
+            }),
+        },
     }
 }
 

@@ -757,6 +757,9 @@ fn build(f: &DaemonFile, base: &Path, path: &Path, text: &str, issues: &mut Vec<
             ("saturation_m_per_s2", t.saturation_m_per_s2),
             ("no_data_s", t.no_data_s),
             ("model_floor", t.model_floor),
+            ("sample_rate_hz", t.sample_rate_hz),
+            ("clearance_rate_change_um", t.clearance_rate_change_um),
+            ("eccentricity_walk_mm", t.eccentricity_walk_mm),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 issues.push(issue(

@@ -429,7 +429,9 @@ impl Core {
     /// The speed in use at `now_ns` and where it came from.
     fn speed(a: &AssetState, now_ns: i64) -> (f64, &'static str) {
         match a.speed {
-            Some(s) if (now_ns - s.t_ns).abs() <= a.cfg.speed_stale_ns => (s.speed_rpm, "measured"),
+            Some(s) if now_ns.abs_diff(s.t_ns) <= a.cfg.speed_stale_ns.max(0) as u64 => {
+                (s.speed_rpm, "measured")
+            }
             _ => (a.cfg.fixed_rpm, "fixed"),
         }
     }
@@ -541,13 +543,13 @@ impl Core {
             1.0,
         );
         let n = block.len();
-        let end_ns = block.t0_ns + (n as f64 * 1e9 / block.fs_hz).round() as i64;
+        let end_ns = block.end_ns();
         s.last_recv_ns = Some(m.recv_ns);
         s.last_sample_ns = Some(end_ns);
         self.metrics.set(
             "rotortwin_ingest_lag_seconds",
             labels!["asset" => asset.clone(), "node" => node.clone()],
-            (m.recv_ns - end_ns) as f64 * 1e-9,
+            m.recv_ns.saturating_sub(end_ns) as f64 * 1e-9,
         );
         let events = s.pipeline.push(block);
         let node_num = s.cfg.node;
@@ -765,7 +767,6 @@ impl Core {
             .enumerate()
             .map(|(ai, a)| {
                 let (speed_rpm, speed_source) = Self::speed(a, now_ns);
-                let window_ns = (a.cfg.pipeline.window_samples as f64 / 2560.0 * 1e9) as i64;
                 AssetHealth {
                     asset: a.cfg.name.clone(),
                     time_ns: now_ns,
@@ -777,9 +778,17 @@ impl Core {
                         .zip(&a.last)
                         .map(|(s, last)| {
                             let c = s.pipeline.counters;
+                            // Stale: nothing for three windows at the sensor's
+                            // own rate (and at least 3 s).
+                            let window_ns = match s.pipeline.fs_hz() {
+                                fs if fs > 0.0 => (a.cfg.pipeline.window_samples as f64 / fs * 1e9) as i64,
+                                _ => 0,
+                            };
                             let status = match s.last_recv_ns {
                                 None => "no_data",
-                                Some(t) if now_ns - t > 3 * window_ns.max(1_000_000_000) => "stale",
+                                Some(t) if now_ns.saturating_sub(t) > 3 * window_ns.max(1_000_000_000) => {
+                                    "stale"
+                                }
                                 Some(_) => "ok",
                             };
                             SensorHealth {

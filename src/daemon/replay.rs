@@ -61,12 +61,14 @@ pub fn replay_with(
             }
         }
         messages += 1;
+        // A log time past the clock's range (a damaged record) saturates.
+        let t = i64::try_from(m.log_time_ns).unwrap_or(i64::MAX);
         let outs = core.handle(Incoming {
             topic: &m.topic,
             payload: &m.payload,
-            recv_ns: m.log_time_ns as i64,
+            recv_ns: t,
         });
-        let ticks = core.tick(m.log_time_ns as i64);
+        let ticks = core.tick(t);
         for o in outs.into_iter().chain(ticks) {
             if let Output::Window(..) = o {
                 windows += 1;

@@ -273,9 +273,18 @@ pub fn handle_command(core: &mut Core, sink: &AlarmSink, topic: &str, payload: &
             tracing::warn!(topic, "shelve needs kind, severity and duration_s");
             return true;
         };
+        let Some(until) = crate::twin::AssetTwin::shelve_until(now, d) else {
+            tracing::warn!(
+                topic,
+                duration_s = d,
+                max_s = crate::twin::MAX_SHELVE_S,
+                "shelve duration_s out of range"
+            );
+            return true;
+        };
         tracing::info!(asset, by = %cmd.by, kind = ?k, severity = ?sv, duration_s = d, "shelved");
         match core.twin_mut(ai) {
-            Some(t) => t.shelve(k, sv, now + (d * 1e9) as i64, now),
+            Some(t) => t.shelve(k, sv, until, now),
             None => Vec::new(),
         }
     };

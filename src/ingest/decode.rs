@@ -31,6 +31,12 @@ impl AccelBlock {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+    /// When the block's last sample ends [ns] (saturating: a timestamp near
+    /// the end of the clock's range cannot overflow).
+    pub fn end_ns(&self) -> i64 {
+        self.t0_ns
+            .saturating_add((self.len() as f64 * 1e9 / self.fs_hz).round() as i64)
+    }
 }
 
 /// A speed reading.
@@ -135,6 +141,59 @@ pub(crate) fn scale_finite(axes: &mut [Option<Vec<f64>>; 3], scale: f64) -> Resu
     Ok(())
 }
 
+/// The sample rates a block may claim [Hz]. Outside them a block's duration
+/// in nanoseconds is not representable (below) or no accelerometer samples
+/// that fast (above).
+pub const SAMPLE_RATE_RANGE_HZ: (f64, f64) = (1.0, 1.0e6);
+/// The largest shaft speed a reading may claim [r/min] (a pellet mill turns
+/// at a few hundred; above this the line frequencies lose meaning).
+pub const MAX_SPEED_RPM: f64 = 1.0e5;
+
+/// The scale to m/s^2 of a block's unit (shared by the decoders).
+pub(crate) fn unit_scale(unit: &str) -> Result<f64, DecodeError> {
+    match unit {
+        "m/s2" => Ok(1.0),
+        "g" => Ok(G0),
+        other => Err(DecodeError::UnknownUnit(other.chars().take(32).collect())),
+    }
+}
+
+/// A speed reading's value, checked (shared by the decoders).
+pub(crate) fn check_speed(rpm: f64) -> Result<f64, DecodeError> {
+    if rpm.is_finite() && (0.0..=MAX_SPEED_RPM).contains(&rpm) {
+        Ok(rpm)
+    } else {
+        Err(DecodeError::BadSpeed(rpm))
+    }
+}
+
+/// A block's sample rate, checked (shared by the decoders).
+pub(crate) fn check_sample_rate(fs_hz: f64) -> Result<f64, DecodeError> {
+    let (lo, hi) = SAMPLE_RATE_RANGE_HZ;
+    if fs_hz.is_finite() && (lo..=hi).contains(&fs_hz) {
+        Ok(fs_hz)
+    } else {
+        Err(DecodeError::BadSampleRate(fs_hz))
+    }
+}
+
+/// A block's axes: at least one, all of one length, at most `max` samples
+/// (shared by the decoders).
+pub(crate) fn check_axes(axes: &[Option<Vec<f64>>; 3], max: usize) -> Result<(), DecodeError> {
+    let lens = [0, 1, 2].map(|i| axes[i].as_ref().map(Vec::len).unwrap_or(0));
+    let Some(first) = (0..3).find(|&i| axes[i].is_some()) else {
+        return Err(DecodeError::NoAxes);
+    };
+    let n = lens[first];
+    if (0..3).any(|i| axes[i].is_some() && lens[i] != n) {
+        return Err(DecodeError::UnequalAxes(lens));
+    }
+    if n > max {
+        return Err(DecodeError::TooManySamples(n, max));
+    }
+    Ok(())
+}
+
 /// One payload format. A real gateway's format is one more implementation.
 ///
 /// `topic` is where the payload arrived (MQTT topic or MCAP channel topic);
@@ -187,36 +246,16 @@ impl Decoder for JsonV1 {
         let is_speed = value.get("speed_rpm").is_some();
         if is_speed {
             let s: SpeedV1 = serde_json::from_value(value).map_err(|e| DecodeError::Schema(e.to_string()))?;
-            if !(s.speed_rpm.is_finite() && s.speed_rpm >= 0.0) {
-                return Err(DecodeError::BadSpeed(s.speed_rpm));
-            }
             return Ok(Decoded::Speed(SpeedSample {
                 t_ns: s.t_ns,
-                speed_rpm: s.speed_rpm,
+                speed_rpm: check_speed(s.speed_rpm)?,
             }));
         }
         let b: BlockV1 = serde_json::from_value(value).map_err(|e| DecodeError::Schema(e.to_string()))?;
-        if !(b.fs_hz.is_finite() && b.fs_hz > 0.0) {
-            return Err(DecodeError::BadSampleRate(b.fs_hz));
-        }
-        let scale = match b.unit.as_str() {
-            "m/s2" => 1.0,
-            "g" => G0,
-            other => return Err(DecodeError::UnknownUnit(other.chars().take(32).collect())),
-        };
+        check_sample_rate(b.fs_hz)?;
+        let scale = unit_scale(&b.unit)?;
         let mut axes = [b.x, b.y, b.z];
-        let lens = [0, 1, 2].map(|i| axes[i].as_ref().map(Vec::len).unwrap_or(0));
-        let present: Vec<usize> = (0..3).filter(|&i| axes[i].is_some()).collect();
-        if present.is_empty() {
-            return Err(DecodeError::NoAxes);
-        }
-        let n = lens[present[0]];
-        if present.iter().any(|&i| lens[i] != n) {
-            return Err(DecodeError::UnequalAxes(lens));
-        }
-        if n > self.limits.max_samples_per_axis {
-            return Err(DecodeError::TooManySamples(n, self.limits.max_samples_per_axis));
-        }
+        check_axes(&axes, self.limits.max_samples_per_axis)?;
         scale_finite(&mut axes, scale)?;
         Ok(Decoded::Accel(AccelBlock {
             sensor: b.sensor,
@@ -333,5 +372,18 @@ mod tests {
                 .collect();
             let _ = JsonV1::default().decode("t", &bytes);
         }
+    }
+
+    #[test]
+    fn a_sample_rate_or_speed_outside_the_physical_range_should_be_refused() {
+        for fs in ["1e-300", "0.5", "2e6"] {
+            let p = format!(r#"{{"sensor":"s","seq":1,"t0_ns":0,"fs_hz":{fs},"unit":"g","x":[1.0]}}"#);
+            assert!(matches!(dec(&p), Err(DecodeError::BadSampleRate(_))), "{fs}");
+        }
+        assert!(dec(r#"{"sensor":"s","seq":1,"t0_ns":0,"fs_hz":1e6,"unit":"g","x":[1.0]}"#).is_ok());
+        assert!(matches!(
+            dec(r#"{"t_ns":5,"speed_rpm":1e308}"#),
+            Err(DecodeError::BadSpeed(_))
+        ));
     }
 }

@@ -20,7 +20,10 @@
 //! A DBIRTH declares metric aliases; DDATA may then name metrics by alias
 //! only. Birth and death certificates are [`Decoded::Control`].
 
-use super::decode::{scale_finite, AccelBlock, DecodeError, DecodeLimits, Decoded, Decoder, SpeedSample, G0};
+use super::decode::{
+    check_axes, check_sample_rate, check_speed, scale_finite, unit_scale, AccelBlock, DecodeError,
+    DecodeLimits, Decoded, Decoder, SpeedSample,
+};
 use prost::Message;
 use std::collections::HashMap;
 
@@ -227,11 +230,7 @@ impl Decoder for SparkplugB {
                 "speed_rpm" => speed = Some(as_f64(m, &name)?),
                 "unit" => {
                     scale = match &m.value {
-                        Some(metric::Value::StringValue(u)) if u == "m/s2" => 1.0,
-                        Some(metric::Value::StringValue(u)) if u == "g" => G0,
-                        Some(metric::Value::StringValue(u)) => {
-                            return Err(DecodeError::UnknownUnit(u.chars().take(32).collect()))
-                        }
+                        Some(metric::Value::StringValue(u)) => unit_scale(u)?,
                         _ => return Err(DecodeError::BadMetric(name)),
                     }
                 }
@@ -241,25 +240,13 @@ impl Decoder for SparkplugB {
         let ts_ns = p.timestamp.map(|ms| (ms as i64).saturating_mul(1_000_000));
         if let Some(rpm) = speed {
             if axes.iter().all(Option::is_none) {
-                if !(rpm.is_finite() && rpm >= 0.0) {
-                    return Err(DecodeError::BadSpeed(rpm));
-                }
+                let speed_rpm = check_speed(rpm)?;
                 let t_ns = ts_ns.ok_or_else(|| DecodeError::BadMetric("timestamp".into()))?;
-                return Ok(Decoded::Speed(SpeedSample { t_ns, speed_rpm: rpm }));
+                return Ok(Decoded::Speed(SpeedSample { t_ns, speed_rpm }));
             }
         }
-        let present: Vec<usize> = (0..3).filter(|&i| axes[i].is_some()).collect();
-        if present.is_empty() {
-            return Err(DecodeError::NoAxes);
-        }
-        let lens = [0, 1, 2].map(|i| axes[i].as_ref().map(Vec::len).unwrap_or(0));
-        if present.iter().any(|&i| lens[i] != lens[present[0]]) {
-            return Err(DecodeError::UnequalAxes(lens));
-        }
-        let fs_hz = fs_hz.ok_or_else(|| DecodeError::BadMetric("fs_hz".into()))?;
-        if !(fs_hz.is_finite() && fs_hz > 0.0) {
-            return Err(DecodeError::BadSampleRate(fs_hz));
-        }
+        check_axes(&axes, max)?;
+        let fs_hz = check_sample_rate(fs_hz.ok_or_else(|| DecodeError::BadMetric("fs_hz".into()))?)?;
         let seq = seq.ok_or_else(|| DecodeError::BadMetric("block_seq".into()))?;
         let t0_ns = t0_ns
             .or(ts_ns)

@@ -101,6 +101,11 @@ impl SensorPipeline {
         }
     }
 
+    /// The sample rate of the stream [Hz] (0 before its first block).
+    pub fn fs_hz(&self) -> f64 {
+        self.fs_hz
+    }
+
     fn hop(&self) -> usize {
         ((self.cfg.window_samples as f64 * (1.0 - self.cfg.overlap.clamp(0.0, 0.95))).round() as usize).max(1)
     }
@@ -122,7 +127,7 @@ impl SensorPipeline {
                     // Give up on the missing ones: jump to the oldest held block.
                     let first = *self.pending.keys().next().expect("non-empty");
                     let missing = first - next;
-                    self.counters.missing_blocks += missing;
+                    self.counters.missing_blocks = self.counters.missing_blocks.saturating_add(missing);
                     ev.push(Event::Gap { missing });
                     self.reset_window();
                     self.next_seq = Some(first);
@@ -156,11 +161,11 @@ impl SensorPipeline {
     }
 
     fn consume(&mut self, b: AccelBlock, ev: &mut Vec<Event>) {
-        self.next_seq = Some(b.seq + 1);
+        self.next_seq = Some(b.seq.saturating_add(1));
         let present = [0, 1, 2].map(|i| b.axes[i].is_some());
         let period_ns = 1e9 / b.fs_hz;
         if let Some(exp) = self.expected_t_ns {
-            let jump = b.t0_ns - exp;
+            let jump = b.t0_ns.saturating_sub(exp);
             let broken = (jump as f64).abs() > self.cfg.time_tolerance_samples * period_ns
                 || b.fs_hz != self.fs_hz
                 || present != self.present;
@@ -178,13 +183,13 @@ impl SensorPipeline {
             self.fs_hz = b.fs_hz;
             self.present = present;
         }
-        let n = b.len();
+        let end_ns = b.end_ns();
         for (i, axis) in b.axes.into_iter().enumerate() {
             if let Some(v) = axis {
                 self.buf[i].extend_from_slice(&v);
             }
         }
-        self.expected_t_ns = Some(b.t0_ns + (n as f64 * period_ns).round() as i64);
+        self.expected_t_ns = Some(end_ns);
         let w = self.cfg.window_samples;
         let hop = self.hop();
         while self
@@ -210,7 +215,9 @@ impl SensorPipeline {
                 let k = hop.min(v.len());
                 v.drain(..k);
             }
-            self.buf_t0_ns += (hop as f64 * 1e9 / self.fs_hz).round() as i64;
+            self.buf_t0_ns = self
+                .buf_t0_ns
+                .saturating_add((hop as f64 * 1e9 / self.fs_hz).round() as i64);
         }
     }
 }
@@ -327,5 +334,19 @@ mod tests {
         b.t0_ns += 5_000_000;
         b.fs_hz = 2000.0;
         assert!(matches!(p.push(b)[0], Event::Discontinuity { .. }));
+    }
+
+    #[test]
+    fn the_last_sequence_number_and_a_timestamp_at_the_clock_end_should_not_overflow() {
+        let mut p = SensorPipeline::new(cfg());
+        let mut b = block(0, 200);
+        b.seq = u64::MAX;
+        b.t0_ns = i64::MAX - 5;
+        let ev = p.push(b.clone());
+        assert_eq!(windows(&ev).len(), 3);
+        // The same block again: no wrap to seq 0 (it cannot be told from
+        // the next, which has no number left; it is taken as such).
+        assert!(!p.push(b).is_empty());
+        assert_eq!(p.counters.blocks, 2);
     }
 }

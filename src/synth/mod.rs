@@ -327,6 +327,13 @@ pub fn parse(text: &str) -> Result<Scenario, String> {
     if !["none", "dead-axis", "saturation", "dropout"].contains(&s.fault.kind.as_str()) {
         errs.push("fault.kind: use none, dead-axis, saturation or dropout".into());
     }
+    if !["x", "y"].contains(&s.fault.axis.as_str()) {
+        errs.push("fault.axis: use x or y".into());
+    }
+    let sp = &s.speed;
+    if !(sp.rpm.is_finite() && sp.rpm > 0.0 && sp.wander_rpm.is_finite() && sp.wander_rpm >= 0.0) {
+        errs.push("speed: rpm a positive number, wander_rpm zero or more".into());
+    }
     if !["json-v1", "sparkplug-b"].contains(&s.sensor.format.as_str()) {
         errs.push("sensor.format: use json-v1 or sparkplug-b".into());
     }
@@ -521,5 +528,20 @@ mod tests {
         let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / xs.len() as f64;
         // Standard errors: 0.007 for the mean, 0.01 for the variance.
         assert!(m.abs() < 0.03 && (v - 1.0).abs() < 0.04, "{m} {v}");
+    }
+
+    #[test]
+    fn a_scenario_with_a_negative_speed_or_another_axis_should_be_refused_not_panic() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/replay/scenarios/baseline.toml"
+        ))
+        .unwrap();
+        assert!(parse(&text).is_ok());
+        let bad = text.replace("[session]", "[speed]\nrpm = -300.0\n\n[session]");
+        let e = parse(&bad).unwrap_err();
+        assert!(e.contains("speed: rpm"), "{e}");
+        let bad = text.replace("[session]", "[fault]\naxis = \"z\"\n\n[session]");
+        assert!(parse(&bad).unwrap_err().contains("fault.axis"));
     }
 }

@@ -305,7 +305,8 @@ impl ClearanceGrid {
         // Rate diffusion: a Gaussian kernel over the rate cells, renormalised
         // at the grid's ends.
         let s = (q_rate / self.dr_m).max(1e-9);
-        let half = (3.0 * s).ceil() as isize;
+        // A kernel wider than the rate axis only renormalises at its ends.
+        let half = (3.0 * s).ceil().min(nr as f64) as isize;
         let kernel: Vec<f64> = (-half..=half)
             .map(|k| (-0.5 * (k as f64 / s).powi(2)).exp())
             .collect();
@@ -390,6 +391,8 @@ pub struct Tracker {
 /// wear rates of -1 to +6 um per window in 0.25 um steps.
 const GRID_DC_M: f64 = 0.5e-6;
 const GRID_RATE: (f64, f64, f64) = (-1e-6, 6e-6, 0.25e-6);
+/// The most clearance cells a restored grid may have (5 mm at 0.5 um).
+const MAX_GRID_CELLS_C: usize = 10_001;
 
 impl Tracker {
     /// `sigma0`: prior standard deviations of (clearance, eccentricity);
@@ -423,15 +426,20 @@ impl Tracker {
         [self.grid.moments().1.sqrt(), self.pe.max(0.0).sqrt()]
     }
 
-    /// Whether a restored state can be used: the grid's size matches its
-    /// cells and every number is finite.
+    /// Whether a restored state can be used: the grid is this version's
+    /// (its steps and rate axis), its size matches its cells, and every
+    /// number is finite.
     pub fn is_valid(&self) -> bool {
         let g = &self.grid;
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+        let (r_min, r_max, dr) = GRID_RATE;
         g.nc > 0
-            && g.nr > 0
+            && g.nc <= MAX_GRID_CELLS_C
+            && g.nr == ((r_max - r_min) / dr).round() as usize + 1
             && g.nc.checked_mul(g.nr) == Some(g.p.len())
-            && g.dc_m > 0.0
-            && g.dr_m > 0.0
+            && same(g.dc_m, GRID_DC_M)
+            && same(g.r0_m, r_min)
+            && same(g.dr_m, dr)
             && [
                 g.c0_m, g.dc_m, g.r0_m, g.dr_m, self.e, self.pe, self.q[0], self.q[1],
             ]
@@ -580,5 +588,23 @@ mod tests {
         }
         let c = t.params().clearance_m;
         assert!((c - 10e-6).abs() < 2e-6, "{c}");
+    }
+
+    #[test]
+    fn a_huge_rate_change_should_give_a_kernel_no_wider_than_the_rate_axis() {
+        // q = inf would ask for an infinite kernel; it spreads the rate
+        // evenly instead.
+        let mut t = Tracker::new(start(), [30e-6, 1e-3], [f64::INFINITY, 0.1e-3], 100e-6);
+        t.update(&z(20e-6, 0.1, 3e-6, 2e-4));
+        let (c, var, _) = t.grid.moments();
+        assert!(c.is_finite() && var.is_finite());
+    }
+
+    #[test]
+    fn a_restored_grid_of_other_steps_should_not_be_valid() {
+        let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+        assert!(t.is_valid());
+        t.grid.dr_m = 1e-300;
+        assert!(!t.is_valid());
     }
 }

@@ -208,6 +208,9 @@ fn lenient_tracker<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Trac
         .filter(Tracker::is_valid))
 }
 
+/// The longest shelve an operator may ask for [s]: 30 days.
+pub const MAX_SHELVE_S: f64 = 30.0 * 86_400.0;
+
 pub struct AssetTwin {
     pub asset: String,
     pub cfg: TwinSettings,
@@ -404,7 +407,7 @@ impl AssetTwin {
         received: u64,
         recv_ns: i64,
     ) -> TwinStep {
-        let now = t0_ns + (x.len() as f64 / fs_hz * 1e9) as i64;
+        let now = t0_ns.saturating_add((x.len() as f64 / fs_hz * 1e9) as i64);
         self.windows += 1;
         // No-data is judged on the receiving clock, so an offset sensor
         // clock cannot fake it.
@@ -415,7 +418,7 @@ impl AssetTwin {
             (v.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / v.len().max(1) as f64).sqrt()
         };
         let sat = x.iter().chain(y).any(|v| v.abs() >= self.cfg.saturation_m_per_s2);
-        let loss = lost as f64 / (lost + received).max(1) as f64;
+        let loss = lost as f64 / (lost as f64 + received as f64).max(1.0);
         let fault = if rms(x) < self.cfg.dead_axis_rms_m_per_s2 {
             Some("dead_axis_x")
         } else if rms(y) < self.cfg.dead_axis_rms_m_per_s2 {
@@ -598,7 +601,7 @@ impl AssetTwin {
     pub fn on_time(&mut self, now_ns: i64) -> Vec<AlarmEvent> {
         let mut events = Vec::new();
         if let Some(last) = self.last_window_ns {
-            if (now_ns - last) as f64 > self.cfg.no_data_s * 1e9 {
+            if now_ns.saturating_sub(last) as f64 > self.cfg.no_data_s * 1e9 {
                 // Two evaluations: the persistence count of the sensor alarm is 2.
                 self.eval(Kind::Sensor, 1.0, now_ns, &mut events);
                 self.eval(Kind::Sensor, 1.0, now_ns, &mut events);
@@ -633,6 +636,15 @@ impl AssetTwin {
             }
         }
         out
+    }
+
+    /// When a shelve of `duration_s` from `now` ends, or None when the
+    /// duration is not a positive number of seconds up to
+    /// [`MAX_SHELVE_S`] (a shelved alarm must come back: ISA-18.2 shelving
+    /// is time-limited).
+    pub fn shelve_until(now: i64, duration_s: f64) -> Option<i64> {
+        (duration_s.is_finite() && duration_s > 0.0 && duration_s <= MAX_SHELVE_S)
+            .then(|| now.saturating_add((duration_s * 1e9) as i64))
     }
 
     /// Shelves one alarm until `until_ns`.
@@ -720,5 +732,15 @@ mod tests {
             "windows": 1, "passes": 1, "evaluated": 1});
         let s: Snapshot = serde_json::from_value(good).unwrap();
         assert_eq!(s.tracker, Some(t));
+    }
+
+    #[test]
+    fn a_shelve_should_be_positive_and_at_most_thirty_days() {
+        let now = 1_000;
+        assert_eq!(AssetTwin::shelve_until(now, 60.0), Some(now + 60_000_000_000));
+        for d in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e30, MAX_SHELVE_S + 1.0] {
+            assert_eq!(AssetTwin::shelve_until(now, d), None, "{d}");
+        }
+        assert!(AssetTwin::shelve_until(i64::MAX - 10, MAX_SHELVE_S).is_some());
     }
 }
