@@ -83,6 +83,9 @@ pub struct SensorPipeline {
     buf_t0_ns: i64,
     fs_hz: f64,
     expected_t_ns: Option<i64>,
+    /// End of the last block taken [ns] (kept across gaps, to tell a
+    /// sensor's restart from a duplicate).
+    last_end_ns: Option<i64>,
     pub counters: Counters,
 }
 
@@ -97,6 +100,7 @@ impl SensorPipeline {
             buf_t0_ns: 0,
             fs_hz: 0.0,
             expected_t_ns: None,
+            last_end_ns: None,
             counters: Counters::default(),
         }
     }
@@ -116,6 +120,19 @@ impl SensorPipeline {
         self.counters.blocks += 1;
         let seq = block.seq;
         match self.next_seq {
+            Some(next) if seq < next && self.is_restart(&block) => {
+                // The sensor started counting again (a reboot): take what is
+                // held, then start a new stream at this block.
+                if !self.pending.is_empty() {
+                    self.give_up_missing(next, &mut ev);
+                }
+                let jump_ns = block
+                    .t0_ns
+                    .saturating_sub(self.last_end_ns.unwrap_or(block.t0_ns));
+                self.counters.discontinuities += 1;
+                ev.push(Event::Discontinuity { seq, jump_ns });
+                self.reset_window();
+            }
             Some(next) if seq < next || self.pending.contains_key(&seq) => {
                 self.counters.duplicates += 1;
                 ev.push(Event::Duplicate { seq });
@@ -124,14 +141,7 @@ impl SensorPipeline {
             Some(next) if seq > next => {
                 self.pending.insert(seq, block);
                 if self.pending.len() > self.cfg.reorder_depth {
-                    // Give up on the missing ones: jump to the oldest held block.
-                    let first = *self.pending.keys().next().expect("non-empty");
-                    let missing = first - next;
-                    self.counters.missing_blocks = self.counters.missing_blocks.saturating_add(missing);
-                    ev.push(Event::Gap { missing });
-                    self.reset_window();
-                    self.next_seq = Some(first);
-                    self.drain(&mut ev);
+                    self.give_up_missing(next, &mut ev);
                 }
                 return ev;
             }
@@ -140,6 +150,29 @@ impl SensorPipeline {
         self.consume(block, &mut ev);
         self.drain(&mut ev);
         ev
+    }
+
+    /// A block numbered below the next expected one is a restart of the
+    /// sensor's numbering, not a duplicate, when it starts at or after the
+    /// end of the last block taken (a duplicate is old data).
+    fn is_restart(&self, b: &AccelBlock) -> bool {
+        let tol_ns = self.cfg.time_tolerance_samples * 1e9 / b.fs_hz;
+        self.last_end_ns
+            .is_some_and(|end| b.t0_ns as f64 >= end as f64 - tol_ns)
+    }
+
+    /// Gives up on the blocks missing before the held ones: jumps to the
+    /// oldest held block and takes what follows it.
+    fn give_up_missing(&mut self, next: u64, ev: &mut Vec<Event>) {
+        let Some(&first) = self.pending.keys().next() else {
+            return;
+        };
+        let missing = first - next;
+        self.counters.missing_blocks = self.counters.missing_blocks.saturating_add(missing);
+        ev.push(Event::Gap { missing });
+        self.reset_window();
+        self.next_seq = Some(first);
+        self.drain(ev);
     }
 
     fn drain(&mut self, ev: &mut Vec<Event>) {
@@ -184,6 +217,7 @@ impl SensorPipeline {
             self.present = present;
         }
         let end_ns = b.end_ns();
+        self.last_end_ns = Some(end_ns);
         for (i, axis) in b.axes.into_iter().enumerate() {
             if let Some(v) = axis {
                 self.buf[i].extend_from_slice(&v);
@@ -348,5 +382,31 @@ mod tests {
         // the next, which has no number left; it is taken as such).
         assert!(!p.push(b).is_empty());
         assert_eq!(p.counters.blocks, 2);
+    }
+
+    #[test]
+    fn a_sensor_that_restarts_its_numbering_should_be_followed_not_dropped_as_duplicates() {
+        let mut p = SensorPipeline::new(cfg());
+        for s in 0..6 {
+            p.push(block(s, 50));
+        }
+        let before = p.counters.windows;
+        // Rebooted: numbers from 0 again, time goes on from 300 ms.
+        let mut all = Vec::new();
+        for k in 0..4u64 {
+            let mut b = block(k, 50);
+            b.t0_ns = 300_000_000 + k as i64 * 50_000_000;
+            all.extend(p.push(b));
+        }
+        assert!(
+            matches!(all[0], Event::Discontinuity { seq: 0, jump_ns: 0 }),
+            "{:?}",
+            all[0]
+        );
+        assert_eq!(p.counters.duplicates, 0);
+        // 200 new samples in windows of 100 with hop 50: three windows.
+        assert_eq!(p.counters.windows - before, 3);
+        // An old block resent after the restart is still a duplicate.
+        assert_eq!(p.push(block(1, 50)), vec![Event::Duplicate { seq: 1 }]);
     }
 }
