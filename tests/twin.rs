@@ -245,3 +245,60 @@ fn unseen_sessions_with_other_seeds_shapes_and_speeds_should_behave_the_same() {
         check(&o, &sc.name);
     }
 }
+
+#[test]
+fn a_replay_should_apply_the_operator_commands_the_recording_holds() {
+    let src = root().join("replay/clearance-wear.mcap");
+    let first = replay_session(&src);
+    let raised = first
+        .raised
+        .iter()
+        .find(|(k, s, _)| k == "clearance" && s == "alert")
+        .map(|r| r.2)
+        .expect("the wear session raises the clearance alert");
+    // The same session with an operator's acknowledgement 10 s after it.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("with-ack.mcap");
+    let mut reader = rotortwin::ingest::SessionReader::open(&src, Default::default()).unwrap();
+    let mut rec = Recorder::create(
+        &out,
+        RecorderOptions::default(),
+        reader.header.clone(),
+        HashMap::new(),
+    )
+    .unwrap();
+    let ack_at = (raised + 10_000_000_000) as u64;
+    let mut acked = false;
+    while let Some(m) = reader.next_message() {
+        let m = m.unwrap();
+        if !acked && m.log_time_ns >= ack_at {
+            rec.write(
+                "rotortwin/mill-1/alarms/ack",
+                ack_at,
+                br#"{"kind":"clearance","severity":"alert","by":"shift-2","comment":"seen"}"#,
+            )
+            .unwrap();
+            acked = true;
+        }
+        rec.write(&m.topic, m.log_time_ns, &m.payload).unwrap();
+    }
+    rec.finish().unwrap();
+    assert!(acked);
+    let core = Core::with_twins(&settings(), maps());
+    let mut transitions = Vec::new();
+    replay_with(core, &out, &ReplaySettings::default(), |o, _| {
+        let ev = match o {
+            Output::Twin(step) => step.events.clone(),
+            Output::Alarms(ev) => ev.clone(),
+            _ => return,
+        };
+        for e in ev {
+            transitions.push((e.kind.label(), e.severity.label(), e.transition, e.time_ns));
+        }
+    })
+    .unwrap();
+    assert!(
+        transitions.contains(&("clearance", "alert", Transition::Acknowledged, ack_at as i64)),
+        "{transitions:?}"
+    );
+}

@@ -80,6 +80,31 @@ pub enum Output {
 enum Route {
     Sensor(usize, usize),
     Speed(usize),
+    /// An operator command for an asset's alarms.
+    Command(usize, Verb),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verb {
+    Ack,
+    Shelve,
+}
+
+/// An operator command on `<prefix>/<asset>/alarms/ack` or `/alarms/shelve`
+/// (a JSON object; `rotortwin ack` sends the same).
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Command {
+    #[serde(default)]
+    pub kind: Option<crate::twin::Kind>,
+    #[serde(default)]
+    pub severity: Option<crate::twin::Severity>,
+    pub by: String,
+    #[serde(default)]
+    pub comment: String,
+    /// Shelve only: for how long [s].
+    #[serde(default)]
+    pub duration_s: Option<f64>,
 }
 
 struct SensorState {
@@ -188,6 +213,12 @@ impl Core {
                 .collect::<Vec<_>>();
             if let Some(t) = &a.speed_topic {
                 routes.insert(t.clone(), Route::Speed(ai));
+            }
+            for (verb, name) in [(Verb::Ack, "ack"), (Verb::Shelve, "shelve")] {
+                routes.insert(
+                    format!("{}/{}/alarms/{name}", s.topic_prefix, a.name),
+                    Route::Command(ai, verb),
+                );
             }
             let n = sensors.len();
             assets.push(AssetState {
@@ -454,6 +485,61 @@ impl Core {
         match route {
             Route::Speed(ai) => self.handle_speed(ai, m),
             Route::Sensor(ai, si) => self.handle_sensor(ai, si, m),
+            Route::Command(ai, verb) => self.handle_command(ai, verb, m),
+        }
+    }
+
+    /// An operator command: acknowledge, or shelve for a while. Handled
+    /// here, not in the event loop, so that a replay of a recording applies
+    /// the recorded commands as the live run did.
+    fn handle_command(&mut self, ai: usize, verb: Verb, m: Incoming<'_>) -> Vec<Output> {
+        let asset = self.assets[ai].cfg.name.clone();
+        let cmd: Command = match serde_json::from_slice(m.payload) {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::warn!(topic = m.topic, error = %e, "alarm command rejected");
+                self.metrics.inc(
+                    "rotortwin_decode_errors_total",
+                    labels!["asset" => asset, "reason" => "command"],
+                    1.0,
+                );
+                return Vec::new();
+            }
+        };
+        let now = m.recv_ns;
+        let events = match verb {
+            Verb::Ack => {
+                tracing::info!(asset, by = %cmd.by, kind = ?cmd.kind, severity = ?cmd.severity, comment = %cmd.comment, "acknowledgement");
+                self.acknowledge(ai, cmd.kind, cmd.severity, &cmd.by, &cmd.comment, now)
+            }
+            Verb::Shelve => {
+                let (Some(k), Some(sv), Some(d)) = (cmd.kind, cmd.severity, cmd.duration_s) else {
+                    tracing::warn!(topic = m.topic, "shelve needs kind, severity and duration_s");
+                    return Vec::new();
+                };
+                let Some(until) = AssetTwin::shelve_until(now, d) else {
+                    tracing::warn!(
+                        topic = m.topic,
+                        duration_s = d,
+                        max_s = crate::twin::MAX_SHELVE_S,
+                        "shelve duration_s out of range"
+                    );
+                    return Vec::new();
+                };
+                tracing::info!(asset, by = %cmd.by, kind = ?k, severity = ?sv, duration_s = d, "shelved");
+                let ev = match self.twin_mut(ai) {
+                    Some(t) => t.shelve(k, sv, until, now),
+                    None => return Vec::new(),
+                };
+                self.alarm_metrics(&ev);
+                self.twin_metrics(ai);
+                ev
+            }
+        };
+        if events.is_empty() {
+            Vec::new()
+        } else {
+            vec![Output::Alarms(events)]
         }
     }
 

@@ -220,78 +220,6 @@ impl AlarmSink {
     }
 }
 
-/// An operator command on `<prefix>/<asset>/alarms/ack` or `/alarms/shelve`.
-#[derive(Debug, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Command {
-    #[serde(default)]
-    pub kind: Option<crate::twin::Kind>,
-    #[serde(default)]
-    pub severity: Option<crate::twin::Severity>,
-    pub by: String,
-    #[serde(default)]
-    pub comment: String,
-    /// Shelve only: for how long [s].
-    #[serde(default)]
-    pub duration_s: Option<f64>,
-}
-
-/// Handles a command topic; returns false when `topic` is not one.
-pub fn handle_command(core: &mut Core, sink: &AlarmSink, topic: &str, payload: &[u8], now: i64) -> bool {
-    let Some(rest) = topic.strip_prefix(&format!("{}/", sink.prefix)) else {
-        return false;
-    };
-    let mut parts = rest.split('/');
-    let (Some(asset), Some("alarms"), Some(verb), None) =
-        (parts.next(), parts.next(), parts.next(), parts.next())
-    else {
-        return false;
-    };
-    if verb != "ack" && verb != "shelve" {
-        return false;
-    }
-    let Some(ai) = core.asset_index(asset) else {
-        return false;
-    };
-    let cmd: Command = match serde_json::from_slice(payload) {
-        Ok(c) => c,
-        Err(e) => {
-            tracing::warn!(topic, error = %e, "alarm command rejected");
-            core.metrics.inc(
-                "rotortwin_decode_errors_total",
-                labels!["asset" => asset, "reason" => "command"],
-                1.0,
-            );
-            return true;
-        }
-    };
-    let events = if verb == "ack" {
-        tracing::info!(asset, by = %cmd.by, kind = ?cmd.kind, severity = ?cmd.severity, comment = %cmd.comment, "acknowledgement");
-        core.acknowledge(ai, cmd.kind, cmd.severity, &cmd.by, &cmd.comment, now)
-    } else {
-        let (Some(k), Some(sv), Some(d)) = (cmd.kind, cmd.severity, cmd.duration_s) else {
-            tracing::warn!(topic, "shelve needs kind, severity and duration_s");
-            return true;
-        };
-        let Some(until) = crate::twin::AssetTwin::shelve_until(now, d) else {
-            tracing::warn!(
-                topic,
-                duration_s = d,
-                max_s = crate::twin::MAX_SHELVE_S,
-                "shelve duration_s out of range"
-            );
-            return true;
-        };
-        tracing::info!(asset, by = %cmd.by, kind = ?k, severity = ?sv, duration_s = d, "shelved");
-        match core.twin_mut(ai) {
-            Some(t) => t.shelve(k, sv, until, now),
-            None => Vec::new(),
-        }
-    };
-    sink.emit(core, &events, now);
-    true
-}
-
 struct Processor {
     sink: AlarmSink,
     core: Arc<Mutex<Core>>,
@@ -344,10 +272,6 @@ impl Processor {
                             );
                         }
                     }
-                }
-                if handle_command(&mut core, &self.sink, &topic, &payload, recv_ns) {
-                    self.busy_since_ns.store(0, Ordering::Relaxed);
-                    return;
                 }
                 let outs = core.handle(Incoming {
                     topic: &topic,
@@ -475,11 +399,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
     }
     .restore(&mut core0);
     let core = Arc::new(Mutex::new(core0));
-    let mut topics = core.lock().map(|c| c.topics()).unwrap_or_default();
-    for a in &s.assets {
-        topics.push(format!("{}/{}/alarms/ack", s.topic_prefix, a.name));
-        topics.push(format!("{}/{}/alarms/shelve", s.topic_prefix, a.name));
-    }
+    let topics = core.lock().map(|c| c.topics()).unwrap_or_default();
     {
         let mut c = core.lock().unwrap_or_else(|p| p.into_inner());
         c.metrics
