@@ -191,6 +191,25 @@ pub enum PayloadFormat {
     SparkplugB,
 }
 
+impl PayloadFormat {
+    /// The topics a stream on `topic` arrives on: Sparkplug B devices also
+    /// publish a birth certificate (DBIRTH) that declares the metric
+    /// aliases their data (DDATA) use.
+    pub fn topics(self, topic: &str) -> Vec<String> {
+        match self {
+            PayloadFormat::JsonV1 => vec![topic.to_string()],
+            PayloadFormat::SparkplugB => {
+                let birth = topic.replacen("/DDATA/", "/DBIRTH/", 1);
+                if birth == topic {
+                    vec![topic.to_string()]
+                } else {
+                    vec![topic.to_string(), birth]
+                }
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpeedSection {

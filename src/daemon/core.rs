@@ -188,10 +188,8 @@ impl Core {
                 .iter()
                 .enumerate()
                 .map(|(si, sc)| {
-                    routes.insert(sc.topic.clone(), Route::Sensor(ai, si));
-                    if sc.format == PayloadFormat::SparkplugB {
-                        // The birth certificate declares the aliases of the data.
-                        routes.insert(sc.topic.replacen("/DDATA/", "/DBIRTH/", 1), Route::Sensor(ai, si));
+                    for t in sc.format.topics(&sc.topic) {
+                        routes.insert(t, Route::Sensor(ai, si));
                     }
                     let bearing = rotor
                         .bearings
@@ -212,7 +210,9 @@ impl Core {
                 })
                 .collect::<Vec<_>>();
             if let Some(t) = &a.speed_topic {
-                routes.insert(t.clone(), Route::Speed(ai));
+                for t in a.speed_format.topics(t) {
+                    routes.insert(t, Route::Speed(ai));
+                }
             }
             for (verb, name) in [(Verb::Ack, "ack"), (Verb::Shelve, "shelve")] {
                 routes.insert(
@@ -1073,5 +1073,37 @@ axes = { x = "+x", y = "-y" }
             last.0 > 10_000_000_000 && last.1 == 300.0 && last.2 == "fixed",
             "{last:?}"
         );
+    }
+
+    #[test]
+    fn a_sparkplug_speed_topic_should_also_receive_its_birth_certificate() {
+        let text = r#"
+[[asset]]
+name = "mill-1"
+machine = "szlh420.toml"
+[asset.speed]
+topic = "spBv1.0/plant/DDATA/edge-1/speed-1"
+format = "sparkplug-b"
+[[asset.sensor]]
+id = "A302-0017"
+topic = "bs951/A302-0017/accel"
+node = 2
+axes = { x = "+x", y = "-y" }
+"#;
+        let s = config::parse(
+            text,
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/x.toml"),
+        )
+        .unwrap();
+        let t = Core::new(&s).topics();
+        assert!(
+            t.contains(&"spBv1.0/plant/DDATA/edge-1/speed-1".to_string()),
+            "{t:?}"
+        );
+        assert!(
+            t.contains(&"spBv1.0/plant/DBIRTH/edge-1/speed-1".to_string()),
+            "{t:?}"
+        );
+        assert!(t.contains(&"rotortwin/mill-1/alarms/ack".to_string()), "{t:?}");
     }
 }

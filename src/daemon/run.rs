@@ -61,9 +61,8 @@ pub fn channel_kinds(s: &Settings) -> HashMap<String, ChannelKind> {
                 PayloadFormat::JsonV1 => ChannelKind::AccelJsonV1,
                 PayloadFormat::SparkplugB => ChannelKind::SparkplugB,
             };
-            k.insert(sn.topic.clone(), kind);
-            if sn.format == PayloadFormat::SparkplugB {
-                k.insert(sn.topic.replacen("/DDATA/", "/DBIRTH/", 1), kind);
+            for t in sn.format.topics(&sn.topic) {
+                k.insert(t, kind);
             }
         }
         if let Some(t) = &a.speed_topic {
@@ -71,7 +70,9 @@ pub fn channel_kinds(s: &Settings) -> HashMap<String, ChannelKind> {
                 PayloadFormat::JsonV1 => ChannelKind::SpeedJsonV1,
                 PayloadFormat::SparkplugB => ChannelKind::SparkplugB,
             };
-            k.insert(t.clone(), kind);
+            for t in a.speed_format.topics(t) {
+                k.insert(t, kind);
+            }
         }
     }
     k
