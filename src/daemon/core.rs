@@ -453,10 +453,6 @@ impl Core {
         t
     }
 
-    pub fn asset_names(&self) -> Vec<String> {
-        self.assets.iter().map(|a| a.cfg.name.clone()).collect()
-    }
-
     /// The speed in use at `now_ns` and where it came from.
     fn speed(a: &AssetState, now_ns: i64) -> (f64, &'static str) {
         match a.speed {

@@ -3,7 +3,6 @@
 
 use super::config::Settings;
 use super::core::{Core, Incoming, Output, WindowReport};
-use super::run::WindowSink;
 use crate::ingest::{ReplayOptions, SessionHeader, SessionReader};
 use crate::labels;
 use std::path::Path;
@@ -99,28 +98,6 @@ pub fn replay(
             on_window(r, c)
         }
     })
-}
-
-/// Replays into a JSON-lines file of window reports (the same format as
-/// `run --windows-out`).
-pub fn replay_to_file(
-    s: &Settings,
-    path: &Path,
-    opts: &ReplaySettings,
-    out: &Path,
-) -> anyhow::Result<Replay> {
-    let mut sink = WindowSink::create(out)?;
-    let mut err = None;
-    let r = replay(s, path, opts, |w, _| {
-        if let Err(e) = sink.write(w) {
-            err.get_or_insert(e);
-        }
-    })?;
-    sink.flush()?;
-    if let Some(e) = err {
-        return Err(e.into());
-    }
-    Ok(r)
 }
 
 #[cfg(test)]

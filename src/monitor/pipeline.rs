@@ -68,7 +68,6 @@ pub struct Counters {
     pub blocks: u64,
     pub windows: u64,
     pub duplicates: u64,
-    pub reordered: u64,
     pub missing_blocks: u64,
     pub discontinuities: u64,
 }
@@ -179,7 +178,6 @@ impl SensorPipeline {
         while let Some(next) = self.next_seq {
             match self.pending.remove(&next) {
                 Some(b) => {
-                    self.counters.reordered += 1;
                     ev.push(Event::Reordered { seq: next });
                     self.consume(b, ev);
                 }

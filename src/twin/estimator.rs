@@ -384,7 +384,6 @@ pub struct Tracker {
     pub pe: f64,
     /// (rate-change std [m/window^2], eccentricity walk std [m/window]).
     pub q: [f64; 2],
-    pub updates: u64,
 }
 
 /// The clearance grid: 0.5 um steps up to the map's largest clearance,
@@ -411,7 +410,6 @@ impl Tracker {
             e: start.eccentricity_m,
             pe: sigma0[1] * sigma0[1],
             q,
-            updates: 0,
         }
     }
 
@@ -472,7 +470,6 @@ impl Tracker {
         let ke = pe / (pe + re);
         self.e += ke * ye;
         self.pe = (1.0 - ke) * pe;
-        self.updates += 1;
     }
 }
 

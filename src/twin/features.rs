@@ -38,8 +38,6 @@ pub struct Features {
     pub mesh_hz: [f64; 2],
     /// Frequency of the largest peak in the support-mode band, x and y [Hz].
     pub mode_hz: [f64; 2],
-    /// Time-domain amplitude: half the peak-to-peak acceleration, x and y [m/s^2].
-    pub amplitude: [f64; 2],
     /// Model features only: the window-to-window spread of each value (std of
     /// its log) where the response is not periodic (large clearance drives
     /// the rotor quasi-periodic or chaotic, paper section 4).
@@ -91,35 +89,23 @@ fn floor_near(s: &Spectrum, f: f64) -> f64 {
     v[v.len() / 2]
 }
 
-fn half_peak_to_peak(x: &[f64]) -> f64 {
-    let (lo, hi) = x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
-        (l.min(*v), h.max(*v))
-    });
-    if x.is_empty() {
-        0.0
-    } else {
-        (hi - lo) / 2.0
-    }
-}
-
 /// Features of a two-direction window (x, y) [m/s^2] at `fs_hz`.
 pub fn features(x: &[f64], y: &[f64], fs_hz: f64, lines: Lines) -> Features {
     let spectra = [
         amplitude_spectrum(x, fs_hz, Window::Hann),
         amplitude_spectrum(y, fs_hz, Window::Hann),
     ];
-    from_spectra(x, y, &spectra, lines)
+    from_spectra(&spectra, lines)
 }
 
 /// Features from the windows' Hann amplitude spectra (computed once by the
 /// caller, who may need them for more than the features).
-pub fn from_spectra(x: &[f64], y: &[f64], spectra: &[Spectrum; 2], lines: Lines) -> Features {
+pub fn from_spectra(spectra: &[Spectrum; 2], lines: Lines) -> Features {
     let mut out = Features {
         values: [0.0; N],
         noise: [0.0; N],
         mesh_hz: [0.0; 2],
         mode_hz: [0.0; 2],
-        amplitude: [half_peak_to_peak(x), half_peak_to_peak(y)],
         spread: [0.0; N],
     };
     for (d, s) in spectra.iter().enumerate() {

@@ -257,9 +257,6 @@ impl SensitivityMap {
                     m.values[k] = ((la + lb) / 2.0).exp();
                     m.spread[k] = (la - lb).abs() / std::f64::consts::SQRT_2;
                 }
-                for d in 0..2 {
-                    m.amplitude[d] = (a.amplitude[d] + b.amplitude[d]) / 2.0;
-                }
                 Ok(m)
             })
             .collect::<Result<Vec<_>, SolveError>>()?;
@@ -342,7 +339,6 @@ impl SensitivityMap {
             noise: [0.0; N],
             mesh_hz: [0.0; 2],
             mode_hz: [0.0; 2],
-            amplitude: [0.0; 2],
             spread: [0.0; N],
         };
         let (corners, n) = self.corners(speed_rpm, p);
@@ -356,7 +352,6 @@ impl SensitivityMap {
             for d in 0..2 {
                 out.mesh_hz[d] += w * f.mesh_hz[d];
                 out.mode_hz[d] += w * f.mode_hz[d];
-                out.amplitude[d] += w * f.amplitude[d];
             }
         }
         for k in 0..N {
@@ -391,7 +386,6 @@ mod tests {
                     noise: [0.0; N],
                     mesh_hz: [0.0; 2],
                     mode_hz: [0.0; 2],
-                    amplitude: [0.0; 2],
                     spread: [0.0; N],
                 }
             })

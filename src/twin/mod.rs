@@ -219,7 +219,6 @@ pub struct AssetTwin {
     nominal: Params,
     tracker: Tracker,
     alarms: Vec<(Kind, Severity, Alarm)>,
-    iso_limits_mm_s: (f64, f64),
     pub windows: u64,
     pub passes: u64,
     pub evaluated: u64,
@@ -305,7 +304,6 @@ impl AssetTwin {
             nominal,
             tracker,
             alarms,
-            iso_limits_mm_s,
             windows: 0,
             passes: 0,
             evaluated: 0,
@@ -448,7 +446,7 @@ impl AssetTwin {
                 crate::analysis::amplitude_spectrum(x, fs_hz, crate::analysis::Window::Hann),
                 crate::analysis::amplitude_spectrum(y, fs_hz, crate::analysis::Window::Hann),
             ];
-            let m = features::from_spectra(x, y, &spectra, lines);
+            let m = features::from_spectra(&spectra, lines);
             let cfg = FitConfig {
                 model_floor: self.cfg.model_floor,
                 ..Default::default()
@@ -692,10 +690,6 @@ impl AssetTwin {
         self.windows = s.windows;
         self.passes = s.passes;
         self.evaluated = s.evaluated;
-    }
-
-    pub fn iso_limits(&self) -> (f64, f64) {
-        self.iso_limits_mm_s
     }
 }
 
