@@ -147,6 +147,17 @@ impl Alarm {
     /// Evaluates one new value at `now_ns`. A NaN value is no evidence
     /// either way and changes nothing.
     pub fn evaluate(&mut self, value: f64, now_ns: i64) -> Vec<Transition> {
+        self.evaluate_counted(value, now_ns, false)
+    }
+
+    /// Evaluates a value whose persistence is already established another
+    /// way (a timeout measured in time, not in windows): it raises or
+    /// clears at once, whatever the raise and clear counts.
+    pub fn evaluate_persisted(&mut self, value: f64, now_ns: i64) -> Vec<Transition> {
+        self.evaluate_counted(value, now_ns, true)
+    }
+
+    fn evaluate_counted(&mut self, value: f64, now_ns: i64, persisted: bool) -> Vec<Transition> {
         let mut t = Vec::new();
         if let Some(until) = self.shelved_until_ns {
             if now_ns >= until {
@@ -159,10 +170,18 @@ impl Alarm {
         }
         self.value = Some(value);
         if self.violates(value) {
-            self.over = self.over.saturating_add(1);
+            self.over = if persisted {
+                self.over.max(self.cfg.raise_count)
+            } else {
+                self.over.saturating_add(1)
+            };
             self.under = 0;
         } else if self.inside(value) {
-            self.under = self.under.saturating_add(1);
+            self.under = if persisted {
+                self.under.max(self.cfg.clear_count)
+            } else {
+                self.under.saturating_add(1)
+            };
             self.over = 0;
         } else {
             // In the deadband: neither raises nor clears.
@@ -283,6 +302,20 @@ mod tests {
         assert_eq!(run(&mut a, 5, &[50.0]), vec![(5, Raised)]);
         assert_eq!(a.state, State::Unacknowledged);
         assert_eq!(a.raised_ns, Some(5_000_000_000));
+    }
+
+    #[test]
+    fn a_persisted_violation_should_raise_and_clear_at_once_whatever_the_counts() {
+        let mut a = Alarm::new(cfg(false));
+        assert_eq!(a.evaluate_persisted(50.0, 7), vec![Raised]);
+        assert_eq!((a.state, a.raised_ns), (State::Unacknowledged, Some(7)));
+        // Once raised, more of the same changes nothing.
+        assert_eq!(a.evaluate_persisted(50.0, 8), vec![]);
+        assert_eq!(a.evaluate_persisted(10.0, 9), vec![Cleared]);
+        // A NaN is still no evidence.
+        let mut b = Alarm::new(cfg(false));
+        assert_eq!(b.evaluate_persisted(f64::NAN, 1), vec![]);
+        assert_eq!(b.state, State::Normal);
     }
 
     #[test]

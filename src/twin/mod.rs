@@ -357,11 +357,22 @@ impl AssetTwin {
     }
 
     fn eval(&mut self, kind: Kind, value: f64, now: i64, out: &mut Vec<AlarmEvent>) {
+        self.eval_with(kind, value, now, out, Alarm::evaluate);
+    }
+
+    fn eval_with(
+        &mut self,
+        kind: Kind,
+        value: f64,
+        now: i64,
+        out: &mut Vec<AlarmEvent>,
+        evaluate: fn(&mut Alarm, f64, i64) -> Vec<Transition>,
+    ) {
         for i in 0..self.alarms.len() {
             if self.alarms[i].0 != kind {
                 continue;
             }
-            let ts = self.alarms[i].2.evaluate(value, now);
+            let ts = evaluate(&mut self.alarms[i].2, value, now);
             for t in ts {
                 let (k, s, a) = &self.alarms[i];
                 out.push(self.event(*k, *s, a, t, now));
@@ -600,9 +611,9 @@ impl AssetTwin {
         let mut events = Vec::new();
         if let Some(last) = self.last_window_ns {
             if now_ns.saturating_sub(last) as f64 > self.cfg.no_data_s * 1e9 {
-                // Two evaluations: the persistence count of the sensor alarm is 2.
-                self.eval(Kind::Sensor, 1.0, now_ns, &mut events);
-                self.eval(Kind::Sensor, 1.0, now_ns, &mut events);
+                // The silence has lasted no_data_s: persisted already,
+                // whatever the sensor alarm's count in windows.
+                self.eval_with(Kind::Sensor, 1.0, now_ns, &mut events, Alarm::evaluate_persisted);
                 self.suppress_machine(true, now_ns, &mut events);
             }
         }
