@@ -11,7 +11,7 @@ use crate::ingest::{DecodeLimits, Decoded, Decoder, JsonV1, SparkplugB, SpeedSam
 use crate::labels;
 use crate::model::Rotor;
 use crate::monitor::defects::{from_contact, DefectFrequencies};
-use crate::monitor::indicators::{indicators, IndicatorConfig, Indicators};
+use crate::monitor::indicators::{indicators_and_spectrum, IndicatorConfig, Indicators};
 use crate::monitor::pipeline::{Event, SensorPipeline};
 use crate::twin::map::SensitivityMap;
 use crate::twin::AssetTwin;
@@ -670,17 +670,22 @@ impl Core {
                     let defects: DefectFrequencies = from_contact(&s.bearing, shaft_hz);
                     let mut axes = Vec::new();
                     let mut accel = Vec::new();
+                    // Each axis' spectrum, kept for the twin (it reads its
+                    // features from the same spectra).
+                    let mut spectra = Vec::new();
                     for map in &s.cfg.axes {
                         let Some(x) = &w.axes[map.sensor_axis] else {
                             continue;
                         };
                         let x: Vec<f64> = x.iter().map(|v| v * map.sign).collect();
-                        let ind = indicators(&x, w.fs_hz, shaft_hz, &defects, &a.indicator);
+                        let (ind, spec) =
+                            indicators_and_spectrum(&x, w.fs_hz, shaft_hz, &defects, &a.indicator);
                         axes.push(AxisReport {
                             direction: map.direction,
                             indicators: ind,
                         });
                         accel.push((map.direction, x));
+                        spectra.push(spec);
                     }
                     let report = WindowReport {
                         asset: asset.clone(),
@@ -699,8 +704,15 @@ impl Core {
                         let c = self.assets[ai].sensors[si].pipeline.counters;
                         let (m0, b0) = self.assets[ai].sensors[si].at_last_window;
                         self.assets[ai].sensors[si].at_last_window = (c.missing_blocks, c.blocks);
-                        let get =
-                            |d: Direction| accel.iter().find(|(dd, _)| *dd == d).map(|(_, v)| v.as_slice());
+                        // The samples, spectrum and RMS of a rotor direction.
+                        let get = |d: Direction| {
+                            let i = accel.iter().position(|(dd, _)| *dd == d)?;
+                            Some(crate::twin::Axis {
+                                samples: accel[i].1.as_slice(),
+                                spectrum: &spectra[i],
+                                rms_m_per_s2: report.axes[i].indicators.acceleration_rms_m_per_s2,
+                            })
+                        };
                         let vmax = report
                             .axes
                             .iter()

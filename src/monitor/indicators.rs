@@ -11,7 +11,7 @@
 
 use super::defects::DefectFrequencies;
 use super::iso::{zone, Foundation, MachineGroup, Zone};
-use super::velocity::{acceleration_rms, velocity_rms};
+use super::velocity::{acceleration_rms, velocity_rms_from};
 use crate::analysis::{amplitude_spectrum, Spectrum, Window};
 use rustfft::{num_complex::Complex, FftPlanner};
 use serde::Serialize;
@@ -116,16 +116,28 @@ pub fn indicators(
     defects: &DefectFrequencies,
     cfg: &IndicatorConfig,
 ) -> Indicators {
+    indicators_and_spectrum(accel, fs_hz, shaft_hz, defects, cfg).0
+}
+
+/// [`indicators`], with the window's Hann amplitude spectrum they were read
+/// from (for a caller that needs it too: the twin).
+pub fn indicators_and_spectrum(
+    accel: &[f64],
+    fs_hz: f64,
+    shaft_hz: f64,
+    defects: &DefectFrequencies,
+    cfg: &IndicatorConfig,
+) -> (Indicators, Spectrum) {
     let spec = amplitude_spectrum(accel, fs_hz, Window::Hann);
     let env = envelope_spectrum(accel, fs_hz, cfg.envelope_band_hz);
-    let v = velocity_rms(accel, fs_hz, 10.0, 1000.0);
+    let v = velocity_rms_from(&spec, 10.0, 1000.0);
     let s = cfg.search_bins;
     let defect = |f: f64| DefectLine {
         expected_hz: f,
         spectrum: line_near(&spec, f, s),
         envelope: line_near(&env, f, s),
     };
-    Indicators {
+    let ind = Indicators {
         acceleration_rms_m_per_s2: acceleration_rms(accel),
         velocity_rms_m_per_s: v,
         iso_zone: zone(v, cfg.group, cfg.foundation),
@@ -135,7 +147,8 @@ pub fn indicators(
         bpfi: defect(defects.bpfi_hz),
         bsf: defect(defects.bsf_hz),
         ftf: defect(defects.ftf_hz),
-    }
+    };
+    (ind, spec)
 }
 
 #[cfg(test)]

@@ -6,11 +6,16 @@
 //! window's equivalent noise bandwidth of 1.5 bins, which turns the
 //! amplitude-corrected bins back into power.
 
-use crate::analysis::{amplitude_spectrum, Window};
+use crate::analysis::{amplitude_spectrum, Spectrum, Window};
 
 /// Velocity RMS [m/s] of acceleration samples [m/s^2] between `f_lo` and `f_hi` [Hz].
 pub fn velocity_rms(accel: &[f64], fs_hz: f64, f_lo_hz: f64, f_hi_hz: f64) -> f64 {
-    let s = amplitude_spectrum(accel, fs_hz, Window::Hann);
+    velocity_rms_from(&amplitude_spectrum(accel, fs_hz, Window::Hann), f_lo_hz, f_hi_hz)
+}
+
+/// Velocity RMS [m/s] from the acceleration's Hann amplitude spectrum
+/// (computed once by a caller that needs it for more).
+pub fn velocity_rms_from(s: &Spectrum, f_lo_hz: f64, f_hi_hz: f64) -> f64 {
     let mut power = 0.0;
     for (f, a) in s.frequency_hz.iter().zip(&s.amplitude) {
         if *f >= f_lo_hz && *f <= f_hi_hz && *f > 0.0 {

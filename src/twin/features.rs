@@ -95,12 +95,12 @@ pub fn features(x: &[f64], y: &[f64], fs_hz: f64, lines: Lines) -> Features {
         amplitude_spectrum(x, fs_hz, Window::Hann),
         amplitude_spectrum(y, fs_hz, Window::Hann),
     ];
-    from_spectra(&spectra, lines)
+    from_spectra([&spectra[0], &spectra[1]], lines)
 }
 
 /// Features from the windows' Hann amplitude spectra (computed once by the
 /// caller, who may need them for more than the features).
-pub fn from_spectra(spectra: &[Spectrum; 2], lines: Lines) -> Features {
+pub fn from_spectra(spectra: [&Spectrum; 2], lines: Lines) -> Features {
     let mut out = Features {
         values: [0.0; N],
         noise: [0.0; N],

@@ -211,6 +211,16 @@ fn lenient_tracker<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Trac
 /// The longest shelve an operator may ask for [s]: 30 days.
 pub const MAX_SHELVE_S: f64 = 30.0 * 86_400.0;
 
+/// One rotor direction of the twin's sensor in a window: the samples
+/// [m/s^2], their Hann amplitude spectrum and RMS (mean removed), as the
+/// window's indicators computed them.
+#[derive(Debug, Clone, Copy)]
+pub struct Axis<'a> {
+    pub samples: &'a [f64],
+    pub spectrum: &'a crate::analysis::Spectrum,
+    pub rms_m_per_s2: f64,
+}
+
 pub struct AssetTwin {
     pub asset: String,
     pub cfg: TwinSettings,
@@ -399,16 +409,16 @@ impl AssetTwin {
             .any(|(k, _, a)| *k == Kind::Sensor && a.condition)
     }
 
-    /// One window of the twin's sensor: accelerations in rotor x and y
-    /// [m/s^2], the speed in use, the largest velocity RMS of the window
-    /// [m/s], the blocks lost and received since the previous window, and
-    /// when the window's last block arrived.
+    /// One window of the twin's sensor: its rotor x and y axes, the speed
+    /// in use, the largest velocity RMS of the window [m/s], the blocks lost
+    /// and received since the previous window, and when the window's last
+    /// block arrived.
     #[allow(clippy::too_many_arguments)]
     pub fn on_window(
         &mut self,
         t0_ns: i64,
-        x: &[f64],
-        y: &[f64],
+        x: Axis<'_>,
+        y: Axis<'_>,
         fs_hz: f64,
         speed_rpm: f64,
         velocity_rms_m_per_s: f64,
@@ -416,21 +426,21 @@ impl AssetTwin {
         received: u64,
         recv_ns: i64,
     ) -> TwinStep {
-        let now = t0_ns.saturating_add((x.len() as f64 / fs_hz * 1e9) as i64);
+        let now = t0_ns.saturating_add((x.samples.len() as f64 / fs_hz * 1e9) as i64);
         self.windows += 1;
         // No-data is judged on the receiving clock, so an offset sensor
         // clock cannot fake it.
         self.last_window_ns = Some(recv_ns);
         let mut events = Vec::new();
-        let rms = |v: &[f64]| {
-            let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
-            (v.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / v.len().max(1) as f64).sqrt()
-        };
-        let sat = x.iter().chain(y).any(|v| v.abs() >= self.cfg.saturation_m_per_s2);
+        let sat = x
+            .samples
+            .iter()
+            .chain(y.samples)
+            .any(|v| v.abs() >= self.cfg.saturation_m_per_s2);
         let loss = lost as f64 / (lost as f64 + received as f64).max(1.0);
-        let fault = if rms(x) < self.cfg.dead_axis_rms_m_per_s2 {
+        let fault = if x.rms_m_per_s2 < self.cfg.dead_axis_rms_m_per_s2 {
             Some("dead_axis_x")
-        } else if rms(y) < self.cfg.dead_axis_rms_m_per_s2 {
+        } else if y.rms_m_per_s2 < self.cfg.dead_axis_rms_m_per_s2 {
             Some("dead_axis_y")
         } else if sat {
             Some("saturation")
@@ -453,11 +463,8 @@ impl AssetTwin {
                 mesh_hz: self.lines.mesh_hz * speed_rpm / self.nominal_speed(),
                 vc_hz: self.lines.vc_hz * speed_rpm / self.nominal_speed(),
             };
-            let spectra = [
-                crate::analysis::amplitude_spectrum(x, fs_hz, crate::analysis::Window::Hann),
-                crate::analysis::amplitude_spectrum(y, fs_hz, crate::analysis::Window::Hann),
-            ];
-            let m = features::from_spectra(&spectra, lines);
+            let spectra = [x.spectrum, y.spectrum];
+            let m = features::from_spectra(spectra, lines);
             let cfg = FitConfig {
                 model_floor: self.cfg.model_floor,
                 ..Default::default()
@@ -470,7 +477,7 @@ impl AssetTwin {
             let est = self.tracker.params();
             let pred = self.map.predict(speed_rpm, est);
             let cell = self.map.bracketing(speed_rpm, est);
-            let c = self.conformance(&m, &pred, &cell, &spectra);
+            let c = self.conformance(&m, &pred, &cell, spectra);
             self.evaluated += 1;
             if c.pass {
                 self.passes += 1;
@@ -523,7 +530,7 @@ impl AssetTwin {
         m: &Features,
         p: &Features,
         cell: &[&Features],
-        spectra: &[crate::analysis::Spectrum; 2],
+        spectra: [&crate::analysis::Spectrum; 2],
     ) -> Conformance {
         let mut checks = Vec::new();
         let c = &self.cfg;
@@ -564,7 +571,7 @@ impl AssetTwin {
                 push(NAMES[d][0], m.mesh_hz[d], p.mesh_hz[d], c.frequency_tolerance);
             }
             if snr(4 + d) > 3.0 {
-                let peak_near = |f0: f64| features::largest_bin_hz(&spectra[d], 0.9 * f0, 1.1 * f0);
+                let peak_near = |f0: f64| features::largest_bin_hz(spectra[d], 0.9 * f0, 1.1 * f0);
                 let best = cell
                     .iter()
                     .filter(|n| n.values[4 + d] > 3.0 * m.noise[4 + d] && n.mode_hz[d] > 0.0)
