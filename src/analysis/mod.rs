@@ -9,7 +9,7 @@ pub mod spectrum;
 
 pub use motion::{classify, Classification, Motion, MotionOptions};
 pub use poincare::poincare_section;
-pub use spectrum::{amplitude_spectrum, Peak, Spectrum, Window};
+pub use spectrum::{amplitude_spectrum, fft, Peak, Spectrum, Window};
 
 /// Summary statistics of a series: min, max, mean, max |x|, peak to peak.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]

@@ -45,6 +45,24 @@ fn window(kind: Window, n: usize) -> Vec<f64> {
     }
 }
 
+thread_local! {
+    /// One FFT planner per thread: it keeps the plans (twiddle factors) of
+    /// every length it has made, so a window's FFT does not plan anew.
+    static PLANNER: std::cell::RefCell<FftPlanner<f64>> = std::cell::RefCell::new(FftPlanner::new());
+}
+
+/// A forward (or inverse) FFT of length `n` from this thread's planner.
+pub fn fft(n: usize, inverse: bool) -> std::sync::Arc<dyn rustfft::Fft<f64>> {
+    PLANNER.with(|p| {
+        let mut p = p.borrow_mut();
+        if inverse {
+            p.plan_fft_inverse(n)
+        } else {
+            p.plan_fft_forward(n)
+        }
+    })
+}
+
 /// Amplitude spectrum of `x` sampled at `fs_hz`; the mean is removed first.
 pub fn amplitude_spectrum(x: &[f64], fs_hz: f64, kind: Window) -> Spectrum {
     let n = x.len();
@@ -64,7 +82,7 @@ pub fn amplitude_spectrum(x: &[f64], fs_hz: f64, kind: Window) -> Spectrum {
         .zip(&w)
         .map(|(v, wi)| Complex::new((v - mean) * wi, 0.0))
         .collect();
-    FftPlanner::<f64>::new().plan_fft_forward(n).process(&mut buf);
+    fft(n, false).process(&mut buf);
     let half = n / 2;
     let df = fs_hz / n as f64;
     let frequency_hz = (0..=half).map(|k| k as f64 * df).collect();

@@ -12,8 +12,9 @@
 use super::defects::DefectFrequencies;
 use super::iso::{zone, Foundation, MachineGroup, Zone};
 use super::velocity::{acceleration_rms, velocity_rms_from};
+use crate::analysis::fft;
 use crate::analysis::{amplitude_spectrum, Spectrum, Window};
-use rustfft::{num_complex::Complex, FftPlanner};
+use rustfft::num_complex::Complex;
 use serde::Serialize;
 
 /// What the indicators need to know about the machine.
@@ -94,8 +95,7 @@ pub fn envelope_spectrum(x: &[f64], fs_hz: f64, band: (f64, f64)) -> Spectrum {
     }
     let mean = x.iter().sum::<f64>() / n as f64;
     let mut buf: Vec<Complex<f64>> = x.iter().map(|v| Complex::new(v - mean, 0.0)).collect();
-    let mut planner = FftPlanner::<f64>::new();
-    planner.plan_fft_forward(n).process(&mut buf);
+    fft(n, false).process(&mut buf);
     // Analytic signal of the band: keep positive frequencies in the band, doubled.
     let df = fs_hz / n as f64;
     for (k, c) in buf.iter_mut().enumerate() {
@@ -103,7 +103,7 @@ pub fn envelope_spectrum(x: &[f64], fs_hz: f64, band: (f64, f64)) -> Spectrum {
         let keep = k > 0 && k < n.div_ceil(2) && f >= band.0 && f <= band.1;
         *c = if keep { *c * 2.0 } else { Complex::new(0.0, 0.0) };
     }
-    planner.plan_fft_inverse(n).process(&mut buf);
+    fft(n, true).process(&mut buf);
     let env: Vec<f64> = buf.iter().map(|c| c.norm() / n as f64).collect();
     amplitude_spectrum(&env, fs_hz, Window::Hann)
 }
