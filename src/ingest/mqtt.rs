@@ -179,7 +179,8 @@ async fn after_error(
     }
     tokio::select! {
         _ = tokio::time::sleep(Duration::from_millis(d)) => true,
-        _ = stop.changed() => !*stop.borrow(),
+        // A dropped stop sender is a stop: nobody is left to send one.
+        r = stop.changed() => r.is_ok() && !*stop.borrow(),
     }
 }
 
@@ -284,7 +285,9 @@ async fn drive<L: EventLoop>(
     loop {
         let ev = tokio::select! {
             ev = el.poll() => ev,
-            _ = stop.changed() => { if *stop.borrow() { break } else { continue } }
+            // A dropped stop sender is a stop: without this the loop would
+            // spin on the closed channel.
+            r = stop.changed() => { if r.is_err() || *stop.borrow() { break } else { continue } }
         };
         let out = match ev {
             Polled::ConnAck { session_present } => {
@@ -416,5 +419,42 @@ mod tests {
     fn a_zero_backoff_should_still_wait_a_millisecond() {
         let mut b = Backoff::new(0, 0);
         assert_eq!((b.next_delay_ms(), b.next_delay_ms()), (1, 1));
+    }
+
+    /// An event loop that never yields an event.
+    struct Silent;
+
+    impl EventLoop for Silent {
+        async fn poll(&mut self) -> Polled {
+            std::future::pending().await
+        }
+        fn subscribe(&self, _topic: &str) {}
+    }
+
+    #[tokio::test]
+    async fn the_polling_loop_should_end_when_its_stop_sender_is_dropped() {
+        let s = MqttSettings {
+            host: "127.0.0.1".into(),
+            port: 1,
+            protocol: Protocol::V5,
+            client_id: "t".into(),
+            clean_session: true,
+            session_expiry_s: 0,
+            keep_alive_s: 5,
+            username: None,
+            password: None,
+            tls: None,
+            reconnect_initial_ms: 100,
+            reconnect_max_ms: 100,
+            max_packet_bytes: 1024,
+        };
+        let (tx, _rx) = mpsc::channel(1);
+        let (stop_tx, stop_rx) = watch::channel(false);
+        let task = tokio::spawn(drive(Silent, s, vec![], tx, stop_rx));
+        drop(stop_tx);
+        tokio::time::timeout(Duration::from_secs(5), task)
+            .await
+            .expect("the loop ends, it does not spin")
+            .unwrap();
     }
 }
