@@ -23,7 +23,7 @@ pub fn run(a: &TwinMapArgs) -> Result<(), CliError> {
     let maps = crate::daemon::twin::maps(&s, true)?;
     for (asset, map) in s.assets.iter().zip(maps) {
         let Some(map) = map else { continue };
-        let speed = map.spec.speed_rpm[map.spec.speed_rpm.len() / 2];
+        let speed = map.spec.nominal_rpm();
         let dir = a.out.join(&asset.name);
         crate::plot::twin::draw(&map, speed, &dir, "features_vs_clearance")?;
         // Sensitivities: d ln(feature) per +10 um of clearance and per +0.5 mm

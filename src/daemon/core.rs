@@ -256,11 +256,7 @@ impl Core {
                 continue;
             }
             let node = a.sensors[si].node;
-            let lines = crate::twin::map::lines_at(
-                &a.machine.file,
-                node,
-                map.spec.speed_rpm[map.spec.speed_rpm.len() / 2],
-            );
+            let lines = crate::twin::map::lines_at(&a.machine.file, node, map.spec.nominal_rpm());
             let b = crate::monitor::iso::boundaries_mm_per_s(a.group, a.foundation);
             core.twins[ai] = Some(AssetTwin::new(
                 &a.name,

@@ -192,7 +192,7 @@ pub const FAMILIES: &[(&str, Kind, &str)] = &[
     (
         "rotortwin_twin_lag_seconds",
         Kind::Gauge,
-        "Time from a window's last sample to the twin's result for it.",
+        "The twin's compute time for the last window, on the analysis thread (its lag behind the window's indicators).",
     ),
 ];
 

@@ -77,7 +77,7 @@ pub fn replay_with(
     }
     Ok(Replay {
         core,
-        header: reader.header.clone(),
+        header: std::mem::take(&mut reader.header),
         messages,
         windows,
         error,

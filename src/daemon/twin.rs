@@ -52,7 +52,7 @@ pub fn maps(s: &Settings, show_progress: bool) -> anyhow::Result<Vec<Option<Arc<
                 }
             }
         }
-        let n = spec.speed_rpm.len() * spec.clearance_um.len() * spec.eccentricity_m.len();
+        let n = spec.points();
         tracing::info!(asset = %a.name, points = n, "computing the twin's sensitivity map (cached afterwards)");
         let bar = if show_progress {
             crate::cli::progress_bar(n as u64, "model runs", format!("twin map for {}", a.name))

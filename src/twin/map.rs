@@ -54,7 +54,13 @@ impl MapSpec {
         }
     }
 
-    fn len(&self) -> usize {
+    /// The speed the grid is centred on: the asset's nominal speed [r/min].
+    pub fn nominal_rpm(&self) -> f64 {
+        self.speed_rpm[self.speed_rpm.len() / 2]
+    }
+
+    /// The number of grid points.
+    pub fn points(&self) -> usize {
         self.speed_rpm.len() * self.clearance_um.len() * self.eccentricity_m.len()
     }
 
@@ -128,11 +134,11 @@ impl TryFrom<MapFile> for SensitivityMap {
                 return Err(format!("map grid {name} is empty, not finite or not ascending"));
             }
         }
-        if f.points.len() != s.len() {
+        if f.points.len() != s.points() {
             return Err(format!(
                 "map has {} points for a grid of {}",
                 f.points.len(),
-                s.len()
+                s.points()
             ));
         }
         Ok(SensitivityMap::assemble(f.key, f.spec, f.points))
@@ -241,7 +247,7 @@ impl SensitivityMap {
             node: spec.node,
             pedestal: spec.pedestal,
         };
-        let points = (0..spec.len())
+        let points = (0..spec.points())
             .into_par_iter()
             .map(|i| {
                 let (speed, p) = spec.point(i);
@@ -374,7 +380,7 @@ mod tests {
         spec.speed_rpm = vec![295.0, 300.0, 305.0];
         spec.clearance_um = vec![0.0, 10.0, 20.0, 30.0];
         spec.eccentricity_m = vec![0.1, 0.101];
-        let points = (0..spec.len())
+        let points = (0..spec.points())
             .map(|i| {
                 let (speed, p) = spec.point(i);
                 let mut values = [1e-3; N];

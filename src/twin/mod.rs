@@ -507,7 +507,7 @@ impl AssetTwin {
     }
 
     fn nominal_speed(&self) -> f64 {
-        self.map.spec.speed_rpm[self.map.spec.speed_rpm.len() / 2]
+        self.map.spec.nominal_rpm()
     }
 
     /// The checks of paper section 3 on one window:
