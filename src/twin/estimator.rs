@@ -15,25 +15,19 @@ use super::map::SensitivityMap;
 use super::model::Params;
 use serde::{Deserialize, Serialize};
 
+/// A feature not above this many noise levels is not detected: the fit
+/// censors it and conformance does not check it.
+pub const DETECT_SNR: f64 = 3.0;
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FitConfig {
     /// Relative model-form error of every feature (log units).
     pub model_floor: f64,
-    /// Features not above this many noise levels are censored.
-    pub detect_snr: f64,
-    /// Which features take part (a dead axis drops its features).
-    pub use_x: bool,
-    pub use_y: bool,
 }
 
 impl Default for FitConfig {
     fn default() -> Self {
-        FitConfig {
-            model_floor: 0.05,
-            detect_snr: 3.0,
-            use_x: true,
-            use_y: true,
-        }
+        FitConfig { model_floor: 0.05 }
     }
 }
 
@@ -57,12 +51,8 @@ fn chi2(map: &SensitivityMap, m: &Features, speed: f64, p: Params, cfg: &FitConf
     let pred = map.predict(speed, p);
     let mut c = 0.0;
     for i in 0..N {
-        let axis_ok = if i % 2 == 0 { cfg.use_x } else { cfg.use_y };
-        if !axis_ok {
-            continue;
-        }
         let (mv, n, pv) = (m.values[i], m.noise[i].max(1e-9), pred.values[i].max(1e-12));
-        let bound = cfg.detect_snr * n;
+        let bound = DETECT_SNR * n;
         let r = if mv > bound {
             let mc = (mv * mv - n * n).max(0.25 * mv * mv).sqrt();
             let s = (cfg.model_floor.powi(2) + (n / mv).powi(2) + pred.spread[i].powi(2)).sqrt();
@@ -77,12 +67,8 @@ fn chi2(map: &SensitivityMap, m: &Features, speed: f64, p: Params, cfg: &FitConf
     c
 }
 
-fn used(m: &Features, cfg: &FitConfig) -> usize {
-    (0..N)
-        .filter(|&i| {
-            (if i % 2 == 0 { cfg.use_x } else { cfg.use_y }) && m.values[i] > cfg.detect_snr * m.noise[i]
-        })
-        .count()
+fn used(m: &Features) -> usize {
+    (0..N).filter(|&i| m.values[i] > DETECT_SNR * m.noise[i]).count()
 }
 
 /// Fits one window. None when no feature is usable.
@@ -109,7 +95,7 @@ pub fn fit(
     cfg: &FitConfig,
     e_belief: Option<(f64, f64)>,
 ) -> Option<Fit> {
-    let n_used = used(m, cfg);
+    let n_used = used(m);
     if n_used == 0 {
         return None;
     }

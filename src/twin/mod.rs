@@ -13,7 +13,7 @@ pub mod map;
 pub mod model;
 
 use crate::alarm::{Alarm, AlarmConfig, Direction, State, Transition};
-use estimator::{fit, FitConfig, Tracker};
+use estimator::{fit, FitConfig, Tracker, DETECT_SNR};
 use features::Features;
 use map::SensitivityMap;
 use model::Params;
@@ -467,7 +467,6 @@ impl AssetTwin {
             let m = features::from_spectra(spectra, lines);
             let cfg = FitConfig {
                 model_floor: self.cfg.model_floor,
-                ..Default::default()
             };
             tracing::trace!(values = ?m.values, noise = ?m.noise, speed_rpm, "twin features");
             if let Some(f) = fit(&self.map, &m, speed_rpm, &cfg, Some(self.tracker.e_belief())) {
@@ -567,14 +566,14 @@ impl AssetTwin {
         ];
         for d in 0..2 {
             let snr = |i: usize| m.values[i] / m.noise[i].max(1e-12);
-            if snr(d) > 3.0 {
+            if snr(d) > DETECT_SNR {
                 push(NAMES[d][0], m.mesh_hz[d], p.mesh_hz[d], c.frequency_tolerance);
             }
-            if snr(4 + d) > 3.0 {
+            if snr(4 + d) > DETECT_SNR {
                 let peak_near = |f0: f64| features::largest_bin_hz(spectra[d], 0.9 * f0, 1.1 * f0);
                 let best = cell
                     .iter()
-                    .filter(|n| n.values[4 + d] > 3.0 * m.noise[4 + d] && n.mode_hz[d] > 0.0)
+                    .filter(|n| n.values[4 + d] > DETECT_SNR * m.noise[4 + d] && n.mode_hz[d] > 0.0)
                     .map(|n| (peak_near(n.mode_hz[d]), n.mode_hz[d]))
                     .min_by(|a, b| ((a.0 - a.1).abs() / a.1).total_cmp(&((b.0 - b.1).abs() / b.1)));
                 if let Some((found, f0)) = best {
