@@ -99,13 +99,13 @@ pub fn session_header(s: &Settings) -> SessionHeader {
             format!("machine_path.{}", a.name),
             a.machine.path.display().to_string(),
         );
-        if let Ok(bytes) = std::fs::read(&a.machine.path) {
-            attachments.push((
-                format!("machine/{}.toml", a.name),
-                "application/toml".to_string(),
-                bytes,
-            ));
-        }
+        // The bytes the daemon loaded (and hashed), not the file as it is
+        // now: it may have been edited since.
+        attachments.push((
+            format!("machine/{}.toml", a.name),
+            "application/toml".to_string(),
+            a.machine.source.clone(),
+        ));
     }
     SessionHeader {
         metadata: BTreeMap::from([("rotortwin.session".to_string(), md)]),

@@ -70,6 +70,8 @@ pub struct Machine {
     pub path: PathBuf,
     /// SHA-256 of the file bytes as read (before overrides), hex.
     pub source_sha256: String,
+    /// The file bytes as read: what the hash is of (recordings attach them).
+    pub source: Vec<u8>,
     /// The overrides that were applied, in order.
     pub overrides: Vec<Override>,
 }
@@ -116,6 +118,7 @@ pub fn load(path: &Path, overrides: &[Override]) -> Result<Machine, MachineError
         file,
         path: path.to_path_buf(),
         source_sha256: digest.iter().map(|b| format!("{b:02x}")).collect(),
+        source: bytes,
         overrides: overrides.to_vec(),
     })
 }
