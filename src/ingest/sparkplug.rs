@@ -100,6 +100,49 @@ pub mod datatype {
 /// a birth is still accepted but its aliases are not learned, so memory stays
 /// bounded whatever a broker delivers.
 const MAX_DEVICES: usize = 1024;
+/// The most metrics a payload may carry. An empty metric is 2 bytes on the
+/// wire and about 120 in memory, so without a bound a 4 MiB payload would
+/// take some 250 MB to decode. A device's birth certificate lists all its
+/// metrics; a few thousand is far more than any gateway sends.
+const MAX_METRICS: usize = 4096;
+
+/// Counts the top-level `metrics` records (field 2) of a Payload without
+/// decoding them (the protobuf wire format: a varint key, then a varint,
+/// 8 bytes, a length-prefixed run or 4 bytes). None when the bytes are not
+/// a well-formed sequence of fields; the decoder then reports why.
+fn count_metrics(mut b: &[u8]) -> Option<usize> {
+    fn varint(b: &mut &[u8]) -> Option<u64> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let (&byte, rest) = b.split_first()?;
+            *b = rest;
+            v |= u64::from(byte & 0x7f) << shift;
+            if byte & 0x80 == 0 {
+                return Some(v);
+            }
+        }
+        None
+    }
+    let mut n = 0;
+    while !b.is_empty() {
+        let key = varint(&mut b)?;
+        let skip = match key & 7 {
+            0 => {
+                varint(&mut b)?;
+                0
+            }
+            1 => 8,
+            2 => usize::try_from(varint(&mut b)?).ok()?,
+            5 => 4,
+            _ => return None,
+        };
+        b = b.get(skip..)?;
+        if key >> 3 == 2 {
+            n += 1;
+        }
+    }
+    Some(n)
+}
 const MAX_ALIASES_PER_DEVICE: usize = 256;
 
 /// The Sparkplug B decoder; remembers aliases declared in DBIRTH messages.
@@ -184,6 +227,11 @@ impl Decoder for SparkplugB {
         let Some((ty, edge, device)) = parse_topic(topic) else {
             return Err(DecodeError::BadTopic(topic.chars().take(128).collect()));
         };
+        if let Some(n) = count_metrics(payload).filter(|&n| n > MAX_METRICS) {
+            return Err(DecodeError::Protobuf(format!(
+                "{n} metrics in one payload (at most {MAX_METRICS})"
+            )));
+        }
         let p = Payload::decode(payload).map_err(|e| DecodeError::Protobuf(e.to_string()))?;
         let key = format!("{edge}/{}", device.unwrap_or(""));
         match ty {
@@ -533,5 +581,20 @@ mod tests {
             }
             let _ = dec.decode(TOPIC, &bytes);
         }
+    }
+
+    #[test]
+    fn the_metric_count_should_match_prost_and_bound_a_flood_of_empty_metrics() {
+        let bytes = encode_block(&block(), 1_700_000_000_123, false);
+        let p = Payload::decode(bytes.as_slice()).unwrap();
+        assert_eq!(count_metrics(&bytes), Some(p.metrics.len()));
+        // 100 000 empty metrics (0x12 0x00 each): 200 kB that would decode to
+        // about 12 MB; refused before decoding.
+        let flood: Vec<u8> = std::iter::repeat_n([0x12u8, 0x00], 100_000).flatten().collect();
+        let e = SparkplugB::default().decode(TOPIC, &flood).unwrap_err();
+        assert!(e.to_string().contains("100000 metrics"), "{e}");
+        // A cut length prefix is not counted; prost reports it.
+        assert_eq!(count_metrics(&[0x12, 0x05, 0x01]), None);
+        assert!(SparkplugB::default().decode(TOPIC, &[0x12, 0x05, 0x01]).is_err());
     }
 }
