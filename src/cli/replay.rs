@@ -143,19 +143,13 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
             source,
         })?;
     }
-    let text = r.core.metrics.render();
-    let mut decode_errors = BTreeMap::new();
-    for line in text
-        .lines()
-        .filter(|l| l.starts_with("rotortwin_decode_errors_total{"))
-    {
-        if let (Some(reason), Some(v)) = (
-            line.split("reason=\"").nth(1).and_then(|x| x.split('"').next()),
-            line.rsplit(' ').next().and_then(|v| v.parse::<f64>().ok()),
-        ) {
-            *decode_errors.entry(reason.to_string()).or_insert(0) += v as u64;
-        }
-    }
+    let decode_errors: BTreeMap<String, u64> = r
+        .core
+        .metrics
+        .sum_by("rotortwin_decode_errors_total", "reason")
+        .into_iter()
+        .map(|(k, v)| (k, v as u64))
+        .collect();
     let twin = (0..s.assets.len()).find_map(|i| r.core.twin(i));
     let summary = Summary {
         session: a.session.display().to_string(),

@@ -267,6 +267,18 @@ impl Metrics {
             .unwrap_or(0.0)
     }
 
+    /// A family's series summed by the value of one label (series without
+    /// it are left out).
+    pub fn sum_by(&self, name: &str, label: &str) -> BTreeMap<String, f64> {
+        let mut out = BTreeMap::new();
+        for (l, v) in self.values.get(name).into_iter().flatten() {
+            if let Some((_, lv)) = l.iter().find(|(k, _)| *k == label) {
+                *out.entry(lv.clone()).or_insert(0.0) += v;
+            }
+        }
+        out
+    }
+
     /// Prometheus text exposition format 0.0.4.
     pub fn render(&self) -> String {
         let mut out = String::new();
@@ -386,5 +398,27 @@ mod tests {
                 "{name}"
             );
         }
+    }
+
+    #[test]
+    fn sum_by_should_add_a_family_across_other_labels() {
+        let mut m = Metrics::new();
+        for (asset, reason, n) in [
+            ("a", "malformed", 1.0),
+            ("b", "malformed", 2.0),
+            ("a", "schema", 4.0),
+        ] {
+            m.inc(
+                "rotortwin_decode_errors_total",
+                labels!["asset" => asset, "reason" => reason],
+                n,
+            );
+        }
+        let by = m.sum_by("rotortwin_decode_errors_total", "reason");
+        assert_eq!(
+            by.into_iter().collect::<Vec<_>>(),
+            vec![("malformed".to_string(), 3.0), ("schema".to_string(), 4.0)]
+        );
+        assert!(m.sum_by("rotortwin_decode_errors_total", "node").is_empty());
     }
 }
