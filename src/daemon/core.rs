@@ -192,10 +192,7 @@ impl Core {
                         routes.insert(t, Route::Sensor(ai, si));
                     }
                     let bearing = rotor
-                        .bearings
-                        .iter()
-                        .find(|b| b.node.paper() == sc.node)
-                        .or(rotor.bearings.first())
+                        .bearing_at_or_first(sc.node)
                         .map(|b| b.contact)
                         .expect("a validated machine has bearings");
                     SensorState {

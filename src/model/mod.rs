@@ -109,6 +109,15 @@ pub struct Matrices {
 }
 
 impl Rotor {
+    /// The bearing at a node (the paper's 1-based number), else bearing 1:
+    /// what a sensor at that node sees of the bearings.
+    pub fn bearing_at_or_first(&self, node: usize) -> Option<&Bearing> {
+        self.bearings
+            .iter()
+            .find(|b| b.node.paper() == node)
+            .or(self.bearings.first())
+    }
+
     /// Builds the model of a validated machine file.
     pub fn from_machine(f: &MachineFile) -> Rotor {
         let e = f.material.youngs_modulus_gpa * 1e9;

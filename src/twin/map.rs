@@ -84,10 +84,7 @@ pub fn lines_at(f: &MachineFile, node: usize, speed_rpm: f64) -> Lines {
     let rotor = Rotor::from_machine(f);
     let shaft_hz = speed_rpm / 60.0;
     let b = rotor
-        .bearings
-        .iter()
-        .find(|b| b.node.paper() == node)
-        .or(rotor.bearings.first())
+        .bearing_at_or_first(node)
         .map(|b| from_contact(&b.contact, shaft_hz));
     Lines {
         mesh_hz: f.gear.gear_teeth as f64 * shaft_hz,
