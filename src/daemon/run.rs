@@ -330,8 +330,18 @@ fn health_json(core: &Core, now: i64) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
+/// The health tick: the twins' no-data checks, their alarm events (published
+/// and persisted), then the retained health JSON. It takes the core's lock
+/// (which the analysis thread holds for a whole window) and writes the state
+/// file, so it runs on a blocking thread, not on the runtime's.
 async fn publish_health(core: &Arc<Mutex<Core>>, publisher: &Publisher, prefix: &str, state_file: &Path) {
-    let items = {
+    let core = core.clone();
+    let sink = AlarmSink {
+        publisher: Some(publisher.clone()),
+        prefix: prefix.to_string(),
+        state_file: state_file.to_path_buf(),
+    };
+    let _ = tokio::task::spawn_blocking(move || {
         let mut c = core.lock().unwrap_or_else(|p| p.into_inner());
         let now = now_ns();
         // Time passing without data: the twins' no-data checks.
@@ -341,30 +351,27 @@ async fn publish_health(core: &Arc<Mutex<Core>>, publisher: &Publisher, prefix: 
                 events.extend(ev);
             }
         }
-        AlarmSink {
-            publisher: Some(publisher.clone()),
-            prefix: prefix.to_string(),
-            state_file: state_file.to_path_buf(),
-        }
-        .emit(&mut c, &events, now);
-        health_json(&c, now)
-    };
-    for (asset, body) in items {
-        let topic = format!("{prefix}/{asset}/health");
-        let outcome = match publisher.try_publish(&topic, body, true) {
-            Ok(()) => "ok",
-            Err(e) => {
-                tracing::debug!(error = %e, "health not published");
-                "dropped"
-            }
+        sink.emit(&mut c, &events, now);
+        let Some(publisher) = &sink.publisher else {
+            return;
         };
-        let mut c = core.lock().unwrap_or_else(|p| p.into_inner());
-        c.metrics.inc(
-            "rotortwin_health_publishes_total",
-            labels!["outcome" => outcome],
-            1.0,
-        );
-    }
+        for (asset, body) in health_json(&c, now) {
+            let outcome = match publisher.try_publish(&format!("{}/{asset}/health", sink.prefix), body, true)
+            {
+                Ok(()) => "ok",
+                Err(e) => {
+                    tracing::debug!(error = %e, "health not published");
+                    "dropped"
+                }
+            };
+            c.metrics.inc(
+                "rotortwin_health_publishes_total",
+                labels!["outcome" => outcome],
+                1.0,
+            );
+        }
+    })
+    .await;
 }
 
 /// Waits for SIGTERM or SIGINT.
