@@ -450,6 +450,11 @@ pub struct SessionReader<R: Read> {
     /// channel id -> topic, and whether the topic passes the filter.
     channels: HashMap<u16, (String, bool)>,
     pub header: SessionHeader,
+    /// Bytes kept in `header` so far: metadata and attachments together are
+    /// bounded by `record_limit_bytes`, as each record is.
+    header_bytes: usize,
+    /// Metadata and attachment records not kept for that bound.
+    pub header_records_skipped: u64,
     pub messages: u64,
     done: bool,
 }
@@ -481,8 +486,24 @@ impl<R: Read> SessionReader<R> {
             opts,
             channels: HashMap::new(),
             header: SessionHeader::default(),
+            header_bytes: 0,
+            header_records_skipped: 0,
             messages: 0,
             done: false,
+        }
+    }
+
+    /// Whether a metadata or attachment record of `size` bytes still fits
+    /// the header's bound (a file of many large attachments would otherwise
+    /// grow the reader's memory without limit); counts it when not.
+    fn keep_in_header(kept: &mut usize, skipped: &mut u64, limit: usize, path: &Path, size: usize) -> bool {
+        if kept.saturating_add(size) <= limit {
+            *kept += size;
+            true
+        } else {
+            *skipped += 1;
+            tracing::warn!(file = %path.display(), size, "recording header over its bound; record not kept");
+            false
         }
     }
 
@@ -571,12 +592,34 @@ impl<R: Read> SessionReader<R> {
                             self.channels.insert(c.id, (c.topic, pass));
                         }
                         mcap::records::Record::Metadata(m) => {
-                            self.header.metadata.insert(m.name, m.metadata);
+                            let size = m.name.len()
+                                + m.metadata.iter().map(|(k, v)| k.len() + v.len()).sum::<usize>();
+                            if Self::keep_in_header(
+                                &mut self.header_bytes,
+                                &mut self.header_records_skipped,
+                                self.opts.record_limit_bytes,
+                                &self.path,
+                                size,
+                            ) {
+                                self.header.metadata.insert(m.name, m.metadata);
+                            }
                         }
                         mcap::records::Record::Attachment { header, data, .. } => {
-                            self.header
-                                .attachments
-                                .push((header.name, header.media_type, data.into_owned()));
+                            let size = header.name.len() + header.media_type.len() + data.len();
+                            let keep = Self::keep_in_header(
+                                &mut self.header_bytes,
+                                &mut self.header_records_skipped,
+                                self.opts.record_limit_bytes,
+                                &self.path,
+                                size,
+                            );
+                            if keep {
+                                self.header.attachments.push((
+                                    header.name,
+                                    header.media_type,
+                                    data.into_owned(),
+                                ));
+                            }
                         }
                         mcap::records::Record::Message { header, data } => {
                             let Some((topic, pass)) = self.channels.get(&header.channel_id) else {
@@ -736,6 +779,33 @@ mod tests {
         let back: Vec<RecordedMessage> = rd.by_ref().map(Result::unwrap).collect();
         assert_eq!(back, msgs);
         assert_eq!(rd.header, header());
+    }
+
+    #[test]
+    fn attachments_beyond_the_readers_bound_should_be_skipped_and_counted_not_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("s.mcap");
+        let mut h = SessionHeader::default();
+        for k in 0..3 {
+            h.attachments.push((
+                format!("a{k}"),
+                "application/octet-stream".into(),
+                vec![k as u8; 600],
+            ));
+        }
+        let mut r = Recorder::create(&out, RecorderOptions::default(), h, kinds()).unwrap();
+        r.write("a", 1, &[1]).unwrap();
+        r.finish().unwrap();
+        let opts = ReplayOptions {
+            record_limit_bytes: 1500,
+            ..Default::default()
+        };
+        let mut rd = SessionReader::open(&out, opts).unwrap();
+        let got: Vec<RecordedMessage> = rd.by_ref().map(Result::unwrap).collect();
+        // Messages are untouched; two attachments fit 1500 bytes, one is skipped.
+        assert_eq!(got.len(), 1);
+        assert_eq!(rd.header.attachments.len(), 2);
+        assert_eq!(rd.header_records_skipped, 1);
     }
 
     #[test]
