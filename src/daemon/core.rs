@@ -808,30 +808,25 @@ impl Core {
                 i.velocity_rms_m_per_s,
             );
             m.set("rotortwin_iso20816_zone", l(), i.iso_zone.number() as f64);
+            let defects = [
+                ("bpfo", &i.bpfo),
+                ("bpfi", &i.bpfi),
+                ("bsf", &i.bsf),
+                ("ftf", &i.ftf),
+            ]
+            .map(|(n, d)| {
+                (
+                    n,
+                    d.spectrum.amplitude_m_per_s2,
+                    Some(d.envelope.amplitude_m_per_s2),
+                )
+            });
             let lines = [
                 ("1x", i.one_x.amplitude_m_per_s2, None),
                 ("mesh", i.gear_mesh.amplitude_m_per_s2, None),
-                (
-                    "bpfo",
-                    i.bpfo.spectrum.amplitude_m_per_s2,
-                    Some(i.bpfo.envelope.amplitude_m_per_s2),
-                ),
-                (
-                    "bpfi",
-                    i.bpfi.spectrum.amplitude_m_per_s2,
-                    Some(i.bpfi.envelope.amplitude_m_per_s2),
-                ),
-                (
-                    "bsf",
-                    i.bsf.spectrum.amplitude_m_per_s2,
-                    Some(i.bsf.envelope.amplitude_m_per_s2),
-                ),
-                (
-                    "ftf",
-                    i.ftf.spectrum.amplitude_m_per_s2,
-                    Some(i.ftf.envelope.amplitude_m_per_s2),
-                ),
-            ];
+            ]
+            .into_iter()
+            .chain(defects);
             for (line, amp, env) in lines {
                 let mut ll = l();
                 ll.push(("line", line.to_string()));

@@ -28,7 +28,7 @@ pub struct Lines {
     pub vc_hz: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Features {
     /// Feature values [m/s^2], in the order of [`NAMES`].
     pub values: [f64; N],
@@ -101,13 +101,7 @@ pub fn features(x: &[f64], y: &[f64], fs_hz: f64, lines: Lines) -> Features {
 /// Features from the windows' Hann amplitude spectra (computed once by the
 /// caller, who may need them for more than the features).
 pub fn from_spectra(spectra: [&Spectrum; 2], lines: Lines) -> Features {
-    let mut out = Features {
-        values: [0.0; N],
-        noise: [0.0; N],
-        mesh_hz: [0.0; 2],
-        mode_hz: [0.0; 2],
-        spread: [0.0; N],
-    };
+    let mut out = Features::default();
     for (d, s) in spectra.iter().enumerate() {
         // The mesh line is searched over +-1.5 % (speed error, wander within
         // the window); it is the strongest line, so the largest bin is it.

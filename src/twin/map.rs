@@ -337,13 +337,7 @@ impl SensitivityMap {
     pub fn predict(&self, speed_rpm: f64, p: Params) -> Features {
         let mut logv = [0.0; N];
         let mut var = [0.0f64; N];
-        let mut out = Features {
-            values: [0.0; N],
-            noise: [0.0; N],
-            mesh_hz: [0.0; 2],
-            mode_hz: [0.0; 2],
-            spread: [0.0; N],
-        };
+        let mut out = Features::default();
         let (corners, n) = self.corners(speed_rpm, p);
         for &(i, w) in &corners[..n] {
             let (f, r) = (&self.points[i], &self.roughness[i]);
@@ -386,10 +380,7 @@ mod tests {
                 values[1] = if ic.is_multiple_of(2) { 1e-3 } else { 2e-3 };
                 Features {
                     values,
-                    noise: [0.0; N],
-                    mesh_hz: [0.0; 2],
-                    mode_hz: [0.0; 2],
-                    spread: [0.0; N],
+                    ..Default::default()
                 }
             })
             .collect();
