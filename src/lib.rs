@@ -2,27 +2,23 @@
 //!
 //! A condition-monitoring digital twin of a ring-die pellet-mill rotor.
 //!
-//! The pure rooms, which take time and data as values and touch no network,
-//! file or clock:
-//! - [`machine`]: the machine file, its schema, validation and `--set` overrides;
-//! - [`model`]: finite elements (Timoshenko shaft, rigid disk, bearings) and
-//!   the assembly of band matrices;
-//! - [`solve`]: static equilibrium, complex modal analysis, Campbell diagrams.
+//! This crate is the binary's library: the command line ([`cli`]) and the
+//! figures ([`plot`]). It re-exports the workspace's library crates under
+//! their module names, so `rotortwin::model::Rotor` and
+//! `rotortwin::daemon::Core` name the same items as the crates do:
+//! - `rotortwin-model` (pure): [`machine`], [`model`], [`analysis`], [`solve`];
+//! - `rotortwin-codec` (pure): the payload decoders, under [`ingest`];
+//! - `rotortwin-monitor` (pure): [`monitor`], [`twin`], [`alarm`], [`synth`];
+//! - `rotortwin-io`: [`ingest`] (MQTT, MCAP) and [`daemon`].
 //!
-//! The edges: [`plot`] draws results, [`cli`] is the command line.
+//! docs/architecture.md draws the crates and the flow of data through them.
 
 // Numerical kernels index small matrices by (row, column) on purpose.
 #![allow(clippy::needless_range_loop)]
 
-pub mod alarm;
-pub mod analysis;
+pub use rotortwin_io::{daemon, files, ingest};
+pub use rotortwin_model::{analysis, machine, model, solve};
+pub use rotortwin_monitor::{alarm, monitor, synth, twin};
+
 pub mod cli;
-pub mod daemon;
-pub mod ingest;
-pub mod machine;
-pub mod model;
-pub mod monitor;
 pub mod plot;
-pub mod solve;
-pub mod synth;
-pub mod twin;

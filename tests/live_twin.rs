@@ -84,7 +84,7 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
     let settings = config::load(&cfg).unwrap();
     // The model map, computed or loaded once into the shared test cache, so
     // the daemon starts from the cache.
-    let maps = rotortwin::daemon::twin::maps(&settings, false).unwrap();
+    let maps = rotortwin::daemon::twin::maps(&settings, &rotortwin::daemon::twin::Quiet).unwrap();
 
     let session = Path::new(env!("CARGO_MANIFEST_DIR")).join("replay/clearance-wear.mcap");
     // Replay: the reference.

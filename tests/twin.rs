@@ -37,7 +37,7 @@ fn settings() -> Settings {
 
 fn maps() -> Vec<Option<Arc<SensitivityMap>>> {
     static MAPS: OnceLock<Vec<Option<Arc<SensitivityMap>>>> = OnceLock::new();
-    MAPS.get_or_init(|| rotortwin::daemon::twin::maps(&settings(), false).unwrap())
+    MAPS.get_or_init(|| rotortwin::daemon::twin::maps(&settings(), &rotortwin::daemon::twin::Quiet).unwrap())
         .clone()
 }
 
@@ -175,7 +175,7 @@ fn the_bundled_sessions_should_raise_exactly_their_expected_alarms() {
 }
 
 fn generate(sc: &Scenario, dir: &Path) -> PathBuf {
-    let m = rotortwin::machine::load(&root().join("configs/szlh420.toml"), &[]).unwrap();
+    let m = rotortwin::files::load_machine(&root().join("configs/szlh420.toml"), &[]).unwrap();
     let (msgs, truth) = synth::generate(&m.file, sc, &|| {}).unwrap();
     let out = dir.join(format!("{}.mcap", sc.name));
     let md = BTreeMap::from([

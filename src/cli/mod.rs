@@ -16,7 +16,7 @@ mod sweep;
 mod synth;
 mod twinmap;
 
-use crate::machine::{self, Machine, MachineError, Override};
+use crate::machine::{Machine, MachineError, Override};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -72,7 +72,7 @@ impl MachineArgs {
             .iter()
             .map(|s| Override::parse(s))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(machine::load(&self.machine, &overrides)?)
+        Ok(crate::files::load_machine(&self.machine, &overrides)?)
     }
 }
 
@@ -120,6 +120,38 @@ pub(crate) fn write_file(path: &std::path::Path, contents: &str) -> Result<(), C
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// The daemon's progress reports drawn as a bar on a terminal (nothing
+/// otherwise: logs and pipes stay clean).
+pub struct Bar {
+    unit: &'static str,
+    bar: std::sync::Mutex<Option<indicatif::ProgressBar>>,
+}
+
+impl Bar {
+    pub fn new(unit: &'static str) -> Self {
+        Bar {
+            unit,
+            bar: std::sync::Mutex::new(None),
+        }
+    }
+}
+
+impl crate::daemon::twin::Progress for Bar {
+    fn start(&self, what: &str, len: u64) {
+        *self.bar.lock().unwrap_or_else(|p| p.into_inner()) = progress_bar(len, self.unit, what.to_string());
+    }
+    fn tick(&self) {
+        if let Some(b) = self.bar.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+            b.inc(1);
+        }
+    }
+    fn finish(&self) {
+        if let Some(b) = self.bar.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            b.finish_and_clear();
+        }
+    }
 }
 
 /// A progress bar on a terminal (None otherwise: logs and pipes stay clean).

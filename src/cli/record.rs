@@ -24,6 +24,7 @@ pub struct RecordArgs {
 pub fn run(a: &RecordArgs) -> Result<(), CliError> {
     let s = crate::daemon::load(&a.config)?;
     let opts = RunOptions {
+        progress: Some(std::sync::Arc::new(super::Bar::new("model runs"))),
         record_out: Some(a.out.clone()),
         duration: duration(a.duration_s)?,
         windows_out: None,

@@ -96,7 +96,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
     let maps = if a.no_twin {
         s.assets.iter().map(|_| None).collect()
     } else {
-        crate::daemon::twin::maps(&s, true)?
+        crate::daemon::twin::maps(&s, &super::Bar::new("model runs"))?
     };
     let core = Core::with_twins(&s, maps);
     let mut alarms: Vec<AlarmRecord> = Vec::new();

@@ -49,6 +49,7 @@ pub(crate) fn block_on<F: std::future::Future>(f: F) -> Result<F::Output, CliErr
 pub fn run(a: &RunArgs) -> Result<(), CliError> {
     let s = crate::daemon::load(&a.config)?;
     let opts = RunOptions {
+        progress: Some(std::sync::Arc::new(super::Bar::new("model runs"))),
         record_out: a.record.clone(),
         duration: duration(a.duration_s)?,
         windows_out: a.windows_out.clone(),

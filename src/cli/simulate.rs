@@ -2,10 +2,10 @@
 //! paper's figures (time, FFT, phase diagram, Poincare section), CSV and JSON.
 
 use super::{to_json, write_file, CliError, MachineArgs};
-use crate::analysis::response::{first_index, summarize, NodeSummary};
 use crate::analysis::{amplitude_spectrum, Window};
 use crate::model::{NodeIndex, Rotor};
 use crate::solve::newmark::{NewmarkOptions, Start};
+use crate::solve::response::{first_index, summarize, NodeSummary};
 use crate::solve::{TimeOptions, TimeResponse};
 use clap::{Args, ValueEnum};
 use serde::Serialize;

@@ -3,11 +3,11 @@
 
 use super::simulate::parse_nodes;
 use super::{to_json, write_file, CliError, MachineArgs};
-use crate::analysis::response::summarize;
 use crate::analysis::Motion;
-use crate::machine::{self, Override};
+use crate::machine::Override;
 use crate::model::Rotor;
 use crate::solve::newmark::{NewmarkOptions, Start};
+use crate::solve::response::summarize;
 use crate::solve::TimeOptions;
 use clap::Args;
 use rayon::prelude::*;
@@ -106,7 +106,7 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
         for key in std::iter::once(&a.param).chain(&a.with) {
             o.push(Override::parse(&format!("{key}={v}"))?);
         }
-        machines.push(machine::load(&base.path, &o)?);
+        machines.push(crate::files::load_machine(&base.path, &o)?);
     }
     let speed = a.speed_rpm.unwrap_or(base.file.speed_rpm);
     let node = parse_nodes(&[a.node], &Rotor::from_machine(&base.file))?[0];

@@ -20,7 +20,7 @@ pub struct TwinMapArgs {
 
 pub fn run(a: &TwinMapArgs) -> Result<(), CliError> {
     let s = crate::daemon::load(&a.config)?;
-    let maps = crate::daemon::twin::maps(&s, true)?;
+    let maps = crate::daemon::twin::maps(&s, &super::Bar::new("model runs"))?;
     for (asset, map) in s.assets.iter().zip(maps) {
         let Some(map) = map else { continue };
         let speed = map.spec.nominal_rpm();

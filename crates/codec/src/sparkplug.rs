@@ -1,0 +1,600 @@
+//! Sparkplug B (Eclipse Sparkplug 3.0) device data, decoded with prost.
+//!
+//! The protobuf messages below are the subset of `sparkplug_b.proto` that
+//! rotortwin reads, written as prost derives with the spec's field numbers,
+//! so no `protoc` is needed to build. Fields not listed here (metadata,
+//! property sets, data sets, templates, extensions) are skipped by prost as
+//! unknown fields, as protobuf requires.
+//!
+//! rotortwin's metric convention (docs/ingest.md):
+//! - topic `spBv1.0/<group>/DDATA/<edge>/<device>`; the device id is the
+//!   sensor id;
+//! - `accel/x`, `accel/y`, `accel/z`: FloatArray (30) or DoubleArray (31),
+//!   packed little-endian in `bytes_value` (Sparkplug 3.0 arrays);
+//! - `fs_hz`: Float or Double; `block_seq`: UInt64 (or any integer type);
+//! - `t0_ns`: Int64/UInt64, the UTC time of the first sample in ns; when it
+//!   is absent the payload timestamp (ms) is used;
+//! - `unit`: String `"m/s2"` (default) or `"g"`;
+//! - `speed_rpm`: Float or Double, for a speed reading (payload timestamp).
+//!
+//! A DBIRTH declares metric aliases; DDATA may then name metrics by alias
+//! only. Birth and death certificates are [`Decoded::Control`].
+
+use crate::decode::{
+    check_axes, check_sample_rate, check_speed, scale_finite, unit_scale, AccelBlock, DecodeError,
+    DecodeLimits, Decoded, Decoder, SpeedSample,
+};
+use prost::Message;
+use std::collections::HashMap;
+
+/// Sparkplug B `Payload` (fields 1-5).
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct Payload {
+    #[prost(uint64, optional, tag = "1")]
+    pub timestamp: Option<u64>,
+    #[prost(message, repeated, tag = "2")]
+    pub metrics: Vec<Metric>,
+    #[prost(uint64, optional, tag = "3")]
+    pub seq: Option<u64>,
+    #[prost(string, optional, tag = "4")]
+    pub uuid: Option<String>,
+    #[prost(bytes = "vec", optional, tag = "5")]
+    pub body: Option<Vec<u8>>,
+}
+
+/// Sparkplug B `Payload.Metric` (scalar, string and bytes values).
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct Metric {
+    #[prost(string, optional, tag = "1")]
+    pub name: Option<String>,
+    #[prost(uint64, optional, tag = "2")]
+    pub alias: Option<u64>,
+    #[prost(uint64, optional, tag = "3")]
+    pub timestamp: Option<u64>,
+    #[prost(uint32, optional, tag = "4")]
+    pub datatype: Option<u32>,
+    #[prost(bool, optional, tag = "5")]
+    pub is_historical: Option<bool>,
+    #[prost(bool, optional, tag = "6")]
+    pub is_transient: Option<bool>,
+    #[prost(bool, optional, tag = "7")]
+    pub is_null: Option<bool>,
+    #[prost(oneof = "metric::Value", tags = "10, 11, 12, 13, 14, 15, 16")]
+    pub value: Option<metric::Value>,
+}
+
+pub mod metric {
+    #[derive(Clone, PartialEq, prost::Oneof)]
+    pub enum Value {
+        #[prost(uint32, tag = "10")]
+        IntValue(u32),
+        #[prost(uint64, tag = "11")]
+        LongValue(u64),
+        #[prost(float, tag = "12")]
+        FloatValue(f32),
+        #[prost(double, tag = "13")]
+        DoubleValue(f64),
+        #[prost(bool, tag = "14")]
+        BooleanValue(bool),
+        #[prost(string, tag = "15")]
+        StringValue(String),
+        #[prost(bytes = "vec", tag = "16")]
+        BytesValue(Vec<u8>),
+    }
+}
+
+/// Sparkplug B data types used here (Sparkplug 3.0, section 6.4.16).
+pub mod datatype {
+    pub const INT8: u32 = 1;
+    pub const INT64: u32 = 4;
+    pub const UINT8: u32 = 5;
+    pub const UINT64: u32 = 8;
+    pub const FLOAT: u32 = 9;
+    pub const DOUBLE: u32 = 10;
+    pub const STRING: u32 = 12;
+    pub const FLOAT_ARRAY: u32 = 30;
+    pub const DOUBLE_ARRAY: u32 = 31;
+}
+
+/// Most devices and aliases remembered from birth certificates; beyond these
+/// a birth is still accepted but its aliases are not learned, so memory stays
+/// bounded whatever a broker delivers.
+const MAX_DEVICES: usize = 1024;
+/// The most metrics a payload may carry. An empty metric is 2 bytes on the
+/// wire and about 120 in memory, so without a bound a 4 MiB payload would
+/// take some 250 MB to decode. A device's birth certificate lists all its
+/// metrics; a few thousand is far more than any gateway sends.
+const MAX_METRICS: usize = 4096;
+
+/// Counts the top-level `metrics` records (field 2) of a Payload without
+/// decoding them (the protobuf wire format: a varint key, then a varint,
+/// 8 bytes, a length-prefixed run or 4 bytes). None when the bytes are not
+/// a well-formed sequence of fields; the decoder then reports why.
+fn count_metrics(mut b: &[u8]) -> Option<usize> {
+    fn varint(b: &mut &[u8]) -> Option<u64> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let (&byte, rest) = b.split_first()?;
+            *b = rest;
+            v |= u64::from(byte & 0x7f) << shift;
+            if byte & 0x80 == 0 {
+                return Some(v);
+            }
+        }
+        None
+    }
+    let mut n = 0;
+    while !b.is_empty() {
+        let key = varint(&mut b)?;
+        let skip = match key & 7 {
+            0 => {
+                varint(&mut b)?;
+                0
+            }
+            1 => 8,
+            2 => usize::try_from(varint(&mut b)?).ok()?,
+            5 => 4,
+            _ => return None,
+        };
+        b = b.get(skip..)?;
+        if key >> 3 == 2 {
+            n += 1;
+        }
+    }
+    Some(n)
+}
+const MAX_ALIASES_PER_DEVICE: usize = 256;
+
+/// The Sparkplug B decoder; remembers aliases declared in DBIRTH messages.
+#[derive(Debug, Clone, Default)]
+pub struct SparkplugB {
+    pub limits: DecodeLimits,
+    aliases: HashMap<String, HashMap<u64, String>>,
+}
+
+impl SparkplugB {
+    pub fn new(limits: DecodeLimits) -> Self {
+        SparkplugB {
+            limits,
+            aliases: HashMap::new(),
+        }
+    }
+}
+
+/// The parts of a Sparkplug topic: (message type, edge node, device).
+fn parse_topic(topic: &str) -> Option<(&str, &str, Option<&str>)> {
+    let mut it = topic.split('/');
+    let (ns, _group, ty, edge) = (it.next()?, it.next()?, it.next()?, it.next()?);
+    let device = it.next();
+    if ns != "spBv1.0" || it.next().is_some() || edge.is_empty() {
+        return None;
+    }
+    Some((ty, edge, device))
+}
+
+fn as_f64(m: &Metric, name: &str) -> Result<f64, DecodeError> {
+    match m.value {
+        Some(metric::Value::DoubleValue(v)) => Ok(v),
+        Some(metric::Value::FloatValue(v)) => Ok(v as f64),
+        _ => Err(DecodeError::BadMetric(name.into())),
+    }
+}
+
+fn as_u64(m: &Metric, name: &str) -> Result<u64, DecodeError> {
+    match m.value {
+        Some(metric::Value::LongValue(v)) => Ok(v),
+        Some(metric::Value::IntValue(v)) => Ok(v as u64),
+        _ => Err(DecodeError::BadMetric(name.into())),
+    }
+}
+
+/// Unpacks a Sparkplug 3.0 FloatArray or DoubleArray (little-endian bytes).
+fn as_array(m: &Metric, name: &str, max: usize) -> Result<Vec<f64>, DecodeError> {
+    let Some(metric::Value::BytesValue(b)) = &m.value else {
+        return Err(DecodeError::BadMetric(name.into()));
+    };
+    let width = match m.datatype {
+        Some(datatype::FLOAT_ARRAY) => 4,
+        Some(datatype::DOUBLE_ARRAY) => 8,
+        _ => return Err(DecodeError::BadMetric(name.into())),
+    };
+    if b.len() % width != 0 {
+        return Err(DecodeError::BadMetric(name.into()));
+    }
+    let n = b.len() / width;
+    if n > max {
+        return Err(DecodeError::TooManySamples(n, max));
+    }
+    Ok(if width == 4 {
+        b.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64)
+            .collect()
+    } else {
+        b.chunks_exact(8)
+            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect()
+    })
+}
+
+impl Decoder for SparkplugB {
+    fn decode(&mut self, topic: &str, payload: &[u8]) -> Result<Decoded, DecodeError> {
+        if payload.len() > self.limits.max_payload_bytes {
+            return Err(DecodeError::PayloadTooLarge(
+                payload.len(),
+                self.limits.max_payload_bytes,
+            ));
+        }
+        let Some((ty, edge, device)) = parse_topic(topic) else {
+            return Err(DecodeError::BadTopic(topic.chars().take(128).collect()));
+        };
+        if let Some(n) = count_metrics(payload).filter(|&n| n > MAX_METRICS) {
+            return Err(DecodeError::Protobuf(format!(
+                "{n} metrics in one payload (at most {MAX_METRICS})"
+            )));
+        }
+        let p = Payload::decode(payload).map_err(|e| DecodeError::Protobuf(e.to_string()))?;
+        let key = format!("{edge}/{}", device.unwrap_or(""));
+        match ty {
+            "DBIRTH" | "NBIRTH" => {
+                if self.aliases.len() < MAX_DEVICES || self.aliases.contains_key(&key) {
+                    let table = self.aliases.entry(key).or_default();
+                    table.clear();
+                    for m in &p.metrics {
+                        if let (Some(a), Some(n)) = (m.alias, &m.name) {
+                            if table.len() < MAX_ALIASES_PER_DEVICE {
+                                table.insert(a, n.clone());
+                            }
+                        }
+                    }
+                }
+                return Ok(Decoded::Control);
+            }
+            "DDATA" => {}
+            "NDATA" | "NDEATH" | "DDEATH" | "STATE" | "NCMD" | "DCMD" => return Ok(Decoded::Control),
+            _ => return Err(DecodeError::BadTopic(topic.chars().take(128).collect())),
+        }
+        let Some(device) = device else {
+            return Err(DecodeError::BadTopic(topic.chars().take(128).collect()));
+        };
+        let table = self.aliases.get(&key);
+        let name_of = |m: &Metric| -> Option<String> {
+            m.name
+                .clone()
+                .or_else(|| m.alias.and_then(|a| table.and_then(|t| t.get(&a).cloned())))
+        };
+        let max = self.limits.max_samples_per_axis;
+        let mut axes: [Option<Vec<f64>>; 3] = [None, None, None];
+        let (mut fs_hz, mut seq, mut t0_ns, mut scale) = (None, None, None, 1.0);
+        let mut speed = None;
+        for m in &p.metrics {
+            let Some(name) = name_of(m) else { continue };
+            match name.as_str() {
+                "accel/x" => axes[0] = Some(as_array(m, &name, max)?),
+                "accel/y" => axes[1] = Some(as_array(m, &name, max)?),
+                "accel/z" => axes[2] = Some(as_array(m, &name, max)?),
+                "fs_hz" => fs_hz = Some(as_f64(m, &name)?),
+                "block_seq" => seq = Some(as_u64(m, &name)?),
+                "t0_ns" => t0_ns = Some(as_u64(m, &name)? as i64),
+                "speed_rpm" => speed = Some(as_f64(m, &name)?),
+                "unit" => {
+                    scale = match &m.value {
+                        Some(metric::Value::StringValue(u)) => unit_scale(u)?,
+                        _ => return Err(DecodeError::BadMetric(name)),
+                    }
+                }
+                _ => {} // other metrics of the device are not ours
+            }
+        }
+        let ts_ns = p.timestamp.map(|ms| (ms as i64).saturating_mul(1_000_000));
+        if let Some(rpm) = speed {
+            if axes.iter().all(Option::is_none) {
+                let speed_rpm = check_speed(rpm)?;
+                let t_ns = ts_ns.ok_or_else(|| DecodeError::BadMetric("timestamp".into()))?;
+                return Ok(Decoded::Speed(SpeedSample { t_ns, speed_rpm }));
+            }
+        }
+        check_axes(&axes, max)?;
+        let fs_hz = check_sample_rate(fs_hz.ok_or_else(|| DecodeError::BadMetric("fs_hz".into()))?)?;
+        let seq = seq.ok_or_else(|| DecodeError::BadMetric("block_seq".into()))?;
+        let t0_ns = t0_ns
+            .or(ts_ns)
+            .ok_or_else(|| DecodeError::BadMetric("t0_ns".into()))?;
+        scale_finite(&mut axes, scale)?;
+        Ok(Decoded::Accel(AccelBlock {
+            sensor: device.chars().take(128).collect(),
+            seq,
+            t0_ns,
+            fs_hz,
+            axes,
+        }))
+    }
+}
+
+/// Builds a Sparkplug B DDATA payload for a block, in rotortwin's metric
+/// convention (for `synth`, tests and the fuzz corpus).
+pub fn encode_block(block: &AccelBlock, timestamp_ms: u64, use_float: bool) -> Vec<u8> {
+    let mut metrics = Vec::new();
+    for (i, axis) in block.axes.iter().enumerate() {
+        if let Some(v) = axis {
+            let (dt, bytes) = if use_float {
+                (
+                    datatype::FLOAT_ARRAY,
+                    v.iter().flat_map(|x| (*x as f32).to_le_bytes()).collect(),
+                )
+            } else {
+                (
+                    datatype::DOUBLE_ARRAY,
+                    v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+                )
+            };
+            metrics.push(Metric {
+                name: Some(format!("accel/{}", ['x', 'y', 'z'][i])),
+                datatype: Some(dt),
+                value: Some(metric::Value::BytesValue(bytes)),
+                ..Default::default()
+            });
+        }
+    }
+    metrics.push(Metric {
+        name: Some("fs_hz".into()),
+        datatype: Some(datatype::DOUBLE),
+        value: Some(metric::Value::DoubleValue(block.fs_hz)),
+        ..Default::default()
+    });
+    metrics.push(Metric {
+        name: Some("block_seq".into()),
+        datatype: Some(datatype::UINT64),
+        value: Some(metric::Value::LongValue(block.seq)),
+        ..Default::default()
+    });
+    metrics.push(Metric {
+        name: Some("t0_ns".into()),
+        datatype: Some(datatype::INT64),
+        value: Some(metric::Value::LongValue(block.t0_ns as u64)),
+        ..Default::default()
+    });
+    metrics.push(Metric {
+        name: Some("unit".into()),
+        datatype: Some(datatype::STRING),
+        value: Some(metric::Value::StringValue("m/s2".into())),
+        ..Default::default()
+    });
+    Payload {
+        timestamp: Some(timestamp_ms),
+        metrics,
+        seq: Some(block.seq % 256),
+        uuid: None,
+        body: None,
+    }
+    .encode_to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TOPIC: &str = "spBv1.0/plant/DDATA/bs951-01/A302-0017";
+
+    fn block() -> AccelBlock {
+        AccelBlock {
+            sensor: "A302-0017".into(),
+            seq: 77,
+            t0_ns: 1_700_000_000_123_456_789,
+            fs_hz: 2560.0,
+            axes: [Some(vec![0.5, -1.25, 3.0]), Some(vec![0.0, 2.0, -4.5]), None],
+        }
+    }
+
+    #[test]
+    fn a_double_array_block_should_round_trip_exactly() {
+        let b = block();
+        let bytes = encode_block(&b, 1_700_000_000_123, false);
+        let d = SparkplugB::default().decode(TOPIC, &bytes).unwrap();
+        assert_eq!(d, Decoded::Accel(b));
+    }
+
+    #[test]
+    fn a_float_array_block_should_decode_to_f32_precision() {
+        let mut b = block();
+        b.axes[0] = Some(vec![0.1, 0.2, 0.3]);
+        let bytes = encode_block(&b, 0, true);
+        let Decoded::Accel(d) = SparkplugB::default().decode(TOPIC, &bytes).unwrap() else {
+            panic!()
+        };
+        let x = d.axes[0].as_ref().unwrap();
+        assert_eq!(x[0], 0.1f32 as f64);
+        assert!((x[2] - 0.3).abs() < 1e-7);
+    }
+
+    #[test]
+    fn aliases_declared_in_dbirth_should_name_ddata_metrics() {
+        let mut dec = SparkplugB::default();
+        let birth = Payload {
+            timestamp: Some(1),
+            metrics: vec![
+                Metric {
+                    name: Some("accel/x".into()),
+                    alias: Some(1),
+                    datatype: Some(datatype::DOUBLE_ARRAY),
+                    value: Some(metric::Value::BytesValue(vec![])),
+                    ..Default::default()
+                },
+                Metric {
+                    name: Some("fs_hz".into()),
+                    alias: Some(2),
+                    datatype: Some(datatype::DOUBLE),
+                    value: Some(metric::Value::DoubleValue(1.0)),
+                    ..Default::default()
+                },
+                Metric {
+                    name: Some("block_seq".into()),
+                    alias: Some(3),
+                    datatype: Some(datatype::UINT64),
+                    value: Some(metric::Value::LongValue(0)),
+                    ..Default::default()
+                },
+            ],
+            seq: Some(0),
+            ..Default::default()
+        };
+        let btopic = TOPIC.replace("DDATA", "DBIRTH");
+        assert_eq!(
+            dec.decode(&btopic, &birth.encode_to_vec()).unwrap(),
+            Decoded::Control
+        );
+        let data = Payload {
+            timestamp: Some(5),
+            metrics: vec![
+                Metric {
+                    alias: Some(1),
+                    datatype: Some(datatype::DOUBLE_ARRAY),
+                    value: Some(metric::Value::BytesValue(
+                        [1.0f64, 2.0].iter().flat_map(|v| v.to_le_bytes()).collect(),
+                    )),
+                    ..Default::default()
+                },
+                Metric {
+                    alias: Some(2),
+                    datatype: Some(datatype::DOUBLE),
+                    value: Some(metric::Value::DoubleValue(1000.0)),
+                    ..Default::default()
+                },
+                Metric {
+                    alias: Some(3),
+                    datatype: Some(datatype::UINT64),
+                    value: Some(metric::Value::LongValue(9)),
+                    ..Default::default()
+                },
+            ],
+            seq: Some(1),
+            ..Default::default()
+        };
+        let Decoded::Accel(b) = dec.decode(TOPIC, &data.encode_to_vec()).unwrap() else {
+            panic!()
+        };
+        assert_eq!((b.seq, b.fs_hz, b.t0_ns), (9, 1000.0, 5_000_000));
+        assert_eq!(b.axes[0].as_ref().unwrap(), &vec![1.0, 2.0]);
+    }
+
+    #[test]
+    fn bad_payloads_should_give_their_reasons() {
+        let mut dec = SparkplugB::default();
+        assert_eq!(
+            dec.decode(TOPIC, b"\xff\xff\xff").unwrap_err().reason(),
+            "protobuf"
+        );
+        assert_eq!(
+            dec.decode("spBv1.0/g/DDATA", &[]).unwrap_err().reason(),
+            "bad_topic"
+        );
+        assert_eq!(dec.decode("plant/x/y/z", &[]).unwrap_err().reason(), "bad_topic");
+        let mut b = block();
+        b.axes[0] = Some(vec![f64::NAN, 0.0, 0.0]);
+        assert_eq!(
+            dec.decode(TOPIC, &encode_block(&b, 0, false))
+                .unwrap_err()
+                .reason(),
+            "non_finite"
+        );
+        let mut b = block();
+        b.fs_hz = 0.0;
+        assert_eq!(
+            dec.decode(TOPIC, &encode_block(&b, 0, false))
+                .unwrap_err()
+                .reason(),
+            "bad_sample_rate"
+        );
+        let mut b = block();
+        b.axes[1] = Some(vec![1.0]);
+        assert_eq!(
+            dec.decode(TOPIC, &encode_block(&b, 0, false))
+                .unwrap_err()
+                .reason(),
+            "unequal_axes"
+        );
+        let mut small = SparkplugB::new(DecodeLimits {
+            max_payload_bytes: 1 << 20,
+            max_samples_per_axis: 2,
+        });
+        assert_eq!(
+            small
+                .decode(TOPIC, &encode_block(&block(), 0, false))
+                .unwrap_err()
+                .reason(),
+            "too_many_samples"
+        );
+        // A packed array whose length is not a whole number of floats.
+        let p = Payload {
+            metrics: vec![Metric {
+                name: Some("accel/x".into()),
+                datatype: Some(datatype::FLOAT_ARRAY),
+                value: Some(metric::Value::BytesValue(vec![0, 0, 0])),
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        assert_eq!(
+            dec.decode(TOPIC, &p.encode_to_vec()).unwrap_err().reason(),
+            "bad_metric"
+        );
+    }
+
+    #[test]
+    fn a_speed_metric_should_decode_as_a_speed_reading() {
+        let p = Payload {
+            timestamp: Some(2_000),
+            metrics: vec![Metric {
+                name: Some("speed_rpm".into()),
+                datatype: Some(datatype::DOUBLE),
+                value: Some(metric::Value::DoubleValue(301.5)),
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        assert_eq!(
+            SparkplugB::default()
+                .decode("spBv1.0/plant/DDATA/e/drive", &p.encode_to_vec())
+                .unwrap(),
+            Decoded::Speed(SpeedSample {
+                t_ns: 2_000_000_000,
+                speed_rpm: 301.5
+            })
+        );
+    }
+
+    #[test]
+    fn arbitrary_bytes_should_never_panic() {
+        let mut st = 7u64;
+        let mut dec = SparkplugB::default();
+        let good = encode_block(&block(), 1, false);
+        for len in 0..400 {
+            let mut bytes: Vec<u8> = good.clone();
+            bytes.truncate(len.min(good.len()));
+            for _ in 0..(len % 7) {
+                st = st
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let i = (st >> 33) as usize % bytes.len().max(1);
+                if let Some(b) = bytes.get_mut(i) {
+                    *b = (st >> 17) as u8;
+                }
+            }
+            let _ = dec.decode(TOPIC, &bytes);
+        }
+    }
+
+    #[test]
+    fn the_metric_count_should_match_prost_and_bound_a_flood_of_empty_metrics() {
+        let bytes = encode_block(&block(), 1_700_000_000_123, false);
+        let p = Payload::decode(bytes.as_slice()).unwrap();
+        assert_eq!(count_metrics(&bytes), Some(p.metrics.len()));
+        // 100 000 empty metrics (0x12 0x00 each): 200 kB that would decode to
+        // about 12 MB; refused before decoding.
+        let flood: Vec<u8> = std::iter::repeat_n([0x12u8, 0x00], 100_000).flatten().collect();
+        let e = SparkplugB::default().decode(TOPIC, &flood).unwrap_err();
+        assert!(e.to_string().contains("100000 metrics"), "{e}");
+        // A cut length prefix is not counted; prost reports it.
+        assert_eq!(count_metrics(&[0x12, 0x05, 0x01]), None);
+        assert!(SparkplugB::default().decode(TOPIC, &[0x12, 0x05, 0x01]).is_err());
+    }
+}

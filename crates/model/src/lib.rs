@@ -1,0 +1,20 @@
+//! # rotortwin-model
+//!
+//! The rotor model of rotortwin, pure computation: no async runtime, network
+//! or clock (the crate does not depend on tokio, and `tests/layering.rs` at
+//! the workspace root checks it).
+//! - [`machine`]: the machine file, its schema, validation and `--set` overrides;
+//! - [`model`]: finite elements (Timoshenko shaft, rigid disk, bearings, gear
+//!   mesh, ring die) and the assembly of band matrices;
+//! - [`analysis`]: spectra, Poincare sections and motion classification;
+//! - [`solve`]: static equilibrium, complex modal analysis, Campbell diagrams,
+//!   Newmark-beta time integration and response summaries (it uses `analysis`,
+//!   never the other way round).
+
+// Numerical kernels index small matrices by (row, column) on purpose.
+#![allow(clippy::needless_range_loop)]
+
+pub mod analysis;
+pub mod machine;
+pub mod model;
+pub mod solve;

@@ -1,0 +1,339 @@
+//! Analyses on the assembled model: static equilibrium (linear and with the
+//! Hertz contacts), complex modal analysis and Campbell diagrams.
+//! Pure code: values in, results out.
+
+pub mod campbell;
+pub mod modal;
+pub mod newmark;
+pub mod reduced;
+pub mod response;
+pub mod statics;
+
+use crate::model::BandError;
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SolveError {
+    #[error("{what} did not converge after {iterations} iterations (residual {residual:.3e}); {hint}")]
+    NotConverged {
+        what: &'static str,
+        iterations: usize,
+        residual: f64,
+        hint: &'static str,
+    },
+    #[error("linear solve failed: {0}")]
+    Band(#[from] BandError),
+    #[error("{what}: {detail}")]
+    Numerical { what: &'static str, detail: String },
+}
+
+use crate::model::{Matrices, NodeIndex, Rotor, DOF_X, DOF_Y};
+use modal::{LinearSystem, ModalOptions, ModalResult};
+use statics::{NewtonOptions, StaticSolution};
+
+/// The analyses as methods of the rotor, in the manner of ROSS's
+/// `run_static`, `run_modal` and `run_campbell`.
+impl Rotor {
+    /// Cage angles at t = 0 (ball 1 of each bearing on +x).
+    pub fn initial_cage_angles(&self) -> Vec<f64> {
+        vec![0.0; self.bearings.len()]
+    }
+
+    /// Static equilibrium under all steady loads: gravity, the Hertz contacts
+    /// (series model), the mean gear mesh stiffness with backlash and the die
+    /// extrusion force (applied in 10 % load steps). Linear when none of the
+    /// nonlinear parts is present.
+    pub fn run_static(&self) -> Result<StaticSolution, SolveError> {
+        let mats = self.assemble();
+        statics::equilibrium_with_loads(
+            self,
+            &mats.k,
+            &self.gravity_load(),
+            &self.initial_cage_angles(),
+            NewtonOptions::default(),
+            &statics::Loads::steady(),
+        )
+    }
+
+    /// True when the static state depends on the displacement (contacts, mesh, die).
+    pub fn has_nonlinear_statics(&self) -> bool {
+        self.has_pedestals() || self.gear.is_some() || self.die.is_some()
+    }
+
+    /// Linearises the model at `speed_rpm` about the state `u0`: the Hertz
+    /// contacts, the mean mesh stiffness and the die force contribute their
+    /// tangent stiffness there (the die's is not symmetric: its friction is a
+    /// circulatory force), and the mesh damper its damping.
+    pub fn linearize(&self, mats: &Matrices, speed_rpm: f64, u0: Option<&[f64]>) -> LinearSystem {
+        let omega = speed_rpm * std::f64::consts::PI / 30.0;
+        let mut k = mats.k.clone();
+        if let Some(u0) = u0 {
+            let mut scratch = vec![0.0; self.dofs.n()];
+            self.add_contact(u0, &self.initial_cage_angles(), &mut scratch, Some(&mut k));
+            self.add_steady_loads(u0, 1.0, &mut scratch, Some(&mut k));
+        }
+        let mut d = mats.c.clone();
+        d.axpy(omega, &mats.g);
+        if let Some(g) = &self.gear {
+            let iy = self.dofs.node(g.node, DOF_Y);
+            d.add(iy, iy, g.mesh_damping_ns_per_m).expect("diagonal");
+        }
+        let node_xy = (0..self.node_count())
+            .map(|i| {
+                let n = NodeIndex::from_index(i);
+                (self.dofs.node(n, DOF_X), self.dofs.node(n, DOF_Y))
+            })
+            .collect();
+        LinearSystem {
+            m: mats.m.to_dense(),
+            d: d.to_dense(),
+            k: k.to_dense(),
+            node_xy,
+        }
+    }
+
+    /// Modal analysis at `speed_rpm`, linearised about the static equilibrium.
+    pub fn run_modal(&self, speed_rpm: f64, opts: ModalOptions) -> Result<ModalResult, SolveError> {
+        let mats = self.assemble();
+        let st = if self.has_nonlinear_statics() {
+            Some(self.run_static()?)
+        } else {
+            None
+        };
+        let sys = self.linearize(&mats, speed_rpm, st.as_ref().map(|s| s.u.as_slice()));
+        modal::modal(&sys, speed_rpm, opts)
+    }
+
+    /// Campbell diagram over `speeds_rpm`; `progress(k)` is called after each speed.
+    pub fn run_campbell(
+        &self,
+        speeds_rpm: &[f64],
+        opts: ModalOptions,
+        progress: impl FnMut(usize),
+    ) -> Result<campbell::CampbellResult, SolveError> {
+        let mats = self.assemble();
+        let st = if self.has_nonlinear_statics() {
+            Some(self.run_static()?)
+        } else {
+            None
+        };
+        campbell::campbell(
+            speeds_rpm,
+            |s| {
+                let sys = self.linearize(&mats, s, st.as_ref().map(|s| s.u.as_slice()));
+                modal::modal(&sys, s, opts)
+            },
+            progress,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests;
+
+/// Options of a time response.
+#[derive(Debug, Clone)]
+pub struct TimeOptions {
+    pub speed_rpm: f64,
+    pub duration_s: f64,
+    pub newmark: newmark::NewmarkOptions,
+    pub start: newmark::Start,
+    /// Ramp of the die load from zero over this time (0 = none; only sensible from rest).
+    pub ramp_s: f64,
+    /// Record every k-th step.
+    pub output_every: usize,
+    /// Nodes to record.
+    pub probes: Vec<NodeIndex>,
+    /// Pedestals to record, by 0-based bearing index (series support model only).
+    pub pedestals: Vec<usize>,
+    /// Craig-Bampton reduction of the linear part with fixed-interface modes up
+    /// to this frequency [Hz]; None integrates the full band model.
+    pub reduction_cutoff_hz: Option<f64>,
+}
+
+/// Recorded displacement and acceleration of one node.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ProbeSeries {
+    /// The paper's node number (for a pedestal: its bearing's node).
+    pub node: usize,
+    /// The paper's bearing number when this is that bearing's pedestal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pedestal: Option<usize>,
+    pub x_m: Vec<f64>,
+    pub y_m: Vec<f64>,
+    pub vx_m_per_s: Vec<f64>,
+    pub vy_m_per_s: Vec<f64>,
+    pub ax_m_per_s2: Vec<f64>,
+    pub ay_m_per_s2: Vec<f64>,
+}
+
+/// A time response: sample times and the probes' series.
+#[derive(Debug, Clone)]
+pub struct TimeResponse {
+    pub t_s: Vec<f64>,
+    /// Time between recorded samples [s].
+    pub sample_dt_s: f64,
+    pub probes: Vec<ProbeSeries>,
+    pub stats: newmark::Stats,
+    pub speed_rpm: f64,
+}
+
+impl Rotor {
+    /// Integrates the full nonlinear model (bearings, gear mesh, die) at
+    /// constant speed with Newmark-beta, from the steady-load equilibrium or
+    /// from rest, recording the chosen nodes.
+    pub fn run_time_response(&self, o: &TimeOptions) -> Result<TimeResponse, SolveError> {
+        use newmark::{Newmark, RotorForces, Start};
+        let mats = self.assemble();
+        let omega = o.speed_rpm * std::f64::consts::PI / 30.0;
+        let mut d = mats.c.clone();
+        d.axpy(omega, &mats.g);
+        let load = self.gravity_load();
+        let forces = RotorForces::new(self, omega, if o.start == Start::Rest { o.ramp_s } else { 0.0 });
+        let n = self.dofs.n();
+        let u0 = match o.start {
+            Start::Equilibrium => self.run_static()?.u,
+            Start::Rest => vec![0.0; n],
+        };
+        let steps = (o.duration_s / o.newmark.dt_s).round() as usize;
+        let every = o.output_every.max(1);
+        let cap = steps / every + 1;
+        let mut idx: Vec<(usize, usize)> = o
+            .probes
+            .iter()
+            .map(|&p| (self.dofs.node(p, DOF_X), self.dofs.node(p, DOF_Y)))
+            .collect();
+        let mut labels: Vec<(usize, Option<usize>)> = o.probes.iter().map(|p| (p.paper(), None)).collect();
+        for &b in &o.pedestals {
+            let (Some(px), Some(py)) = (self.dofs.pedestal(b, 0), self.dofs.pedestal(b, 1)) else {
+                return Err(SolveError::Numerical {
+                    what: "time response",
+                    detail: format!(
+                        "bearing {} has no pedestal: use bearings.support = \"hertz-pedestal\"",
+                        b + 1
+                    ),
+                });
+            };
+            idx.push((px, py));
+            labels.push((self.bearings[b].node.paper(), Some(self.bearings[b].number)));
+        }
+        let mut probes: Vec<ProbeSeries> = labels
+            .iter()
+            .map(|&(node, pedestal)| ProbeSeries {
+                node,
+                pedestal,
+                x_m: Vec::with_capacity(cap),
+                y_m: Vec::with_capacity(cap),
+                vx_m_per_s: Vec::with_capacity(cap),
+                vy_m_per_s: Vec::with_capacity(cap),
+                ax_m_per_s2: Vec::with_capacity(cap),
+                ay_m_per_s2: Vec::with_capacity(cap),
+            })
+            .collect();
+        if let Some(cutoff) = o.reduction_cutoff_hz {
+            return self.run_reduced(o, cutoff, &mats, d, load, u0, idx, probes, steps, every);
+        }
+        let mut t_s = Vec::with_capacity(cap);
+        let mut record = |s: &newmark::State, t_s: &mut Vec<f64>| {
+            t_s.push(s.t);
+            for (p, &(ix, iy)) in probes.iter_mut().zip(&idx) {
+                p.x_m.push(s.u[ix]);
+                p.y_m.push(s.u[iy]);
+                p.vx_m_per_s.push(s.v[ix]);
+                p.vy_m_per_s.push(s.v[iy]);
+                p.ax_m_per_s2.push(s.a[ix]);
+                p.ay_m_per_s2.push(s.a[iy]);
+            }
+        };
+        let mut nm = Newmark::new(&mats.m, d, &mats.k, forces, o.newmark)?;
+        let mut s = nm.initial_state(0.0, u0, vec![0.0; n], &load)?;
+        record(&s, &mut t_s);
+        for k in 1..=steps {
+            nm.step(&mut s, &load)?;
+            if k % every == 0 {
+                record(&s, &mut t_s);
+            }
+        }
+        Ok(TimeResponse {
+            t_s,
+            sample_dt_s: o.newmark.dt_s * every as f64,
+            probes,
+            stats: nm.stats,
+            speed_rpm: o.speed_rpm,
+        })
+    }
+}
+
+impl Rotor {
+    #[allow(clippy::too_many_arguments)]
+    fn run_reduced(
+        &self,
+        o: &TimeOptions,
+        cutoff_hz: f64,
+        mats: &Matrices,
+        d: crate::model::BandMatrix,
+        load: Vec<f64>,
+        u0: Vec<f64>,
+        idx: Vec<(usize, usize)>,
+        mut probes: Vec<ProbeSeries>,
+        steps: usize,
+        every: usize,
+    ) -> Result<TimeResponse, SolveError> {
+        use newmark::{NonlinearForces, RotorForces};
+        let omega = o.speed_rpm * std::f64::consts::PI / 30.0;
+        let forces = RotorForces::new(
+            self,
+            omega,
+            if o.start == newmark::Start::Rest {
+                o.ramp_s
+            } else {
+                0.0
+            },
+        );
+        let boundary = forces.dofs().to_vec();
+        let red = reduced::craig_bampton(&mats.m, &d, &mats.k, &load, &boundary, cutoff_hz)?;
+        let n = self.dofs.n();
+        let mut nm = reduced::ReducedNewmark::new(red, forces, o.newmark, n)?;
+        let q0 = nm.project(&u0);
+        let r = q0.len();
+        let mut s = nm.initial_state(0.0, q0, vec![0.0; r])?;
+        // Rows of T for the recorded DOFs.
+        let rows: Vec<(Vec<f64>, Vec<f64>)> = idx
+            .iter()
+            .map(|&(ix, iy)| {
+                let t = &nm.reduced().t;
+                (
+                    t.row(ix).iter().copied().collect(),
+                    t.row(iy).iter().copied().collect(),
+                )
+            })
+            .collect();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let mut t_s = Vec::with_capacity(steps / every + 1);
+        let mut record = |s: &reduced::ReducedState, t_s: &mut Vec<f64>| {
+            t_s.push(s.t);
+            for (p, (rx, ry)) in probes.iter_mut().zip(&rows) {
+                p.x_m.push(dot(rx, &s.q));
+                p.y_m.push(dot(ry, &s.q));
+                p.vx_m_per_s.push(dot(rx, &s.v));
+                p.vy_m_per_s.push(dot(ry, &s.v));
+                p.ax_m_per_s2.push(dot(rx, &s.a));
+                p.ay_m_per_s2.push(dot(ry, &s.a));
+            }
+        };
+        record(&s, &mut t_s);
+        for k in 1..=steps {
+            nm.step(&mut s)?;
+            if k % every == 0 {
+                record(&s, &mut t_s);
+            }
+        }
+        Ok(TimeResponse {
+            t_s,
+            sample_dt_s: o.newmark.dt_s * every as f64,
+            probes,
+            stats: nm.stats,
+            speed_rpm: o.speed_rpm,
+        })
+    }
+}

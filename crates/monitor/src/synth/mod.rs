@@ -1,0 +1,547 @@
+//! Synthetic sessions from the model (`rotortwin synth`): what a housing
+//! accelerometer would record on the mill while bearing clearance or roller
+//! eccentricity drifts as a scenario scripts it, with sensor noise, plant
+//! disturbances, speed wander, packet loss and sensor faults.
+//!
+//! The session is a series of captures (a monitor records a snapshot on a
+//! schedule, not a continuous stream): capture k at
+//! `start + k * capture_interval_s`, of `capture_samples` samples, cut into
+//! blocks. Time is compressed: each capture stands for
+//! `plant_hours_per_capture` of plant operation (stated in the metadata).
+//! Every capture is a full nonlinear Newmark run of the unreduced model at
+//! its own parameters and speed (the twin's map uses the Craig-Bampton
+//! reduced model, so the estimator is not fitted to the very model that
+//! made the data).
+
+use crate::twin::model::{sensor_accel, Params, Probe, RunSpec};
+use rayon::prelude::*;
+use rotortwin_codec::sparkplug::encode_block;
+use rotortwin_codec::AccelBlock;
+use rotortwin_model::machine::MachineFile;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub seed: u64,
+    pub session: SessionSpec,
+    pub sensor: SensorSpec,
+    #[serde(default)]
+    pub speed: SpeedSpec,
+    #[serde(default)]
+    pub noise: NoiseSpec,
+    #[serde(default)]
+    pub disturbance: DisturbanceSpec,
+    #[serde(default)]
+    pub loss: LossSpec,
+    #[serde(default)]
+    pub drift: DriftSpec,
+    #[serde(default)]
+    pub fault: FaultSpec,
+    #[serde(default)]
+    pub expect: Expect,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionSpec {
+    pub start_ns: i64,
+    pub captures: usize,
+    pub capture_interval_s: f64,
+    pub capture_samples: usize,
+    pub fs_hz: f64,
+    pub block_samples: usize,
+    pub plant_hours_per_capture: f64,
+    /// Simulated time before each capture, discarded (transient) [s].
+    #[serde(default = "default_settle")]
+    pub settle_s: f64,
+}
+
+fn default_settle() -> f64 {
+    0.6
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSpec {
+    pub id: String,
+    pub topic: String,
+    pub node: usize,
+    #[serde(default = "default_fmt")]
+    pub format: String,
+    pub speed_topic: Option<String>,
+}
+
+fn default_fmt() -> String {
+    "json-v1".into()
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpeedSpec {
+    pub rpm: f64,
+    /// Random-walk standard deviation per capture [r/min], kept within 3 %.
+    pub wander_rpm: f64,
+}
+
+impl Default for SpeedSpec {
+    fn default() -> Self {
+        SpeedSpec {
+            rpm: 300.0,
+            wander_rpm: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseSpec {
+    /// White noise density of the accelerometer [ug/sqrt(Hz)].
+    pub density_ug_per_sqrt_hz: f64,
+}
+
+impl Default for NoiseSpec {
+    fn default() -> Self {
+        NoiseSpec {
+            density_ug_per_sqrt_hz: 25.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DisturbanceSpec {
+    /// The drive motor's running speed line [Hz] and amplitude [m/s^2].
+    pub motor_hz: f64,
+    pub motor_m_per_s2: f64,
+    /// The feeder screw line [Hz] and amplitude [m/s^2].
+    pub feeder_hz: f64,
+    pub feeder_m_per_s2: f64,
+    /// Broadband plant vibration (white, RMS) [m/s^2].
+    pub broadband_m_per_s2: f64,
+}
+
+impl Default for DisturbanceSpec {
+    fn default() -> Self {
+        DisturbanceSpec {
+            motor_hz: 24.75,
+            motor_m_per_s2: 0.01,
+            feeder_hz: 3.1,
+            feeder_m_per_s2: 0.005,
+            broadband_m_per_s2: 0.005,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LossSpec {
+    /// Probability that a block is lost on the radio link.
+    pub packet_loss: f64,
+}
+
+impl Default for LossSpec {
+    fn default() -> Self {
+        LossSpec { packet_loss: 0.01 }
+    }
+}
+
+/// A parameter's course over the session (fractions 0..1 of the captures).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Course {
+    /// "constant", "ramp" (linear from `start` to `end`) or "step" (at `start`).
+    pub kind: String,
+    pub from: f64,
+    #[serde(default)]
+    pub to: Option<f64>,
+    #[serde(default)]
+    pub start: f64,
+    #[serde(default = "one")]
+    pub end: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl Course {
+    pub fn at(&self, frac: f64) -> f64 {
+        let to = self.to.unwrap_or(self.from);
+        match self.kind.as_str() {
+            "ramp" => {
+                let w = ((frac - self.start) / (self.end - self.start).max(1e-9)).clamp(0.0, 1.0);
+                self.from + w * (to - self.from)
+            }
+            "step" => {
+                if frac >= self.start {
+                    to
+                } else {
+                    self.from
+                }
+            }
+            _ => self.from,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriftSpec {
+    /// Clearance of both bearings [um].
+    pub clearance_um: Course,
+    /// Roller eccentricity [m].
+    pub eccentricity_m: Course,
+}
+
+impl Default for DriftSpec {
+    fn default() -> Self {
+        DriftSpec {
+            clearance_um: Course {
+                kind: "constant".into(),
+                from: 10.0,
+                to: None,
+                start: 0.0,
+                end: 1.0,
+            },
+            eccentricity_m: Course {
+                kind: "constant".into(),
+                from: 0.1,
+                to: None,
+                start: 0.0,
+                end: 1.0,
+            },
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultSpec {
+    /// "none", "dead-axis" (the axis reads a constant), "saturation" (clipped
+    /// at 16 g with spikes) or "dropout" (no blocks at all).
+    pub kind: String,
+    pub axis: String,
+    pub start: f64,
+    pub end: f64,
+}
+
+impl Default for FaultSpec {
+    fn default() -> Self {
+        FaultSpec {
+            kind: "none".into(),
+            axis: "y".into(),
+            start: 1.0,
+            end: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Expect {
+    /// The alarms a replay must raise (kind, severity), and no others.
+    #[serde(default)]
+    pub alarm: Vec<ExpectedAlarm>,
+    /// Largest latency from the truth crossing a threshold to the alarm [captures].
+    #[serde(default)]
+    pub max_latency_captures: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpectedAlarm {
+    pub kind: String,
+    pub severity: String,
+}
+
+/// The scripted truth at one capture.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    pub t_ns: i64,
+    pub clearance_um: f64,
+    pub eccentricity_m: f64,
+    pub speed_rpm: f64,
+    pub fault: bool,
+}
+
+/// A generated message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Message {
+    pub topic: String,
+    pub log_time_ns: u64,
+    pub payload: Vec<u8>,
+}
+
+/// SplitMix64 and Box-Muller: reproducible from the seed, no dependency.
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
+    }
+}
+
+/// Parses and checks a scenario.
+pub fn parse(text: &str) -> Result<Scenario, String> {
+    let s: Scenario = toml::from_str(text).map_err(|e| e.to_string())?;
+    let ss = &s.session;
+    let mut errs = Vec::new();
+    if ss.captures < 2 {
+        errs.push("session.captures: at least 2".to_string());
+    }
+    let fs_ok = ss.fs_hz.is_finite() && ss.fs_hz > 0.0;
+    if !fs_ok || ss.block_samples == 0 || !ss.capture_samples.is_multiple_of(ss.block_samples) {
+        errs.push("session: fs_hz > 0 and capture_samples a multiple of block_samples".into());
+    }
+    if ss.capture_interval_s * ss.fs_hz <= ss.capture_samples as f64 || ss.capture_interval_s.is_nan() {
+        errs.push("session.capture_interval_s: captures must not overlap".into());
+    }
+    for (k, c) in [
+        ("drift.clearance_um", &s.drift.clearance_um),
+        ("drift.eccentricity_m", &s.drift.eccentricity_m),
+    ] {
+        if !["constant", "ramp", "step"].contains(&c.kind.as_str()) {
+            errs.push(format!("{k}.kind: use constant, ramp or step"));
+        }
+    }
+    if !["none", "dead-axis", "saturation", "dropout"].contains(&s.fault.kind.as_str()) {
+        errs.push("fault.kind: use none, dead-axis, saturation or dropout".into());
+    }
+    if !["x", "y"].contains(&s.fault.axis.as_str()) {
+        errs.push("fault.axis: use x or y".into());
+    }
+    let sp = &s.speed;
+    if !(sp.rpm.is_finite() && sp.rpm > 0.0 && sp.wander_rpm.is_finite() && sp.wander_rpm >= 0.0) {
+        errs.push("speed: rpm a positive number, wander_rpm zero or more".into());
+    }
+    if !["json-v1", "sparkplug-b"].contains(&s.sensor.format.as_str()) {
+        errs.push("sensor.format: use json-v1 or sparkplug-b".into());
+    }
+    if errs.is_empty() {
+        Ok(s)
+    } else {
+        Err(errs.join("; "))
+    }
+}
+
+fn block_json(sensor: &str, seq: u64, t0_ns: i64, fs: f64, x: &[f64], y: &[f64]) -> Vec<u8> {
+    use std::fmt::Write;
+    let mut s = String::with_capacity(32 + 18 * x.len());
+    let _ = write!(
+        s,
+        r#"{{"sensor":"{sensor}","seq":{seq},"t0_ns":{t0_ns},"fs_hz":{fs},"unit":"m/s2","x":["#
+    );
+    for (i, v) in x.iter().enumerate() {
+        let _ = write!(s, "{}{:.5}", if i > 0 { "," } else { "" }, v);
+    }
+    s.push_str(r#"],"y":["#);
+    for (i, v) in y.iter().enumerate() {
+        let _ = write!(s, "{}{:.5}", if i > 0 { "," } else { "" }, v);
+    }
+    s.push_str("]}");
+    s.into_bytes()
+}
+
+/// Generates the session: (messages in arrival order, the truth per capture).
+/// `progress` is called once a capture is simulated.
+pub fn generate(
+    machine: &MachineFile,
+    sc: &Scenario,
+    progress: &(dyn Fn() + Sync),
+) -> Result<(Vec<Message>, Vec<Truth>), rotortwin_model::solve::SolveError> {
+    let ss = &sc.session;
+    let n = ss.captures;
+    // Speed random walk and the truth, sequentially from the seed.
+    let mut rng = Rng::new(sc.seed);
+    let mut speed = sc.speed.rpm;
+    let mut truth = Vec::with_capacity(n);
+    for k in 0..n {
+        let frac = k as f64 / (n - 1) as f64;
+        speed = (speed + sc.speed.wander_rpm * rng.normal()).clamp(0.97 * sc.speed.rpm, 1.03 * sc.speed.rpm);
+        let fault = sc.fault.kind != "none" && frac >= sc.fault.start && frac <= sc.fault.end;
+        truth.push(Truth {
+            t_ns: ss.start_ns + (k as f64 * ss.capture_interval_s * 1e9) as i64,
+            clearance_um: sc.drift.clearance_um.at(frac),
+            eccentricity_m: sc.drift.eccentricity_m.at(frac),
+            speed_rpm: speed,
+            fault,
+        });
+    }
+    let run = RunSpec {
+        fs_hz: ss.fs_hz,
+        samples: ss.capture_samples,
+        settle_s: ss.settle_s,
+        oversample: 4,
+        reduction_cutoff_hz: None,
+    };
+    let probe = Probe {
+        node: sc.sensor.node,
+        pedestal: true,
+    };
+    let signals = truth
+        .par_iter()
+        .map(|t| {
+            let p = Params {
+                clearance_m: t.clearance_um * 1e-6,
+                eccentricity_m: t.eccentricity_m,
+            };
+            let r = sensor_accel(machine, p, t.speed_rpm, probe, &run);
+            progress();
+            r
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let g = 9.806_65;
+    let sigma_noise = sc.noise.density_ug_per_sqrt_hz * 1e-6 * g * (ss.fs_hz / 2.0).sqrt();
+    let d = &sc.disturbance;
+    let mut msgs = Vec::new();
+    let mut seq = 0u64;
+    for (k, ((x, y), t)) in signals.into_iter().zip(&truth).enumerate() {
+        let mut crng = Rng::new(sc.seed.wrapping_mul(1_000_003).wrapping_add(k as u64));
+        let (ph_m, ph_f) = (2.0 * PI * crng.uniform(), 2.0 * PI * crng.uniform());
+        let dist = |i: usize, rng: &mut Rng| {
+            let tt = i as f64 / ss.fs_hz;
+            d.motor_m_per_s2 * (2.0 * PI * d.motor_hz * tt + ph_m).sin()
+                + d.feeder_m_per_s2 * (2.0 * PI * d.feeder_hz * tt + ph_f).sin()
+                + d.broadband_m_per_s2 * rng.normal()
+        };
+        let mut ax: Vec<f64> = x
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + sigma_noise * crng.normal() + dist(i, &mut crng))
+            .collect();
+        let mut ay: Vec<f64> = y
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + sigma_noise * crng.normal() + 0.7 * dist(i, &mut crng))
+            .collect();
+        if t.fault {
+            let target = if sc.fault.axis == "x" { &mut ax } else { &mut ay };
+            match sc.fault.kind.as_str() {
+                "dead-axis" => target.iter_mut().for_each(|v| *v = 0.0012),
+                "saturation" => {
+                    for (i, v) in target.iter_mut().enumerate() {
+                        if i % 97 == 0 {
+                            *v = 160.0;
+                        }
+                        *v = v.clamp(-156.9, 156.9);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if let Some(st) = &sc.sensor.speed_topic {
+            msgs.push(Message {
+                topic: st.clone(),
+                log_time_ns: t.t_ns as u64,
+                payload: format!(r#"{{"t_ns":{},"speed_rpm":{:.3}}}"#, t.t_ns, t.speed_rpm).into_bytes(),
+            });
+        }
+        let b = ss.block_samples;
+        for j in 0..ss.capture_samples / b {
+            let s = seq;
+            seq += 1;
+            if (t.fault && sc.fault.kind == "dropout") || crng.uniform() < sc.loss.packet_loss {
+                continue;
+            }
+            let t0 = t.t_ns + ((j * b) as f64 * 1e9 / ss.fs_hz).round() as i64;
+            let (xb, yb) = (&ax[j * b..(j + 1) * b], &ay[j * b..(j + 1) * b]);
+            let payload = if sc.sensor.format == "sparkplug-b" {
+                let blk = AccelBlock {
+                    sensor: sc.sensor.id.clone(),
+                    seq: s,
+                    t0_ns: t0,
+                    fs_hz: ss.fs_hz,
+                    axes: [Some(xb.to_vec()), Some(yb.to_vec()), None],
+                };
+                encode_block(&blk, (t0 / 1_000_000) as u64, true)
+            } else {
+                block_json(&sc.sensor.id, s, t0, ss.fs_hz, xb, yb)
+            };
+            // Arrival: at the end of the block plus a radio/gateway delay.
+            let arrival = t0 + ((b as f64 / ss.fs_hz) * 1e9) as i64 + 20_000_000;
+            msgs.push(Message {
+                topic: sc.sensor.topic.clone(),
+                log_time_ns: arrival as u64,
+                payload,
+            });
+        }
+    }
+    Ok((msgs, truth))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn courses_should_ramp_and_step_where_scripted() {
+        let r = Course {
+            kind: "ramp".into(),
+            from: 10.0,
+            to: Some(80.0),
+            start: 0.2,
+            end: 0.8,
+        };
+        for (f, want) in [(0.0, 10.0), (0.2, 10.0), (0.5, 45.0), (0.8, 80.0), (1.0, 80.0)] {
+            assert!((r.at(f) - want).abs() < 1e-12, "{f}: {}", r.at(f));
+        }
+        let s = Course {
+            kind: "step".into(),
+            from: 0.1,
+            to: Some(0.101),
+            start: 0.4,
+            end: 1.0,
+        };
+        assert_eq!((s.at(0.39), s.at(0.4)), (0.1, 0.101));
+    }
+
+    #[test]
+    fn the_rng_should_be_reproducible_and_roughly_standard_normal() {
+        let mut a = Rng::new(7);
+        let mut b = Rng::new(7);
+        let xs: Vec<f64> = (0..20000).map(|_| a.normal()).collect();
+        assert!(xs
+            .iter()
+            .zip((0..20000).map(|_| b.normal()))
+            .all(|(x, y)| *x == y));
+        let m = xs.iter().sum::<f64>() / xs.len() as f64;
+        let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / xs.len() as f64;
+        // Standard errors: 0.007 for the mean, 0.01 for the variance.
+        assert!(m.abs() < 0.03 && (v - 1.0).abs() < 0.04, "{m} {v}");
+    }
+
+    #[test]
+    fn a_scenario_with_a_negative_speed_or_another_axis_should_be_refused_not_panic() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/replay/scenarios/baseline.toml"
+        ))
+        .unwrap();
+        assert!(parse(&text).is_ok());
+        let bad = text.replace("[session]", "[speed]\nrpm = -300.0\n\n[session]");
+        let e = parse(&bad).unwrap_err();
+        assert!(e.contains("speed: rpm"), "{e}");
+        let bad = text.replace("[session]", "[fault]\naxis = \"z\"\n\n[session]");
+        assert!(parse(&bad).unwrap_err().contains("fault.axis"));
+    }
+}

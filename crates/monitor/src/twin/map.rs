@@ -1,0 +1,444 @@
+//! The sensitivity map: the model's features over a grid of (speed,
+//! clearance, eccentricity), computed once and interpolated per window.
+//! Values are interpolated in log (they span decades), frequencies and
+//! amplitudes linearly.
+
+use super::features::{features, Features, Lines, N};
+use super::model::{sensor_accel, Params, Probe, RunSpec};
+use crate::monitor::defects::from_contact;
+use rayon::prelude::*;
+use rotortwin_model::machine::MachineFile;
+use rotortwin_model::model::Rotor;
+use rotortwin_model::solve::SolveError;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapSpec {
+    pub speed_rpm: Vec<f64>,
+    pub clearance_um: Vec<f64>,
+    pub eccentricity_m: Vec<f64>,
+    pub fs_hz: f64,
+    pub samples: usize,
+    pub settle_s: f64,
+    pub oversample: usize,
+    pub reduction_cutoff_hz: Option<f64>,
+    pub node: usize,
+    pub pedestal: bool,
+}
+
+impl MapSpec {
+    /// The default grid around the SZLH420's operating point.
+    pub fn default_for(speed_rpm: f64, node: usize, pedestal: bool) -> Self {
+        MapSpec {
+            // Every 1.25 % over +-3.75 %: the mesh line and the support band move
+            // by 10-15 % between 295 and 300 r/min (a resonance near the mesh
+            // frequency), which a coarser grid does not interpolate.
+            speed_rpm: (-3..=3).map(|k| speed_rpm * (1.0 + 0.0125 * k as f64)).collect(),
+            // Every 2 um up to 20 um: below about 20 um the support band is
+            // not a smooth function of clearance (it changes by a factor of 2
+            // between 0 and 2 um, and again between 18 and 20 um), and the
+            // roughness estimate below needs grid points at that scale to see
+            // it. Every 5 um to 40 um, then every 10 um.
+            clearance_um: vec![
+                0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0,
+                60.0, 70.0, 80.0, 90.0, 100.0,
+            ],
+            eccentricity_m: vec![0.0995, 0.1000, 0.1005, 0.1010, 0.1015],
+            fs_hz: 2560.0,
+            samples: 4096,
+            settle_s: 0.6,
+            oversample: 4,
+            reduction_cutoff_hz: Some(2000.0),
+            node,
+            pedestal,
+        }
+    }
+
+    /// The speed the grid is centred on: the asset's nominal speed [r/min].
+    pub fn nominal_rpm(&self) -> f64 {
+        self.speed_rpm[self.speed_rpm.len() / 2]
+    }
+
+    /// The number of grid points.
+    pub fn points(&self) -> usize {
+        self.speed_rpm.len() * self.clearance_um.len() * self.eccentricity_m.len()
+    }
+
+    fn point(&self, i: usize) -> (f64, Params) {
+        let ne = self.eccentricity_m.len();
+        let nc = self.clearance_um.len();
+        let (is, rest) = (i / (nc * ne), i % (nc * ne));
+        let (ic, ie) = (rest / ne, rest % ne);
+        (
+            self.speed_rpm[is],
+            Params {
+                clearance_m: self.clearance_um[ic] * 1e-6,
+                eccentricity_m: self.eccentricity_m[ie],
+            },
+        )
+    }
+}
+
+/// Lines of a speed for the bearing at `node`.
+pub fn lines_at(f: &MachineFile, node: usize, speed_rpm: f64) -> Lines {
+    let rotor = Rotor::from_machine(f);
+    let shaft_hz = speed_rpm / 60.0;
+    let b = rotor
+        .bearing_at_or_first(node)
+        .map(|b| from_contact(&b.contact, shaft_hz));
+    Lines {
+        mesh_hz: f.gear.gear_teeth as f64 * shaft_hz,
+        vc_hz: b.map(|d| d.bpfo_hz).unwrap_or(0.0),
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "MapFile")]
+pub struct SensitivityMap {
+    pub spec: MapSpec,
+    /// SHA-256 of the machine file and the spec: the cache key.
+    pub key: String,
+    /// Features at each grid point (speed-major, then clearance, then eccentricity).
+    pub points: Vec<Features>,
+    /// The map's own interpolation error at each grid point, per feature
+    /// (log units): see [`roughness`]. Derived from the points whenever a
+    /// map is made or read, so it is not stored.
+    #[serde(skip_serializing)]
+    pub roughness: Vec<[f64; N]>,
+}
+
+/// A map as stored in the cache. Reading one checks that its grid is usable
+/// and that it has a point for every grid node, so a damaged cache file is
+/// refused (and recomputed) instead of indexing out of range later.
+#[derive(Deserialize)]
+struct MapFile {
+    spec: MapSpec,
+    key: String,
+    points: Vec<Features>,
+}
+
+impl TryFrom<MapFile> for SensitivityMap {
+    type Error = String;
+
+    fn try_from(f: MapFile) -> Result<Self, String> {
+        let s = &f.spec;
+        for (name, g) in [
+            ("speed_rpm", &s.speed_rpm),
+            ("clearance_um", &s.clearance_um),
+            ("eccentricity_m", &s.eccentricity_m),
+        ] {
+            if g.is_empty() || g.iter().any(|v| !v.is_finite()) || g.windows(2).any(|w| w[1] <= w[0]) {
+                return Err(format!("map grid {name} is empty, not finite or not ascending"));
+            }
+        }
+        if f.points.len() != s.points() {
+            return Err(format!(
+                "map has {} points for a grid of {}",
+                f.points.len(),
+                s.points()
+            ));
+        }
+        Ok(SensitivityMap::assemble(f.key, f.spec, f.points))
+    }
+}
+
+/// How far each feature departs from a smooth function of the parameters
+/// around each grid point, in log units: the leave-one-out residual of a
+/// node (its value against the linear interpolation of its two neighbours,
+/// along speed and along clearance), as an RMS over the node and its
+/// neighbours in both axes.
+///
+/// Where a feature is smooth this is its curvature over two grid steps,
+/// which bounds the linear interpolation's error between nodes. Where it is
+/// rough (the support band below 20 um, every feature in the resonant region
+/// above 60 um), the values between nodes are as uncertain as the scatter
+/// between them, and the residual measures that scatter: for independent
+/// scatter of variance s^2 its variance is 1.5 s^2, and a value interpolated
+/// between two nodes is off by about the same. The fit and the conformance
+/// checks take it as part of the model's spread, so they do not trust an
+/// interpolated value the model itself does not support.
+pub fn roughness(spec: &MapSpec, points: &[Features]) -> Vec<[f64; N]> {
+    let (ns, nc, ne) = (
+        spec.speed_rpm.len(),
+        spec.clearance_um.len(),
+        spec.eccentricity_m.len(),
+    );
+    let idx = |a: usize, b: usize, c: usize| a * nc * ne + b * ne + c;
+    let lv = |i: usize, k: usize| points[i].values[k].max(1e-12).ln();
+    // Squared leave-one-out residual at each node, summed over the two axes.
+    let loo = |g: &[f64], at: usize, f: &dyn Fn(usize) -> f64| -> f64 {
+        if at == 0 || at + 1 >= g.len() {
+            return 0.0;
+        }
+        let (x0, x1, x2) = (g[at - 1], g[at], g[at + 1]);
+        let interp = (f(at - 1) * (x2 - x1) + f(at + 1) * (x1 - x0)) / (x2 - x0);
+        (f(at) - interp).powi(2)
+    };
+    let mut r2 = vec![[0.0; N]; points.len()];
+    for a in 0..ns {
+        for b in 0..nc {
+            for c in 0..ne {
+                for k in 0..N {
+                    let along_s = loo(&spec.speed_rpm, a, &|i| lv(idx(i, b, c), k));
+                    let along_c = loo(&spec.clearance_um, b, &|i| lv(idx(a, i, c), k));
+                    r2[idx(a, b, c)][k] = along_s + along_c;
+                }
+            }
+        }
+    }
+    let mut out = vec![[0.0; N]; points.len()];
+    for a in 0..ns {
+        for b in 0..nc {
+            for c in 0..ne {
+                let mut acc = [0.0; N];
+                let mut n = 0.0;
+                for da in a.saturating_sub(1)..=(a + 1).min(ns - 1) {
+                    for db in b.saturating_sub(1)..=(b + 1).min(nc - 1) {
+                        for k in 0..N {
+                            acc[k] += r2[idx(da, db, c)][k];
+                        }
+                        n += 1.0;
+                    }
+                }
+                for k in 0..N {
+                    out[idx(a, b, c)][k] = (acc[k] / n).sqrt();
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The cache key of a map.
+pub fn key(machine_sha256: &str, spec: &MapSpec) -> String {
+    use sha2::Digest;
+    let mut h = sha2::Sha256::new();
+    h.update(machine_sha256.as_bytes());
+    h.update(serde_json::to_vec(spec).unwrap_or_default());
+    h.update(env!("CARGO_PKG_VERSION").as_bytes());
+    // Bumped whenever the sensor model or the features change, so a cache
+    // made by other code is never reused.
+    h.update(b"rotortwin-map-format-3");
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl SensitivityMap {
+    /// Runs the model at every grid point (in parallel). `progress` is
+    /// called once a point is done.
+    pub fn compute(
+        f: &MachineFile,
+        machine_sha256: &str,
+        spec: MapSpec,
+        progress: &(dyn Fn() + Sync),
+    ) -> Result<Self, SolveError> {
+        let run = RunSpec {
+            fs_hz: spec.fs_hz,
+            // Two consecutive windows: their difference is the model's own
+            // window-to-window variability.
+            samples: 2 * spec.samples,
+            settle_s: spec.settle_s,
+            oversample: spec.oversample,
+            reduction_cutoff_hz: spec.reduction_cutoff_hz,
+        };
+        let probe = Probe {
+            node: spec.node,
+            pedestal: spec.pedestal,
+        };
+        let points = (0..spec.points())
+            .into_par_iter()
+            .map(|i| {
+                let (speed, p) = spec.point(i);
+                let (x, y) = sensor_accel(f, p, speed, probe, &run)?;
+                progress();
+                let lines = lines_at(f, spec.node, speed);
+                let n = spec.samples;
+                let a = features(&x[..n], &y[..n], spec.fs_hz, lines);
+                let b = features(&x[n..2 * n], &y[n..2 * n], spec.fs_hz, lines);
+                let mut m = a;
+                for k in 0..N {
+                    let (la, lb) = (a.values[k].max(1e-12).ln(), b.values[k].max(1e-12).ln());
+                    m.values[k] = ((la + lb) / 2.0).exp();
+                    m.spread[k] = (la - lb).abs() / std::f64::consts::SQRT_2;
+                }
+                Ok(m)
+            })
+            .collect::<Result<Vec<_>, SolveError>>()?;
+        Ok(SensitivityMap::assemble(key(machine_sha256, &spec), spec, points))
+    }
+
+    /// A map from its grid and points (which must match).
+    fn assemble(key: String, spec: MapSpec, points: Vec<Features>) -> Self {
+        SensitivityMap {
+            roughness: roughness(&spec, &points),
+            key,
+            spec,
+            points,
+        }
+    }
+
+    /// Bracketing index and weight of `v` on an ascending grid (clamped).
+    fn bracket(g: &[f64], v: f64) -> (usize, usize, f64) {
+        if g.len() == 1 || v <= g[0] {
+            return (0, 0, 0.0);
+        }
+        let last = g.len() - 1;
+        if v >= g[last] {
+            return (last, last, 0.0);
+        }
+        let i = g.partition_point(|x| *x <= v).saturating_sub(1).min(last - 1);
+        let w = (v - g[i]) / (g[i + 1] - g[i]);
+        (i, i + 1, w)
+    }
+
+    /// The grid's parameter range: ((c_min, c_max) [m], (e_min, e_max) [m]).
+    pub fn range(&self) -> ((f64, f64), (f64, f64)) {
+        let c = &self.spec.clearance_um;
+        let e = &self.spec.eccentricity_m;
+        ((c[0] * 1e-6, c[c.len() - 1] * 1e-6), (e[0], e[e.len() - 1]))
+    }
+
+    /// The grid points of the cell that holds a speed and parameter point,
+    /// with their trilinear weights: up to eight (index into `points`,
+    /// weight > 0), one at a node.
+    fn corners(&self, speed_rpm: f64, p: Params) -> ([(usize, f64); 8], usize) {
+        let s = &self.spec;
+        let (s0, s1, ws) = Self::bracket(&s.speed_rpm, speed_rpm);
+        let (c0, c1, wc) = Self::bracket(&s.clearance_um, p.clearance_m * 1e6);
+        let (e0, e1, we) = Self::bracket(&s.eccentricity_m, p.eccentricity_m);
+        let (nc, ne) = (s.clearance_um.len(), s.eccentricity_m.len());
+        let mut out = [(0, 0.0); 8];
+        let mut n = 0;
+        for (a, wa) in [(s0, 1.0 - ws), (s1, ws)] {
+            for (b, wb) in [(c0, 1.0 - wc), (c1, wc)] {
+                for (c, wcc) in [(e0, 1.0 - we), (e1, we)] {
+                    let w = wa * wb * wcc;
+                    if w > 0.0 {
+                        out[n] = (a * nc * ne + b * ne + c, w);
+                        n += 1;
+                    }
+                }
+            }
+        }
+        (out, n)
+    }
+
+    /// The grid points whose cell holds a speed and parameter point (up to
+    /// eight; one at a node).
+    pub fn bracketing(&self, speed_rpm: f64, p: Params) -> Vec<&Features> {
+        let (corners, n) = self.corners(speed_rpm, p);
+        corners[..n].iter().map(|&(i, _)| &self.points[i]).collect()
+    }
+
+    /// Predicted features at a speed and parameter point: values trilinear
+    /// in log, frequencies and amplitudes linear. The spread is the model's
+    /// own window-to-window spread (interpolated) with the map's roughness
+    /// added: the largest of the cell's nodes, as the interpolation's
+    /// uncertainty.
+    pub fn predict(&self, speed_rpm: f64, p: Params) -> Features {
+        let mut logv = [0.0; N];
+        let mut var = [0.0f64; N];
+        let mut out = Features::default();
+        let (corners, n) = self.corners(speed_rpm, p);
+        for &(i, w) in &corners[..n] {
+            let (f, r) = (&self.points[i], &self.roughness[i]);
+            for k in 0..N {
+                logv[k] += w * f.values[k].max(1e-12).ln();
+                out.spread[k] += w * f.spread[k];
+                var[k] = var[k].max(r[k] * r[k]);
+            }
+            for d in 0..2 {
+                out.mesh_hz[d] += w * f.mesh_hz[d];
+                out.mode_hz[d] += w * f.mode_hz[d];
+            }
+        }
+        for k in 0..N {
+            out.values[k] = logv[k].exp();
+            out.spread[k] = (out.spread[k].powi(2) + var[k]).sqrt();
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small map whose feature 0 is exp(a speed + b clearance) (smooth,
+    /// linear in log) and feature 1 alternates between two values along
+    /// clearance (rough).
+    fn small_map() -> SensitivityMap {
+        let mut spec = MapSpec::default_for(300.0, 2, true);
+        spec.speed_rpm = vec![295.0, 300.0, 305.0];
+        spec.clearance_um = vec![0.0, 10.0, 20.0, 30.0];
+        spec.eccentricity_m = vec![0.1, 0.101];
+        let points = (0..spec.points())
+            .map(|i| {
+                let (speed, p) = spec.point(i);
+                let mut values = [1e-3; N];
+                values[0] = (0.01 * speed + 0.05 * p.clearance_m * 1e6).exp() * 1e-3;
+                let ic = (p.clearance_m * 1e6 / 10.0).round() as usize;
+                values[1] = if ic.is_multiple_of(2) { 1e-3 } else { 2e-3 };
+                Features {
+                    values,
+                    ..Default::default()
+                }
+            })
+            .collect();
+        SensitivityMap::assemble("k".into(), spec, points)
+    }
+
+    #[test]
+    fn roughness_should_be_zero_for_a_feature_linear_in_log_and_the_scatter_for_an_alternating_one() {
+        let m = small_map();
+        let p = Params {
+            clearance_m: 15e-6,
+            eccentricity_m: 0.1,
+        };
+        let f = m.predict(300.0, p);
+        // Linear in log: interpolation is exact, no roughness.
+        let exact = (0.01 * 300.0 + 0.05 * 15.0f64).exp() * 1e-3;
+        assert!((f.values[0] / exact - 1.0).abs() < 1e-9);
+        assert!(f.spread[0] < 1e-9, "{}", f.spread[0]);
+        // Alternating by ln 2 along clearance: each interior node is ln 2 off
+        // its neighbours' interpolation, so the spread is of that order.
+        assert!(f.spread[1] > 0.3 && f.spread[1] < 0.7, "{}", f.spread[1]);
+    }
+
+    #[test]
+    fn a_map_read_back_from_its_cache_should_predict_as_the_map_written() {
+        let m = small_map();
+        let bytes = serde_json::to_vec(&m).unwrap();
+        let text = String::from_utf8(bytes.clone()).unwrap();
+        assert!(!text.contains("roughness"), "the derived roughness is not stored");
+        let back: SensitivityMap = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(
+            (&back.spec, &back.key, back.points.len()),
+            (&m.spec, &m.key, m.points.len())
+        );
+        // JSON keeps floats to the last bit or so; predictions, spread and
+        // all, agree to far better than any tolerance downstream.
+        for (speed, c) in [(297.0, 5e-6), (300.0, 15e-6), (304.0, 27e-6)] {
+            let p = Params {
+                clearance_m: c,
+                eccentricity_m: 0.1004,
+            };
+            let (a, b) = (m.predict(speed, p), back.predict(speed, p));
+            for k in 0..N {
+                assert!((a.values[k] / b.values[k] - 1.0).abs() < 1e-12);
+                assert!((a.spread[k] - b.spread[k]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn a_damaged_cache_file_should_be_refused_not_indexed() {
+        let m = small_map();
+        let mut v = serde_json::to_value(&m).unwrap();
+        v["points"].as_array_mut().unwrap().pop();
+        let e = serde_json::from_value::<SensitivityMap>(v).unwrap_err();
+        assert!(e.to_string().contains("points for a grid of"), "{e}");
+        let mut v = serde_json::to_value(&m).unwrap();
+        v["spec"]["clearance_um"] = serde_json::json!([0.0, 20.0, 10.0, 30.0]);
+        assert!(serde_json::from_value::<SensitivityMap>(v).is_err());
+    }
+}

@@ -1,0 +1,203 @@
+//! The twin's model run: the nonlinear rotor at a speed and a parameter
+//! point (bearing clearance, roller eccentricity), integrated with
+//! Newmark-beta at four times the sensor rate, anti-alias filtered and
+//! decimated to what a housing accelerometer at a node would record.
+//!
+//! The sensor sees the pedestal (housing) DOF of the bearing at its node
+//! when the machine file models pedestals (`support = "hertz-pedestal"`),
+//! else the shaft DOF at the node.
+
+use rotortwin_model::machine::{MachineFile, SupportModel};
+use rotortwin_model::model::{NodeIndex, Rotor};
+use rotortwin_model::solve::newmark::{NewmarkOptions, Start};
+use rotortwin_model::solve::{SolveError, TimeOptions};
+use std::f64::consts::PI;
+
+/// The parameters the twin estimates.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Params {
+    /// Radial clearance of both bearings [m].
+    pub clearance_m: f64,
+    /// Roller eccentricity (roller-die centre distance) [m].
+    pub eccentricity_m: f64,
+}
+
+/// Where a sensor sits on the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Probe {
+    /// The paper's 1-based node.
+    pub node: usize,
+    /// Use the pedestal of the bearing at that node when there is one.
+    pub pedestal: bool,
+}
+
+/// How the model is run for one prediction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunSpec {
+    pub fs_hz: f64,
+    /// Samples delivered at `fs_hz`, after the settling time.
+    pub samples: usize,
+    /// Simulated time discarded before the samples (transient from the static
+    /// equilibrium) [s].
+    pub settle_s: f64,
+    /// Internal steps per output sample (the anti-alias filter works at
+    /// `oversample * fs_hz`).
+    pub oversample: usize,
+    /// Craig-Bampton reduction cut-off [Hz] (None: the full band model).
+    pub reduction_cutoff_hz: Option<f64>,
+}
+
+/// The machine file with the parameters applied.
+pub fn with_params(f: &MachineFile, p: Params) -> MachineFile {
+    let mut f = f.clone();
+    for b in f.bearings.units.values_mut() {
+        b.clearance_um = p.clearance_m * 1e6;
+    }
+    f.die.eccentricity_m = p.eccentricity_m;
+    f
+}
+
+/// The nominal parameters of a machine file (bearing 1's clearance).
+pub fn nominal(f: &MachineFile) -> Params {
+    let c = f
+        .bearings
+        .ordered()
+        .first()
+        .map(|(_, b)| b.clearance_um)
+        .unwrap_or(10.0);
+    Params {
+        clearance_m: c * 1e-6,
+        eccentricity_m: f.die.eccentricity_m,
+    }
+}
+
+/// A windowed-sinc low-pass FIR (Blackman), unit DC gain.
+pub fn lowpass_fir(cutoff_ratio: f64, taps: usize) -> Vec<f64> {
+    let m = (taps - 1) as f64;
+    let mut h: Vec<f64> = (0..taps)
+        .map(|i| {
+            let x = i as f64 - m / 2.0;
+            let sinc = if x == 0.0 {
+                2.0 * cutoff_ratio
+            } else {
+                (2.0 * PI * cutoff_ratio * x).sin() / (PI * x)
+            };
+            let w = 0.42 - 0.5 * (2.0 * PI * i as f64 / m).cos() + 0.08 * (4.0 * PI * i as f64 / m).cos();
+            sinc * w
+        })
+        .collect();
+    let s: f64 = h.iter().sum();
+    h.iter_mut().for_each(|v| *v /= s);
+    h
+}
+
+/// Filters with `h` and keeps every `k`-th sample (the filter's delay is
+/// compensated, so the output aligns with the input's sample times).
+pub fn decimate(x: &[f64], h: &[f64], k: usize) -> Vec<f64> {
+    let d = (h.len() - 1) / 2;
+    let n = x.len();
+    (0..n)
+        .step_by(k)
+        .map(|i| {
+            let mut acc = 0.0;
+            for (j, hj) in h.iter().enumerate() {
+                let idx = i as isize + d as isize - j as isize;
+                if idx >= 0 && (idx as usize) < n {
+                    acc += hj * x[idx as usize];
+                }
+            }
+            acc
+        })
+        .collect()
+}
+
+/// Predicted sensor accelerations (x, y) [m/s^2] at `fs_hz`.
+pub fn sensor_accel(
+    f: &MachineFile,
+    p: Params,
+    speed_rpm: f64,
+    probe: Probe,
+    spec: &RunSpec,
+) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
+    let f = with_params(f, p);
+    let rotor = Rotor::from_machine(&f);
+    let k = spec.oversample.max(1);
+    let dt = 1.0 / (spec.fs_hz * k as f64);
+    let pedestal = if probe.pedestal && f.bearings.support == SupportModel::HertzPedestal {
+        rotor.bearings.iter().position(|b| b.node.paper() == probe.node)
+    } else {
+        None
+    };
+    let node = NodeIndex::from_paper(probe.node).ok_or_else(|| SolveError::Numerical {
+        what: "twin probe",
+        detail: format!("node {} does not exist", probe.node),
+    })?;
+    let filter_pad = 64;
+    let steps = ((spec.settle_s / dt).ceil() as usize) + (spec.samples + filter_pad) * k;
+    let o = TimeOptions {
+        speed_rpm,
+        duration_s: steps as f64 * dt,
+        newmark: NewmarkOptions {
+            dt_s: dt,
+            ..Default::default()
+        },
+        start: Start::Equilibrium,
+        ramp_s: 0.0,
+        output_every: 1,
+        probes: if pedestal.is_some() { vec![] } else { vec![node] },
+        pedestals: pedestal.into_iter().collect(),
+        reduction_cutoff_hz: spec.reduction_cutoff_hz,
+    };
+    let r = rotor.run_time_response(&o)?;
+    let s = r.probes.first().ok_or_else(|| SolveError::Numerical {
+        what: "twin probe",
+        detail: "the time response recorded no probe".into(),
+    })?;
+    // Cut-off at 0.45 fs with 64 k + 1 taps: flat (0.5 %) to 1 kHz at
+    // 2560 Hz, the ISO band, and past -70 dB well before 1.8 kHz (the third
+    // mesh harmonic, which would alias to 760 Hz).
+    let h = lowpass_fir(0.45 / k as f64, 64 * k + 1);
+    let take = |a: &[f64]| -> Vec<f64> {
+        let y = decimate(a, &h, k);
+        let start = y.len().saturating_sub(spec.samples + filter_pad / 2);
+        y[start..start + spec.samples.min(y.len() - start)].to_vec()
+    };
+    Ok((take(&s.ax_m_per_s2), take(&s.ay_m_per_s2)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_anti_alias_filter_should_pass_1_khz_and_stop_beyond_nyquist() {
+        // At 4 x 2560 Hz: a 1000 Hz tone passes within 0.5 %, 1800 Hz (the
+        // third mesh harmonic, which would alias to 760 Hz) is down > 60 dB.
+        let fs = 10_240.0;
+        let h = lowpass_fir(0.45 / 4.0, 257);
+        let gain = |f: f64| {
+            let (mut re, mut im) = (0.0, 0.0);
+            for (i, v) in h.iter().enumerate() {
+                re += v * (2.0 * PI * f / fs * i as f64).cos();
+                im += v * (2.0 * PI * f / fs * i as f64).sin();
+            }
+            (re * re + im * im).sqrt()
+        };
+        assert!((gain(1000.0) - 1.0).abs() < 0.005, "{}", gain(1000.0));
+        assert!(gain(1800.0) < 1e-3, "{}", gain(1800.0));
+        assert!((gain(0.0) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn decimation_should_keep_a_passband_tone_in_phase() {
+        let fs = 10_240.0;
+        let x: Vec<f64> = (0..4096)
+            .map(|i| (2.0 * PI * 600.0 * i as f64 / fs).sin())
+            .collect();
+        let y = decimate(&x, &lowpass_fir(0.45 / 4.0, 257), 4);
+        for (j, v) in y.iter().enumerate().skip(40).take(900) {
+            let want = (2.0 * PI * 600.0 * (4 * j) as f64 / fs).sin();
+            assert!((v - want).abs() < 0.01, "{j}: {v} vs {want}");
+        }
+    }
+}
