@@ -78,7 +78,7 @@ fn bench(c: &mut Criterion) {
 /// (decode, pipeline, indicators), in samples per second on one core. The
 /// recorded span divided by the wall time is the real-time factor.
 fn replay(c: &mut Criterion) {
-    use rotortwin::daemon::{config, Core, Incoming};
+    use rotortwin::daemon::{config, Core, Incoming, Input};
     use rotortwin::ingest::recording::reader_from_bytes;
     use rotortwin::ingest::{ChannelKind, Recorder, RecorderOptions, ReplayOptions, SessionHeader};
     let (blocks, n) = (400, 256);
@@ -114,13 +114,13 @@ fn replay(c: &mut Criterion) {
                 let mut w = 0;
                 for m in rd.by_ref() {
                     let m = m.unwrap();
-                    w += core
-                        .handle(Incoming {
-                            topic: &m.topic,
-                            payload: &m.payload,
-                            recv_ns: m.log_time_ns as i64,
-                        })
-                        .len();
+                    let t = m.log_time_ns as i64;
+                    let incoming = Incoming {
+                        topic: &m.topic,
+                        payload: &m.payload,
+                        recv_ns: t,
+                    };
+                    w += core.handle(Input::Message(incoming), t).len();
                 }
                 black_box(w)
             })

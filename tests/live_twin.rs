@@ -9,7 +9,7 @@ mod common;
 use common::*;
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
-use rotortwin::daemon::{config, Core, Output};
+use rotortwin::daemon::{config, Action, Core};
 use rotortwin::ingest::{ReplayOptions, SessionReader};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
@@ -95,8 +95,7 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
         &ReplaySettings::default(),
         |o, _| {
             let ev = match o {
-                Output::Twin(s) => s.events.clone(),
-                Output::Alarms(e) => e.clone(),
+                Action::AlarmTransition { event, .. } => vec![event.clone()],
                 _ => return,
             };
             for e in ev.into_iter().filter(|e| e.transition == Transition::Raised) {

@@ -6,7 +6,7 @@
 
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
-use rotortwin::daemon::{config, Core, Output, Settings};
+use rotortwin::daemon::{config, Action, Core, Settings};
 use rotortwin::ingest::{ChannelKind, Recorder, RecorderOptions, SessionHeader};
 use rotortwin::synth::{self, Scenario, Truth};
 use rotortwin::twin::map::SensitivityMap;
@@ -59,8 +59,7 @@ fn replay_session(path: &Path) -> Outcome {
     let mut o = Outcome::default();
     let r = replay_with(core, path, &ReplaySettings::default(), |out, _| {
         let ev = match out {
-            Output::Twin(step) => step.events.clone(),
-            Output::Alarms(ev) => ev.clone(),
+            Action::AlarmTransition { event, .. } => vec![event.clone()],
             _ => return,
         };
         for e in ev {
@@ -288,8 +287,7 @@ fn a_replay_should_apply_the_operator_commands_the_recording_holds() {
     let mut transitions = Vec::new();
     replay_with(core, &out, &ReplaySettings::default(), |o, _| {
         let ev = match o {
-            Output::Twin(step) => step.events.clone(),
-            Output::Alarms(ev) => ev.clone(),
+            Action::AlarmTransition { event, .. } => vec![event.clone()],
             _ => return,
         };
         for e in ev {

@@ -5,7 +5,7 @@ use super::CliError;
 use crate::alarm::Transition;
 use crate::daemon::replay::{replay_with, ReplaySettings};
 use crate::daemon::run::WindowSink;
-use crate::daemon::{Core, Output};
+use crate::daemon::{Action, Core};
 use crate::ingest::ReplayOptions;
 use crate::twin::AlarmEvent;
 use clap::Args;
@@ -126,16 +126,15 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
         }
     };
     let r = replay_with(core, &a.session, &opts, |o, _| match o {
-        Output::Window(w, _) => {
+        Action::Window(w) => {
             if let Some(sink) = &mut sink {
                 if let Err(e) = sink.write(w) {
                     tracing::error!(error = %e, "cannot write the window report");
                 }
             }
         }
-        Output::Twin(step) => on_events(&step.events),
-        Output::Alarms(ev) => on_events(ev),
-        Output::Speed { .. } => {}
+        Action::AlarmTransition { event, .. } => on_events(std::slice::from_ref(event)),
+        Action::Twin(_) | Action::Publish { .. } | Action::PersistState(_) => {}
     })?;
     if let Some(sink) = &mut sink {
         sink.flush().map_err(|source| CliError::Write {
@@ -145,7 +144,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
     }
     let decode_errors: BTreeMap<String, u64> = r
         .core
-        .metrics
+        .metrics()
         .sum_by("rotortwin_decode_errors_total", "reason")
         .into_iter()
         .map(|(k, v)| (k, v as u64))
@@ -161,7 +160,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
         twin_windows: twin.map(|t| t.windows).unwrap_or(0),
         wall_s: r.wall.as_secs_f64(),
         decode_errors,
-        missing_blocks: r.core.metrics.sum("rotortwin_ingest_missing_blocks_total", &[]) as u64,
+        missing_blocks: r.core.metrics().sum("rotortwin_ingest_missing_blocks_total", &[]) as u64,
         error: r.error.clone(),
         synthetic: r
             .header

@@ -5,200 +5,222 @@
 //! base units in the name (`_seconds`, `_meters`, `_meters_per_second`,
 //! `_hertz`, `_bytes`), `_total` for counters, and labels only from bounded
 //! sets: asset, node, axis, line, outcome, reason, kind, severity, check,
-//! parameter. Every family is declared in [`FAMILIES`] with its help text, so
-//! a metric cannot be emitted under a name nobody documented.
+//! parameter. Every family is a variant of [`Counter`] or [`Gauge`] with its
+//! help text, so a metric cannot be emitted under a name nobody documented:
+//! the compiler checks every name, once.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
+use std::sync::{Arc, Mutex};
 
+/// Whether a family is a counter or a gauge.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
+pub enum MetricType {
     Counter,
     Gauge,
 }
 
-/// (name, kind, help)
-pub const FAMILIES: &[(&str, Kind, &str)] = &[
-    (
-        "rotortwin_build_info",
-        Kind::Gauge,
-        "Build information; the value is always 1.",
-    ),
-    (
-        "rotortwin_start_time_seconds",
-        Kind::Gauge,
-        "Start time of the daemon, UTC seconds since the epoch.",
-    ),
-    (
-        "rotortwin_mqtt_connected",
-        Kind::Gauge,
-        "1 while connected to the MQTT broker, else 0.",
-    ),
-    (
-        "rotortwin_mqtt_connections_total",
-        Kind::Counter,
-        "Successful MQTT connections (ConnAck received).",
-    ),
-    (
-        "rotortwin_mqtt_disconnects_total",
-        Kind::Counter,
-        "MQTT connection errors and disconnects.",
-    ),
-    (
-        "rotortwin_ingest_messages_total",
-        Kind::Counter,
-        "Messages received, by outcome (accepted, decode_error, unknown_topic, sensor_mismatch, control).",
-    ),
-    (
-        "rotortwin_decode_errors_total",
-        Kind::Counter,
-        "Rejected payloads by asset and reason.",
-    ),
-    (
-        "rotortwin_ingest_blocks_total",
-        Kind::Counter,
-        "Sample blocks by asset, node and outcome (accepted, duplicate, reordered).",
-    ),
-    (
-        "rotortwin_ingest_samples_total",
-        Kind::Counter,
-        "Samples accepted per asset and node (per axis).",
-    ),
-    (
-        "rotortwin_ingest_missing_blocks_total",
-        Kind::Counter,
-        "Blocks that never arrived (gaps in seq).",
-    ),
-    (
-        "rotortwin_ingest_discontinuities_total",
-        Kind::Counter,
-        "Time jumps or sample-rate changes that broke a window.",
-    ),
-    (
-        "rotortwin_ingest_lag_seconds",
-        Kind::Gauge,
-        "Receive time minus the time of the last sample of the latest block.",
-    ),
-    (
-        "rotortwin_windows_total",
-        Kind::Counter,
-        "Analysis windows processed per asset and node.",
-    ),
-    (
-        "rotortwin_window_processing_seconds",
-        Kind::Gauge,
-        "CPU time of the latest window's analysis.",
-    ),
-    (
-        "rotortwin_shaft_speed_hertz",
-        Kind::Gauge,
-        "Shaft speed used for the analysis (r/min / 60).",
-    ),
-    (
-        "rotortwin_speed_readings_total",
-        Kind::Counter,
-        "Speed readings accepted per asset.",
-    ),
-    (
-        "rotortwin_acceleration_rms_meters_per_second_squared",
-        Kind::Gauge,
-        "Acceleration RMS of the latest window.",
-    ),
-    (
-        "rotortwin_velocity_rms_meters_per_second",
-        Kind::Gauge,
-        "Velocity RMS over 10-1000 Hz (ISO 20816) of the latest window.",
-    ),
-    (
-        "rotortwin_iso20816_zone",
-        Kind::Gauge,
-        "ISO 20816-3 zone of the latest window: 1=A, 2=B, 3=C, 4=D.",
-    ),
-    (
-        "rotortwin_line_amplitude_meters_per_second_squared",
-        Kind::Gauge,
-        "Spectral amplitude of acceleration at a line (1x, mesh, bpfo, bpfi, bsf, ftf).",
-    ),
-    (
-        "rotortwin_envelope_amplitude_meters_per_second_squared",
-        Kind::Gauge,
-        "Envelope-spectrum amplitude at a bearing defect line.",
-    ),
-    (
-        "rotortwin_recording_messages_total",
-        Kind::Counter,
-        "Messages written to the MCAP recording.",
-    ),
-    (
-        "rotortwin_recording_bytes_total",
-        Kind::Counter,
-        "Payload bytes written to the MCAP recording (before compression).",
-    ),
-    (
-        "rotortwin_recording_files_total",
-        Kind::Counter,
-        "MCAP files opened by the recorder (rotation).",
-    ),
-    (
-        "rotortwin_recording_errors_total",
-        Kind::Counter,
-        "Recording errors by reason.",
-    ),
-    (
-        "rotortwin_replay_errors_total",
-        Kind::Counter,
-        "Replay errors by reason (corrupt, truncated, io, open).",
-    ),
-    (
-        "rotortwin_health_publishes_total",
-        Kind::Counter,
-        "Health JSON messages published, by outcome.",
-    ),
-    (
-        "rotortwin_conformance_ratio",
-        Kind::Gauge,
-        "Twin conformance: |predicted - measured| / measured for a check.",
-    ),
-    (
-        "rotortwin_conformance_pass",
-        Kind::Gauge,
-        "1 when the conformance check is within its tolerance, else 0.",
-    ),
-    (
-        "rotortwin_estimate",
-        Kind::Gauge,
-        "Drift estimate of a parameter in base units (clearance_meters, eccentricity_meters).",
-    ),
-    (
-        "rotortwin_estimate_sigma",
-        Kind::Gauge,
-        "One standard deviation of the estimate, base units.",
-    ),
-    (
-        "rotortwin_alarm_active",
-        Kind::Gauge,
-        "1 while an alarm is active (unacknowledged or acknowledged), else 0.",
-    ),
-    (
-        "rotortwin_alarm_unacknowledged",
-        Kind::Gauge,
-        "1 while an alarm waits for acknowledgement, else 0.",
-    ),
-    (
-        "rotortwin_alarm_transitions_total",
-        Kind::Counter,
-        "Alarm state transitions by kind, severity and new state.",
-    ),
-    (
-        "rotortwin_twin_lag_seconds",
-        Kind::Gauge,
-        "The twin's compute time for the last window, on the analysis thread (its lag behind the window's indicators).",
-    ),
-];
-
-fn kind_of(name: &str) -> Option<Kind> {
-    FAMILIES.iter().find(|f| f.0 == name).map(|f| f.1)
+macro_rules! families {
+    ($ty:ident, $kind:ident, $(($variant:ident, $name:literal, $help:literal)),* $(,)?) => {
+        #[doc = concat!("Every declared ", stringify!($kind), " family: a name that is not here cannot be emitted.")]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        pub enum $ty {
+            $(#[doc = $help] $variant),*
+        }
+        impl $ty {
+            pub const ALL: &'static [$ty] = &[$($ty::$variant),*];
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $name),*
+                }
+            }
+            pub fn help(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $help),*
+                }
+            }
+        }
+    };
 }
+families!(
+    Counter,
+    counter,
+    (
+        MqttConnectionsTotal,
+        "rotortwin_mqtt_connections_total",
+        "Successful MQTT connections (ConnAck received)."
+    ),
+    (
+        MqttDisconnectsTotal,
+        "rotortwin_mqtt_disconnects_total",
+        "MQTT connection errors and disconnects."
+    ),
+    (
+        IngestMessagesTotal,
+        "rotortwin_ingest_messages_total",
+        "Messages received, by outcome (accepted, decode_error, unknown_topic, sensor_mismatch, control)."
+    ),
+    (
+        DecodeErrorsTotal,
+        "rotortwin_decode_errors_total",
+        "Rejected payloads by asset and reason."
+    ),
+    (
+        IngestBlocksTotal,
+        "rotortwin_ingest_blocks_total",
+        "Sample blocks by asset, node and outcome (accepted, duplicate, reordered)."
+    ),
+    (
+        IngestSamplesTotal,
+        "rotortwin_ingest_samples_total",
+        "Samples accepted per asset and node (per axis)."
+    ),
+    (
+        IngestMissingBlocksTotal,
+        "rotortwin_ingest_missing_blocks_total",
+        "Blocks that never arrived (gaps in seq)."
+    ),
+    (
+        IngestDiscontinuitiesTotal,
+        "rotortwin_ingest_discontinuities_total",
+        "Time jumps or sample-rate changes that broke a window."
+    ),
+    (
+        WindowsTotal,
+        "rotortwin_windows_total",
+        "Analysis windows processed per asset and node."
+    ),
+    (
+        SpeedReadingsTotal,
+        "rotortwin_speed_readings_total",
+        "Speed readings accepted per asset."
+    ),
+    (
+        RecordingMessagesTotal,
+        "rotortwin_recording_messages_total",
+        "Messages written to the MCAP recording."
+    ),
+    (
+        RecordingBytesTotal,
+        "rotortwin_recording_bytes_total",
+        "Payload bytes written to the MCAP recording (before compression)."
+    ),
+    (
+        RecordingFilesTotal,
+        "rotortwin_recording_files_total",
+        "MCAP files opened by the recorder (rotation)."
+    ),
+    (
+        RecordingErrorsTotal,
+        "rotortwin_recording_errors_total",
+        "Recording errors by reason."
+    ),
+    (
+        ReplayErrorsTotal,
+        "rotortwin_replay_errors_total",
+        "Replay errors by reason (corrupt, truncated, io, open)."
+    ),
+    (
+        HealthPublishesTotal,
+        "rotortwin_health_publishes_total",
+        "Health JSON messages published, by outcome."
+    ),
+    (
+        AlarmTransitionsTotal,
+        "rotortwin_alarm_transitions_total",
+        "Alarm state transitions by kind, severity and new state."
+    ),
+);
+
+families!(
+    Gauge,
+    gauge,
+    (BuildInfo, "rotortwin_build_info", "Build information; the value is always 1."),
+    (StartTimeSeconds, "rotortwin_start_time_seconds", "Start time of the daemon, UTC seconds since the epoch."),
+    (MqttConnected, "rotortwin_mqtt_connected", "1 while connected to the MQTT broker, else 0."),
+    (IngestLagSeconds, "rotortwin_ingest_lag_seconds", "Receive time minus the time of the last sample of the latest block."),
+    (WindowProcessingSeconds, "rotortwin_window_processing_seconds", "CPU time of the latest window's analysis."),
+    (ShaftSpeedHertz, "rotortwin_shaft_speed_hertz", "Shaft speed used for the analysis (r/min / 60)."),
+    (AccelerationRmsMetersPerSecondSquared, "rotortwin_acceleration_rms_meters_per_second_squared", "Acceleration RMS of the latest window."),
+    (VelocityRmsMetersPerSecond, "rotortwin_velocity_rms_meters_per_second", "Velocity RMS over 10-1000 Hz (ISO 20816) of the latest window."),
+    (Iso20816Zone, "rotortwin_iso20816_zone", "ISO 20816-3 zone of the latest window: 1=A, 2=B, 3=C, 4=D."),
+    (LineAmplitudeMetersPerSecondSquared, "rotortwin_line_amplitude_meters_per_second_squared", "Spectral amplitude of acceleration at a line (1x, mesh, bpfo, bpfi, bsf, ftf)."),
+    (EnvelopeAmplitudeMetersPerSecondSquared, "rotortwin_envelope_amplitude_meters_per_second_squared", "Envelope-spectrum amplitude at a bearing defect line."),
+    (ConformanceRatio, "rotortwin_conformance_ratio", "Twin conformance: |predicted - measured| / measured for a check."),
+    (ConformancePass, "rotortwin_conformance_pass", "1 when the conformance check is within its tolerance, else 0."),
+    (Estimate, "rotortwin_estimate", "Drift estimate of a parameter in base units (clearance_meters, eccentricity_meters)."),
+    (EstimateSigma, "rotortwin_estimate_sigma", "One standard deviation of the estimate, base units."),
+    (AlarmActive, "rotortwin_alarm_active", "1 while an alarm is active (unacknowledged or acknowledged), else 0."),
+    (AlarmUnacknowledged, "rotortwin_alarm_unacknowledged", "1 while an alarm waits for acknowledgement, else 0."),
+    (TwinLagSeconds, "rotortwin_twin_lag_seconds", "The twin's compute time for the last window, on the analysis thread (its lag behind the window's indicators)."),
+);
+
+/// A family of either type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Family {
+    Counter(Counter),
+    Gauge(Gauge),
+}
+
+impl Family {
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::Counter(c) => c.name(),
+            Family::Gauge(g) => g.name(),
+        }
+    }
+    pub fn help(self) -> &'static str {
+        match self {
+            Family::Counter(c) => c.help(),
+            Family::Gauge(g) => g.help(),
+        }
+    }
+    pub fn metric_type(self) -> MetricType {
+        match self {
+            Family::Counter(_) => MetricType::Counter,
+            Family::Gauge(_) => MetricType::Gauge,
+        }
+    }
+}
+
+/// Every family in the order of the exposition (and of docs/ingest.md).
+pub const FAMILIES: &[Family] = &[
+    Family::Gauge(Gauge::BuildInfo),
+    Family::Gauge(Gauge::StartTimeSeconds),
+    Family::Gauge(Gauge::MqttConnected),
+    Family::Counter(Counter::MqttConnectionsTotal),
+    Family::Counter(Counter::MqttDisconnectsTotal),
+    Family::Counter(Counter::IngestMessagesTotal),
+    Family::Counter(Counter::DecodeErrorsTotal),
+    Family::Counter(Counter::IngestBlocksTotal),
+    Family::Counter(Counter::IngestSamplesTotal),
+    Family::Counter(Counter::IngestMissingBlocksTotal),
+    Family::Counter(Counter::IngestDiscontinuitiesTotal),
+    Family::Gauge(Gauge::IngestLagSeconds),
+    Family::Counter(Counter::WindowsTotal),
+    Family::Gauge(Gauge::WindowProcessingSeconds),
+    Family::Gauge(Gauge::ShaftSpeedHertz),
+    Family::Counter(Counter::SpeedReadingsTotal),
+    Family::Gauge(Gauge::AccelerationRmsMetersPerSecondSquared),
+    Family::Gauge(Gauge::VelocityRmsMetersPerSecond),
+    Family::Gauge(Gauge::Iso20816Zone),
+    Family::Gauge(Gauge::LineAmplitudeMetersPerSecondSquared),
+    Family::Gauge(Gauge::EnvelopeAmplitudeMetersPerSecondSquared),
+    Family::Counter(Counter::RecordingMessagesTotal),
+    Family::Counter(Counter::RecordingBytesTotal),
+    Family::Counter(Counter::RecordingFilesTotal),
+    Family::Counter(Counter::RecordingErrorsTotal),
+    Family::Counter(Counter::ReplayErrorsTotal),
+    Family::Counter(Counter::HealthPublishesTotal),
+    Family::Gauge(Gauge::ConformanceRatio),
+    Family::Gauge(Gauge::ConformancePass),
+    Family::Gauge(Gauge::Estimate),
+    Family::Gauge(Gauge::EstimateSigma),
+    Family::Gauge(Gauge::AlarmActive),
+    Family::Gauge(Gauge::AlarmUnacknowledged),
+    Family::Counter(Counter::AlarmTransitionsTotal),
+    Family::Gauge(Gauge::TwinLagSeconds),
+];
 
 /// Sorted (label, value) pairs.
 pub type Labels = Vec<(&'static str, String)>;
@@ -219,25 +241,22 @@ impl Metrics {
         Self::default()
     }
 
-    /// Adds to a counter. Panics in debug builds on an undeclared name (a
-    /// programming error, never outside input).
-    pub fn inc(&mut self, name: &'static str, labels: Labels, by: f64) {
-        debug_assert_eq!(
-            kind_of(name),
-            Some(Kind::Counter),
-            "{name} is not a declared counter"
-        );
+    /// Adds to a counter (its name is checked by the type: only declared
+    /// families exist).
+    pub fn inc(&mut self, family: Counter, labels: Labels, by: f64) {
         *self
             .values
-            .entry(name)
+            .entry(family.name())
             .or_default()
             .entry(norm(labels))
             .or_insert(0.0) += by;
     }
 
-    pub fn set(&mut self, name: &'static str, labels: Labels, v: f64) {
-        debug_assert_eq!(kind_of(name), Some(Kind::Gauge), "{name} is not a declared gauge");
-        self.values.entry(name).or_default().insert(norm(labels), v);
+    pub fn set(&mut self, family: Gauge, labels: Labels, v: f64) {
+        self.values
+            .entry(family.name())
+            .or_default()
+            .insert(norm(labels), v);
     }
 
     /// The value of one series (tests, health JSON).
@@ -282,7 +301,8 @@ impl Metrics {
     /// Prometheus text exposition format 0.0.4.
     pub fn render(&self) -> String {
         let mut out = String::new();
-        for (name, kind, help) in FAMILIES {
+        for family in FAMILIES {
+            let (name, help) = (family.name(), family.help());
             let Some(series) = self.values.get(name) else {
                 continue;
             };
@@ -290,9 +310,9 @@ impl Metrics {
             let _ = writeln!(
                 out,
                 "# TYPE {name} {}",
-                match kind {
-                    Kind::Counter => "counter",
-                    Kind::Gauge => "gauge",
+                match family.metric_type() {
+                    MetricType::Counter => "counter",
+                    MetricType::Gauge => "gauge",
                 }
             );
             for (labels, v) in series {
@@ -311,6 +331,29 @@ impl Metrics {
             }
         }
         out
+    }
+}
+
+/// The latest copy of the core's metrics, for the scrape endpoint: the
+/// analysis thread publishes one after every input, a scrape renders the
+/// copy it finds. Neither waits on the other's work (the lock is held only
+/// to swap or clone an `Arc`).
+#[derive(Debug, Clone, Default)]
+pub struct MetricsSnapshot(Arc<Mutex<Arc<Metrics>>>);
+
+impl MetricsSnapshot {
+    pub fn publish(&self, m: &Metrics) {
+        let copy = Arc::new(m.clone());
+        *self.0.lock().unwrap_or_else(|p| p.into_inner()) = copy;
+    }
+
+    /// The latest copy.
+    pub fn get(&self) -> Arc<Metrics> {
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    pub fn render(&self) -> String {
+        self.get().render()
     }
 }
 
@@ -346,16 +389,16 @@ mod tests {
     fn rendering_should_follow_the_text_format_with_escaped_labels() {
         let mut m = Metrics::new();
         m.inc(
-            "rotortwin_decode_errors_total",
+            Counter::DecodeErrorsTotal,
             labels!["reason" => "malformed", "asset" => "mill-1"],
             1.0,
         );
         m.inc(
-            "rotortwin_decode_errors_total",
+            Counter::DecodeErrorsTotal,
             labels!["asset" => "mill-1", "reason" => "malformed"],
             2.0,
         );
-        m.set("rotortwin_build_info", labels!["version" => "a\"b\\c"], 1.0);
+        m.set(Gauge::BuildInfo, labels!["version" => "a\"b\\c"], 1.0);
         let t = m.render();
         assert!(
             t.contains("# TYPE rotortwin_decode_errors_total counter\n"),
@@ -384,11 +427,13 @@ mod tests {
 
     #[test]
     fn every_family_should_follow_the_naming_convention() {
-        for (name, kind, help) in FAMILIES {
+        assert_eq!(FAMILIES.len(), Counter::ALL.len() + Gauge::ALL.len());
+        for family in FAMILIES {
+            let (name, help) = (family.name(), family.help());
             assert!(name.starts_with("rotortwin_"), "{name}");
             assert!(!help.is_empty());
             assert_eq!(
-                *kind == Kind::Counter,
+                family.metric_type() == MetricType::Counter,
                 name.ends_with("_total"),
                 "{name}: counters and only counters end in _total"
             );
@@ -409,7 +454,7 @@ mod tests {
             ("a", "schema", 4.0),
         ] {
             m.inc(
-                "rotortwin_decode_errors_total",
+                Counter::DecodeErrorsTotal,
                 labels!["asset" => asset, "reason" => reason],
                 n,
             );

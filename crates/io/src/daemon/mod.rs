@@ -2,14 +2,17 @@
 //! indicators, metrics), and the thin async shuttle around it (MQTT source,
 //! MCAP recorder, Prometheus endpoint, health publisher, sd_notify).
 
+pub mod clock;
 pub mod config;
 pub mod core;
+pub mod events;
 pub mod http;
 pub mod metrics;
 pub mod replay;
 pub mod run;
+pub mod state;
 pub mod twin;
 
 pub use config::{load, Settings};
-pub use core::{Core, Incoming, Output, WindowReport};
+pub use core::{Action, Body, Core, Incoming, Input, WindowReport};
 pub use metrics::Metrics;

@@ -2,9 +2,9 @@
 //! and deterministically: each message's receive time is its log time.
 
 use super::config::Settings;
-use super::core::{Core, Incoming, Output, WindowReport};
+use super::core::{Action, Core, Incoming, Input, WindowReport};
+use super::events::ReplayStopped;
 use crate::ingest::{ReplayOptions, SessionHeader, SessionReader};
-use crate::labels;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -26,12 +26,13 @@ pub struct Replay {
     pub wall: Duration,
 }
 
-/// Replays `path` through `core`; `on_output` sees every output as it is made.
+/// Replays `path` through `core`; `on_action` sees every action the core
+/// returns, as it is made (a replay publishes and persists nothing).
 pub fn replay_with(
     mut core: Core,
     path: &Path,
     opts: &ReplaySettings,
-    mut on_output: impl FnMut(&Output, &mut Core),
+    mut on_action: impl FnMut(&Action, &Core),
 ) -> Result<Replay, crate::ingest::recording::SessionError> {
     let mut reader = SessionReader::open(path, opts.session.clone())?;
     let started = Instant::now();
@@ -42,12 +43,10 @@ pub fn replay_with(
         let m = match m {
             Ok(m) => m,
             Err(e) => {
-                tracing::warn!(error = %e, "replay stopped early");
-                core.metrics.inc(
-                    "rotortwin_replay_errors_total",
-                    labels!["reason" => e.reason()],
-                    1.0,
-                );
+                core.emit(ReplayStopped {
+                    reason: e.reason(),
+                    error: &e,
+                });
                 error = Some(e.to_string());
                 break;
             }
@@ -62,17 +61,18 @@ pub fn replay_with(
         messages += 1;
         // A log time past the clock's range (a damaged record) saturates.
         let t = i64::try_from(m.log_time_ns).unwrap_or(i64::MAX);
-        let outs = core.handle(Incoming {
+        let incoming = Incoming {
             topic: &m.topic,
             payload: &m.payload,
             recv_ns: t,
-        });
-        let ticks = core.tick(t);
-        for o in outs.into_iter().chain(ticks) {
-            if let Output::Window(..) = o {
+        };
+        let actions = core.handle(Input::Message(incoming), t);
+        let ticks = core.handle(Input::Tick, t);
+        for a in actions.into_iter().chain(ticks) {
+            if let Action::Window(..) = a {
                 windows += 1;
             }
-            on_output(&o, &mut core);
+            on_action(&a, &core);
         }
     }
     Ok(Replay {
@@ -91,10 +91,10 @@ pub fn replay(
     s: &Settings,
     path: &Path,
     opts: &ReplaySettings,
-    mut on_window: impl FnMut(&WindowReport, &mut Core),
+    mut on_window: impl FnMut(&WindowReport, &Core),
 ) -> Result<Replay, crate::ingest::recording::SessionError> {
-    replay_with(Core::new(s), path, opts, |o, c| {
-        if let Output::Window(r, _) = o {
+    replay_with(Core::new(s), path, opts, |a, c| {
+        if let Action::Window(r) = a {
             on_window(r, c)
         }
     })
@@ -136,7 +136,7 @@ mod tests {
         assert!(rep.error.is_some());
         assert!(rep.messages > 10 && rep.messages < 64, "{}", rep.messages);
         assert!(rep.windows > 0);
-        let m = &rep.core.metrics;
+        let m = rep.core.metrics();
         let counted = m
             .get("rotortwin_replay_errors_total", &[("reason", "truncated")])
             .unwrap_or(0.0)

@@ -1,29 +1,35 @@
 //! The daemon's event loop: a thin shuttle between the network and the core.
 //!
 //! ```text
-//!  MQTT task ──SourceEvent──▶ processor thread ──▶ recorder (MCAP), windows sink
-//!      ▲                         │ locks Core per message (pure state machine)
-//!      │ try_publish             ▼
-//!  health task ◀──────── Arc<Mutex<Core>> ───────▶ /metrics HTTP task
+//!  MQTT task ──SourceEvent──▶ forwarder ──Work──▶ analysis thread (owns the Core)
+//!      ▲                                   ▲        │ handle(input, now) -> actions
+//!      │ try_publish                       │        ▼
+//!      └──────────── actions: publish ─────┼─── recorder (MCAP), windows sink, state file
+//!  health tick ──Work::Health──────────────┘        │ metrics snapshot after each input
+//!                                                   ▼
+//!                                   /metrics HTTP task (reads the snapshot, never the core)
 //! ```
 //!
-//! The analysis runs on its own thread, off the I/O tasks. Shutdown (SIGTERM,
-//! SIGINT or `--duration-s`): notify STOPPING, let the queue drain, publish
-//! the final health, disconnect, then close the recording.
+//! The analysis thread owns the core: no lock is shared with the I/O tasks.
+//! Shutdown (SIGTERM, SIGINT or `--duration-s`): notify STOPPING, let the
+//! analysis thread work through what is queued and publish the final health,
+//! disconnect, then close the recording.
 
+use super::clock::wall_now_ns;
 use super::config::Settings;
-use super::core::{Core, Incoming, Output, WindowReport};
+use super::core::{Action, Body, Core, Incoming, Input, WindowReport};
+use super::events::{HealthPublished, MqttConnected, MqttDisconnected, RecordFailed, Recorded, ShellStarted};
+use super::metrics::MetricsSnapshot;
 use crate::ingest::mqtt::{self, Publisher, SourceEvent, Will};
 use crate::ingest::{ChannelKind, Recorder, RecorderOptions, SessionHeader};
-use crate::labels;
 use anyhow::Context;
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicI64, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
-use tokio::sync::{mpsc, watch};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::{mpsc, oneshot, watch};
 
 #[derive(Clone, Default)]
 pub struct RunOptions {
@@ -44,13 +50,6 @@ pub struct RunSummary {
     pub twin_windows: u64,
     pub recorded_files: Vec<PathBuf>,
     pub recorded_messages: u64,
-}
-
-pub fn now_ns() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as i64)
-        .unwrap_or(0)
 }
 
 /// Each configured topic's MCAP channel kind.
@@ -148,161 +147,129 @@ impl WindowSink {
     }
 }
 
-/// What the processor thread owns.
-/// Where alarm transitions go: MQTT events and retained state, and the
-/// state file that a restart reads back.
-pub struct AlarmSink {
-    pub publisher: Option<Publisher>,
-    pub prefix: String,
-    pub state_file: PathBuf,
+/// What the analysis thread is handed, in order.
+enum Work {
+    Source(SourceEvent),
+    /// The health interval.
+    Health,
+    /// Shutdown: the final health once what is queued before it is done;
+    /// then the sender is answered.
+    Drain(oneshot::Sender<()>),
 }
 
-impl AlarmSink {
-    pub fn emit(&self, core: &mut Core, events: &[rotortwin_monitor::twin::AlarmEvent], now: i64) {
-        if events.is_empty() {
-            return;
-        }
-        let mut assets: Vec<usize> = Vec::new();
-        for e in events {
-            if let Some(p) = &self.publisher {
-                let topic = format!("{}/{}/alarms/events", self.prefix, e.asset);
-                if let Err(err) = p.try_publish(&topic, serde_json::to_vec(e).unwrap_or_default(), false) {
-                    tracing::warn!(error = %err, "alarm event not published (queue full or disconnected)");
-                }
-            }
-            if let Some(ai) = core.asset_index(&e.asset) {
-                if !assets.contains(&ai) {
-                    assets.push(ai);
-                }
-            }
-        }
-        for ai in assets {
-            self.publish_state(core, ai, now);
-        }
-        self.persist(core);
-    }
-
-    pub fn publish_state(&self, core: &Core, ai: usize, now: i64) {
-        let (Some(p), Some(state)) = (&self.publisher, core.alarm_state(ai, now)) else {
-            return;
-        };
-        let asset = state["asset"].as_str().unwrap_or_default().to_string();
-        let _ = p.try_publish(
-            &format!("{}/{asset}/alarms", self.prefix),
-            serde_json::to_vec(&state).unwrap_or_default(),
-            true,
-        );
-    }
-
-    pub fn persist(&self, core: &Core) {
-        let snaps = core.snapshots();
-        match serde_json::to_vec(&snaps) {
-            Ok(b) => {
-                if let Err(e) = super::twin::write_atomic(&self.state_file, &b) {
-                    tracing::error!(error = %e, file = %self.state_file.display(), "cannot persist the alarm state");
-                }
-            }
-            Err(e) => tracing::error!(error = %e, "cannot serialise the alarm state"),
-        }
-    }
-
-    /// Reads back the persisted state (missing or unreadable: fresh state).
-    pub fn restore(&self, core: &mut Core) {
-        let Ok(bytes) = std::fs::read(&self.state_file) else {
-            return;
-        };
-        match serde_json::from_slice::<Vec<(String, rotortwin_monitor::twin::Snapshot)>>(&bytes) {
-            Ok(snaps) => {
-                tracing::info!(file = %self.state_file.display(), assets = snaps.len(), "alarm state restored");
-                core.restore(snaps);
-            }
-            Err(e) => {
-                tracing::warn!(error = %e, file = %self.state_file.display(), "alarm state unreadable; starting fresh")
-            }
-        }
-    }
-}
-
-struct Processor {
-    sink: AlarmSink,
-    core: Arc<Mutex<Core>>,
+/// The analysis thread: it owns the core and carries out its actions.
+struct Shell {
+    core: Core,
+    publisher: Option<Publisher>,
+    state_file: PathBuf,
     recorder: Option<Recorder>,
     windows: Option<WindowSink>,
     busy_since_ns: Arc<AtomicI64>,
+    snapshot: MetricsSnapshot,
     summary: RunSummary,
 }
 
-impl Processor {
-    fn on_event(&mut self, ev: SourceEvent) {
-        let mut core = self.core.lock().unwrap_or_else(|p| p.into_inner());
-        match ev {
-            SourceEvent::Connected { session_present } => {
-                tracing::info!(session_present, "connected to the MQTT broker");
-                core.metrics.set("rotortwin_mqtt_connected", vec![], 1.0);
-                core.metrics.inc("rotortwin_mqtt_connections_total", vec![], 1.0);
+impl Shell {
+    fn on_work(&mut self, w: Work) {
+        match w {
+            Work::Source(SourceEvent::Connected { session_present }) => {
+                self.core.emit(MqttConnected { session_present })
             }
-            SourceEvent::Disconnected { error, retry_in_ms } => {
-                tracing::warn!(%error, retry_in_ms, "MQTT connection lost; retrying");
-                core.metrics.set("rotortwin_mqtt_connected", vec![], 0.0);
-                core.metrics.inc("rotortwin_mqtt_disconnects_total", vec![], 1.0);
+            Work::Source(SourceEvent::Disconnected { error, retry_in_ms }) => {
+                self.core.emit(MqttDisconnected {
+                    error: &error,
+                    retry_in_ms,
+                })
             }
-            SourceEvent::Message {
+            Work::Source(SourceEvent::Message {
                 topic,
                 payload,
                 recv_ns,
-            } => {
-                self.busy_since_ns.store(now_ns(), Ordering::Relaxed);
+            }) => {
+                self.busy_since_ns.store(wall_now_ns(), Ordering::Relaxed);
                 self.summary.messages += 1;
-                if let Some(r) = &mut self.recorder {
-                    let files = r.files.len();
-                    match r.write(&topic, recv_ns.max(0) as u64, &payload) {
-                        Ok(()) => {
-                            core.metrics
-                                .inc("rotortwin_recording_messages_total", vec![], 1.0);
-                            core.metrics
-                                .inc("rotortwin_recording_bytes_total", vec![], payload.len() as f64);
-                            if r.files.len() > files {
-                                tracing::info!(file = %r.files.last().map(|p| p.display().to_string()).unwrap_or_default(), "recording rotated");
-                                core.metrics.inc("rotortwin_recording_files_total", vec![], 1.0);
-                            }
-                        }
-                        Err(e) => {
-                            tracing::error!(error = %e, "recording failed for a message");
-                            core.metrics.inc(
-                                "rotortwin_recording_errors_total",
-                                labels!["reason" => e.reason()],
-                                1.0,
-                            );
-                        }
-                    }
-                }
-                let outs = core.handle(Incoming {
+                self.record(&topic, recv_ns, &payload);
+                let incoming = Incoming {
                     topic: &topic,
                     payload: &payload,
                     recv_ns,
-                });
-                let mut events = Vec::new();
-                for o in outs {
-                    match o {
-                        Output::Window(r, _) => {
-                            self.summary.windows += 1;
-                            if let Some(w) = &mut self.windows {
-                                if let Err(e) = w.write(&r) {
-                                    tracing::error!(error = %e, "cannot write the window report");
-                                }
-                            }
+                };
+                let actions = self.core.handle(Input::Message(incoming), recv_ns);
+                self.carry_out(actions);
+                self.busy_since_ns.store(0, Ordering::Relaxed);
+            }
+            Work::Health => self.health(),
+            Work::Drain(done) => {
+                self.health();
+                let _ = done.send(());
+            }
+        }
+        self.snapshot.publish(self.core.metrics());
+    }
+
+    /// The health interval: the twins' no-data checks and their alarm
+    /// events, then the retained health JSON.
+    fn health(&mut self) {
+        let actions = self.core.handle(Input::Health, wall_now_ns());
+        self.carry_out(actions);
+    }
+
+    fn record(&mut self, topic: &str, recv_ns: i64, payload: &[u8]) {
+        let Some(r) = &mut self.recorder else {
+            return;
+        };
+        let files = r.files.len();
+        match r.write(topic, recv_ns.max(0) as u64, payload) {
+            Ok(()) => self.core.emit(Recorded {
+                bytes: payload.len(),
+                rotated_to: r
+                    .files
+                    .last()
+                    .filter(|_| r.files.len() > files)
+                    .map(PathBuf::as_path),
+            }),
+            Err(e) => self.core.emit(RecordFailed {
+                reason: e.reason(),
+                error: &e,
+            }),
+        }
+    }
+
+    fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), String> {
+        match &self.publisher {
+            Some(p) => p.try_publish(topic, payload, retain),
+            None => Ok(()),
+        }
+    }
+
+    /// Carries out the core's actions, in order.
+    fn carry_out(&mut self, actions: Vec<Action>) {
+        for a in actions {
+            match a {
+                Action::Window(r) => {
+                    self.summary.windows += 1;
+                    if let Some(w) = &mut self.windows {
+                        if let Err(e) = w.write(&r) {
+                            tracing::error!(error = %e, "cannot write the window report");
                         }
-                        Output::Twin(step) => {
-                            self.summary.twin_windows += 1;
-                            events.extend(step.events);
-                        }
-                        Output::Alarms(ev) => events.extend(ev),
-                        Output::Speed { .. } => {}
                     }
                 }
-                self.sink.emit(&mut core, &events, recv_ns);
-                drop(core);
-                self.busy_since_ns.store(0, Ordering::Relaxed);
+                Action::Twin(_) => self.summary.twin_windows += 1,
+                Action::AlarmTransition { topic, event } => {
+                    let payload = serde_json::to_vec(&event).unwrap_or_default();
+                    if let Err(err) = self.publish(&topic, payload, false) {
+                        tracing::warn!(error = %err, "alarm event not published (queue full or disconnected)");
+                    }
+                }
+                Action::Publish { topic, retain, body } => {
+                    let r = self.publish(&topic, body.to_json(), retain);
+                    if let Body::Health(_) = body {
+                        self.core.emit(HealthPublished {
+                            error: r.as_ref().err().map(|e| e as &dyn std::fmt::Display),
+                        });
+                    }
+                }
+                Action::PersistState(snaps) => super::state::save(&self.state_file, &snaps),
             }
         }
     }
@@ -322,60 +289,6 @@ impl Processor {
     }
 }
 
-fn health_json(core: &Core, now: i64) -> Vec<(String, Vec<u8>)> {
-    core.health(now)
-        .into_iter()
-        .map(|h| {
-            let asset = h.asset.clone();
-            (asset, serde_json::to_vec(&h).unwrap_or_default())
-        })
-        .collect()
-}
-
-/// The health tick: the twins' no-data checks, their alarm events (published
-/// and persisted), then the retained health JSON. It takes the core's lock
-/// (which the analysis thread holds for a whole window) and writes the state
-/// file, so it runs on a blocking thread, not on the runtime's.
-async fn publish_health(core: &Arc<Mutex<Core>>, publisher: &Publisher, prefix: &str, state_file: &Path) {
-    let core = core.clone();
-    let sink = AlarmSink {
-        publisher: Some(publisher.clone()),
-        prefix: prefix.to_string(),
-        state_file: state_file.to_path_buf(),
-    };
-    let _ = tokio::task::spawn_blocking(move || {
-        let mut c = core.lock().unwrap_or_else(|p| p.into_inner());
-        let now = now_ns();
-        // Time passing without data: the twins' no-data checks.
-        let mut events = Vec::new();
-        for o in c.tick(now) {
-            if let Output::Alarms(ev) = o {
-                events.extend(ev);
-            }
-        }
-        sink.emit(&mut c, &events, now);
-        let Some(publisher) = &sink.publisher else {
-            return;
-        };
-        for (asset, body) in health_json(&c, now) {
-            let outcome = match publisher.try_publish(&format!("{}/{asset}/health", sink.prefix), body, true)
-            {
-                Ok(()) => "ok",
-                Err(e) => {
-                    tracing::debug!(error = %e, "health not published");
-                    "dropped"
-                }
-            };
-            c.metrics.inc(
-                "rotortwin_health_publishes_total",
-                labels!["outcome" => outcome],
-                1.0,
-            );
-        }
-    })
-    .await;
-}
-
 /// Waits for SIGTERM or SIGINT.
 async fn shutdown_signal() {
     use tokio::signal::unix::{signal, SignalKind};
@@ -389,121 +302,85 @@ async fn shutdown_signal() {
     }
 }
 
-/// Runs the daemon until a signal or the duration ends.
-pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
-    let Some(mqtt_settings) = s.mqtt.clone() else {
-        anyhow::bail!(
-            "{} has no [mqtt] table; `run` needs a broker (add [mqtt] host = ..., or use `rotortwin replay` for recordings)",
-            s.path.display()
-        );
-    };
+/// The core with its twins, its state restored from the state directory.
+fn start_core(s: &Settings, opts: &RunOptions) -> anyhow::Result<Core> {
     // The twins' model maps first (cached in the state directory; the first
-    // start computes them, with a progress bar on a terminal).
+    // start computes them, with progress reported to the caller).
     let maps = match &opts.progress {
-        Some(p) => super::twin::maps(&s, p.as_ref())?,
-        None => super::twin::maps(&s, &super::twin::Quiet)?,
+        Some(p) => super::twin::maps(s, p.as_ref())?,
+        None => super::twin::maps(s, &super::twin::Quiet)?,
     };
-    let mut core0 = Core::with_twins(&s, maps);
-    let state_file = s.state_dir.join("alarms.json");
-    AlarmSink {
-        publisher: None,
-        prefix: s.topic_prefix.clone(),
-        state_file: state_file.clone(),
+    let mut core = Core::with_twins(s, maps);
+    if let Some(snaps) = super::state::load(&s.state_dir.join("alarms.json")) {
+        core.restore(snaps);
     }
-    .restore(&mut core0);
-    let core = Arc::new(Mutex::new(core0));
-    let topics = core.lock().map(|c| c.topics()).unwrap_or_default();
-    {
-        let mut c = core.lock().unwrap_or_else(|p| p.into_inner());
-        c.metrics
-            .set("rotortwin_start_time_seconds", vec![], now_ns() as f64 * 1e-9);
-        c.metrics.set("rotortwin_mqtt_connected", vec![], 0.0);
-    }
+    core.emit(ShellStarted {
+        start_time_s: wall_now_ns() as f64 * 1e-9,
+    });
+    Ok(core)
+}
 
+/// The recording, when one is asked for (`--record` or `record.enabled`).
+fn start_recorder(s: &Settings, opts: &RunOptions) -> anyhow::Result<Option<Recorder>> {
     let record_out = match (&opts.record_out, s.record.enabled) {
         (Some(p), _) => Some(p.clone()),
         (None, true) => {
             let dir = s.state_dir.join(&s.record.dir);
-            let stamp = now_ns() / 1_000_000_000;
+            let stamp = wall_now_ns() / 1_000_000_000;
             Some(dir.join(format!("rotortwin-{stamp}.mcap")))
         }
         (None, false) => None,
     };
-    let recorder = match &record_out {
+    match &record_out {
         Some(p) => {
             tracing::info!(file = %p.display(), "recording every received message");
-            Some(recorder_for(&s, p)?)
+            Ok(Some(recorder_for(s, p)?))
         }
-        None => None,
-    };
-    let windows = opts.windows_out.as_deref().map(WindowSink::create).transpose()?;
-
-    // Metrics endpoint first: a bad address fails the start, not later.
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let http = match s.metrics_listen {
-        Some(addr) => {
-            let l = super::http::bind(addr).await.with_context(|| {
-                format!("cannot listen for metrics on {addr}; change metrics.listen or free the port")
-            })?;
-            let bound = l.local_addr()?;
-            tracing::info!(address = %bound, "metrics at http://{bound}/metrics");
-            let core2 = core.clone();
-            let render = move || core2.lock().map(|c| c.metrics.render()).unwrap_or_default();
-            let mut rx = stop_rx.clone();
-            Some(tokio::spawn(super::http::serve(l, render, async move {
-                let _ = rx.wait_for(|v| *v).await;
-            })))
-        }
-        None => None,
-    };
-
-    let (tx, mut rx) = mpsc::channel::<SourceEvent>(s.queue_capacity);
-    let will = Will {
-        topic: format!("{}/_daemon/{}/online", s.topic_prefix, mqtt_settings.client_id),
-        payload: b"false".to_vec(),
-    };
-    let online_topic = will.topic.clone();
-    let (publisher, mqtt_task) = mqtt::spawn(mqtt_settings, topics.clone(), Some(will), tx, stop_rx.clone());
-    tracing::info!(topics = ?topics, "subscribing");
-
-    let busy = Arc::new(AtomicI64::new(0));
-    let sink = AlarmSink {
-        publisher: Some(publisher.clone()),
-        prefix: s.topic_prefix.clone(),
-        state_file,
-    };
-    {
-        // Retained state right away: a restart shows the restored alarms.
-        let c = core.lock().unwrap_or_else(|p| p.into_inner());
-        for ai in 0..s.assets.len() {
-            sink.publish_state(&c, ai, now_ns());
-        }
+        None => Ok(None),
     }
-    let mut processor = Processor {
-        sink,
-        core: core.clone(),
-        recorder,
-        windows,
-        busy_since_ns: busy.clone(),
-        summary: RunSummary::default(),
-    };
-    let proc_thread = std::thread::Builder::new()
-        .name("rotortwin-core".into())
-        .spawn(move || {
-            while let Some(ev) = rx.blocking_recv() {
-                processor.on_event(ev);
-            }
-            processor.finish()
-        })
-        .context("cannot start the analysis thread")?;
+}
 
-    let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
-    let _ = publisher.try_publish(&online_topic, b"true".to_vec(), true);
+/// The metrics endpoint (first: a bad address fails the start, not later).
+async fn start_http(
+    s: &Settings,
+    snapshot: &MetricsSnapshot,
+    stop: &watch::Receiver<bool>,
+) -> anyhow::Result<Option<tokio::task::JoinHandle<()>>> {
+    let Some(addr) = s.metrics_listen else {
+        return Ok(None);
+    };
+    let l = super::http::bind(addr).await.with_context(|| {
+        format!("cannot listen for metrics on {addr}; change metrics.listen or free the port")
+    })?;
+    let bound = l.local_addr()?;
+    tracing::info!(address = %bound, "metrics at http://{bound}/metrics");
+    let snapshot = snapshot.clone();
+    let render = move || snapshot.render();
+    let mut rx = stop.clone();
+    Ok(Some(tokio::spawn(super::http::serve(l, render, async move {
+        let _ = rx.wait_for(|v| *v).await;
+    }))))
+}
+
+/// Moves the source's events into the analysis thread's queue.
+fn forward(mut rx: mpsc::Receiver<SourceEvent>, tx: mpsc::Sender<Work>) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        while let Some(ev) = rx.recv().await {
+            if tx.send(Work::Source(ev)).await.is_err() {
+                break;
+            }
+        }
+    })
+}
+
+/// Until a signal or the deadline: health ticks into the queue, and the
+/// watchdog pinged while the analysis thread is not stuck on one message.
+async fn event_loop(s: &Settings, work: &mpsc::Sender<Work>, busy: &AtomicI64, duration: Option<Duration>) {
     let watchdog = sd_notify::watchdog_enabled();
     let mut wd_tick = tokio::time::interval(watchdog.map(|d| d / 2).unwrap_or(Duration::from_secs(3600)));
     let mut health_tick = tokio::time::interval(Duration::from_secs_f64(s.health_interval_s));
     let deadline = async {
-        match opts.duration {
+        match duration {
             Some(d) => tokio::time::sleep(d).await,
             None => std::future::pending().await,
         }
@@ -515,12 +392,15 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
         tokio::select! {
             _ = &mut signal => break,
             _ = &mut deadline => { tracing::info!("duration reached; shutting down"); break }
-            _ = health_tick.tick() => publish_health(&core, &publisher, &s.topic_prefix, &s.state_dir.join("alarms.json")).await,
+            _ = health_tick.tick() => {
+                if work.try_send(Work::Health).is_err() {
+                    tracing::debug!("analysis queue full; health tick skipped");
+                }
+            }
             _ = wd_tick.tick(), if watchdog.is_some() => {
-                // Ping only while the analysis thread is not stuck on one message.
                 let since = busy.load(Ordering::Relaxed);
                 let limit = watchdog.map(|d| d.as_nanos() as i64 / 2).unwrap_or(i64::MAX);
-                if since == 0 || now_ns() - since < limit {
+                if since == 0 || wall_now_ns() - since < limit {
                     let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
                 } else {
                     tracing::error!("analysis thread stuck; withholding the watchdog ping");
@@ -528,25 +408,79 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
             }
         }
     }
+}
+
+/// Lets the analysis thread work through what is queued and publish the
+/// final health (bounded), then closes its queue.
+async fn drain(work: mpsc::Sender<Work>) {
+    let (done_tx, done_rx) = oneshot::channel();
+    if tokio::time::timeout(Duration::from_secs(5), work.send(Work::Drain(done_tx)))
+        .await
+        .is_ok_and(|r| r.is_ok())
+    {
+        let _ = tokio::time::timeout(Duration::from_secs(10), done_rx).await;
+    }
+}
+
+/// Runs the daemon until a signal or the duration ends.
+pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
+    let Some(mqtt_settings) = s.mqtt.clone() else {
+        anyhow::bail!(
+            "{} has no [mqtt] table; `run` needs a broker (add [mqtt] host = ..., or use `rotortwin replay` for recordings)",
+            s.path.display()
+        );
+    };
+    let mut core = start_core(&s, &opts)?;
+    let topics = core.topics();
+    let recorder = start_recorder(&s, &opts)?;
+    let windows = opts.windows_out.as_deref().map(WindowSink::create).transpose()?;
+    let snapshot = MetricsSnapshot::default();
+    snapshot.publish(core.metrics());
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let http = start_http(&s, &snapshot, &stop_rx).await?;
+
+    let (src_tx, src_rx) = mpsc::channel::<SourceEvent>(s.queue_capacity);
+    let (work_tx, mut work_rx) = mpsc::channel::<Work>(64);
+    let will = Will {
+        topic: format!("{}/_daemon/{}/online", s.topic_prefix, mqtt_settings.client_id),
+        payload: b"false".to_vec(),
+    };
+    let online_topic = will.topic.clone();
+    let (publisher, mqtt_task) =
+        mqtt::spawn(mqtt_settings, topics.clone(), Some(will), src_tx, stop_rx.clone());
+    tracing::info!(topics = ?topics, "subscribing");
+    let forwarder = forward(src_rx, work_tx.clone());
+
+    let busy = Arc::new(AtomicI64::new(0));
+    // Retained state right away: a restart shows the restored alarms.
+    let start = core.handle(Input::Start, wall_now_ns());
+    let mut shell = Shell {
+        core,
+        publisher: Some(publisher.clone()),
+        state_file: s.state_dir.join("alarms.json"),
+        recorder,
+        windows,
+        busy_since_ns: busy.clone(),
+        snapshot,
+        summary: RunSummary::default(),
+    };
+    shell.carry_out(start);
+    let analysis = std::thread::Builder::new()
+        .name("rotortwin-core".into())
+        .spawn(move || {
+            while let Some(w) = work_rx.blocking_recv() {
+                shell.on_work(w);
+            }
+            shell.finish()
+        })
+        .context("cannot start the analysis thread")?;
+
+    let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
+    let _ = publisher.try_publish(&online_topic, b"true".to_vec(), true);
+    event_loop(&s, &work_tx, &busy, opts.duration).await;
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
-    // Drain: wait (bounded) for the analysis thread to catch up.
-    for _ in 0..100 {
-        if busy.load(Ordering::Relaxed) == 0 {
-            tokio::time::sleep(Duration::from_millis(20)).await;
-            if busy.load(Ordering::Relaxed) == 0 {
-                break;
-            }
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    publish_health(
-        &core,
-        &publisher,
-        &s.topic_prefix,
-        &s.state_dir.join("alarms.json"),
-    )
-    .await;
+    drain(work_tx).await;
     let _ = publisher.try_publish(&online_topic, b"false".to_vec(), true);
     let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
     // Give the event loop a moment to send what is queued, then stop it.
@@ -554,7 +488,8 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
     let _ = stop_tx.send(true);
     let _ = tokio::time::timeout(Duration::from_secs(5), mqtt_task).await;
     drop(publisher);
-    let summary = tokio::task::spawn_blocking(move || proc_thread.join())
+    let _ = tokio::time::timeout(Duration::from_secs(5), forwarder).await;
+    let summary = tokio::task::spawn_blocking(move || analysis.join())
         .await
         .context("analysis thread")?
         .map_err(|_| anyhow::anyhow!("the analysis thread panicked"))?;

@@ -80,20 +80,10 @@ pub fn maps(s: &Settings, progress: &dyn Progress) -> anyhow::Result<Vec<Option<
         let m = SensitivityMap::compute(&a.machine.file, &a.machine.source_sha256, spec, &tick);
         progress.finish();
         let m = m.with_context(|| format!("the twin's model run failed for asset {}", a.name))?;
-        if let Err(e) = write_atomic(&path, &serde_json::to_vec(&m)?) {
+        if let Err(e) = super::state::write_atomic(&path, &serde_json::to_vec(&m)?) {
             tracing::warn!(error = %e, file = %path.display(), "cannot cache the twin map");
         }
         out.push(Some(Arc::new(m)));
     }
     Ok(out)
-}
-
-/// Writes via a temporary file and a rename, so a crash leaves the old file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    if let Some(d) = path.parent() {
-        std::fs::create_dir_all(d)?;
-    }
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
 }

@@ -1,0 +1,87 @@
+//! Operator commands on `<prefix>/<asset>/alarms/ack` and `/alarms/shelve`:
+//! acknowledge, or shelve for a while. Handled in the core, not in the
+//! event loop, so that a replay of a recording applies the recorded
+//! commands as the live run did.
+
+use super::{Core, Incoming};
+use crate::daemon::events::PayloadKind;
+use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, Kind, Severity, MAX_SHELVE_S};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Verb {
+    Ack,
+    Shelve,
+}
+
+impl Verb {
+    /// Each verb with the last level of its topic.
+    pub(super) const ALL: [(Verb, &'static str); 2] = [(Verb::Ack, "ack"), (Verb::Shelve, "shelve")];
+}
+
+/// An operator command (a JSON object; `rotortwin ack` sends the same).
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Command {
+    #[serde(default)]
+    pub kind: Option<Kind>,
+    #[serde(default)]
+    pub severity: Option<Severity>,
+    pub by: String,
+    #[serde(default)]
+    pub comment: String,
+    /// Shelve only: for how long [s].
+    #[serde(default)]
+    pub duration_s: Option<f64>,
+}
+
+impl Core {
+    pub(super) fn handle_command(&mut self, ai: usize, verb: Verb, m: Incoming<'_>) -> Vec<AlarmEvent> {
+        let cmd: Command = match serde_json::from_slice(m.payload) {
+            Ok(c) => c,
+            Err(e) => {
+                self.reject(ai, m.topic, PayloadKind::Command, "command", Some(&e));
+                return Vec::new();
+            }
+        };
+        let events = match verb {
+            Verb::Ack => self.acknowledge(ai, &cmd, m.recv_ns),
+            Verb::Shelve => self.shelve(ai, &cmd, m),
+        };
+        if !events.is_empty() {
+            self.twin_gauges(ai);
+        }
+        events
+    }
+
+    fn acknowledge(&mut self, ai: usize, cmd: &Command, now: i64) -> Vec<AlarmEvent> {
+        let asset = &self.assets[ai].cfg.name;
+        tracing::info!(asset, by = %cmd.by, kind = ?cmd.kind, severity = ?cmd.severity, comment = %cmd.comment, "acknowledgement");
+        match &mut self.assets[ai].twin {
+            Some(t) => t.acknowledge(cmd.kind, cmd.severity, &cmd.by, &cmd.comment, now),
+            None => Vec::new(),
+        }
+    }
+
+    fn shelve(&mut self, ai: usize, cmd: &Command, m: Incoming<'_>) -> Vec<AlarmEvent> {
+        let now = m.recv_ns;
+        let (Some(k), Some(sv), Some(d)) = (cmd.kind, cmd.severity, cmd.duration_s) else {
+            tracing::warn!(topic = m.topic, "shelve needs kind, severity and duration_s");
+            return Vec::new();
+        };
+        let Some(until) = AssetTwin::shelve_until(now, d) else {
+            tracing::warn!(
+                topic = m.topic,
+                duration_s = d,
+                max_s = MAX_SHELVE_S,
+                "shelve duration_s out of range"
+            );
+            return Vec::new();
+        };
+        let asset = &self.assets[ai].cfg.name;
+        tracing::info!(asset, by = %cmd.by, kind = ?k, severity = ?sv, duration_s = d, "shelved");
+        match &mut self.assets[ai].twin {
+            Some(t) => t.shelve(k, sv, until, now),
+            None => Vec::new(),
+        }
+    }
+}

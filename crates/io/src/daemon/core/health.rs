@@ -1,0 +1,156 @@
+//! The typed health and alarm state the core publishes (retained, as JSON:
+//! docs/ingest.md, "Health"). Built from the core's state on request;
+//! serialised only at the edge.
+
+use super::{Core, WindowReport};
+use rotortwin_monitor::alarm::{Acknowledgement, State};
+use rotortwin_monitor::twin::{Estimates, Kind, Severity};
+use serde::Serialize;
+
+/// The health summary of one asset (published as JSON, retained).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AssetHealth {
+    pub asset: String,
+    pub time_ns: i64,
+    pub speed_rpm: f64,
+    pub speed_source: &'static str,
+    pub sensors: Vec<SensorHealth>,
+    /// Estimates, conformance and alarms (when the asset has a twin).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub twin: Option<AlarmState>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SensorHealth {
+    pub sensor: String,
+    pub node: usize,
+    /// "ok", "no_data" (nothing yet) or "stale" (nothing for 3 windows).
+    pub status: &'static str,
+    pub last_recv_ns: Option<i64>,
+    pub lag_s: Option<f64>,
+    pub blocks: u64,
+    pub windows: u64,
+    pub missing_blocks: u64,
+    pub duplicates: u64,
+    pub discontinuities: u64,
+    pub last_window: Option<WindowReport>,
+}
+
+/// The retained alarm state of an asset (`<prefix>/<asset>/alarms`).
+/// Fields in alphabetical order: the JSON keeps the key order it had when
+/// it was built as a `serde_json` map.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlarmState {
+    pub alarms: Vec<AlarmEntry>,
+    pub asset: String,
+    /// None before the first conformance check.
+    pub conformance_pass_ratio: Option<f64>,
+    pub estimates: Estimates,
+    pub time_ns: i64,
+    pub windows: u64,
+}
+
+/// One alarm of an asset, as operators see it (fields alphabetical, as
+/// above).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlarmEntry {
+    pub active: bool,
+    pub cleared_ns: Option<i64>,
+    pub condition: bool,
+    pub kind: Kind,
+    pub last_ack: Option<Acknowledgement>,
+    pub limit: f64,
+    pub raised_ns: Option<i64>,
+    pub severity: Severity,
+    pub shelved_until_ns: Option<i64>,
+    pub state: State,
+    pub suppressed: bool,
+    pub value: Option<f64>,
+}
+
+impl Core {
+    /// The alarm state of an asset's twin (None: the asset has none).
+    pub fn alarm_state(&self, ai: usize, now_ns: i64) -> Option<AlarmState> {
+        let t = self.twin(ai)?;
+        let alarms = t
+            .alarms()
+            .iter()
+            .map(|(kind, severity, a)| AlarmEntry {
+                kind: *kind,
+                severity: *severity,
+                state: a.state,
+                active: a.active(),
+                condition: a.condition,
+                raised_ns: a.raised_ns,
+                cleared_ns: a.cleared_ns,
+                shelved_until_ns: a.shelved_until_ns,
+                suppressed: a.suppressed,
+                last_ack: a.last_ack.clone(),
+                value: a.value,
+                limit: a.cfg.limit,
+            })
+            .collect();
+        Some(AlarmState {
+            asset: t.asset.clone(),
+            time_ns: now_ns,
+            estimates: t.estimates(),
+            conformance_pass_ratio: Some(t.pass_ratio()).filter(|v| v.is_finite()),
+            windows: t.windows,
+            alarms,
+        })
+    }
+
+    /// Each asset's health at `now_ns`.
+    pub fn health(&self, now_ns: i64) -> Vec<AssetHealth> {
+        self.assets
+            .iter()
+            .enumerate()
+            .map(|(ai, a)| {
+                let (speed_rpm, speed_source) = a.speed(now_ns);
+                AssetHealth {
+                    asset: a.cfg.name.clone(),
+                    time_ns: now_ns,
+                    speed_rpm,
+                    speed_source,
+                    sensors: a
+                        .sensors
+                        .iter()
+                        .map(|s| sensor_health(s, a.cfg.pipeline.window_samples, now_ns))
+                        .collect(),
+                    twin: self.alarm_state(ai, now_ns),
+                }
+            })
+            .collect()
+    }
+}
+
+fn sensor_health(s: &super::SensorState, window_samples: usize, now_ns: i64) -> SensorHealth {
+    let c = s.pipeline.counters;
+    // Stale: nothing for three windows at the sensor's own rate (and at
+    // least 3 s).
+    let window_ns = match s.pipeline.fs_hz() {
+        fs if fs > 0.0 => (window_samples as f64 / fs * 1e9) as i64,
+        _ => 0,
+    };
+    let status = match s.last_recv_ns {
+        None => "no_data",
+        Some(t) if now_ns.saturating_sub(t) > 3 * window_ns.max(1_000_000_000) => "stale",
+        Some(_) => "ok",
+    };
+    SensorHealth {
+        sensor: s.cfg.id.clone(),
+        node: s.cfg.node,
+        status,
+        last_recv_ns: s.last_recv_ns,
+        lag_s: s
+            .last_recv_ns
+            .zip(s.last_sample_ns)
+            .map(|(r, t)| (r - t) as f64 * 1e-9),
+        blocks: c.blocks,
+        windows: c.windows,
+        missing_blocks: c.missing_blocks,
+        duplicates: c.duplicates,
+        discontinuities: c.discontinuities,
+        last_window: s.last_window.clone(),
+    }
+}

@@ -1,0 +1,457 @@
+//! The daemon's core: a pure state machine between the sources and the
+//! sinks, in the manner of rumqttc's `MqttState`. An [`Input`] goes in with
+//! the time as a value; the [`Action`]s to carry out come back, and the
+//! shell (live: `run`; recordings: `replay`) carries them out. Nothing here
+//! touches the network, a file or the wall clock, and nothing reaches back
+//! into the core from outside: a live run and a replay of its recording give
+//! the same results.
+//!
+//! By concern: [`sensor`] (decode, pipeline, indicators, the twin's step),
+//! [`commands`] (operator acknowledgements and shelves), [`health`] (the
+//! typed health and alarm state), and `super::events` (each event's log
+//! line and metrics).
+
+mod commands;
+pub mod health;
+mod sensor;
+#[cfg(test)]
+pub(crate) mod tests;
+
+use super::clock::Stopwatch;
+use super::config::{Asset, Direction, Sensor, Settings};
+use super::events::{AlarmTransitioned, InternalEvent, PayloadKind, PayloadRejected, Started, TwinGauges};
+use super::metrics::Metrics;
+use crate::ingest::{DecodeLimits, Decoder, JsonV1, SparkplugB, SpeedSample};
+use health::{AlarmState, AssetHealth};
+use rotortwin_model::model::{HertzContact, Rotor};
+use rotortwin_monitor::monitor::indicators::{IndicatorConfig, Indicators};
+use rotortwin_monitor::monitor::pipeline::SensorPipeline;
+use rotortwin_monitor::twin::map::SensitivityMap;
+use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, Snapshot, TwinStep};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// One message as it arrived.
+#[derive(Debug, Clone, Copy)]
+pub struct Incoming<'a> {
+    pub topic: &'a str,
+    pub payload: &'a [u8],
+    /// When it was received (UTC ns): wall clock live, log time in replay.
+    pub recv_ns: i64,
+}
+
+/// What the core is told. Time comes with each input.
+#[derive(Debug, Clone, Copy)]
+pub enum Input<'a> {
+    /// The shell is up: publish the (restored) retained alarm state.
+    Start,
+    /// A message from a source.
+    Message(Incoming<'a>),
+    /// Time passing: the twins' no-data checks (replay sends one after every
+    /// message).
+    Tick,
+    /// The health interval: the no-data checks, then each asset's retained
+    /// health.
+    Health,
+}
+
+/// What the shell is to do, in order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// A window's indicators (the windows sink, the replay summary).
+    Window(Box<WindowReport>),
+    /// The twin's result for a window.
+    Twin(Box<TwinStep>),
+    /// An alarm transition, to publish on `topic` (not retained).
+    AlarmTransition { topic: String, event: AlarmEvent },
+    /// A retained state message.
+    Publish { topic: String, retain: bool, body: Body },
+    /// Save the twins' state, so a restart resumes it.
+    PersistState(Vec<(String, Snapshot)>),
+}
+
+/// A typed message body, serialised at the edge ([`Body::to_json`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Body {
+    AlarmState(Box<AlarmState>),
+    Health(Box<AssetHealth>),
+}
+
+impl Body {
+    pub fn to_json(&self) -> Vec<u8> {
+        serde_json::to_vec(self).unwrap_or_default()
+    }
+}
+
+/// The indicators of one rotor direction of a window.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AxisReport {
+    pub direction: Direction,
+    #[serde(flatten)]
+    pub indicators: Indicators,
+}
+
+/// The per-window result that sinks publish and tests compare.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WindowReport {
+    pub asset: String,
+    pub sensor: String,
+    /// The paper's 1-based node number.
+    pub node: usize,
+    pub t0_ns: i64,
+    pub fs_hz: f64,
+    pub samples: usize,
+    pub speed_rpm: f64,
+    /// "measured" or "fixed" (configured, or the measurement went stale).
+    pub speed_source: &'static str,
+    pub axes: Vec<AxisReport>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Route {
+    Sensor(usize, usize),
+    Speed(usize),
+    /// An operator command for an asset's alarms.
+    Command(usize, commands::Verb),
+}
+
+struct SensorState {
+    cfg: Sensor,
+    decoder: Box<dyn Decoder + Send>,
+    pipeline: SensorPipeline,
+    /// Contact model of the bearing at the sensor's node (or bearing 1).
+    bearing: HertzContact,
+    last_recv_ns: Option<i64>,
+    last_sample_ns: Option<i64>,
+    /// (missing, blocks) counters at the previous window, for per-window loss.
+    at_last_window: (u64, u64),
+    last_window: Option<WindowReport>,
+}
+
+struct AssetState {
+    cfg: Asset,
+    sensors: Vec<SensorState>,
+    speed: Option<SpeedSample>,
+    speed_decoder: Box<dyn Decoder + Send>,
+    indicator: IndicatorConfig,
+    twin: Option<AssetTwin>,
+}
+
+impl AssetState {
+    /// The speed in use at `now_ns` and where it came from.
+    fn speed(&self, now_ns: i64) -> (f64, &'static str) {
+        match self.speed {
+            Some(s) if now_ns.abs_diff(s.t_ns) <= self.cfg.speed_stale_ns.max(0) as u64 => {
+                (s.speed_rpm, "measured")
+            }
+            _ => (self.cfg.fixed_rpm, "fixed"),
+        }
+    }
+}
+
+fn decoder(format: super::config::PayloadFormat, limits: DecodeLimits) -> Box<dyn Decoder + Send> {
+    match format {
+        super::config::PayloadFormat::JsonV1 => Box::new(JsonV1 { limits }),
+        super::config::PayloadFormat::SparkplugB => Box::new(SparkplugB::new(limits)),
+    }
+}
+
+pub struct Core {
+    assets: Vec<AssetState>,
+    routes: HashMap<String, Route>,
+    metrics: Metrics,
+    topic_prefix: String,
+    /// Measures compute time (the window and twin-lag gauges); injected so
+    /// the core reads no clock of its own.
+    stopwatch: Stopwatch,
+}
+
+impl Core {
+    /// A core without twins, timing its work with the monotonic clock.
+    pub fn new(s: &Settings) -> Self {
+        let mut routes = HashMap::new();
+        let assets = s
+            .assets
+            .iter()
+            .enumerate()
+            .map(|(ai, a)| Self::asset_state(s, ai, a, &mut routes))
+            .collect();
+        let mut metrics = Metrics::new();
+        Started {
+            version: env!("CARGO_PKG_VERSION"),
+        }
+        .emit(&mut metrics);
+        Core {
+            assets,
+            routes,
+            metrics,
+            topic_prefix: s.topic_prefix.clone(),
+            stopwatch: Stopwatch::monotonic(),
+        }
+    }
+
+    fn asset_state(s: &Settings, ai: usize, a: &Asset, routes: &mut HashMap<String, Route>) -> AssetState {
+        let rotor = Rotor::from_machine(&a.machine.file);
+        let sensors = a
+            .sensors
+            .iter()
+            .enumerate()
+            .map(|(si, sc)| {
+                for t in sc.format.topics(&sc.topic) {
+                    routes.insert(t, Route::Sensor(ai, si));
+                }
+                let bearing = rotor
+                    .bearing_at_or_first(sc.node)
+                    .map(|b| b.contact)
+                    .expect("a validated machine has bearings");
+                SensorState {
+                    cfg: sc.clone(),
+                    decoder: decoder(sc.format, s.limits),
+                    pipeline: SensorPipeline::new(a.pipeline),
+                    bearing,
+                    last_recv_ns: None,
+                    last_sample_ns: None,
+                    at_last_window: (0, 0),
+                    last_window: None,
+                }
+            })
+            .collect::<Vec<_>>();
+        if let Some(t) = &a.speed_topic {
+            for t in a.speed_format.topics(t) {
+                routes.insert(t, Route::Speed(ai));
+            }
+        }
+        for (verb, name) in commands::Verb::ALL {
+            routes.insert(
+                format!("{}/{}/alarms/{name}", s.topic_prefix, a.name),
+                Route::Command(ai, verb),
+            );
+        }
+        AssetState {
+            indicator: IndicatorConfig {
+                group: a.group,
+                foundation: a.foundation,
+                gear_teeth: a.machine.file.gear.gear_teeth,
+                envelope_band_hz: a.envelope_band_hz,
+                search_bins: a.search_bins,
+            },
+            cfg: a.clone(),
+            sensors,
+            speed: None,
+            speed_decoder: decoder(a.speed_format, s.limits),
+            twin: None,
+        }
+    }
+
+    /// A core with the twin of each asset that has a map (in asset order).
+    pub fn with_twins(s: &Settings, maps: Vec<Option<Arc<SensitivityMap>>>) -> Self {
+        let mut core = Core::new(s);
+        for (ai, (a, map)) in s.assets.iter().zip(maps).enumerate() {
+            let (Some(map), Some(si)) = (map, a.twin_sensor) else {
+                continue;
+            };
+            if !a.twin.enabled {
+                continue;
+            }
+            let node = a.sensors[si].node;
+            let lines = rotortwin_monitor::twin::map::lines_at(&a.machine.file, node, map.spec.nominal_rpm());
+            let b = rotortwin_monitor::monitor::iso::boundaries_mm_per_s(a.group, a.foundation);
+            core.assets[ai].twin = Some(AssetTwin::new(
+                &a.name,
+                a.twin.clone(),
+                map,
+                lines,
+                rotortwin_monitor::twin::model::nominal(&a.machine.file),
+                (b[1], b[2]),
+            ));
+        }
+        for ai in 0..core.assets.len() {
+            core.twin_gauges(ai);
+        }
+        core
+    }
+
+    /// Times the core's work with `stopwatch` instead (a fixed one makes
+    /// the timing gauges deterministic).
+    pub fn with_stopwatch(mut self, stopwatch: Stopwatch) -> Self {
+        self.stopwatch = stopwatch;
+        self
+    }
+
+    pub fn metrics(&self) -> &Metrics {
+        &self.metrics
+    }
+
+    /// Emits an event of the shell (MQTT, recording, publishing) into the
+    /// core's metrics, so that one registry holds every series.
+    pub fn emit(&mut self, event: impl InternalEvent) {
+        event.emit(&mut self.metrics);
+    }
+
+    pub fn twin(&self, asset: usize) -> Option<&AssetTwin> {
+        self.assets.get(asset).and_then(|a| a.twin.as_ref())
+    }
+
+    fn asset_index(&self, name: &str) -> Option<usize> {
+        self.assets.iter().position(|a| a.cfg.name == name)
+    }
+
+    /// Every topic to subscribe to.
+    pub fn topics(&self) -> Vec<String> {
+        let mut t: Vec<String> = self.routes.keys().cloned().collect();
+        t.sort();
+        t
+    }
+
+    /// Handles one input at `now_ns`. Bad input is counted and skipped; it
+    /// never panics and never disturbs the state of other sensors.
+    pub fn handle(&mut self, input: Input<'_>, now_ns: i64) -> Vec<Action> {
+        let mut out = Vec::new();
+        let events = match input {
+            Input::Start => {
+                for ai in 0..self.assets.len() {
+                    out.extend(self.alarm_state_action(ai, now_ns));
+                }
+                return out;
+            }
+            Input::Message(m) => self.handle_message(m, &mut out),
+            Input::Tick => self.no_data(now_ns),
+            Input::Health => {
+                let ev = self.no_data(now_ns);
+                let mut out = self.alarm_actions(ev, now_ns);
+                out.extend(self.health_actions(now_ns));
+                return out;
+            }
+        };
+        out.extend(self.alarm_actions(events, now_ns));
+        out
+    }
+
+    fn handle_message(&mut self, m: Incoming<'_>, out: &mut Vec<Action>) -> Vec<AlarmEvent> {
+        let Some(&route) = self.routes.get(m.topic) else {
+            self.emit(super::events::MessageOutcome {
+                outcome: "unknown_topic",
+            });
+            return Vec::new();
+        };
+        match route {
+            Route::Speed(ai) => {
+                self.handle_speed(ai, m);
+                Vec::new()
+            }
+            Route::Sensor(ai, si) => self.handle_sensor(ai, si, m, out),
+            Route::Command(ai, verb) => self.handle_command(ai, verb, m),
+        }
+    }
+
+    /// The twins' no-data checks at `now_ns`.
+    fn no_data(&mut self, now_ns: i64) -> Vec<AlarmEvent> {
+        let mut events = Vec::new();
+        for ai in 0..self.assets.len() {
+            let ev = match &mut self.assets[ai].twin {
+                Some(t) => t.on_time(now_ns),
+                None => continue,
+            };
+            if !ev.is_empty() {
+                self.twin_gauges(ai);
+                events.extend(ev);
+            }
+        }
+        events
+    }
+
+    /// The actions for alarm transitions: each published, the retained
+    /// state of each asset concerned, then the state to persist.
+    fn alarm_actions(&mut self, events: Vec<AlarmEvent>, now_ns: i64) -> Vec<Action> {
+        if events.is_empty() {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        let mut assets: Vec<usize> = Vec::new();
+        for event in events {
+            AlarmTransitioned { event: &event }.emit(&mut self.metrics);
+            if let Some(ai) = self.asset_index(&event.asset) {
+                if !assets.contains(&ai) {
+                    assets.push(ai);
+                }
+            }
+            out.push(Action::AlarmTransition {
+                topic: format!("{}/{}/alarms/events", self.topic_prefix, event.asset),
+                event,
+            });
+        }
+        for ai in assets {
+            out.extend(self.alarm_state_action(ai, now_ns));
+        }
+        out.push(Action::PersistState(self.snapshots()));
+        out
+    }
+
+    fn alarm_state_action(&self, ai: usize, now_ns: i64) -> Option<Action> {
+        let state = self.alarm_state(ai, now_ns)?;
+        Some(Action::Publish {
+            topic: format!("{}/{}/alarms", self.topic_prefix, state.asset),
+            retain: true,
+            body: Body::AlarmState(Box::new(state)),
+        })
+    }
+
+    fn health_actions(&self, now_ns: i64) -> Vec<Action> {
+        self.health(now_ns)
+            .into_iter()
+            .map(|h| Action::Publish {
+                topic: format!("{}/{}/health", self.topic_prefix, h.asset),
+                retain: true,
+                body: Body::Health(Box::new(h)),
+            })
+            .collect()
+    }
+
+    /// The twin's gauges of an asset, after its state changed.
+    fn twin_gauges(&mut self, ai: usize) {
+        if let Some(t) = self.assets.get(ai).and_then(|a| a.twin.as_ref()) {
+            TwinGauges { twin: t }.emit(&mut self.metrics);
+        }
+    }
+
+    fn reject(
+        &mut self,
+        ai: usize,
+        topic: &str,
+        kind: PayloadKind,
+        reason: &'static str,
+        error: Option<&dyn std::fmt::Display>,
+    ) {
+        PayloadRejected {
+            asset: &self.assets[ai].cfg.name,
+            topic,
+            kind,
+            reason,
+            error,
+        }
+        .emit(&mut self.metrics);
+    }
+
+    /// Every twin's state, for the state directory.
+    pub fn snapshots(&self) -> Vec<(String, Snapshot)> {
+        self.assets
+            .iter()
+            .filter_map(|a| a.twin.as_ref())
+            .map(|t| (t.asset.clone(), t.snapshot()))
+            .collect()
+    }
+
+    /// Restores twins' states by asset name; unknown assets are ignored.
+    pub fn restore(&mut self, snaps: Vec<(String, Snapshot)>) {
+        for (name, snap) in snaps {
+            if let Some(ai) = self.asset_index(&name) {
+                if let Some(t) = &mut self.assets[ai].twin {
+                    t.restore(snap);
+                }
+                self.twin_gauges(ai);
+            }
+        }
+    }
+}
