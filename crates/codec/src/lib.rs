@@ -6,7 +6,9 @@
 //! source and MCAP replay (in `rotortwin-io`) feed the same decoders.
 
 pub mod decode;
+pub mod format;
 pub mod sparkplug;
 
 pub use decode::{AccelBlock, DecodeError, DecodeLimits, Decoded, Decoder, JsonV1, SpeedSample};
+pub use format::{decoder, PayloadFormat};
 pub use sparkplug::SparkplugB;
