@@ -8,6 +8,7 @@
 //!    several misspellings reports all of them at once;
 //! 3. semantic checks (ranges, node numbers, cross-references).
 
+pub mod checks;
 mod overrides;
 pub mod schema;
 mod validate;
