@@ -5,6 +5,7 @@
 
 pub mod mqtt;
 pub mod recording;
+pub mod recording_config;
 
 pub use recording::{
     ChannelKind, RecordedMessage, Recorder, RecorderOptions, ReplayOptions, SessionHeader, SessionReader,

@@ -15,6 +15,8 @@
 //! behind, the broker is back-pressured through TCP instead of data being
 //! dropped.
 
+pub mod config;
+
 use bytes::Bytes;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use tokio::sync::{mpsc, watch};

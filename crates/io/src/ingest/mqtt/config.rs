@@ -1,0 +1,195 @@
+//! The `[mqtt]` config table (with `[mqtt.tls]`): the broker, session,
+//! credentials and backoff of the MQTT source, its checks, and the
+//! [`MqttSettings`] it builds once the password and TLS files are read.
+
+use super::{MqttSettings, Protocol, TlsSettings};
+use rotortwin_model::machine::checks::Checks;
+use serde::Deserialize;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub enum ProtocolName {
+    #[serde(rename = "5")]
+    V5,
+    #[serde(rename = "3.1.1")]
+    V311,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MqttSection {
+    pub host: String,
+    pub port: u16,
+    pub protocol: ProtocolName,
+    pub client_id: String,
+    pub clean_session: bool,
+    pub session_expiry_s: u32,
+    pub keep_alive_s: u64,
+    pub username: Option<String>,
+    pub password: Option<String>,
+    pub password_file: Option<String>,
+    pub tls: Option<TlsSection>,
+    pub reconnect_initial_ms: u64,
+    pub reconnect_max_ms: u64,
+    pub max_packet_bytes: usize,
+    pub topic_prefix: String,
+}
+
+impl Default for MqttSection {
+    fn default() -> Self {
+        MqttSection {
+            host: "127.0.0.1".into(),
+            port: 1883,
+            protocol: ProtocolName::V5,
+            client_id: "rotortwin".into(),
+            clean_session: false,
+            session_expiry_s: 3600,
+            keep_alive_s: 30,
+            username: None,
+            password: None,
+            password_file: None,
+            tls: None,
+            reconnect_initial_ms: 250,
+            reconnect_max_ms: 30_000,
+            max_packet_bytes: 4 << 20,
+            topic_prefix: "rotortwin".into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsSection {
+    pub ca_file: String,
+    #[serde(default)]
+    pub client_cert_file: Option<String>,
+    #[serde(default)]
+    pub client_key_file: Option<String>,
+}
+
+/// A topic one can subscribe or publish to: 1 to 1024 bytes, no wildcards.
+pub fn valid_topic(s: &str) -> bool {
+    !s.is_empty() && s.len() <= 1024 && !s.contains(['+', '#', '\0'])
+}
+
+/// Reads the file at `path` (as written in the config) for `key`; None when
+/// it cannot be read (the reader reports it).
+pub type ReadFile<'a> = dyn FnMut(&str, &str) -> Option<Vec<u8>> + 'a;
+
+impl MqttSection {
+    /// Checks the table apart from `[mqtt.tls]` (see [`TlsSection::validate`]);
+    /// keys are relative to `issues`' prefix.
+    pub fn validate(&self, issues: &mut Checks) {
+        if self.host.is_empty() {
+            issues.push("host", "empty host", "give the broker's host name or address");
+        }
+        if self.port == 0 {
+            issues.push("port", "port 0", "use 1883 (plain) or 8883 (TLS)");
+        }
+        if self.client_id.is_empty() || self.client_id.len() > 64 {
+            issues.push(
+                "client_id",
+                "client id must be 1 to 64 characters",
+                "use a fixed id per daemon, such as `rotortwin-line1`",
+            );
+        }
+        if self.reconnect_initial_ms == 0 || self.reconnect_max_ms < self.reconnect_initial_ms {
+            issues.push(
+                "reconnect_max_ms",
+                format!(
+                    "backoff {}..{} ms is not a positive increasing range",
+                    self.reconnect_initial_ms, self.reconnect_max_ms
+                ),
+                "e.g. reconnect_initial_ms = 250, reconnect_max_ms = 30000",
+            );
+        }
+        if self.max_packet_bytes < 1024 {
+            issues.push("max_packet_bytes", "below 1024 bytes", "use e.g. 4194304");
+        }
+        if !valid_topic(&self.topic_prefix) {
+            issues.push(
+                "topic_prefix",
+                "not a valid topic prefix",
+                "use plain levels without + or #, e.g. `rotortwin`",
+            );
+        }
+        if self.password.is_some() && self.password_file.is_some() {
+            issues.push(
+                "password_file",
+                "both `password` and `password_file` are set",
+                "keep one; `password_file` keeps the secret out of the config",
+            );
+        }
+        if (self.password.is_some() || self.password_file.is_some()) && self.username.is_none() {
+            issues.push(
+                "username",
+                "a password without a username",
+                "add `username = ...`",
+            );
+        }
+    }
+
+    /// The source's settings; the password file and the TLS files are read
+    /// through `read` (keys `mqtt.password_file`, `mqtt.tls.*`).
+    pub fn settings(&self, read: &mut ReadFile) -> MqttSettings {
+        let password = match (&self.password, &self.password_file) {
+            (Some(p), _) => Some(p.clone()),
+            (None, Some(pf)) => read("mqtt.password_file", pf).map(|b| {
+                String::from_utf8_lossy(&b)
+                    .trim_end_matches(['\n', '\r'])
+                    .to_string()
+            }),
+            _ => None,
+        };
+        let tls = self.tls.as_ref().and_then(|t| t.settings(read));
+        MqttSettings {
+            host: self.host.clone(),
+            port: self.port,
+            protocol: match self.protocol {
+                ProtocolName::V5 => Protocol::V5,
+                ProtocolName::V311 => Protocol::V311,
+            },
+            client_id: self.client_id.clone(),
+            clean_session: self.clean_session,
+            session_expiry_s: self.session_expiry_s,
+            keep_alive_s: self.keep_alive_s,
+            username: self.username.clone(),
+            password,
+            tls,
+            reconnect_initial_ms: self.reconnect_initial_ms,
+            reconnect_max_ms: self.reconnect_max_ms,
+            max_packet_bytes: self.max_packet_bytes,
+        }
+    }
+}
+
+impl TlsSection {
+    /// A client certificate needs both its files; keys are relative to
+    /// `issues`' prefix.
+    pub fn validate(&self, issues: &mut Checks) {
+        if self.client_cert_file.is_some() != self.client_key_file.is_some() {
+            issues.push(
+                "client_key_file",
+                "a client certificate needs both a cert and a key",
+                "set both client_cert_file and client_key_file, or neither",
+            );
+        }
+    }
+
+    /// The TLS settings with the CA and client files read through `read`;
+    /// None when the CA cannot be read.
+    fn settings(&self, read: &mut ReadFile) -> Option<TlsSettings> {
+        let ca = read("mqtt.tls.ca_file", &self.ca_file);
+        let client = match (&self.client_cert_file, &self.client_key_file) {
+            (Some(c), Some(k)) => Some((
+                read("mqtt.tls.client_cert_file", c),
+                read("mqtt.tls.client_key_file", k),
+            )),
+            _ => None,
+        };
+        let client_auth = match client {
+            Some((Some(c), Some(k))) => Some((c, k)),
+            _ => None,
+        };
+        ca.map(|ca_pem| TlsSettings { ca_pem, client_auth })
+    }
+}

@@ -1,0 +1,71 @@
+//! The `[record]` config table: whether and where the daemon records every
+//! received message, and the recorder's rotation and compression, with its
+//! checks and the runtime [`RecordSettings`] it builds.
+
+use super::recording::RecorderOptions;
+use rotortwin_model::machine::checks::Checks;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordSection {
+    pub enabled: bool,
+    pub dir: String,
+    pub rotate_size_mb: Option<f64>,
+    pub rotate_interval_s: Option<f64>,
+    pub zstd_level: u32,
+    pub chunk_kb: u64,
+}
+
+impl Default for RecordSection {
+    fn default() -> Self {
+        RecordSection {
+            enabled: false,
+            dir: "recordings".into(),
+            rotate_size_mb: Some(512.0),
+            rotate_interval_s: Some(3600.0),
+            zstd_level: 3,
+            chunk_kb: 1024,
+        }
+    }
+}
+
+/// What the daemon records, resolved from `[record]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordSettings {
+    pub enabled: bool,
+    /// The folder recordings go into (`dir` under the state directory).
+    pub dir: PathBuf,
+    pub options: RecorderOptions,
+}
+
+impl RecordSection {
+    /// Checks the table; keys are relative to `issues`' prefix.
+    pub fn validate(&self, issues: &mut Checks) {
+        for (key, v) in [
+            ("rotate_size_mb", self.rotate_size_mb),
+            ("rotate_interval_s", self.rotate_interval_s),
+        ] {
+            if let Some(v) = v {
+                issues.positive(key, v, "use a positive number, or remove the key");
+            }
+        }
+        issues.within("zstd_level", self.zstd_level, 1..=19, "use 3");
+        issues.within("chunk_kb", self.chunk_kb, 16..=65536, "use 1024");
+    }
+
+    /// The runtime settings; a relative `dir` is under `state_dir`.
+    pub fn settings(&self, state_dir: &Path) -> RecordSettings {
+        RecordSettings {
+            enabled: self.enabled,
+            dir: state_dir.join(&self.dir),
+            options: RecorderOptions {
+                zstd_level: self.zstd_level,
+                chunk_bytes: self.chunk_kb * 1024,
+                rotate_bytes: self.rotate_size_mb.map(|mb| (mb * 1e6) as u64),
+                rotate_ns: self.rotate_interval_s.map(|sec| (sec * 1e9) as u64),
+            },
+        }
+    }
+}
