@@ -149,7 +149,7 @@ fn twin(c: &mut Criterion) {
         ),
         1,
     );
-    let settings = config::parse(&text, &root.join("configs/rotortwin.toml")).unwrap();
+    let settings = config::from_text(&text, &root.join("configs/rotortwin.toml")).unwrap();
     let maps = rotortwin::daemon::twin::maps(&settings, &rotortwin::daemon::twin::Quiet).unwrap();
     let session = root.join("replay/clearance-wear.mcap");
     let mut g = c.benchmark_group("twin");

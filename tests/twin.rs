@@ -32,7 +32,7 @@ fn settings() -> Settings {
         ),
         1,
     );
-    config::parse(&text, &root().join("configs/rotortwin.toml")).unwrap()
+    config::from_text(&text, &root().join("configs/rotortwin.toml")).unwrap()
 }
 
 fn maps() -> Vec<Option<Arc<SensitivityMap>>> {

@@ -1,6 +1,7 @@
 #![no_main]
-//! Daemon config parser and validator: any text gives settings or a list of
-//! keyed issues, never a panic.
+//! Daemon config parser and validator (the pure step: no file, environment
+//! or network access): any text gives the checked file or a list of keyed
+//! issues, never a panic.
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

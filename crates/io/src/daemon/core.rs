@@ -5,13 +5,15 @@
 //! message, so a live run and a replay of its recording give the same
 //! results.
 
-use super::config::{Asset, Direction, PayloadFormat, Sensor, Settings};
+use super::config::{Asset, Sensor, Settings};
 use super::metrics::Metrics;
-use crate::ingest::{DecodeLimits, Decoded, Decoder, JsonV1, SparkplugB, SpeedSample};
+use crate::ingest::{DecodeLimits, Decoded, Decoder, SpeedSample};
 use crate::labels;
+use rotortwin_codec::PayloadFormat;
 use rotortwin_model::model::Rotor;
 use rotortwin_monitor::monitor::defects::{from_contact, DefectFrequencies};
 use rotortwin_monitor::monitor::indicators::{indicators_and_spectrum, IndicatorConfig, Indicators};
+use rotortwin_monitor::monitor::mounting::Direction;
 use rotortwin_monitor::monitor::pipeline::{Event, SensorPipeline};
 use rotortwin_monitor::twin::map::SensitivityMap;
 use rotortwin_monitor::twin::AssetTwin;
@@ -158,10 +160,7 @@ pub struct SensorHealth {
 }
 
 fn decoder(format: PayloadFormat, limits: DecodeLimits) -> Box<dyn Decoder + Send> {
-    match format {
-        PayloadFormat::JsonV1 => Box::new(JsonV1 { limits }),
-        PayloadFormat::SparkplugB => Box::new(SparkplugB::new(limits)),
-    }
+    rotortwin_codec::decoder(format, limits)
 }
 
 pub struct Core {
@@ -921,7 +920,7 @@ topic = "bs951/A302-0017/accel"
 node = 2
 axes = { x = "+x", y = "-y" }
 "#;
-        config::parse(
+        config::from_text(
             text,
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/x.toml"),
         )
@@ -1086,7 +1085,7 @@ topic = "bs951/A302-0017/accel"
 node = 2
 axes = { x = "+x", y = "-y" }
 "#;
-        let s = config::parse(
+        let s = config::from_text(
             text,
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/x.toml"),
         )

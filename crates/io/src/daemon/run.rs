@@ -14,7 +14,7 @@
 use super::config::Settings;
 use super::core::{Core, Incoming, Output, WindowReport};
 use crate::ingest::mqtt::{self, Publisher, SourceEvent, Will};
-use crate::ingest::{ChannelKind, Recorder, RecorderOptions, SessionHeader};
+use crate::ingest::{ChannelKind, Recorder, SessionHeader};
 use crate::labels;
 use anyhow::Context;
 use std::collections::{BTreeMap, HashMap};
@@ -55,7 +55,7 @@ pub fn now_ns() -> i64 {
 
 /// Each configured topic's MCAP channel kind.
 pub fn channel_kinds(s: &Settings) -> HashMap<String, ChannelKind> {
-    use super::config::PayloadFormat;
+    use rotortwin_codec::PayloadFormat;
     let mut k = HashMap::new();
     for a in &s.assets {
         for sn in &a.sensors {
@@ -116,19 +116,8 @@ pub fn session_header(s: &Settings) -> SessionHeader {
 }
 
 fn recorder_for(s: &Settings, out: &Path) -> anyhow::Result<Recorder> {
-    let r = &s.record;
-    Recorder::create(
-        out,
-        RecorderOptions {
-            zstd_level: r.zstd_level,
-            chunk_bytes: r.chunk_kb * 1024,
-            rotate_bytes: r.rotate_size_mb.map(|mb| (mb * 1e6) as u64),
-            rotate_ns: r.rotate_interval_s.map(|sec| (sec * 1e9) as u64),
-        },
-        session_header(s),
-        channel_kinds(s),
-    )
-    .with_context(|| format!("cannot start the recording at {}", out.display()))
+    Recorder::create(out, s.record.options.clone(), session_header(s), channel_kinds(s))
+        .with_context(|| format!("cannot start the recording at {}", out.display()))
 }
 
 /// Writes window reports as JSON lines.
@@ -423,7 +412,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
     let record_out = match (&opts.record_out, s.record.enabled) {
         (Some(p), _) => Some(p.clone()),
         (None, true) => {
-            let dir = s.state_dir.join(&s.record.dir);
+            let dir = &s.record.dir;
             let stamp = now_ns() / 1_000_000_000;
             Some(dir.join(format!("rotortwin-{stamp}.mcap")))
         }

@@ -2,8 +2,9 @@
 //! cache in the state directory (keyed by the SHA-256 of the machine file
 //! and the map's grid) or computed with a progress bar and cached.
 
-use super::config::{Location, Settings};
+use super::config::Settings;
 use anyhow::Context;
+use rotortwin_monitor::monitor::mounting::Location;
 use rotortwin_monitor::twin::map::{key, MapSpec, SensitivityMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

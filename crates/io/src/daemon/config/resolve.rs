@@ -1,0 +1,167 @@
+//! The resolve step: reads what a checked file names (machine files, the
+//! MQTT password and TLS files), places the state directory, checks what
+//! needs the machine files (the speed they give, node numbers) and builds
+//! the runtime [`Settings`].
+
+use super::validate::{asset_key, check_node, check_rpm, sensor_key, AssetStep, Found, SensorStep, Step};
+use super::{Asset, AssetSection, DaemonFile, Sensor, SensorSection, Settings};
+use rotortwin_model::machine::checks::Checks;
+use rotortwin_model::machine::Machine;
+use rotortwin_monitor::monitor::mounting::Direction;
+use rotortwin_monitor::monitor::MachineGroup;
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+
+/// `p` as written in the config: absolute, or relative to `base`.
+fn relative_to(base: &Path, p: &str) -> PathBuf {
+    let p = Path::new(p);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base.join(p)
+    }
+}
+
+fn read_file(base: &Path, key: &str, p: &str, found: &mut Found) -> Option<Vec<u8>> {
+    let full = relative_to(base, p);
+    match std::fs::read(&full) {
+        Ok(b) => Some(b),
+        Err(e) => {
+            found.at(Step::MqttFiles, "", |c| {
+                c.push(
+                    key,
+                    format!("cannot read `{}`: {e}", full.display()),
+                    "give the path of a readable file (relative paths are relative to the config file)",
+                )
+            });
+            None
+        }
+    }
+}
+
+/// The state directory: `daemon.state_dir`, else the first of
+/// `$STATE_DIRECTORY` (systemd's StateDirectory= may set a colon-separated
+/// list), else `state` beside the config.
+fn state_dir(configured: Option<&str>, base: &Path, state_directory: Option<&OsStr>) -> PathBuf {
+    match (configured, state_directory) {
+        (Some(s), _) => relative_to(base, s),
+        (None, Some(env)) => PathBuf::from(env.to_string_lossy().split(':').next().unwrap_or("state")),
+        (None, None) => relative_to(base, "state"),
+    }
+}
+
+/// The settings of `f` (meaningful only if no issue is added to `found`).
+pub(super) fn build(
+    f: &DaemonFile,
+    path: &Path,
+    text: &str,
+    state_directory: Option<&OsStr>,
+    found: &mut Found,
+) -> Settings {
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let d = &f.daemon;
+    let state_dir = state_dir(d.state_dir.as_deref(), &base, state_directory);
+    let mqtt = f
+        .mqtt
+        .as_ref()
+        .map(|m| m.settings(&mut |key: &str, p: &str| read_file(&base, key, p, found)));
+    let assets = f
+        .asset
+        .iter()
+        .enumerate()
+        .filter_map(|(ai, a)| asset(ai, a, &base, found))
+        .collect();
+    Settings {
+        path: path.to_path_buf(),
+        text: text.to_string(),
+        cache_dir: d
+            .cache_dir
+            .as_deref()
+            .map(|c| relative_to(&base, c))
+            .unwrap_or_else(|| state_dir.join("cache")),
+        record: f.record.settings(&state_dir),
+        state_dir,
+        health_interval_s: d.health_interval_s,
+        queue_capacity: d.queue_capacity,
+        topic_prefix: f
+            .mqtt
+            .as_ref()
+            .map(|m| m.topic_prefix.clone())
+            .unwrap_or_else(|| "rotortwin".into()),
+        mqtt,
+        metrics_listen: f.metrics.listen_addr(),
+        limits: f.limits.limits(),
+        assets,
+    }
+}
+
+/// Loads the asset's machine file and checks the speed and nodes against it;
+/// None without a machine.
+fn asset(ai: usize, a: &AssetSection, base: &Path, found: &mut Found) -> Option<Asset> {
+    let at = asset_key(ai);
+    let machine = match crate::files::load_machine(&relative_to(base, &a.machine), &[]) {
+        Ok(m) => Some(m),
+        Err(e) => {
+            found.at(Step::Asset(ai, AssetStep::Machine), &at, |c| {
+                c.push(
+                    "machine",
+                    e.to_string(),
+                    "fix the machine file (`rotortwin check --machine FILE` lists its errors) or the path",
+                )
+            });
+            None
+        }
+    };
+    let s = &a.speed;
+    let fixed_rpm = s
+        .fixed_rpm
+        .or_else(|| machine.as_ref().map(|m| m.file.speed_rpm))
+        .unwrap_or(0.0);
+    if s.fixed_rpm.is_none() {
+        let step = Step::Asset(ai, AssetStep::FixedRpm);
+        found.at(step, &format!("{at}.speed"), |c| check_rpm(c, fixed_rpm));
+    }
+    let nodes = machine
+        .as_ref()
+        .map(|m| m.file.shaft.elements.len() + 1)
+        .unwrap_or(usize::MAX);
+    for (si, sc) in a.sensor.iter().enumerate() {
+        let step = Step::Asset(ai, AssetStep::Sensor(si, SensorStep::Node));
+        found.at(step, &sensor_key(ai, si), |c| check_node(c, sc.node, nodes));
+    }
+    let machine: Machine = machine?;
+    let sensors: Vec<Sensor> = a.sensor.iter().map(sensor).collect();
+    let an = &a.analysis;
+    Some(Asset {
+        name: a.name.clone(),
+        machine,
+        fixed_rpm,
+        speed_topic: s.topic.clone(),
+        speed_format: s.format,
+        speed_stale_ns: (s.stale_after_s * 1e9) as i64,
+        pipeline: an.pipeline(),
+        group: an.group().unwrap_or(MachineGroup::Group2),
+        foundation: an.foundation(),
+        envelope_band_hz: an.envelope_band(),
+        search_bins: an.search_bins,
+        twin_sensor: sensors.iter().position(|sn| {
+            sn.axes.iter().any(|m| m.direction == Direction::X)
+                && sn.axes.iter().any(|m| m.direction == Direction::Y)
+        }),
+        sensors,
+        twin: a.twin.clone(),
+    })
+}
+
+fn sensor(sc: &SensorSection) -> Sensor {
+    // The file passed its checks: no axis is left out here.
+    let mut unused = Vec::new();
+    Sensor {
+        id: sc.id.clone(),
+        topic: sc.topic.clone(),
+        format: sc.format,
+        node: sc.node,
+        location: sc.location,
+        axes: sc.axis_maps(&mut Checks::new("", &mut unused)),
+    }
+}
