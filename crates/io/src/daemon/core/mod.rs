@@ -18,13 +18,15 @@ mod sensor;
 pub(crate) mod tests;
 
 use super::clock::Stopwatch;
-use super::config::{Asset, Direction, Sensor, Settings};
+use super::config::{Asset, Sensor, Settings};
 use super::events::{AlarmTransitioned, InternalEvent, PayloadKind, PayloadRejected, Started, TwinGauges};
 use super::metrics::Metrics;
-use crate::ingest::{DecodeLimits, Decoder, JsonV1, SparkplugB, SpeedSample};
+use crate::ingest::{DecodeLimits, Decoder, SpeedSample};
 use health::{AlarmState, AssetHealth};
+use rotortwin_codec::PayloadFormat;
 use rotortwin_model::model::{HertzContact, Rotor};
 use rotortwin_monitor::monitor::indicators::{IndicatorConfig, Indicators};
+use rotortwin_monitor::monitor::mounting::Direction;
 use rotortwin_monitor::monitor::pipeline::SensorPipeline;
 use rotortwin_monitor::twin::map::SensitivityMap;
 use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, Snapshot, TwinStep};
@@ -151,11 +153,8 @@ impl AssetState {
     }
 }
 
-fn decoder(format: super::config::PayloadFormat, limits: DecodeLimits) -> Box<dyn Decoder + Send> {
-    match format {
-        super::config::PayloadFormat::JsonV1 => Box::new(JsonV1 { limits }),
-        super::config::PayloadFormat::SparkplugB => Box::new(SparkplugB::new(limits)),
-    }
+fn decoder(format: PayloadFormat, limits: DecodeLimits) -> Box<dyn Decoder + Send> {
+    rotortwin_codec::decoder(format, limits)
 }
 
 pub struct Core {

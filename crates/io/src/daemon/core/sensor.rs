@@ -2,7 +2,6 @@
 //! analyse each window it completes, and step the asset's twin with it.
 
 use super::{Action, AxisReport, Core, Incoming, WindowReport};
-use crate::daemon::config::{AxisMap, Direction};
 use crate::daemon::events::{
     Block, BlockEvent, BlockReceived, InternalEvent, MessageOutcome, PayloadKind, SpeedAccepted, TwinStepped,
     WindowAnalysed,
@@ -11,6 +10,7 @@ use crate::ingest::{AccelBlock, Decoded};
 use rotortwin_model::analysis::Spectrum;
 use rotortwin_monitor::monitor::defects::from_contact;
 use rotortwin_monitor::monitor::indicators::indicators_and_spectrum;
+use rotortwin_monitor::monitor::mounting::{AxisMap, Direction};
 use rotortwin_monitor::monitor::pipeline::{Event, Window};
 use rotortwin_monitor::twin::{AlarmEvent, Axis, TwinStep};
 

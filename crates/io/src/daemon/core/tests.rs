@@ -21,7 +21,7 @@ topic = "bs951/A302-0017/accel"
 node = 2
 axes = { x = "+x", y = "-y" }
 "#;
-    config::parse(
+    config::from_text(
         text,
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/x.toml"),
     )
@@ -199,7 +199,7 @@ topic = "bs951/A302-0017/accel"
 node = 2
 axes = { x = "+x", y = "-y" }
 "#;
-    let s = config::parse(
+    let s = config::from_text(
         text,
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/x.toml"),
     )

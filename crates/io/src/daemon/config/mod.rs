@@ -1,0 +1,374 @@
+//! The daemon config (`configs/rotortwin.toml`): a typed schema with
+//! `deny_unknown_fields`, checked as a whole at load. Every error names its
+//! key (1-based array numbers, as in the machine file) and a fix. The typed
+//! file is kept apart from the runtime settings it builds ([`Settings`]),
+//! which have machine files loaded and paths resolved.
+//!
+//! Loading is two steps:
+//! - [`parse`]: TOML, the schema and every check that needs nothing but the
+//!   text (pure: no file, environment or network access);
+//! - [`resolve`]: reads the machine files, the password and TLS files, takes
+//!   the state directory from `$STATE_DIRECTORY` (passed in), and builds
+//!   [`Settings`].
+//!
+//! [`load`] does both and reports the issues of both steps together, in the
+//! order of the file.
+//!
+//! Each section's schema and checks live beside the module that uses it:
+//! `[mqtt]` in [`crate::ingest::mqtt::config`], `[record]` in
+//! [`crate::ingest::recording_config`], `[asset.analysis]` in
+//! [`rotortwin_monitor::monitor::config`], `[asset.twin]` in
+//! [`rotortwin_monitor::twin`]; the daemon's own sections are here.
+
+mod resolve;
+mod validate;
+
+use crate::ingest::mqtt::config::MqttSection;
+use crate::ingest::mqtt::MqttSettings;
+use crate::ingest::recording_config::{RecordSection, RecordSettings};
+use crate::ingest::DecodeLimits;
+use rotortwin_codec::PayloadFormat;
+use rotortwin_model::machine::{self, Issue, Machine};
+use rotortwin_monitor::monitor::config::AnalysisSection;
+use rotortwin_monitor::monitor::mounting::{AxisMap, Location};
+use rotortwin_monitor::monitor::{Foundation, MachineGroup, PipelineConfig};
+use rotortwin_monitor::twin::TwinSettings;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::ffi::OsStr;
+use std::fmt;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use validate::Found;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DaemonFile {
+    #[serde(default)]
+    pub daemon: DaemonSection,
+    #[serde(default)]
+    pub mqtt: Option<MqttSection>,
+    #[serde(default)]
+    pub metrics: MetricsSection,
+    #[serde(default)]
+    pub record: RecordSection,
+    #[serde(default)]
+    pub limits: LimitsSection,
+    #[serde(default)]
+    pub asset: Vec<AssetSection>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaemonSection {
+    pub state_dir: Option<String>,
+    /// Where the twins' model maps are cached (default: <state_dir>/cache).
+    pub cache_dir: Option<String>,
+    pub health_interval_s: f64,
+    pub queue_capacity: usize,
+}
+
+impl Default for DaemonSection {
+    fn default() -> Self {
+        DaemonSection {
+            state_dir: None,
+            cache_dir: None,
+            health_interval_s: 10.0,
+            queue_capacity: 4096,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsSection {
+    pub enabled: bool,
+    pub listen: String,
+}
+
+impl Default for MetricsSection {
+    fn default() -> Self {
+        MetricsSection {
+            enabled: true,
+            listen: "127.0.0.1:9464".into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsSection {
+    pub max_payload_bytes: usize,
+    pub max_samples_per_axis: usize,
+}
+
+impl Default for LimitsSection {
+    fn default() -> Self {
+        let d = DecodeLimits::default();
+        LimitsSection {
+            max_payload_bytes: d.max_payload_bytes,
+            max_samples_per_axis: d.max_samples_per_axis,
+        }
+    }
+}
+
+impl LimitsSection {
+    pub fn limits(&self) -> DecodeLimits {
+        DecodeLimits {
+            max_payload_bytes: self.max_payload_bytes,
+            max_samples_per_axis: self.max_samples_per_axis,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AssetSection {
+    pub name: String,
+    pub machine: String,
+    #[serde(default)]
+    pub speed: SpeedSection,
+    #[serde(default)]
+    pub analysis: AnalysisSection,
+    #[serde(default)]
+    pub twin: TwinSettings,
+    #[serde(default)]
+    pub sensor: Vec<SensorSection>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpeedSection {
+    pub fixed_rpm: Option<f64>,
+    pub topic: Option<String>,
+    pub format: PayloadFormat,
+    pub stale_after_s: f64,
+}
+
+impl Default for SpeedSection {
+    fn default() -> Self {
+        SpeedSection {
+            fixed_rpm: None,
+            topic: None,
+            format: PayloadFormat::JsonV1,
+            stale_after_s: 10.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSection {
+    pub id: String,
+    pub topic: String,
+    #[serde(default = "default_format")]
+    pub format: PayloadFormat,
+    pub node: usize,
+    #[serde(default = "default_location")]
+    pub location: Location,
+    /// Sensor axis (`x`, `y`, `z`) -> rotor direction (`+x`, `-x`, `+y`, `-y`, `axial`).
+    pub axes: BTreeMap<String, String>,
+}
+
+fn default_format() -> PayloadFormat {
+    PayloadFormat::JsonV1
+}
+fn default_location() -> Location {
+    Location::Pedestal
+}
+
+#[derive(Debug, Clone)]
+pub struct Sensor {
+    pub id: String,
+    pub topic: String,
+    pub format: PayloadFormat,
+    /// 1-based node number, as in the paper.
+    pub node: usize,
+    pub location: Location,
+    pub axes: Vec<AxisMap>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Asset {
+    pub name: String,
+    pub machine: Machine,
+    pub fixed_rpm: f64,
+    pub speed_topic: Option<String>,
+    pub speed_format: PayloadFormat,
+    pub speed_stale_ns: i64,
+    pub pipeline: PipelineConfig,
+    pub group: MachineGroup,
+    pub foundation: Foundation,
+    pub envelope_band_hz: (f64, f64),
+    pub search_bins: usize,
+    pub sensors: Vec<Sensor>,
+    pub twin: TwinSettings,
+    /// The sensor (0-based) the twin follows: the first with x and y mapped.
+    pub twin_sensor: Option<usize>,
+}
+
+/// Runtime settings built from a valid file.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub path: PathBuf,
+    /// The config text as read, for recordings.
+    pub text: String,
+    pub state_dir: PathBuf,
+    pub cache_dir: PathBuf,
+    pub health_interval_s: f64,
+    pub queue_capacity: usize,
+    pub mqtt: Option<MqttSettings>,
+    pub topic_prefix: String,
+    pub metrics_listen: Option<SocketAddr>,
+    pub record: RecordSettings,
+    pub limits: DecodeLimits,
+    pub assets: Vec<Asset>,
+}
+
+#[derive(Debug)]
+pub enum ConfigError {
+    Io { path: PathBuf, source: std::io::Error },
+    Syntax { path: PathBuf, message: String },
+    Invalid { path: PathBuf, issues: Vec<Issue> },
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConfigError::Io { path, source } => write!(
+                f,
+                "cannot read config {}: {source} (check the path and permissions)",
+                path.display()
+            ),
+            ConfigError::Syntax { path, message } => {
+                write!(f, "config {} is not valid TOML: {message}", path.display())
+            }
+            ConfigError::Invalid { path, issues } => {
+                writeln!(f, "config {} has {} error(s):", path.display(), issues.len())?;
+                for i in issues {
+                    writeln!(f, "  {i}")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// A config file that parsed and passed every check that needs only its
+/// text; [`resolve`] turns it into [`Settings`].
+#[derive(Debug, Clone)]
+pub struct ValidFile {
+    path: PathBuf,
+    text: String,
+    file: DaemonFile,
+}
+
+impl ValidFile {
+    /// Where the file is; relative paths in it are relative to its folder.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+    pub fn file(&self) -> &DaemonFile {
+        &self.file
+    }
+}
+
+/// Reads and validates a daemon config; machine files are loaded relative to
+/// the config's folder.
+pub fn load(path: &Path) -> Result<Settings, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    from_text(&text, path)
+}
+
+/// Parses, validates and resolves config text (`path` locates relative
+/// files; the state directory defaults to `$STATE_DIRECTORY`). The issues
+/// of [`parse`] and [`resolve`] are reported together.
+pub fn from_text(text: &str, path: &Path) -> Result<Settings, ConfigError> {
+    let (file, found) = check(text, path)?;
+    match file {
+        Some(file) => settings(
+            &file,
+            path,
+            text,
+            std::env::var_os("STATE_DIRECTORY").as_deref(),
+            found,
+        ),
+        None => Err(invalid(path, found)),
+    }
+}
+
+/// Parses and validates config text without touching a file, the
+/// environment or the network: the typed file, or every issue found.
+/// `path` is only remembered, to locate relative files in [`resolve`].
+pub fn parse(text: &str, path: &Path) -> Result<ValidFile, ConfigError> {
+    match check(text, path)? {
+        (Some(file), found) if found.is_empty() => Ok(ValidFile {
+            path: path.to_path_buf(),
+            text: text.to_string(),
+            file,
+        }),
+        (_, found) => Err(invalid(path, found)),
+    }
+}
+
+/// Reads what a valid file names (machine files, password and TLS files)
+/// and builds the runtime settings. `state_directory` is the value of
+/// `$STATE_DIRECTORY` (systemd's `StateDirectory=`), used when the file
+/// sets no `daemon.state_dir`.
+pub fn resolve(valid: &ValidFile, state_directory: Option<&OsStr>) -> Result<Settings, ConfigError> {
+    settings(
+        &valid.file,
+        &valid.path,
+        &valid.text,
+        state_directory,
+        Found::default(),
+    )
+}
+
+/// The pure step: syntax, schema, checks.
+fn check(text: &str, path: &Path) -> Result<(Option<DaemonFile>, Found), ConfigError> {
+    let tree: toml::Value = toml::from_str::<toml::Table>(text)
+        .map(toml::Value::Table)
+        .map_err(|e| ConfigError::Syntax {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    let (file, schema_issues) = machine::deserialize_collecting::<DaemonFile>(tree);
+    let mut found = Found::default();
+    found.schema(schema_issues);
+    if let Some(file) = &file {
+        validate::validate(file, &mut found);
+    }
+    Ok((file, found))
+}
+
+/// The resolve step, adding its issues to those already `found`.
+fn settings(
+    file: &DaemonFile,
+    path: &Path,
+    text: &str,
+    state_directory: Option<&OsStr>,
+    mut found: Found,
+) -> Result<Settings, ConfigError> {
+    let settings = resolve::build(file, path, text, state_directory, &mut found);
+    if found.is_empty() {
+        Ok(settings)
+    } else {
+        Err(invalid(path, found))
+    }
+}
+
+fn invalid(path: &Path, found: Found) -> ConfigError {
+    ConfigError::Invalid {
+        path: path.to_path_buf(),
+        issues: found.into_issues(),
+    }
+}
+
+#[cfg(test)]
+mod tests;
