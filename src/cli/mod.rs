@@ -92,6 +92,8 @@ pub enum CliError {
     Session(#[from] crate::ingest::recording::SessionError),
     #[error("{0:#}")]
     Runtime(#[from] anyhow::Error),
+    #[error(transparent)]
+    Daemon(#[from] crate::daemon::DaemonError),
     #[error("cannot write {path}: {source}")]
     Write {
         path: PathBuf,

@@ -4,6 +4,7 @@
 //! and the daemon ([`daemon`]): its config, the core state machine, metrics,
 //! the HTTP endpoint and the async event loop.
 
+pub mod clock;
 pub mod daemon;
 pub mod files;
 pub mod ingest;

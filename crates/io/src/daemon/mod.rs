@@ -2,9 +2,9 @@
 //! indicators, metrics), and the thin async shuttle around it (MQTT source,
 //! MCAP recorder, Prometheus endpoint, health publisher, sd_notify).
 
-pub mod clock;
 pub mod config;
 pub mod core;
+pub mod error;
 pub mod events;
 pub mod http;
 pub mod metrics;
@@ -13,6 +13,8 @@ pub mod run;
 pub mod state;
 pub mod twin;
 
+pub use crate::clock;
 pub use config::{load, Settings};
+pub use error::DaemonError;
 pub use core::{Action, Body, Core, Incoming, Input, WindowReport};
 pub use metrics::Metrics;

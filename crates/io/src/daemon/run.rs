@@ -15,14 +15,14 @@
 //! analysis thread work through what is queued and publish the final health,
 //! disconnect, then close the recording.
 
-use super::clock::wall_now_ns;
+use crate::clock::wall_now_ns;
 use super::config::Settings;
 use super::core::{Action, Body, Core, Incoming, Input, WindowReport};
 use super::events::{HealthPublished, MqttConnected, MqttDisconnected, RecordFailed, Recorded, ShellStarted};
 use super::metrics::MetricsSnapshot;
 use crate::ingest::mqtt::{self, Publisher, SourceEvent, Will};
 use crate::ingest::{ChannelKind, Recorder, SessionHeader};
-use anyhow::Context;
+use super::DaemonError;
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -114,17 +114,24 @@ pub fn session_header(s: &Settings) -> SessionHeader {
     }
 }
 
-fn recorder_for(s: &Settings, out: &Path) -> anyhow::Result<Recorder> {
-    Recorder::create(out, s.record.options.clone(), session_header(s), channel_kinds(s))
-        .with_context(|| format!("cannot start the recording at {}", out.display()))
+fn recorder_for(s: &Settings, out: &Path) -> Result<Recorder, DaemonError> {
+    Recorder::create(out, s.record.options.clone(), session_header(s), channel_kinds(s)).map_err(|source| {
+        DaemonError::Recording {
+            path: out.to_path_buf(),
+            source,
+        }
+    })
 }
 
 /// Writes window reports as JSON lines.
 pub struct WindowSink(std::io::BufWriter<std::fs::File>);
 
 impl WindowSink {
-    pub fn create(p: &Path) -> anyhow::Result<Self> {
-        let f = std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?;
+    pub fn create(p: &Path) -> Result<Self, DaemonError> {
+        let f = std::fs::File::create(p).map_err(|source| DaemonError::WindowsOut {
+            path: p.to_path_buf(),
+            source,
+        })?;
         Ok(WindowSink(std::io::BufWriter::new(f)))
     }
     pub fn write(&mut self, r: &WindowReport) -> std::io::Result<()> {
@@ -224,7 +231,7 @@ impl Shell {
         }
     }
 
-    fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), String> {
+    fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), mqtt::PublishError> {
         match &self.publisher {
             Some(p) => p.try_publish(topic, payload, retain),
             None => Ok(()),
@@ -292,7 +299,7 @@ async fn shutdown_signal() {
 }
 
 /// The core with its twins, its state restored from the state directory.
-fn start_core(s: &Settings, opts: &RunOptions) -> anyhow::Result<Core> {
+fn start_core(s: &Settings, opts: &RunOptions) -> Result<Core, DaemonError> {
     // The twins' model maps first (cached in the state directory; the first
     // start computes them, with progress reported to the caller).
     let maps = match &opts.progress {
@@ -310,7 +317,7 @@ fn start_core(s: &Settings, opts: &RunOptions) -> anyhow::Result<Core> {
 }
 
 /// The recording, when one is asked for (`--record` or `record.enabled`).
-fn start_recorder(s: &Settings, opts: &RunOptions) -> anyhow::Result<Option<Recorder>> {
+fn start_recorder(s: &Settings, opts: &RunOptions) -> Result<Option<Recorder>, DaemonError> {
     let record_out = match (&opts.record_out, s.record.enabled) {
         (Some(p), _) => Some(p.clone()),
         (None, true) => {
@@ -334,14 +341,13 @@ async fn start_http(
     s: &Settings,
     snapshot: &MetricsSnapshot,
     stop: &watch::Receiver<bool>,
-) -> anyhow::Result<Option<tokio::task::JoinHandle<()>>> {
+) -> Result<Option<tokio::task::JoinHandle<()>>, DaemonError> {
     let Some(addr) = s.metrics_listen else {
         return Ok(None);
     };
-    let l = super::http::bind(addr).await.with_context(|| {
-        format!("cannot listen for metrics on {addr}; change metrics.listen or free the port")
-    })?;
-    let bound = l.local_addr()?;
+    let listen = |source| DaemonError::Listen { addr, source };
+    let l = super::http::bind(addr).await.map_err(listen)?;
+    let bound = l.local_addr().map_err(listen)?;
     tracing::info!(address = %bound, "metrics at http://{bound}/metrics");
     let snapshot = snapshot.clone();
     let render = move || snapshot.render();
@@ -412,12 +418,9 @@ async fn drain(work: mpsc::Sender<Work>) {
 }
 
 /// Runs the daemon until a signal or the duration ends.
-pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
+pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonError> {
     let Some(mqtt_settings) = s.mqtt.clone() else {
-        anyhow::bail!(
-            "{} has no [mqtt] table; `run` needs a broker (add [mqtt] host = ..., or use `rotortwin replay` for recordings)",
-            s.path.display()
-        );
+        return Err(DaemonError::NoBroker { path: s.path.clone() });
     };
     let mut core = start_core(&s, &opts)?;
     let topics = core.topics();
@@ -462,7 +465,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
             }
             shell.finish()
         })
-        .context("cannot start the analysis thread")?;
+        .map_err(DaemonError::Thread)?;
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
     let _ = publisher.try_publish(&online_topic, b"true".to_vec(), true);
@@ -480,8 +483,8 @@ pub async fn run(s: Settings, opts: RunOptions) -> anyhow::Result<RunSummary> {
     let _ = tokio::time::timeout(Duration::from_secs(5), forwarder).await;
     let summary = tokio::task::spawn_blocking(move || analysis.join())
         .await
-        .context("analysis thread")?
-        .map_err(|_| anyhow::anyhow!("the analysis thread panicked"))?;
+        .map_err(|_| DaemonError::Panicked)?
+        .map_err(|_| DaemonError::Panicked)?;
     if let Some(h) = http {
         let _ = tokio::time::timeout(Duration::from_secs(2), h).await;
     }

@@ -3,7 +3,6 @@
 //! and the map's grid) or computed with a progress bar and cached.
 
 use super::config::Settings;
-use anyhow::Context;
 use rotortwin_monitor::monitor::mounting::Location;
 use rotortwin_monitor::twin::map::{key, MapSpec, SensitivityMap};
 use std::path::{Path, PathBuf};
@@ -49,7 +48,7 @@ impl Progress for Quiet {
 }
 
 /// Loads or computes every asset's map.
-pub fn maps(s: &Settings, progress: &dyn Progress) -> anyhow::Result<Vec<Option<Arc<SensitivityMap>>>> {
+pub fn maps(s: &Settings, progress: &dyn Progress) -> Result<Vec<Option<Arc<SensitivityMap>>>, super::DaemonError> {
     let dir = s.cache_dir.clone();
     let mut out = Vec::new();
     for (ai, a) in s.assets.iter().enumerate() {
@@ -80,8 +79,14 @@ pub fn maps(s: &Settings, progress: &dyn Progress) -> anyhow::Result<Vec<Option<
         let tick = || progress.tick();
         let m = SensitivityMap::compute(&a.machine.file, &a.machine.source_sha256, spec, &tick);
         progress.finish();
-        let m = m.with_context(|| format!("the twin's model run failed for asset {}", a.name))?;
-        if let Err(e) = super::state::write_atomic(&path, &serde_json::to_vec(&m)?) {
+        let m = m.map_err(|source| super::DaemonError::Map {
+            asset: a.name.clone(),
+            source,
+        })?;
+        let written = serde_json::to_vec(&m)
+            .map_err(std::io::Error::other)
+            .and_then(|b| super::state::write_atomic(&path, &b));
+        if let Err(e) = written {
             tracing::warn!(error = %e, file = %path.display(), "cannot cache the twin map");
         }
         out.push(Some(Arc::new(m)));

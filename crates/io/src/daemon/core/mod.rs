@@ -17,7 +17,7 @@ mod sensor;
 #[cfg(test)]
 pub(crate) mod tests;
 
-use super::clock::Stopwatch;
+use crate::clock::Stopwatch;
 use super::config::{Asset, Sensor, Settings};
 use super::events::{AlarmTransitioned, InternalEvent, PayloadKind, PayloadRejected, Started, TwinGauges};
 use super::metrics::Metrics;

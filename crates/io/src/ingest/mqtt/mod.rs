@@ -18,7 +18,7 @@
 pub mod config;
 
 use bytes::Bytes;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 use tokio::sync::{mpsc, watch};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -99,6 +99,15 @@ impl Backoff {
     }
 }
 
+/// A publish the MQTT client did not take (its request queue is full or
+/// closed); the message is not sent.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("MQTT publish on `{topic}` not queued: {reason}")]
+pub struct PublishError {
+    pub topic: String,
+    pub reason: String,
+}
+
 /// Publishes from any task without blocking the polling task.
 #[derive(Clone)]
 pub enum Publisher {
@@ -109,20 +118,24 @@ pub enum Publisher {
 impl Publisher {
     /// QoS 1 publish; fails at once (without waiting) if the request queue
     /// is full, for instance while disconnected.
-    pub fn try_publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), String> {
-        match self {
+    pub fn try_publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), PublishError> {
+        let r = match self {
             Publisher::V5(c) => c
                 .try_publish(topic, rumqttc::v5::mqttbytes::QoS::AtLeastOnce, retain, payload)
                 .map_err(|e| e.to_string()),
             Publisher::V311(c) => c
                 .try_publish(topic, rumqttc::QoS::AtLeastOnce, retain, payload)
                 .map_err(|e| e.to_string()),
-        }
+        };
+        r.map_err(|reason| PublishError {
+            topic: topic.to_string(),
+            reason,
+        })
     }
 
     /// Publishes, waiting for room in the request queue (not for the ack).
-    pub async fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), String> {
-        match self {
+    pub async fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), PublishError> {
+        let r = match self {
             Publisher::V5(c) => c
                 .publish(topic, rumqttc::v5::mqttbytes::QoS::AtLeastOnce, retain, payload)
                 .await
@@ -131,7 +144,11 @@ impl Publisher {
                 .publish(topic, rumqttc::QoS::AtLeastOnce, retain, payload)
                 .await
                 .map_err(|e| e.to_string()),
-        }
+        };
+        r.map_err(|reason| PublishError {
+            topic: topic.to_string(),
+            reason,
+        })
     }
 
     pub async fn disconnect(&self) {
@@ -151,13 +168,6 @@ impl Publisher {
 pub fn install_crypto_provider() {
     #[allow(deprecated)]
     let _ = rustls::crypto::ring::default_provider().install_default();
-}
-
-fn now_ns() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as i64)
-        .unwrap_or(0)
 }
 
 /// After a connection error: report it, then wait out the backoff (or a
@@ -304,7 +314,7 @@ async fn drive<L: EventLoop>(
             Polled::Publish { topic, payload } => SourceEvent::Message {
                 topic,
                 payload,
-                recv_ns: now_ns(),
+                recv_ns: crate::clock::wall_now_ns(),
             },
             Polled::Disconnected => break,
             Polled::Other => continue,
