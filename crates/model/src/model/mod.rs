@@ -8,6 +8,8 @@ pub mod banded;
 pub mod bearing;
 pub mod die;
 pub mod disk;
+pub mod element;
+pub mod forces;
 pub mod gear;
 pub mod shaft;
 
@@ -16,6 +18,8 @@ pub use banded::{BandError, BandLu, BandMatrix};
 pub use bearing::{Bearing, ContactForce, HertzContact};
 pub use die::{Die, DieForce};
 pub use disk::Disk;
+pub use element::{LinearElement, LinearPart};
+pub use forces::{ForceState, NoForces, NonlinearElement, NonlinearForces, NonlinearPart, RotorForces};
 pub use gear::{GearMesh, MeshForce};
 pub use shaft::ShaftElement;
 
@@ -120,110 +124,20 @@ impl Rotor {
 
     /// Builds the model of a validated machine file.
     pub fn from_machine(f: &MachineFile) -> Rotor {
-        let e = f.material.youngs_modulus_gpa * 1e9;
-        let nu = f.material.poisson_ratio;
-        let gmod = e / (2.0 * (1.0 + nu));
-        let rho = f.material.density_kg_per_m3;
-        let mut node_z_m = vec![0.0];
-        let mut elements = Vec::with_capacity(f.shaft.elements.len());
-        for s in &f.shaft.elements {
-            let (od, id, l) = (
-                s.outer_diameter_mm * 1e-3,
-                s.inner_diameter_mm * 1e-3,
-                s.length_mm * 1e-3,
-            );
-            let kappa = match f.shaft.shear_coefficient {
-                ShearFormula::Cowper => shaft::cowper_hollow(od, id, nu),
-                ShearFormula::Hutchinson => shaft::hutchinson_hollow(od, id, nu),
-            };
-            elements.push(ShaftElement {
-                length_m: l,
-                outer_diameter_m: od,
-                inner_diameter_m: id,
-                youngs_modulus_pa: e,
-                shear_modulus_pa: gmod,
-                density_kg_per_m3: rho,
-                shear_coefficient: kappa,
-                shear: true,
-                rotary_inertia: true,
-            });
-            node_z_m.push(node_z_m.last().copied().unwrap_or(0.0) + l);
-        }
-        let disks = vec![Disk {
-            node: NodeIndex::from_paper(f.gear.node).expect("validated node"),
-            mass_kg: f.gear.mass_kg,
-            polar_inertia_kg_m2: f.gear.polar_inertia_kg_m2,
-            diametral_inertia_kg_m2: f.gear.diametral_inertia_kg_m2,
-        }];
-        let bearings = f
-            .bearings
-            .ordered()
-            .into_iter()
-            .map(|(n, b)| Bearing {
-                number: n,
-                node: NodeIndex::from_paper(b.node).expect("validated node"),
-                designation: b.designation.clone(),
-                stiffness_n_per_m: b.stiffness_n_per_m,
-                damping_ns_per_m: b.damping_ns_per_m,
-                pedestal_mass_kg: b.pedestal_mass_kg,
-                contact: HertzContact {
-                    ball_count: b.ball_count,
-                    contact_stiffness: b.contact_stiffness_gn_per_m1_5 * 1e9,
-                    exponent: b.hertz_exponent,
-                    clearance_m: b.clearance_um * 1e-6,
-                    outer_race_radius_m: b.outer_race_radius_mm * 1e-3,
-                    inner_race_radius_m: b.inner_race_radius_mm * 1e-3,
-                },
-            })
-            .collect();
+        let (node_z_m, elements) = shaft_from_machine(f);
         let mut rotor = Rotor::new(
             node_z_m,
             elements,
-            disks,
-            bearings,
+            vec![gear_disk_from_machine(&f.gear)],
+            bearings_from_machine(&f.bearings),
             f.bearings.support,
             f.damping.resolved(),
             f.gravity.acceleration_m_per_s2,
         );
-        let g = &f.gear;
-        let beta = g.helix_angle_deg.to_radians();
-        rotor.gear = (g.model == crate::machine::GearModel::Mesh).then(|| GearMesh {
-            node: NodeIndex::from_paper(g.node).expect("validated node"),
-            gear_teeth: g.gear_teeth,
-            mass_kg: g.mass_kg,
-            eccentricity_m: g.eccentricity_mm * 1e-3,
-            centre_distance_m: g.normal_module_mm * 1e-3 * (g.pinion_teeth + g.gear_teeth) as f64
-                / (2.0 * beta.cos()),
-            pressure_angle_rad: g.pressure_angle_deg.to_radians(),
-            mesh_stiffness_n_per_m: g.mesh_stiffness_n_per_m,
-            mesh_stiffness_amplitude_n_per_m: g.mesh_stiffness_amplitude_n_per_m,
-            transmission_error_amplitude_m: g.transmission_error_amplitude_um * 1e-6,
-            mesh_damping_ns_per_m: g.mesh_damping_ns_per_m,
-            backlash_m: g.backlash_um * 1e-6,
-            friction_coefficient: g.friction_coefficient,
-            mesh_phase_rad: g.mesh_phase_deg.to_radians(),
-            mesh_frequency: g.mesh_frequency,
-            mesh_force: g.mesh_force,
-        });
-        let d = &f.die;
-        rotor.die = (d.process_load == crate::machine::ProcessLoad::Extrusion).then(|| Die {
-            node: NodeIndex::from_paper(d.node).expect("validated node"),
-            eccentricity_m: d.eccentricity_m,
-            inner_radius_m: d.inner_radius_m,
-            roller_radius_m: d.roller_radius_m,
-            compressed_thickness_m: d.compressed_thickness_m,
-            feed_thickness_m: d.feed_thickness_m,
-            width_m: d.width_m,
-            pressure_coefficient_pa: d.pressure_coefficient_pa,
-            pressure_exponent: d.pressure_exponent,
-            pressure_law: d.pressure_law,
-            plateau_pressure_pa: d.plateau_pressure_mpa * 1e6,
-            friction_coefficient: d.friction_coefficient,
-            gap_form: d.gap_form,
-            force_direction: d.force_direction,
-            roller_angles_rad: d.roller_angles_deg.iter().map(|a| a.to_radians()).collect(),
-            process_damping_ns_per_m: d.process_damping_ns_per_m,
-        });
+        rotor.gear =
+            (f.gear.model == crate::machine::GearModel::Mesh).then(|| gear_mesh_from_machine(&f.gear));
+        rotor.die =
+            (f.die.process_load == crate::machine::ProcessLoad::Extrusion).then(|| die_from_machine(&f.die));
         rotor
     }
 
@@ -302,16 +216,27 @@ impl Rotor {
             + self.disks.iter().map(|d| d.mass_kg).sum::<f64>()
     }
 
-    /// Global DOF indices of an element (left node, right node).
+    /// Global DOF indices of shaft element `i` (left node, right node).
     fn element_dofs(&self, i: usize) -> [usize; 8] {
-        let a = NodeIndex(i);
-        let b = NodeIndex(i + 1);
-        let mut d = [0; 8];
-        for k in 0..4 {
-            d[k] = self.dofs.node(a, k);
-            d[4 + k] = self.dofs.node(b, k);
-        }
-        d
+        LinearElement::dofs(&self.elements[i], &self.dofs, i)
+    }
+
+    /// Every linear element in assembly order: shaft elements, disks, then
+    /// the bearings' supports and the die's process damper.
+    pub fn linear_parts(&self) -> impl Iterator<Item = LinearPart<'_>> {
+        let shaft = self
+            .elements
+            .iter()
+            .enumerate()
+            .map(|(i, e)| LinearPart::Shaft(i, e));
+        let disks = self.disks.iter().map(LinearPart::Disk);
+        let supports = self
+            .bearings
+            .iter()
+            .enumerate()
+            .map(|(i, b)| LinearPart::Support(i, b));
+        let die = self.die.iter().map(LinearPart::DieDamper);
+        shaft.chain(disks).chain(supports).chain(die)
     }
 
     /// The rotor's own (shaft + disk) mass, stiffness and gyroscopic matrices,
@@ -322,63 +247,37 @@ impl Rotor {
         let mut m = BandMatrix::zeros(n, w, w);
         let mut k = BandMatrix::zeros(n, w, w);
         let mut g = BandMatrix::zeros(n, w, w);
-        for (i, el) in self.elements.iter().enumerate() {
-            let d = self.element_dofs(i);
-            let (me, ke, ge) = (el.mass(), el.stiffness(), el.gyroscopic());
-            for r in 0..8 {
-                for c in 0..8 {
-                    m.add(d[r], d[c], me[(r, c)]).expect("element within band");
-                    k.add(d[r], d[c], ke[(r, c)]).expect("element within band");
-                    g.add(d[r], d[c], ge[(r, c)]).expect("element within band");
-                }
-            }
-        }
-        for disk in &self.disks {
-            let (md, gd) = (disk.mass(), disk.gyroscopic());
-            for r in 0..4 {
-                for c in 0..4 {
-                    let (i, j) = (self.dofs.node(disk.node, r), self.dofs.node(disk.node, c));
-                    m.add(i, j, md[(r, c)]).expect("disk within band");
-                    g.add(i, j, gd[(r, c)]).expect("disk within band");
-                }
-            }
+        // The rotor's elements have no damping matrix of their own (Rayleigh).
+        let mut c = BandMatrix::zeros(n, 0, 0);
+        let mut t = element::Targets {
+            m: &mut m,
+            k: &mut k,
+            c: &mut c,
+            g: &mut g,
+        };
+        for part in self.linear_parts().filter(|p| p.is_rotor()) {
+            part.add_to(&self.dofs, &mut t);
         }
         (m, k, g)
     }
 
     /// Assembles M, K, C and G. Rayleigh damping acts on the rotor's own M and K
     /// (the paper puts the bearing forces in Q, so its K is the rotor's);
-    /// the supports add their own k_i, c_i.
+    /// the supports and the die add their own k_i, c_i.
     pub fn assemble(&self) -> Matrices {
-        let (mut m, rotor_k, g) = self.rotor_matrices();
+        let (mut m, rotor_k, mut g) = self.rotor_matrices();
         let (alpha, beta) = self.rayleigh;
         let mut c = m.scaled(alpha);
         c.axpy(beta, &rotor_k);
         let mut k = rotor_k;
-        for (bi, br) in self.bearings.iter().enumerate() {
-            match self.dofs.pedestal(bi, 0) {
-                Some(_) => {
-                    for d in 0..2 {
-                        let p = self.dofs.pedestal(bi, d).expect("pedestal");
-                        m.add(p, p, br.pedestal_mass_kg).expect("band");
-                        k.add(p, p, br.stiffness_n_per_m).expect("band");
-                        c.add(p, p, br.damping_ns_per_m).expect("band");
-                    }
-                }
-                None => {
-                    for d in [DOF_X, DOF_Y] {
-                        let i = self.dofs.node(br.node, d);
-                        k.add(i, i, br.stiffness_n_per_m).expect("band");
-                        c.add(i, i, br.damping_ns_per_m).expect("band");
-                    }
-                }
-            }
-        }
-        if let Some(d) = &self.die {
-            for dof in [DOF_X, DOF_Y] {
-                let i = self.dofs.node(d.node, dof);
-                c.add(i, i, d.process_damping_ns_per_m).expect("band");
-            }
+        let mut t = element::Targets {
+            m: &mut m,
+            k: &mut k,
+            c: &mut c,
+            g: &mut g,
+        };
+        for part in self.linear_parts().filter(|p| !p.is_rotor()) {
+            part.add_to(&self.dofs, &mut t);
         }
         Matrices { m, k, c, g }
     }
@@ -493,6 +392,118 @@ impl Rotor {
             out.push(cf);
         }
         out
+    }
+}
+
+/// Node positions and shaft elements of the machine file, in SI units.
+fn shaft_from_machine(f: &MachineFile) -> (Vec<f64>, Vec<ShaftElement>) {
+    let e = f.material.youngs_modulus_gpa * 1e9;
+    let nu = f.material.poisson_ratio;
+    let gmod = e / (2.0 * (1.0 + nu));
+    let rho = f.material.density_kg_per_m3;
+    let mut node_z_m = vec![0.0];
+    let mut elements = Vec::with_capacity(f.shaft.elements.len());
+    for s in &f.shaft.elements {
+        let (od, id, l) = (
+            s.outer_diameter_mm * 1e-3,
+            s.inner_diameter_mm * 1e-3,
+            s.length_mm * 1e-3,
+        );
+        let kappa = match f.shaft.shear_coefficient {
+            ShearFormula::Cowper => shaft::cowper_hollow(od, id, nu),
+            ShearFormula::Hutchinson => shaft::hutchinson_hollow(od, id, nu),
+        };
+        elements.push(ShaftElement {
+            length_m: l,
+            outer_diameter_m: od,
+            inner_diameter_m: id,
+            youngs_modulus_pa: e,
+            shear_modulus_pa: gmod,
+            density_kg_per_m3: rho,
+            shear_coefficient: kappa,
+            shear: true,
+            rotary_inertia: true,
+        });
+        node_z_m.push(node_z_m.last().copied().unwrap_or(0.0) + l);
+    }
+    (node_z_m, elements)
+}
+
+/// The gear as a rigid disk (its inertia; the mesh is separate).
+fn gear_disk_from_machine(g: &crate::machine::Gear) -> Disk {
+    Disk {
+        node: NodeIndex::from_paper(g.node).expect("validated node"),
+        mass_kg: g.mass_kg,
+        polar_inertia_kg_m2: g.polar_inertia_kg_m2,
+        diametral_inertia_kg_m2: g.diametral_inertia_kg_m2,
+    }
+}
+
+/// The bearings in the order of their numbers, in SI units.
+fn bearings_from_machine(b: &crate::machine::Bearings) -> Vec<Bearing> {
+    b.ordered()
+        .into_iter()
+        .map(|(n, b)| Bearing {
+            number: n,
+            node: NodeIndex::from_paper(b.node).expect("validated node"),
+            designation: b.designation.clone(),
+            stiffness_n_per_m: b.stiffness_n_per_m,
+            damping_ns_per_m: b.damping_ns_per_m,
+            pedestal_mass_kg: b.pedestal_mass_kg,
+            contact: HertzContact {
+                ball_count: b.ball_count,
+                contact_stiffness: b.contact_stiffness_gn_per_m1_5 * 1e9,
+                exponent: b.hertz_exponent,
+                clearance_m: b.clearance_um * 1e-6,
+                outer_race_radius_m: b.outer_race_radius_mm * 1e-3,
+                inner_race_radius_m: b.inner_race_radius_mm * 1e-3,
+            },
+        })
+        .collect()
+}
+
+/// The gear mesh of the machine file, in SI units.
+fn gear_mesh_from_machine(g: &crate::machine::Gear) -> GearMesh {
+    let beta = g.helix_angle_deg.to_radians();
+    GearMesh {
+        node: NodeIndex::from_paper(g.node).expect("validated node"),
+        gear_teeth: g.gear_teeth,
+        mass_kg: g.mass_kg,
+        eccentricity_m: g.eccentricity_mm * 1e-3,
+        centre_distance_m: g.normal_module_mm * 1e-3 * (g.pinion_teeth + g.gear_teeth) as f64
+            / (2.0 * beta.cos()),
+        pressure_angle_rad: g.pressure_angle_deg.to_radians(),
+        mesh_stiffness_n_per_m: g.mesh_stiffness_n_per_m,
+        mesh_stiffness_amplitude_n_per_m: g.mesh_stiffness_amplitude_n_per_m,
+        transmission_error_amplitude_m: g.transmission_error_amplitude_um * 1e-6,
+        mesh_damping_ns_per_m: g.mesh_damping_ns_per_m,
+        backlash_m: g.backlash_um * 1e-6,
+        friction_coefficient: g.friction_coefficient,
+        mesh_phase_rad: g.mesh_phase_deg.to_radians(),
+        mesh_frequency: g.mesh_frequency,
+        mesh_force: g.mesh_force,
+    }
+}
+
+/// The die and its rollers of the machine file, in SI units.
+fn die_from_machine(d: &crate::machine::Die) -> Die {
+    Die {
+        node: NodeIndex::from_paper(d.node).expect("validated node"),
+        eccentricity_m: d.eccentricity_m,
+        inner_radius_m: d.inner_radius_m,
+        roller_radius_m: d.roller_radius_m,
+        compressed_thickness_m: d.compressed_thickness_m,
+        feed_thickness_m: d.feed_thickness_m,
+        width_m: d.width_m,
+        pressure_coefficient_pa: d.pressure_coefficient_pa,
+        pressure_exponent: d.pressure_exponent,
+        pressure_law: d.pressure_law,
+        plateau_pressure_pa: d.plateau_pressure_mpa * 1e6,
+        friction_coefficient: d.friction_coefficient,
+        gap_form: d.gap_form,
+        force_direction: d.force_direction,
+        roller_angles_rad: d.roller_angles_deg.iter().map(|a| a.to_radians()).collect(),
+        process_damping_ns_per_m: d.process_damping_ns_per_m,
     }
 }
 

@@ -183,13 +183,12 @@ impl Rotor {
     /// constant speed with Newmark-beta, from the steady-load equilibrium or
     /// from rest, recording the chosen nodes.
     pub fn run_time_response(&self, o: &TimeOptions) -> Result<TimeResponse, SolveError> {
-        use newmark::{Newmark, RotorForces, Start};
+        use newmark::{Newmark, Start};
         let mats = self.assemble();
-        let omega = o.speed_rpm * std::f64::consts::PI / 30.0;
         let mut d = mats.c.clone();
-        d.axpy(omega, &mats.g);
+        d.axpy(o.omega(), &mats.g);
         let load = self.gravity_load();
-        let forces = RotorForces::new(self, omega, if o.start == Start::Rest { o.ramp_s } else { 0.0 });
+        let forces = o.rotor_forces(self);
         let n = self.dofs.n();
         let u0 = match o.start {
             Start::Equilibrium => self.run_static()?.u,
@@ -247,20 +246,14 @@ impl Rotor {
         };
         let mut nm = Newmark::new(&mats.m, d, &mats.k, forces, o.newmark)?;
         let mut s = nm.initial_state(0.0, u0, vec![0.0; n], &load)?;
-        record(&s, &mut t_s);
-        for k in 1..=steps {
-            nm.step(&mut s, &load)?;
-            if k % every == 0 {
-                record(&s, &mut t_s);
-            }
-        }
-        Ok(TimeResponse {
-            t_s,
-            sample_dt_s: o.newmark.dt_s * every as f64,
-            probes,
-            stats: nm.stats,
-            speed_rpm: o.speed_rpm,
-        })
+        drive(
+            &mut s,
+            steps,
+            every,
+            |s| nm.step(s, &load),
+            |s| record(s, &mut t_s),
+        )?;
+        Ok(o.response(t_s, every, probes, nm.stats))
     }
 }
 
@@ -279,17 +272,8 @@ impl Rotor {
         steps: usize,
         every: usize,
     ) -> Result<TimeResponse, SolveError> {
-        use newmark::{NonlinearForces, RotorForces};
-        let omega = o.speed_rpm * std::f64::consts::PI / 30.0;
-        let forces = RotorForces::new(
-            self,
-            omega,
-            if o.start == newmark::Start::Rest {
-                o.ramp_s
-            } else {
-                0.0
-            },
-        );
+        use newmark::NonlinearForces;
+        let forces = o.rotor_forces(self);
         let boundary = forces.dofs().to_vec();
         let red = reduced::craig_bampton(&mats.m, &d, &mats.k, &load, &boundary, cutoff_hz)?;
         let n = self.dofs.n();
@@ -321,19 +305,59 @@ impl Rotor {
                 p.ay_m_per_s2.push(dot(ry, &s.a));
             }
         };
-        record(&s, &mut t_s);
-        for k in 1..=steps {
-            nm.step(&mut s)?;
-            if k % every == 0 {
-                record(&s, &mut t_s);
-            }
-        }
-        Ok(TimeResponse {
-            t_s,
-            sample_dt_s: o.newmark.dt_s * every as f64,
-            probes,
-            stats: nm.stats,
-            speed_rpm: o.speed_rpm,
-        })
+        drive(&mut s, steps, every, |s| nm.step(s), |s| record(s, &mut t_s))?;
+        Ok(o.response(t_s, every, probes, nm.stats))
     }
+}
+
+impl TimeOptions {
+    /// Spin speed [rad/s].
+    fn omega(&self) -> f64 {
+        self.speed_rpm * std::f64::consts::PI / 30.0
+    }
+
+    /// The rotor's nonlinear forces at this speed, the die load ramped only from rest.
+    fn rotor_forces<'a>(&self, rotor: &'a Rotor) -> newmark::RotorForces<'a> {
+        let ramp_s = if self.start == newmark::Start::Rest {
+            self.ramp_s
+        } else {
+            0.0
+        };
+        newmark::RotorForces::new(rotor, self.omega(), ramp_s)
+    }
+
+    /// The response from the recorded samples.
+    fn response(
+        &self,
+        t_s: Vec<f64>,
+        every: usize,
+        probes: Vec<ProbeSeries>,
+        stats: newmark::Stats,
+    ) -> TimeResponse {
+        TimeResponse {
+            t_s,
+            sample_dt_s: self.newmark.dt_s * every as f64,
+            probes,
+            stats,
+            speed_rpm: self.speed_rpm,
+        }
+    }
+}
+
+/// Records the initial state, then advances `steps` steps, recording every `every`-th.
+fn drive<S>(
+    s: &mut S,
+    steps: usize,
+    every: usize,
+    mut step: impl FnMut(&mut S) -> Result<(), SolveError>,
+    mut record: impl FnMut(&S),
+) -> Result<(), SolveError> {
+    record(s);
+    for k in 1..=steps {
+        step(s)?;
+        if k % every == 0 {
+            record(s);
+        }
+    }
+    Ok(())
 }

@@ -18,8 +18,8 @@
 //! tests and reported in docs/performance.md.
 
 use super::newmark::{
-    boundary_newton, invert_small, BoundaryStep, BoundaryWork, ForceState, NewmarkOptions, NonlinearForces,
-    Stats,
+    add_columns, boundary_newton, invert_small, BoundaryWork, Coefficients, ForceState, NewmarkOptions,
+    NonlinearForces, Stats,
 };
 use super::SolveError;
 use crate::model::BandMatrix;
@@ -155,8 +155,7 @@ pub struct ReducedNewmark<F: NonlinearForces> {
     red: Reduced,
     forces: F,
     opts: NewmarkOptions,
-    a0: f64,
-    a1: f64,
+    coef: Coefficients,
     /// K_eff^-1 M_r, K_eff^-1 D_r (row-major r x r) and K_eff^-1 f.
     p1: Vec<f64>,
     p2: Vec<f64>,
@@ -183,10 +182,8 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
                 detail: "force DOFs differ from the boundary".into(),
             });
         }
-        let dt = opts.dt_s;
-        let a0 = 1.0 / (opts.beta * dt * dt);
-        let a1 = opts.gamma / (opts.beta * dt);
-        let keff = &red.k + &red.m * a0 + &red.d * a1;
+        let coef = Coefficients::new(&opts);
+        let keff = &red.k + &red.m * coef.a0 + &red.d * coef.a1;
         let inv = keff.try_inverse().ok_or_else(|| SolveError::Numerical {
             what: "reduced Newmark",
             detail: "the reduced effective matrix is singular".into(),
@@ -212,8 +209,7 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
             red,
             forces,
             opts,
-            a0,
-            a1,
+            coef,
             p1,
             p2,
             g0,
@@ -294,18 +290,10 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
     pub fn step(&mut self, s: &mut ReducedState) -> Result<(), SolveError> {
         let r = s.q.len();
         let nb = self.red.boundary.len();
-        let dt = self.opts.dt_s;
-        let (beta, gamma) = (self.opts.beta, self.opts.gamma);
-        let (a0, a1) = (self.a0, self.a1);
-        let a2 = 1.0 / (beta * dt);
-        let a3 = 1.0 / (2.0 * beta) - 1.0;
-        let b2 = 1.0 - gamma / beta;
-        let b3 = dt * (1.0 - gamma / (2.0 * beta));
-        let t_new = s.t + dt;
+        let c = self.coef;
         let [pm, pd, w] = &mut self.buf_r;
         for i in 0..r {
-            pm[i] = a0 * s.q[i] + a2 * s.v[i] + a3 * s.a[i];
-            pd[i] = a1 * s.q[i] - b2 * s.v[i] - b3 * s.a[i];
+            (pm[i], pd[i]) = c.predictor(s.q[i], s.v[i], s.a[i]);
         }
         w.copy_from_slice(&self.g0);
         for i in 0..r {
@@ -314,21 +302,8 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
                 + r2.iter().zip(pd.iter()).map(|(a, b)| a * b).sum::<f64>();
         }
         if nb > 0 {
-            let bs = BoundaryStep {
-                zs: &self.zs,
-                zs_inv: &self.zs_inv,
-                w: &w[..nb],
-                u: &s.q[..nb],
-                v: &s.v[..nb],
-                a: &s.a[..nb],
-                a1,
-                b2,
-                b3,
-                dt,
-                t_prev: s.t,
-                t_new,
-                opts: &self.opts,
-            };
+            let prev = [&s.q[..nb], &s.v[..nb], &s.a[..nb]];
+            let bs = c.boundary_step(&self.zs, &self.zs_inv, &w[..nb], prev, s.t, &self.opts);
             boundary_newton(
                 &self.forces,
                 &self.red.boundary,
@@ -339,24 +314,12 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
                 &mut self.stats,
             )?;
         }
-        let f_final = &self.bnd.f_final;
-        for j in 0..nb {
-            let f = f_final[j];
-            if f != 0.0 {
-                for i in 0..r {
-                    w[i] += self.z[j * r + i] * f;
-                }
-            }
-        }
+        add_columns(w, &self.z, &self.bnd.f_final);
         for i in 0..r {
-            let dq = w[i] - s.q[i];
-            let vn = a1 * dq + b2 * s.v[i] + b3 * s.a[i];
-            let an = a0 * dq - a2 * s.v[i] - a3 * s.a[i];
-            s.v[i] = vn;
-            s.a[i] = an;
+            (s.v[i], s.a[i]) = c.update(w[i] - s.q[i], s.v[i], s.a[i]);
             s.q[i] = w[i];
         }
-        s.t = t_new;
+        s.t += c.dt;
         self.stats.steps += 1;
         Ok(())
     }

@@ -20,7 +20,9 @@
 //! error that names the time step and the reason, never a silent NaN.
 
 use super::SolveError;
-use crate::model::{BandLu, BandMatrix, Rotor, DOF_X, DOF_Y};
+/// The force interface lives with the model; the integrators consume it.
+pub use crate::model::forces::{ForceState, NoForces, NonlinearForces, RotorForces};
+use crate::model::{BandLu, BandMatrix};
 
 /// Where the integration starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,33 +31,6 @@ pub enum Start {
     Equilibrium,
     /// From u = 0, v = 0.
     Rest,
-}
-
-/// What the nonlinear force callback sees at one Newton iterate.
-pub struct ForceState<'a> {
-    pub t: f64,
-    /// Start of the step (for step-averaged quantities).
-    pub t_prev: f64,
-    pub u: &'a [f64],
-    pub v: &'a [f64],
-}
-
-/// Nonlinear forces on a fixed set of DOFs. `eval` adds the force on each of
-/// `dofs()` into `f` and, if asked, `K_t = -df/du` and `C_t = -df/dv` as dense
-/// n_s x n_s matrices (row-major) over those DOFs. It may read `u` and `v` only
-/// at its own DOFs: the integrator keeps the other entries stale during Newton.
-pub trait NonlinearForces {
-    fn dofs(&self) -> &[usize];
-    fn eval(&self, s: &ForceState, f: &mut [f64], kt: Option<&mut [f64]>, ct: Option<&mut [f64]>);
-}
-
-/// No nonlinear force at all (a linear system).
-pub struct NoForces;
-impl NonlinearForces for NoForces {
-    fn dofs(&self) -> &[usize] {
-        &[]
-    }
-    fn eval(&self, _: &ForceState, _: &mut [f64], _: Option<&mut [f64]>, _: Option<&mut [f64]>) {}
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -100,6 +75,80 @@ pub struct Stats {
     pub max_newton_iterations: usize,
 }
 
+/// The Newmark coefficients of one dt, shared by the band and the reduced
+/// integrator: `a_{n+1} = a0 (u - u_n) - a2 v_n - a3 a_n` and
+/// `v_{n+1} = a1 (u - u_n) + b2 v_n + b3 a_n`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Coefficients {
+    pub dt: f64,
+    pub a0: f64,
+    pub a1: f64,
+    pub a2: f64,
+    pub a3: f64,
+    pub b2: f64,
+    pub b3: f64,
+}
+
+impl Coefficients {
+    pub(crate) fn new(opts: &NewmarkOptions) -> Coefficients {
+        let dt = opts.dt_s;
+        let (beta, gamma) = (opts.beta, opts.gamma);
+        Coefficients {
+            dt,
+            a0: 1.0 / (beta * dt * dt),
+            a1: gamma / (beta * dt),
+            a2: 1.0 / (beta * dt),
+            a3: 1.0 / (2.0 * beta) - 1.0,
+            b2: 1.0 - gamma / beta,
+            b3: dt * (1.0 - gamma / (2.0 * beta)),
+        }
+    }
+
+    /// The predictor's parts at one DOF: `pm = a0 u + a2 v + a3 a` (times M)
+    /// and `pd = a1 u - b2 v - b3 a` (times D).
+    #[inline]
+    pub(crate) fn predictor(&self, u: f64, v: f64, a: f64) -> (f64, f64) {
+        (
+            self.a0 * u + self.a2 * v + self.a3 * a,
+            self.a1 * u - self.b2 * v - self.b3 * a,
+        )
+    }
+
+    /// Velocity and acceleration at the new time from the displacement increment.
+    #[inline]
+    pub(crate) fn update(&self, du: f64, v: f64, a: f64) -> (f64, f64) {
+        (
+            self.a1 * du + self.b2 * v + self.b3 * a,
+            self.a0 * du - self.a2 * v - self.a3 * a,
+        )
+    }
+
+    /// The condensed Newton's data for the step from `t_prev`.
+    #[inline]
+    pub(crate) fn boundary_step<'a>(
+        &'a self,
+        zs: &'a [f64],
+        zs_inv: &'a [f64],
+        w: &'a [f64],
+        prev: [&'a [f64]; 3],
+        t_prev: f64,
+        opts: &'a NewmarkOptions,
+    ) -> BoundaryStep<'a> {
+        BoundaryStep {
+            zs,
+            zs_inv,
+            w,
+            u: prev[0],
+            v: prev[1],
+            a: prev[2],
+            c: self,
+            t_prev,
+            t_new: t_prev + self.dt,
+            opts,
+        }
+    }
+}
+
 /// A prepared Newmark integrator for a fixed dt and speed.
 pub struct Newmark<'a, F: NonlinearForces> {
     m: &'a BandMatrix,
@@ -110,8 +159,7 @@ pub struct Newmark<'a, F: NonlinearForces> {
     /// Z = K_eff^-1 E, column j for nonlinear DOF j (n x n_s, column-major).
     z: Vec<f64>,
     opts: NewmarkOptions,
-    a0: f64,
-    a1: f64,
+    coef: Coefficients,
     pub stats: Stats,
     work: Work,
 }
@@ -157,12 +205,10 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
                 detail: "need beta > 0 and gamma >= 1/2".into(),
             });
         }
-        let dt = opts.dt_s;
-        let a0 = 1.0 / (opts.beta * dt * dt);
-        let a1 = opts.gamma / (opts.beta * dt);
+        let coef = Coefficients::new(&opts);
         let mut keff = k.clone();
-        keff.axpy(a0, m);
-        keff.axpy(a1, &d);
+        keff.axpy(coef.a0, m);
+        keff.axpy(coef.a1, &d);
         let lu = keff.lu()?;
         let n = m.n();
         let dofs = forces.dofs().to_vec();
@@ -201,8 +247,7 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
             forces,
             z,
             opts,
-            a0,
-            a1,
+            coef,
             stats: Stats::default(),
             work,
         })
@@ -244,50 +289,29 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
     /// Advances `s` by one step under the linear load `load` at the new time.
     pub fn step(&mut self, s: &mut State, load: &[f64]) -> Result<(), SolveError> {
         let n = s.u.len();
-        let dt = self.opts.dt_s;
-        let (beta, gamma) = (self.opts.beta, self.opts.gamma);
-        let (a0, a1) = (self.a0, self.a1);
-        let t_new = s.t + dt;
-        // a_{n+1} = a0 (u - u_n) - a2 v_n - a3 a_n,  v_{n+1} = a1 (u - u_n) + b2 v_n + b3 a_n.
-        let a2 = 1.0 / (beta * dt);
-        let a3 = 1.0 / (2.0 * beta) - 1.0;
-        let b2 = 1.0 - gamma / beta;
-        let b3 = dt * (1.0 - gamma / (2.0 * beta));
+        let c = self.coef;
+        let t_new = s.t + c.dt;
         let wk = &mut self.work;
         // Predictor: w = K_eff^-1 (F + M (a0 u_n + a2 v_n + a3 a_n) + D (a1 u_n - b2 v_n - b3 a_n)).
         for i in 0..n {
-            wk.pm[i] = a0 * s.u[i] + a2 * s.v[i] + a3 * s.a[i];
-            wk.pd[i] = a1 * s.u[i] - b2 * s.v[i] - b3 * s.a[i];
+            (wk.pm[i], wk.pd[i]) = c.predictor(s.u[i], s.v[i], s.a[i]);
         }
         wk.w.copy_from_slice(load);
         self.m.mul_vec_add(&wk.pm, &mut wk.w);
         self.d.mul_vec_add(&wk.pd, &mut wk.w);
         self.lu.solve_in_place(&mut wk.w)?;
         let dofs = self.forces.dofs();
-        let ns = dofs.len();
         wk.u.copy_from_slice(&wk.w);
-        if ns > 0 {
-            for (j, &dj) in dofs.iter().enumerate() {
-                wk.bw[j] = wk.w[dj];
-                wk.bu[j] = s.u[dj];
-                wk.bv[j] = s.v[dj];
-                wk.ba[j] = s.a[dj];
-            }
-            let bs = BoundaryStep {
-                zs: &wk.zs,
-                zs_inv: &wk.zs_inv,
-                w: &wk.bw,
-                u: &wk.bu,
-                v: &wk.bv,
-                a: &wk.ba,
-                a1,
-                b2,
-                b3,
-                dt,
-                t_prev: s.t,
-                t_new,
-                opts: &self.opts,
-            };
+        if !dofs.is_empty() {
+            wk.gather_boundary(dofs, s);
+            let bs = c.boundary_step(
+                &wk.zs,
+                &wk.zs_inv,
+                &wk.bw,
+                [&wk.bu, &wk.bv, &wk.ba],
+                s.t,
+                &self.opts,
+            );
             boundary_newton(
                 &self.forces,
                 dofs,
@@ -299,20 +323,10 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
             )?;
             // Full state u = w + Z f_s.
             wk.u.copy_from_slice(&wk.w);
-            for j in 0..ns {
-                let f = wk.bnd.f_final[j];
-                if f != 0.0 {
-                    let col = &self.z[j * n..(j + 1) * n];
-                    for i in 0..n {
-                        wk.u[i] += col[i] * f;
-                    }
-                }
-            }
+            add_columns(&mut wk.u, &self.z, &wk.bnd.f_final);
         }
         for i in 0..n {
-            let du = wk.u[i] - s.u[i];
-            wk.v[i] = a1 * du + b2 * s.v[i] + b3 * s.a[i];
-            wk.a[i] = a0 * du - a2 * s.v[i] - a3 * s.a[i];
+            (wk.v[i], wk.a[i]) = c.update(wk.u[i] - s.u[i], s.v[i], s.a[i]);
         }
         if !wk.u.iter().all(|x| x.is_finite()) {
             return Err(SolveError::Numerical {
@@ -326,6 +340,34 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
         std::mem::swap(&mut s.a, &mut wk.a);
         self.stats.steps += 1;
         Ok(())
+    }
+}
+
+impl Work {
+    /// Gathers the predictor and the previous state at the boundary DOFs.
+    #[inline]
+    fn gather_boundary(&mut self, dofs: &[usize], s: &State) {
+        for (j, &dj) in dofs.iter().enumerate() {
+            self.bw[j] = self.w[dj];
+            self.bu[j] = s.u[dj];
+            self.bv[j] = s.v[dj];
+            self.ba[j] = s.a[dj];
+        }
+    }
+}
+
+/// `x += sum_j f_j z_j` over the columns `z_j` (column-major, `x.len()` long)
+/// whose force is not zero.
+#[inline]
+pub(crate) fn add_columns(x: &mut [f64], z: &[f64], f: &[f64]) {
+    let n = x.len();
+    for (j, &fj) in f.iter().enumerate() {
+        if fj != 0.0 {
+            let col = &z[j * n..(j + 1) * n];
+            for i in 0..n {
+                x[i] += col[i] * fj;
+            }
+        }
     }
 }
 
@@ -367,10 +409,7 @@ pub(crate) struct BoundaryStep<'a> {
     pub u: &'a [f64],
     pub v: &'a [f64],
     pub a: &'a [f64],
-    pub a1: f64,
-    pub b2: f64,
-    pub b3: f64,
-    pub dt: f64,
+    pub c: &'a Coefficients,
     pub t_prev: f64,
     pub t_new: f64,
     pub opts: &'a NewmarkOptions,
@@ -391,46 +430,12 @@ pub(crate) fn boundary_newton<F: NonlinearForces>(
     let nb = dofs.len();
     let t_new = st.t_new;
     for j in 0..nb {
-        wk.us[j] = st.u[j] + st.dt * st.v[j];
+        wk.us[j] = st.u[j] + st.c.dt * st.v[j];
     }
     let mut last = (f64::INFINITY, f64::INFINITY);
     for it in 1..=st.opts.max_newton {
-        for (j, &dj) in dofs.iter().enumerate() {
-            ug[dj] = wk.us[j];
-            vg[dj] = st.a1 * (wk.us[j] - st.u[j]) + st.b2 * st.v[j] + st.b3 * st.a[j];
-        }
-        wk.kt.iter_mut().for_each(|v| *v = 0.0);
-        wk.ct.iter_mut().for_each(|v| *v = 0.0);
-        wk.fs.iter_mut().for_each(|v| *v = 0.0);
-        forces.eval(
-            &ForceState {
-                t: t_new,
-                t_prev: st.t_prev,
-                u: ug,
-                v: vg,
-            },
-            &mut wk.fs,
-            Some(&mut wk.kt),
-            Some(&mut wk.ct),
-        );
-        // S = K_t + a1 C_t (kept in kt); solve (Z_s^-1 + S) d = Z_s^-1 g.
-        for k in 0..nb * nb {
-            wk.kt[k] += st.a1 * wk.ct[k];
-        }
-        let mut gn = 0.0f64;
-        for r in 0..nb {
-            let zr = &st.zs[r * nb..(r + 1) * nb];
-            let zf: f64 = zr.iter().zip(&wk.fs).map(|(z, f)| z * f).sum();
-            wk.g[r] = wk.us[r] - st.w[r] - zf;
-            gn = gn.max(wk.g[r].abs());
-        }
-        for r in 0..nb {
-            let zi = &st.zs_inv[r * nb..(r + 1) * nb];
-            wk.rhs[r] = zi.iter().zip(&wk.g).map(|(a, b)| a * b).sum();
-            for c in 0..nb {
-                wk.jac[r * nb + c] = zi[c] + wk.kt[r * nb + c];
-            }
-        }
+        wk.eval_forces(forces, dofs, ug, vg, st);
+        let gn = wk.newton_system(st);
         if !solve_small(&mut wk.jac, &mut wk.rhs, nb) {
             return Err(SolveError::Numerical {
                 what: "Newmark",
@@ -453,11 +458,7 @@ pub(crate) fn boundary_newton<F: NonlinearForces>(
             });
         }
         if gn <= st.opts.tol_residual_m && dn <= st.opts.tol_increment_m {
-            // Forces at the final iterate to first order: f(u - d) = f + S d.
-            for r in 0..nb {
-                let sd: f64 = (0..nb).map(|c| wk.kt[r * nb + c] * wk.rhs[c]).sum();
-                wk.f_final[r] = wk.fs[r] + sd;
-            }
+            wk.final_forces();
             return Ok(());
         }
     }
@@ -468,6 +469,76 @@ pub(crate) fn boundary_newton<F: NonlinearForces>(
             st.opts.max_newton, last.0, last.1
         ),
     })
+}
+
+impl BoundaryWork {
+    /// Scatters the iterate `us` (and its Newmark velocity) into the global
+    /// scratch vectors and evaluates the forces and tangents there.
+    #[inline]
+    fn eval_forces<F: NonlinearForces>(
+        &mut self,
+        forces: &F,
+        dofs: &[usize],
+        ug: &mut [f64],
+        vg: &mut [f64],
+        st: &BoundaryStep,
+    ) {
+        let c = st.c;
+        for (j, &dj) in dofs.iter().enumerate() {
+            ug[dj] = self.us[j];
+            vg[dj] = c.a1 * (self.us[j] - st.u[j]) + c.b2 * st.v[j] + c.b3 * st.a[j];
+        }
+        self.kt.iter_mut().for_each(|v| *v = 0.0);
+        self.ct.iter_mut().for_each(|v| *v = 0.0);
+        self.fs.iter_mut().for_each(|v| *v = 0.0);
+        forces.eval(
+            &ForceState {
+                t: st.t_new,
+                t_prev: st.t_prev,
+                u: ug,
+                v: vg,
+            },
+            &mut self.fs,
+            Some(&mut self.kt),
+            Some(&mut self.ct),
+        );
+    }
+
+    /// The residual `g = u_s - w_s - Z_s f_s` and the system
+    /// `(Z_s^-1 + S) d = Z_s^-1 g` with `S = K_t + a1 C_t` (kept in `kt`);
+    /// returns max |g|.
+    #[inline]
+    fn newton_system(&mut self, st: &BoundaryStep) -> f64 {
+        let nb = self.us.len();
+        for k in 0..nb * nb {
+            self.kt[k] += st.c.a1 * self.ct[k];
+        }
+        let mut gn = 0.0f64;
+        for r in 0..nb {
+            let zr = &st.zs[r * nb..(r + 1) * nb];
+            let zf: f64 = zr.iter().zip(&self.fs).map(|(z, f)| z * f).sum();
+            self.g[r] = self.us[r] - st.w[r] - zf;
+            gn = gn.max(self.g[r].abs());
+        }
+        for r in 0..nb {
+            let zi = &st.zs_inv[r * nb..(r + 1) * nb];
+            self.rhs[r] = zi.iter().zip(&self.g).map(|(a, b)| a * b).sum();
+            for c in 0..nb {
+                self.jac[r * nb + c] = zi[c] + self.kt[r * nb + c];
+            }
+        }
+        gn
+    }
+
+    /// Forces at the final iterate to first order: f(u - d) = f + S d.
+    #[inline]
+    fn final_forces(&mut self) {
+        let nb = self.us.len();
+        for r in 0..nb {
+            let sd: f64 = (0..nb).map(|c| self.kt[r * nb + c] * self.rhs[c]).sum();
+            self.f_final[r] = self.fs[r] + sd;
+        }
+    }
 }
 
 /// Inverse of a small dense row-major n x n matrix, column by column with
@@ -531,161 +602,6 @@ pub(crate) fn solve_small(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
         b[k] = (b[k] - acc) / row[k];
     }
     true
-}
-
-#[cfg(test)]
-mod small_tests {
-    #[test]
-    fn small_solver_should_match_nalgebra_on_a_matrix_that_needs_pivoting() {
-        let n = 12;
-        let mut st = 11u64;
-        let mut rnd = || {
-            st = st
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
-        let a: Vec<f64> = (0..n * n)
-            .map(|k| if k % (n + 1) == 0 { 1e-6 * rnd() } else { rnd() })
-            .collect();
-        let b: Vec<f64> = (0..n).map(|_| rnd()).collect();
-        let (mut a2, mut x) = (a.clone(), b.clone());
-        assert!(super::solve_small(&mut a2, &mut x, n));
-        let am = nalgebra::DMatrix::from_row_slice(n, n, &a);
-        let xr = am.lu().solve(&nalgebra::DVector::from_vec(b)).unwrap();
-        for i in 0..n {
-            assert!((x[i] - xr[i]).abs() < 1e-9 * xr.amax(), "{i}");
-        }
-    }
-}
-
-/// The rotor's nonlinear forces over its nonlinear DOFs: bearing contacts
-/// (with the cage turning), the full gear mesh (time-varying stiffness,
-/// transmission error, backlash, step-averaged friction, unbalance) and the
-/// die extrusion force (times a load ramp).
-pub struct RotorForces<'a> {
-    rotor: &'a Rotor,
-    dofs: Vec<usize>,
-    pub omega: f64,
-    /// Die force ramp: full load after this time [s] (0 = no ramp).
-    pub ramp_s: f64,
-    /// The die's resultant tabulated over +-2 mm of eccentricity (1 um steps).
-    die_table: Option<crate::model::die::DieTable>,
-}
-
-impl<'a> RotorForces<'a> {
-    pub fn new(rotor: &'a Rotor, omega: f64, ramp_s: f64) -> Self {
-        let mut dofs = Vec::new();
-        for (bi, b) in rotor.bearings.iter().enumerate() {
-            if let (Some(px), Some(py)) = (rotor.dofs.pedestal(bi, 0), rotor.dofs.pedestal(bi, 1)) {
-                dofs.extend([
-                    rotor.dofs.node(b.node, DOF_X),
-                    rotor.dofs.node(b.node, DOF_Y),
-                    px,
-                    py,
-                ]);
-            }
-        }
-        if let Some(g) = &rotor.gear {
-            dofs.extend([rotor.dofs.node(g.node, DOF_X), rotor.dofs.node(g.node, DOF_Y)]);
-        }
-        if let Some(d) = &rotor.die {
-            dofs.extend([rotor.dofs.node(d.node, DOF_X), rotor.dofs.node(d.node, DOF_Y)]);
-        }
-        let die_table = rotor.die.as_ref().map(|d| {
-            crate::model::die::DieTable::new(d, d.eccentricity_m - 2e-3, d.eccentricity_m + 2e-3, 1e-6)
-        });
-        RotorForces {
-            rotor,
-            dofs,
-            omega,
-            ramp_s,
-            die_table,
-        }
-    }
-
-    fn ramp(&self, t: f64) -> f64 {
-        if self.ramp_s > 0.0 && t < self.ramp_s {
-            let x = t / self.ramp_s;
-            x * x * (3.0 - 2.0 * x)
-        } else {
-            1.0
-        }
-    }
-}
-
-impl NonlinearForces for RotorForces<'_> {
-    fn dofs(&self) -> &[usize] {
-        &self.dofs
-    }
-
-    fn eval(&self, s: &ForceState, f: &mut [f64], mut kt: Option<&mut [f64]>, mut ct: Option<&mut [f64]>) {
-        let r = self.rotor;
-        let ns = self.dofs.len();
-        let mut off = 0;
-        let add_k =
-            |kt: &mut Option<&mut [f64]>, rows: &[usize], cols: &[usize], m: &[[f64; 2]; 2], scale: f64| {
-                if let Some(k) = kt.as_deref_mut() {
-                    for (a, &ri) in rows.iter().enumerate() {
-                        for (b, &ci) in cols.iter().enumerate() {
-                            k[ri * ns + ci] += scale * m[a][b];
-                        }
-                    }
-                }
-            };
-        for (bi, b) in r.bearings.iter().enumerate() {
-            if r.dofs.pedestal(bi, 0).is_none() {
-                continue;
-            }
-            let (sx, sy, px, py) = (
-                s.u[self.dofs[off]],
-                s.u[self.dofs[off + 1]],
-                s.u[self.dofs[off + 2]],
-                s.u[self.dofs[off + 3]],
-            );
-            let cage = b.contact.cage_speed(self.omega) * s.t;
-            let cf = b.contact.force(sx - px, sy - py, cage);
-            f[off] += cf.fx;
-            f[off + 1] += cf.fy;
-            f[off + 2] -= cf.fx;
-            f[off + 3] -= cf.fy;
-            let kk = [[cf.kxx, cf.kxy], [cf.kxy, cf.kyy]];
-            let (sh, pe) = ([off, off + 1], [off + 2, off + 3]);
-            add_k(&mut kt, &sh, &sh, &kk, 1.0);
-            add_k(&mut kt, &pe, &pe, &kk, 1.0);
-            add_k(&mut kt, &sh, &pe, &kk, -1.0);
-            add_k(&mut kt, &pe, &sh, &kk, -1.0);
-            off += 4;
-        }
-        if let Some(g) = &r.gear {
-            let (ix, iy) = (self.dofs[off], self.dofs[off + 1]);
-            let lambda = super::super::model::GearMesh::friction_sign_average(
-                g.phase(self.omega, s.t_prev),
-                g.phase(self.omega, s.t),
-            );
-            let mf = g.force(s.u[ix], s.u[iy], s.v[ix], s.v[iy], s.t, self.omega, lambda, true);
-            f[off] += mf.fx;
-            f[off + 1] += mf.fy;
-            let idx = [off, off + 1];
-            add_k(&mut kt, &idx, &idx, &mf.k, 1.0);
-            add_k(&mut ct, &idx, &idx, &mf.c, 1.0);
-            off += 2;
-        }
-        if let Some(d) = &r.die {
-            let (ix, iy) = (self.dofs[off], self.dofs[off + 1]);
-            let scale = self.ramp(s.t);
-            let df = d.force_with(s.u[ix], s.u[iy], |e| {
-                self.die_table
-                    .as_ref()
-                    .and_then(|t| t.get(e))
-                    .unwrap_or_else(|| d.local_force(e))
-            });
-            f[off] += scale * df.fx;
-            f[off + 1] += scale * df.fy;
-            let idx = [off, off + 1];
-            add_k(&mut kt, &idx, &idx, &df.k, scale);
-        }
-    }
 }
 
 #[cfg(test)]

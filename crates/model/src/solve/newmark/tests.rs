@@ -2,7 +2,7 @@
 //! the observed order of convergence, and energy conservation.
 
 use super::*;
-use crate::model::{NodeIndex, DOF_X, DOF_Y};
+use crate::model::{NodeIndex, Rotor, DOF_X, DOF_Y};
 use nalgebra::Complex;
 
 fn rotor(sets: &[&str]) -> Rotor {
@@ -234,4 +234,27 @@ fn condensed_newton_should_match_an_assembled_linear_spring() {
         a.stats.max_newton_iterations <= 2,
         "a linear force converges in one Newton step"
     );
+}
+
+#[test]
+fn small_solver_should_match_nalgebra_on_a_matrix_that_needs_pivoting() {
+    let n = 12;
+    let mut st = 11u64;
+    let mut rnd = || {
+        st = st
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let a: Vec<f64> = (0..n * n)
+        .map(|k| if k % (n + 1) == 0 { 1e-6 * rnd() } else { rnd() })
+        .collect();
+    let b: Vec<f64> = (0..n).map(|_| rnd()).collect();
+    let (mut a2, mut x) = (a.clone(), b.clone());
+    assert!(solve_small(&mut a2, &mut x, n));
+    let am = nalgebra::DMatrix::from_row_slice(n, n, &a);
+    let xr = am.lu().solve(&nalgebra::DVector::from_vec(b)).unwrap();
+    for i in 0..n {
+        assert!((x[i] - xr[i]).abs() < 1e-9 * xr.amax(), "{i}");
+    }
 }

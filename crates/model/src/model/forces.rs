@@ -1,0 +1,336 @@
+//! The nonlinear forces of the model, seen by the time integrators through
+//! [`NonlinearForces`]: a fixed list of DOFs and the forces on them with
+//! their tangents.
+//!
+//! Each nonlinear element kind (the Hertz contact of a bearing, the gear
+//! mesh, the die extrusion) implements [`NonlinearElement`]: it owns a block
+//! of consecutive DOFs in the list and adds its force and tangent into that
+//! block. [`RotorForces`] walks its [`NonlinearPart`]s in a fixed order, with
+//! a `match` per element (no virtual call, no allocation per evaluation).
+
+use super::die::DieTable;
+use super::{Bearing, Die, DofMap, GearMesh, Rotor, DOF_X, DOF_Y};
+
+/// What the nonlinear force callback sees at one Newton iterate.
+pub struct ForceState<'a> {
+    pub t: f64,
+    /// Start of the step (for step-averaged quantities).
+    pub t_prev: f64,
+    pub u: &'a [f64],
+    pub v: &'a [f64],
+}
+
+/// Nonlinear forces on a fixed set of DOFs. `eval` adds the force on each of
+/// `dofs()` into `f` and, if asked, `K_t = -df/du` and `C_t = -df/dv` as dense
+/// n_s x n_s matrices (row-major) over those DOFs. It may read `u` and `v` only
+/// at its own DOFs: the integrator keeps the other entries stale during Newton.
+pub trait NonlinearForces {
+    fn dofs(&self) -> &[usize];
+    fn eval(&self, s: &ForceState, f: &mut [f64], kt: Option<&mut [f64]>, ct: Option<&mut [f64]>);
+}
+
+/// No nonlinear force at all (a linear system).
+pub struct NoForces;
+impl NonlinearForces for NoForces {
+    fn dofs(&self) -> &[usize] {
+        &[]
+    }
+    fn eval(&self, _: &ForceState, _: &mut [f64], _: Option<&mut [f64]>, _: Option<&mut [f64]>) {}
+}
+
+/// The operating conditions every nonlinear element sees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceContext {
+    /// Spin speed [rad/s].
+    pub omega: f64,
+    /// Time now and at the start of the step [s].
+    pub t: f64,
+    pub t_prev: f64,
+    /// Factor on the process (die) load, for a load ramp.
+    pub load_scale: f64,
+}
+
+/// One element's block of the condensed force vector and tangents: DOFs
+/// `off..off + n` of the `ns` nonlinear DOFs.
+pub struct ForceBlock<'a, 'b, 'c> {
+    s: &'a ForceState<'a>,
+    /// Global index of each of the `ns` nonlinear DOFs.
+    dofs: &'a [usize],
+    off: usize,
+    ns: usize,
+    f: &'a mut [f64],
+    kt: &'a mut Option<&'b mut [f64]>,
+    ct: &'a mut Option<&'c mut [f64]>,
+}
+
+impl ForceBlock<'_, '_, '_> {
+    /// Global DOF of local DOF `i` of the block.
+    #[inline]
+    pub fn dof(&self, i: usize) -> usize {
+        self.dofs[self.off + i]
+    }
+    /// Displacement and velocity at local DOF `i`.
+    #[inline]
+    pub fn u(&self, i: usize) -> f64 {
+        self.s.u[self.dof(i)]
+    }
+    #[inline]
+    pub fn v(&self, i: usize) -> f64 {
+        self.s.v[self.dof(i)]
+    }
+    /// Adds `value` to the force on local DOF `i`.
+    #[inline]
+    pub fn add_f(&mut self, i: usize, value: f64) {
+        self.f[self.off + i] += value;
+    }
+    /// Subtracts `value` from the force on local DOF `i`.
+    #[inline]
+    pub fn sub_f(&mut self, i: usize, value: f64) {
+        self.f[self.off + i] -= value;
+    }
+    /// Adds `scale * m` to K_t on local rows `rows`, columns `cols` (if K_t is wanted).
+    #[inline]
+    pub fn add_k(&mut self, rows: [usize; 2], cols: [usize; 2], m: &[[f64; 2]; 2], scale: f64) {
+        add_block(self.kt, self.off, self.ns, rows, cols, m, scale);
+    }
+    /// Adds `scale * m` to C_t likewise.
+    #[inline]
+    pub fn add_c(&mut self, rows: [usize; 2], cols: [usize; 2], m: &[[f64; 2]; 2], scale: f64) {
+        add_block(self.ct, self.off, self.ns, rows, cols, m, scale);
+    }
+}
+
+#[inline]
+fn add_block(
+    t: &mut Option<&mut [f64]>,
+    off: usize,
+    ns: usize,
+    rows: [usize; 2],
+    cols: [usize; 2],
+    m: &[[f64; 2]; 2],
+    scale: f64,
+) {
+    if let Some(k) = t.as_deref_mut() {
+        for (a, &ri) in rows.iter().enumerate() {
+            for (b, &ci) in cols.iter().enumerate() {
+                k[(off + ri) * ns + off + ci] += scale * m[a][b];
+            }
+        }
+    }
+}
+
+/// A nonlinear element: the DOFs it acts on and its force and tangent there.
+pub trait NonlinearElement {
+    /// Its global DOFs in block order, or None when it does not act in this
+    /// model (a bearing on a linear support). `index` is its position among
+    /// the elements of its kind.
+    fn force_dofs(&self, map: &DofMap, index: usize) -> Option<Vec<usize>>;
+    /// Adds its force, `K_t` and `C_t` into its block.
+    fn add_force(&self, ctx: &ForceContext, out: &mut ForceBlock);
+}
+
+/// Hertz contact between the shaft node and the pedestal of a bearing:
+/// block `[x, y, pedestal x, pedestal y]`, the cage turning at its own speed.
+impl NonlinearElement for Bearing {
+    fn force_dofs(&self, map: &DofMap, index: usize) -> Option<Vec<usize>> {
+        let (px, py) = (map.pedestal(index, 0)?, map.pedestal(index, 1)?);
+        Some(vec![
+            map.node(self.node, DOF_X),
+            map.node(self.node, DOF_Y),
+            px,
+            py,
+        ])
+    }
+
+    #[inline]
+    fn add_force(&self, ctx: &ForceContext, out: &mut ForceBlock) {
+        let (sx, sy, px, py) = (out.u(0), out.u(1), out.u(2), out.u(3));
+        let cage = self.contact.cage_speed(ctx.omega) * ctx.t;
+        let cf = self.contact.force(sx - px, sy - py, cage);
+        out.add_f(0, cf.fx);
+        out.add_f(1, cf.fy);
+        out.sub_f(2, cf.fx);
+        out.sub_f(3, cf.fy);
+        let kk = [[cf.kxx, cf.kxy], [cf.kxy, cf.kyy]];
+        let (sh, pe) = ([0, 1], [2, 3]);
+        out.add_k(sh, sh, &kk, 1.0);
+        out.add_k(pe, pe, &kk, 1.0);
+        out.add_k(sh, pe, &kk, -1.0);
+        out.add_k(pe, sh, &kk, -1.0);
+    }
+}
+
+/// The full gear mesh on the gear node's `[x, y]`: time-varying stiffness,
+/// transmission error, backlash, friction averaged over the step, unbalance.
+impl NonlinearElement for GearMesh {
+    fn force_dofs(&self, map: &DofMap, _: usize) -> Option<Vec<usize>> {
+        Some(vec![map.node(self.node, DOF_X), map.node(self.node, DOF_Y)])
+    }
+
+    #[inline]
+    fn add_force(&self, ctx: &ForceContext, out: &mut ForceBlock) {
+        let lambda =
+            GearMesh::friction_sign_average(self.phase(ctx.omega, ctx.t_prev), self.phase(ctx.omega, ctx.t));
+        let mf = self.force(
+            out.u(0),
+            out.u(1),
+            out.v(0),
+            out.v(1),
+            ctx.t,
+            ctx.omega,
+            lambda,
+            true,
+        );
+        out.add_f(0, mf.fx);
+        out.add_f(1, mf.fy);
+        out.add_k([0, 1], [0, 1], &mf.k, 1.0);
+        out.add_c([0, 1], [0, 1], &mf.c, 1.0);
+    }
+}
+
+/// The die extrusion on the die node's `[x, y]`, its local resultant read
+/// from a table where it has one, times the load scale.
+#[derive(Debug, Clone)]
+pub struct Extrusion<'a> {
+    pub die: &'a Die,
+    pub table: Option<DieTable>,
+}
+
+impl<'a> Extrusion<'a> {
+    /// The die with its resultant tabulated over +-2 mm of eccentricity (1 um steps).
+    pub fn tabulated(die: &'a Die) -> Extrusion<'a> {
+        let table = DieTable::new(die, die.eccentricity_m - 2e-3, die.eccentricity_m + 2e-3, 1e-6);
+        Extrusion {
+            die,
+            table: Some(table),
+        }
+    }
+}
+
+impl NonlinearElement for Extrusion<'_> {
+    fn force_dofs(&self, map: &DofMap, _: usize) -> Option<Vec<usize>> {
+        Some(vec![
+            map.node(self.die.node, DOF_X),
+            map.node(self.die.node, DOF_Y),
+        ])
+    }
+
+    #[inline]
+    fn add_force(&self, ctx: &ForceContext, out: &mut ForceBlock) {
+        let d = self.die;
+        let scale = ctx.load_scale;
+        let df = d.force_with(out.u(0), out.u(1), |e| {
+            self.table
+                .as_ref()
+                .and_then(|t| t.get(e))
+                .unwrap_or_else(|| d.local_force(e))
+        });
+        out.add_f(0, scale * df.fx);
+        out.add_f(1, scale * df.fy);
+        out.add_k([0, 1], [0, 1], &df.k, scale);
+    }
+}
+
+/// One nonlinear element of the rotor, by kind, with the size of its block.
+#[derive(Debug, Clone)]
+pub enum NonlinearPart<'a> {
+    Contact(&'a Bearing),
+    Mesh(&'a GearMesh),
+    Extrusion(Extrusion<'a>),
+}
+
+impl NonlinearPart<'_> {
+    #[inline]
+    fn add_force(&self, ctx: &ForceContext, out: &mut ForceBlock) {
+        match self {
+            NonlinearPart::Contact(b) => b.add_force(ctx, out),
+            NonlinearPart::Mesh(g) => g.add_force(ctx, out),
+            NonlinearPart::Extrusion(d) => d.add_force(ctx, out),
+        }
+    }
+}
+
+/// The rotor's nonlinear forces over its nonlinear DOFs: bearing contacts
+/// (with the cage turning), the full gear mesh (time-varying stiffness,
+/// transmission error, backlash, step-averaged friction, unbalance) and the
+/// die extrusion force (times a load ramp), in that order.
+pub struct RotorForces<'a> {
+    dofs: Vec<usize>,
+    /// The elements with the offset of each one's block in `dofs`.
+    parts: Vec<(usize, NonlinearPart<'a>)>,
+    pub omega: f64,
+    /// Die force ramp: full load after this time [s] (0 = no ramp).
+    pub ramp_s: f64,
+}
+
+impl<'a> RotorForces<'a> {
+    pub fn new(rotor: &'a Rotor, omega: f64, ramp_s: f64) -> Self {
+        let mut dofs = Vec::new();
+        let mut parts = Vec::new();
+        let mut push = |part: NonlinearPart<'a>, d: Option<Vec<usize>>| {
+            if let Some(d) = d {
+                parts.push((dofs.len(), part));
+                dofs.extend(d);
+            }
+        };
+        for (bi, b) in rotor.bearings.iter().enumerate() {
+            push(NonlinearPart::Contact(b), b.force_dofs(&rotor.dofs, bi));
+        }
+        if let Some(g) = &rotor.gear {
+            push(NonlinearPart::Mesh(g), g.force_dofs(&rotor.dofs, 0));
+        }
+        if let Some(d) = &rotor.die {
+            let ex = Extrusion::tabulated(d);
+            let dd = ex.force_dofs(&rotor.dofs, 0);
+            push(NonlinearPart::Extrusion(ex), dd);
+        }
+        RotorForces {
+            dofs,
+            parts,
+            omega,
+            ramp_s,
+        }
+    }
+
+    /// The elements in block order, with the offset of each one's block.
+    pub fn parts(&self) -> &[(usize, NonlinearPart<'a>)] {
+        &self.parts
+    }
+
+    fn ramp(&self, t: f64) -> f64 {
+        if self.ramp_s > 0.0 && t < self.ramp_s {
+            let x = t / self.ramp_s;
+            x * x * (3.0 - 2.0 * x)
+        } else {
+            1.0
+        }
+    }
+}
+
+impl NonlinearForces for RotorForces<'_> {
+    fn dofs(&self) -> &[usize] {
+        &self.dofs
+    }
+
+    fn eval(&self, s: &ForceState, f: &mut [f64], mut kt: Option<&mut [f64]>, mut ct: Option<&mut [f64]>) {
+        let ctx = ForceContext {
+            omega: self.omega,
+            t: s.t,
+            t_prev: s.t_prev,
+            load_scale: self.ramp(s.t),
+        };
+        let ns = self.dofs.len();
+        for (off, part) in &self.parts {
+            let mut out = ForceBlock {
+                s,
+                dofs: &self.dofs,
+                off: *off,
+                ns,
+                f,
+                kt: &mut kt,
+                ct: &mut ct,
+            };
+            part.add_force(&ctx, &mut out);
+        }
+    }
+}
