@@ -46,7 +46,53 @@ pub struct ContactForce {
     pub loaded_balls: u32,
 }
 
+impl Bearing {
+    /// Bearing 1 of the paper (6412, 19 balls) at node 2 on its pedestal.
+    ///
+    /// ```
+    /// use rotortwin_model::model::Bearing;
+    /// let b = Bearing::example();
+    /// // Inside the clearance no ball is loaded; beyond it the force pushes back.
+    /// assert_eq!(b.contact.force(5e-6, 0.0, 0.0).loaded_balls, 0);
+    /// assert!(b.contact.force(50e-6, 0.0, 0.0).fx < 0.0);
+    /// ```
+    pub fn example() -> Bearing {
+        Bearing {
+            number: 1,
+            node: NodeIndex::from_paper(2).expect("node 2"),
+            designation: "6412".into(),
+            stiffness_n_per_m: 1e8,
+            damping_ns_per_m: 2e3,
+            pedestal_mass_kg: 20.0,
+            contact: HertzContact::example(),
+        }
+    }
+}
+
 impl HertzContact {
+    /// The contact of the 6412 bearing (Table 2): 19 balls, C_b = 8.05e9 N/m^1.5,
+    /// 10 um clearance.
+    ///
+    /// ```
+    /// use rotortwin_model::model::HertzContact;
+    /// let c = HertzContact::example();
+    /// // Reference figure: 8.19e3 N at 50 um (1 %).
+    /// let f = c.force(50e-6, 0.0, 0.0);
+    /// assert!((f.fx.hypot(f.fy) / 8.19e3 - 1.0).abs() < 0.01);
+    /// // Cage speed omega r / (R_b + r) (Eq 6).
+    /// assert!((c.cage_speed(1.0) - 40.65 / (55.55 + 40.65)).abs() < 1e-15);
+    /// ```
+    pub fn example() -> HertzContact {
+        HertzContact {
+            ball_count: 19,
+            contact_stiffness: 8.05e9,
+            exponent: 1.5,
+            clearance_m: 10e-6,
+            outer_race_radius_m: 55.55e-3,
+            inner_race_radius_m: 40.65e-3,
+        }
+    }
+
     /// Cage angular speed for an inner-ring speed (Eq 6): omega_cage = omega r / (R_b + r).
     pub fn cage_speed(&self, omega_inner: f64) -> f64 {
         omega_inner * self.inner_race_radius_m / (self.outer_race_radius_m + self.inner_race_radius_m)

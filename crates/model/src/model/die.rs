@@ -103,6 +103,39 @@ const GL_W: [f64; 12] = [
 ];
 
 impl Die {
+    /// The paper's die and one roller (section 2.3, with the note's 50 MPa plateau),
+    /// at node 19.
+    ///
+    /// ```
+    /// use rotortwin_model::model::Die;
+    /// let d = Die::example();
+    /// // Nip gap r_h - e - r_r = 0.21 - 0.1 - 0.103 m = 7 mm.
+    /// assert!((d.gap(0.0, 0.1) - 0.007).abs() < 1e-12);
+    /// // The compression zone ends where the density ratio is 1.
+    /// let lf = d.local_force(0.1);
+    /// assert!((d.density_ratio(lf.theta_max_rad, 0.1) - 1.0).abs() < 1e-9);
+    /// ```
+    pub fn example() -> Die {
+        Die {
+            node: super::NodeIndex::from_paper(19).expect("node 19"),
+            eccentricity_m: 0.1,
+            inner_radius_m: 0.21,
+            roller_radius_m: 0.103,
+            compressed_thickness_m: 0.004,
+            feed_thickness_m: 0.02,
+            width_m: 0.12,
+            pressure_coefficient_pa: 1e4,
+            pressure_exponent: 3.0,
+            pressure_law: PressureLaw::Plateau,
+            plateau_pressure_pa: 50e6,
+            friction_coefficient: 0.3,
+            gap_form: GapForm::Physical,
+            force_direction: DieForceDirection::TowardNip,
+            roller_angles_rad: vec![std::f64::consts::PI],
+            process_damping_ns_per_m: 0.0,
+        }
+    }
+
     /// Gap between roller and die at angle `theta` from the nip, eccentricity `e`.
     pub fn gap(&self, theta: f64, e: f64) -> f64 {
         let (s, c) = theta.sin_cos();
@@ -172,35 +205,63 @@ impl Die {
 
     /// The resultant of Eqs 21 and 23 in the local frame at eccentricity `e`.
     pub fn local_force(&self, e: f64) -> LocalForce {
-        let (d, h, b, rh) = (
-            self.compressed_thickness_m,
-            self.feed_thickness_m,
-            self.width_m,
-            self.inner_radius_m,
-        );
+        let (d, h) = (self.compressed_thickness_m, self.feed_thickness_m);
         // theta_max: gamma = 1, i.e. g = d + h. No contact if the nip gap exceeds that.
         let Some(th_max) = self.angle_for_gap(d + h, e) else {
             return LocalForce::default();
         };
-        let plateau = self.pressure_law == PressureLaw::Plateau;
-        // gamma_t where P' = P_t (Eq 22); theta_t = 0 if P' never reaches P_t.
-        let th_t = if plateau {
-            let gt = ((self.plateau_pressure_pa * (rh - d) / rh) / self.pressure_coefficient_pa).ln()
-                / self.pressure_exponent
-                + 1.0;
-            if gt <= 1.0 {
-                th_max
-            } else {
-                self.angle_for_gap(d + h / gt, e).unwrap_or(0.0).min(th_max)
-            }
+        let th_t = self.plateau_end(e, th_max);
+        let mut r = self.exponential_zone(e, th_t, th_max);
+        // The same test as the quadrature's (`half > 0`), to the bit.
+        if 0.5 * (th_max - th_t) > 0.0 {
+            self.add_moving_limits(e, th_t, th_max, &mut r);
+        }
+        if self.pressure_law == PressureLaw::Plateau && th_t > 0.0 {
+            self.add_plateau_zone(e, th_t, &mut r);
+        }
+        let [fx, fy, dfx, dfy] = r;
+        let mu = self.friction_coefficient;
+        LocalForce {
+            fx: fx + mu * fy,
+            fy: fy + mu * fx,
+            dfx_de: dfx + mu * dfy,
+            dfy_de: dfy + mu * dfx,
+            theta_t_rad: th_t,
+            theta_max_rad: th_max,
+        }
+    }
+
+    /// theta_t, where P' reaches the plateau P_t (Eq 22, gamma_t where P' = P_t):
+    /// 0 if P' never reaches P_t or without a plateau, theta_max if it is reached at once.
+    #[inline]
+    fn plateau_end(&self, e: f64, th_max: f64) -> f64 {
+        let (d, h, rh) = (
+            self.compressed_thickness_m,
+            self.feed_thickness_m,
+            self.inner_radius_m,
+        );
+        if self.pressure_law != PressureLaw::Plateau {
+            return 0.0;
+        }
+        let gt = ((self.plateau_pressure_pa * (rh - d) / rh) / self.pressure_coefficient_pa).ln()
+            / self.pressure_exponent
+            + 1.0;
+        if gt <= 1.0 {
+            th_max
         } else {
-            0.0
-        };
-        // Exponential zone by Gauss-Legendre on [th_t, th_max]; dP'/de inside.
+            self.angle_for_gap(d + h / gt, e).unwrap_or(0.0).min(th_max)
+        }
+    }
+
+    /// (F_cx, F_cy, dF_cx/de, dF_cy/de) of the exponential zone [th_t, th_max]
+    /// by 24-point Gauss-Legendre, with dP'/de inside the integral.
+    #[inline]
+    fn exponential_zone(&self, e: f64, th_t: f64, th_max: f64) -> [f64; 4] {
+        let (d, h) = (self.compressed_thickness_m, self.feed_thickness_m);
         let (mut fx, mut fy, mut dfx, mut dfy) = (0.0, 0.0, 0.0, 0.0);
         let half = 0.5 * (th_max - th_t);
         let mid = 0.5 * (th_max + th_t);
-        let c_exp = b * (rh - d);
+        let c_exp = self.exponential_factor();
         if half > 0.0 {
             for i in 0..24 {
                 let (x, w) = if i < 12 {
@@ -227,43 +288,52 @@ impl Die {
                 dfy += ww * dp_de * s;
             }
         }
-        // Moving limits (Leibniz): d/de int_{t}^{m} f = f(m) m' - f(t) t' + int df/de.
-        let dth = |th: f64| {
-            let (dg_dth, dg_de) = self.gap_derivatives(th, e);
-            if dg_dth.abs() > 1e-300 {
-                -dg_de / dg_dth
-            } else {
-                0.0
-            }
-        };
-        if half > 0.0 {
-            let pm = self.pressure(1.0);
-            let dm = dth(th_max);
-            dfx += c_exp * pm * th_max.cos() * dm;
-            dfy += c_exp * pm * th_max.sin() * dm;
-            let pt = self.pressure(h / (self.gap(th_t, e) - d));
-            let dt = if th_t > 0.0 { dth(th_t) } else { 0.0 };
-            dfx -= c_exp * pt * th_t.cos() * dt;
-            dfy -= c_exp * pt * th_t.sin() * dt;
+        [fx, fy, dfx, dfy]
+    }
+
+    /// b (r_h - d), the factor of P' in the exponential zone's integrand.
+    #[inline]
+    fn exponential_factor(&self) -> f64 {
+        self.width_m * (self.inner_radius_m - self.compressed_thickness_m)
+    }
+
+    /// d theta / d e along a line of constant gap through `th` (implicit function).
+    #[inline]
+    fn limit_rate(&self, th: f64, e: f64) -> f64 {
+        let (dg_dth, dg_de) = self.gap_derivatives(th, e);
+        if dg_dth.abs() > 1e-300 {
+            -dg_de / dg_dth
+        } else {
+            0.0
         }
-        // Plateau zone [0, th_t]: exact integral of b r_h P_t (cos, sin).
-        if plateau && th_t > 0.0 {
-            let pt = self.plateau_pressure_pa * b * rh;
-            let dt = dth(th_t);
-            fx += pt * th_t.sin();
-            fy += pt * (1.0 - th_t.cos());
-            dfx += pt * th_t.cos() * dt;
-            dfy += pt * th_t.sin() * dt;
-        }
-        let mu = self.friction_coefficient;
-        LocalForce {
-            fx: fx + mu * fy,
-            fy: fy + mu * fx,
-            dfx_de: dfx + mu * dfy,
-            dfy_de: dfy + mu * dfx,
-            theta_t_rad: th_t,
-            theta_max_rad: th_max,
-        }
+    }
+
+    /// The exponential zone's moving limits (Leibniz):
+    /// d/de int_{t}^{m} f = f(m) m' - f(t) t' + int df/de; adds the first two terms.
+    #[inline]
+    fn add_moving_limits(&self, e: f64, th_t: f64, th_max: f64, r: &mut [f64; 4]) {
+        let (d, h) = (self.compressed_thickness_m, self.feed_thickness_m);
+        let c_exp = self.exponential_factor();
+        let pm = self.pressure(1.0);
+        let dm = self.limit_rate(th_max, e);
+        r[2] += c_exp * pm * th_max.cos() * dm;
+        r[3] += c_exp * pm * th_max.sin() * dm;
+        let pt = self.pressure(h / (self.gap(th_t, e) - d));
+        let dt = if th_t > 0.0 { self.limit_rate(th_t, e) } else { 0.0 };
+        r[2] -= c_exp * pt * th_t.cos() * dt;
+        r[3] -= c_exp * pt * th_t.sin() * dt;
+    }
+
+    /// Plateau zone [0, th_t]: exact integral of b r_h P_t (cos, sin), and its
+    /// derivative through the moving limit th_t.
+    #[inline]
+    fn add_plateau_zone(&self, e: f64, th_t: f64, r: &mut [f64; 4]) {
+        let pt = self.plateau_pressure_pa * self.width_m * self.inner_radius_m;
+        let dt = self.limit_rate(th_t, e);
+        r[0] += pt * th_t.sin();
+        r[1] += pt * (1.0 - th_t.cos());
+        r[2] += pt * th_t.cos() * dt;
+        r[3] += pt * th_t.sin() * dt;
     }
 
     /// Force of all rollers on the die node displaced by (ux, uy), with its
@@ -277,61 +347,12 @@ impl Die {
     pub fn force_with(&self, ux: f64, uy: f64, local: impl Fn(f64) -> LocalForce) -> DieForce {
         let mut out = DieForce::default();
         for &phi in &self.roller_angles_rad {
-            let (rx, ry) = (self.eccentricity_m * phi.cos(), self.eccentricity_m * phi.sin());
             let (f, k) = match self.force_direction {
-                DieForceDirection::TowardNip => {
-                    // Roller centre fixed in space; the die centre moves by u.
-                    let (dx, dy) = (rx - ux, ry - uy);
-                    let e = dx.hypot(dy);
-                    if e <= 0.0 {
-                        continue;
-                    }
-                    let n = [dx / e, dy / e];
-                    let t = [-n[1], n[0]];
-                    let lf = local(e);
-                    let f = [lf.fx * n[0] + lf.fy * t[0], lf.fx * n[1] + lf.fy * t[1]];
-                    // dF/du = -(dFn/de) n n^T - (dFt/de) t n^T + Fn dn/du + Ft dt/du,
-                    // with de/du = -n, dn/du = -(I - n n^T)/e, dt/du = R90 dn/du.
-                    let mut dfdu = [[0.0; 2]; 2];
-                    for r in 0..2 {
-                        for c in 0..2 {
-                            let id = if r == c { 1.0 } else { 0.0 };
-                            let dn_rc = -(id - n[r] * n[c]) / e;
-                            // t = (-n_y, n_x): dt_x/du_c = -dn_y/du_c, dt_y/du_c = dn_x/du_c.
-                            let dt_rc = if r == 0 {
-                                (id_of(1, c) - n[1] * n[c]) / e
-                            } else {
-                                -(id_of(0, c) - n[0] * n[c]) / e
-                            };
-                            dfdu[r][c] = -lf.dfx_de * n[r] * n[c] - lf.dfy_de * t[r] * n[c]
-                                + lf.fx * dn_rc
-                                + lf.fy * dt_rc;
-                        }
-                    }
-                    (f, dfdu)
-                }
-                DieForceDirection::Paper => {
-                    // Eq 24 as printed: e' = sqrt(e^2 + y^2) + x, force along the roller axis
-                    // of the undisplaced die, pointing away from the nip side as printed.
-                    let (c, s) = (phi.cos(), phi.sin());
-                    // Displacements in the roller frame.
-                    let xl = ux * c + uy * s;
-                    let yl = -ux * s + uy * c;
-                    let root = (self.eccentricity_m.powi(2) + yl * yl).sqrt();
-                    let e = root + xl;
-                    let lf = local(e);
-                    let de_dxl = 1.0;
-                    let de_dyl = yl / root;
-                    // The printed model pushes the die along +x of the roller frame.
-                    let f = [lf.fx * c - lf.fy * s, lf.fx * s + lf.fy * c];
-                    let de_du = [de_dxl * c - de_dyl * s, de_dxl * s + de_dyl * c];
-                    let mut dfdu = [[0.0; 2]; 2];
-                    for col in 0..2 {
-                        dfdu[0][col] = (lf.dfx_de * c - lf.dfy_de * s) * de_du[col];
-                        dfdu[1][col] = (lf.dfx_de * s + lf.dfy_de * c) * de_du[col];
-                    }
-                    (f, dfdu)
-                }
+                DieForceDirection::TowardNip => match self.roller_toward_nip(phi, ux, uy, &local) {
+                    Some(fk) => fk,
+                    None => continue,
+                },
+                DieForceDirection::Paper => self.roller_as_printed(phi, ux, uy, &local),
             };
             out.fx += f[0];
             out.fy += f[1];
@@ -342,6 +363,77 @@ impl Die {
             }
         }
         out
+    }
+
+    /// Force of the roller at `phi` and its derivative dF/du toward the nip:
+    /// the roller centre is fixed in space, the die centre moves by u. None
+    /// when the centres coincide.
+    #[inline]
+    fn roller_toward_nip(
+        &self,
+        phi: f64,
+        ux: f64,
+        uy: f64,
+        local: &impl Fn(f64) -> LocalForce,
+    ) -> Option<([f64; 2], [[f64; 2]; 2])> {
+        let (rx, ry) = (self.eccentricity_m * phi.cos(), self.eccentricity_m * phi.sin());
+        let (dx, dy) = (rx - ux, ry - uy);
+        let e = dx.hypot(dy);
+        if e <= 0.0 {
+            return None;
+        }
+        let n = [dx / e, dy / e];
+        let t = [-n[1], n[0]];
+        let lf = local(e);
+        let f = [lf.fx * n[0] + lf.fy * t[0], lf.fx * n[1] + lf.fy * t[1]];
+        // dF/du = -(dFn/de) n n^T - (dFt/de) t n^T + Fn dn/du + Ft dt/du,
+        // with de/du = -n, dn/du = -(I - n n^T)/e, dt/du = R90 dn/du.
+        let mut dfdu = [[0.0; 2]; 2];
+        for r in 0..2 {
+            for c in 0..2 {
+                let dn_rc = -(id_of(r, c) - n[r] * n[c]) / e;
+                // t = (-n_y, n_x): dt_x/du_c = -dn_y/du_c, dt_y/du_c = dn_x/du_c.
+                let dt_rc = if r == 0 {
+                    (id_of(1, c) - n[1] * n[c]) / e
+                } else {
+                    -(id_of(0, c) - n[0] * n[c]) / e
+                };
+                dfdu[r][c] =
+                    -lf.dfx_de * n[r] * n[c] - lf.dfy_de * t[r] * n[c] + lf.fx * dn_rc + lf.fy * dt_rc;
+            }
+        }
+        Some((f, dfdu))
+    }
+
+    /// Force of the roller at `phi` and dF/du by Eq 24 as printed:
+    /// e' = sqrt(e^2 + y^2) + x, force along the roller axis of the
+    /// undisplaced die, pointing away from the nip side as printed.
+    #[inline]
+    fn roller_as_printed(
+        &self,
+        phi: f64,
+        ux: f64,
+        uy: f64,
+        local: &impl Fn(f64) -> LocalForce,
+    ) -> ([f64; 2], [[f64; 2]; 2]) {
+        let (c, s) = (phi.cos(), phi.sin());
+        // Displacements in the roller frame.
+        let xl = ux * c + uy * s;
+        let yl = -ux * s + uy * c;
+        let root = (self.eccentricity_m.powi(2) + yl * yl).sqrt();
+        let e = root + xl;
+        let lf = local(e);
+        let de_dxl = 1.0;
+        let de_dyl = yl / root;
+        // The printed model pushes the die along +x of the roller frame.
+        let f = [lf.fx * c - lf.fy * s, lf.fx * s + lf.fy * c];
+        let de_du = [de_dxl * c - de_dyl * s, de_dxl * s + de_dyl * c];
+        let mut dfdu = [[0.0; 2]; 2];
+        for col in 0..2 {
+            dfdu[0][col] = (lf.dfx_de * c - lf.dfy_de * s) * de_du[col];
+            dfdu[1][col] = (lf.dfx_de * s + lf.dfy_de * c) * de_du[col];
+        }
+        (f, dfdu)
     }
 }
 
@@ -417,187 +509,4 @@ fn id_of(r: usize, c: usize) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::machine::{DieForceDirection, GapForm, PressureLaw};
-
-    fn paper_die() -> Die {
-        Die {
-            node: crate::model::NodeIndex::from_paper(19).unwrap(),
-            eccentricity_m: 0.1,
-            inner_radius_m: 0.21,
-            roller_radius_m: 0.103,
-            compressed_thickness_m: 0.004,
-            feed_thickness_m: 0.02,
-            width_m: 0.12,
-            pressure_coefficient_pa: 1e4,
-            pressure_exponent: 3.0,
-            pressure_law: PressureLaw::Plateau,
-            plateau_pressure_pa: 50e6,
-            friction_coefficient: 0.3,
-            gap_form: GapForm::Physical,
-            force_direction: DieForceDirection::TowardNip,
-            roller_angles_rad: vec![std::f64::consts::PI],
-            process_damping_ns_per_m: 0.0,
-        }
-    }
-
-    /// Note: nip gap 7 mm, gamma(0) = 6.667, theta_max = 23.99 deg (0.1 %).
-    #[test]
-    fn extrusion_zone_should_match_the_notes_geometry() {
-        let d = paper_die();
-        assert!((d.gap(0.0, 0.1) - 0.007).abs() < 1e-12);
-        assert!((d.density_ratio(0.0, 0.1) - 20.0 / 3.0).abs() < 1e-9);
-        let lf = d.local_force(0.1);
-        let deg = lf.theta_max_rad.to_degrees();
-        println!(
-            "theta_max = {deg:.4} deg, theta_t = {:.4} deg",
-            lf.theta_t_rad.to_degrees()
-        );
-        assert!((deg / 23.99 - 1.0).abs() < 1e-3, "{deg}");
-        assert!((d.density_ratio(lf.theta_max_rad, 0.1) - 1.0).abs() < 1e-9);
-    }
-
-    /// Note: die force magnitude with a 50 MPa plateau, e = 0.1 m: 2.29e5 N;
-    /// with lambda = 1 and no plateau: 2.32e4 N; tolerance 1 %.
-    /// (An independent midpoint rule with 20000 points gives 2.2916e5 and 2.3184e4 N.)
-    #[test]
-    fn die_force_should_match_the_notes_reference_figures() {
-        let d = paper_die();
-        let lf = d.local_force(0.1);
-        let mag = lf.fx.hypot(lf.fy);
-        println!("plateau 50 MPa: |F_h| = {mag:.1} N");
-        assert!((mag / 2.29e5 - 1.0).abs() < 0.01, "{mag}");
-        let mut d1 = paper_die();
-        d1.pressure_coefficient_pa = 1.0;
-        d1.pressure_law = PressureLaw::Exponential;
-        let lf = d1.local_force(0.1);
-        let mag = lf.fx.hypot(lf.fy);
-        println!("lambda = 1, no plateau: |F_h| = {mag:.2} N");
-        assert!((mag / 2.32e4 - 1.0).abs() < 0.01, "{mag}");
-    }
-
-    #[test]
-    fn quadrature_should_agree_with_a_fine_midpoint_rule() {
-        let mut d = paper_die();
-        d.pressure_coefficient_pa = 1.0;
-        d.pressure_law = PressureLaw::Exponential;
-        let lf = d.local_force(0.1);
-        let n = 200_000;
-        let h = lf.theta_max_rad / n as f64;
-        let (mut fx, mut fy) = (0.0, 0.0);
-        for i in 0..n {
-            let th = (i as f64 + 0.5) * h;
-            let p = d.pressure(d.density_ratio(th, 0.1));
-            fx += d.width_m * (d.inner_radius_m - d.compressed_thickness_m) * p * th.cos() * h;
-            fy += d.width_m * (d.inner_radius_m - d.compressed_thickness_m) * p * th.sin() * h;
-        }
-        let (hx, hy) = (fx + 0.3 * fy, fy + 0.3 * fx);
-        assert!(
-            (lf.fx / hx - 1.0).abs() < 1e-6 && (lf.fy / hy - 1.0).abs() < 1e-6,
-            "{lf:?} vs {hx} {hy}"
-        );
-    }
-
-    #[test]
-    fn eccentricity_derivative_should_match_finite_differences() {
-        for law in [PressureLaw::Plateau, PressureLaw::Exponential] {
-            let mut d = paper_die();
-            d.pressure_law = law;
-            for e in [0.0995, 0.1, 0.1004] {
-                let h = 1e-8;
-                let (p, m) = (d.local_force(e + h), d.local_force(e - h));
-                let lf = d.local_force(e);
-                let (fdx, fdy) = ((p.fx - m.fx) / (2.0 * h), (p.fy - m.fy) / (2.0 * h));
-                assert!(
-                    (lf.dfx_de / fdx - 1.0).abs() < 1e-4,
-                    "{law:?} e={e}: {} vs {fdx}",
-                    lf.dfx_de
-                );
-                assert!(
-                    (lf.dfy_de / fdy - 1.0).abs() < 1e-4,
-                    "{law:?} e={e}: {} vs {fdy}",
-                    lf.dfy_de
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn tangent_stiffness_should_match_finite_differences_in_both_directions() {
-        for (dir, angles) in [
-            (DieForceDirection::TowardNip, vec![std::f64::consts::PI]),
-            (
-                DieForceDirection::TowardNip,
-                vec![0.7, 0.7 + std::f64::consts::PI],
-            ),
-            (DieForceDirection::Paper, vec![0.3]),
-        ] {
-            let mut d = paper_die();
-            d.force_direction = dir;
-            d.roller_angles_rad = angles;
-            let (ux, uy) = (-3e-4, 2e-4);
-            let f = d.force(ux, uy);
-            let h = 1e-9;
-            let fxp = d.force(ux + h, uy);
-            let fxm = d.force(ux - h, uy);
-            let fyp = d.force(ux, uy + h);
-            let fym = d.force(ux, uy - h);
-            let num = [
-                [-(fxp.fx - fxm.fx) / (2.0 * h), -(fyp.fx - fym.fx) / (2.0 * h)],
-                [-(fxp.fy - fxm.fy) / (2.0 * h), -(fyp.fy - fym.fy) / (2.0 * h)],
-            ];
-            let scale = f.k.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
-            for r in 0..2 {
-                for c in 0..2 {
-                    assert!(
-                        (f.k[r][c] - num[r][c]).abs() < 1e-5 * scale,
-                        "{dir:?} k[{r}][{c}] {} vs {}",
-                        f.k[r][c],
-                        num[r][c]
-                    );
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn tabulated_force_should_match_the_exact_one() {
-        let d = paper_die();
-        let t = DieTable::new(&d, 0.099, 0.101, 1e-6);
-        let mut worst: f64 = 0.0;
-        for k in 0..997 {
-            let e = 0.0991 + k as f64 * 1.7e-6 + 1e-8;
-            let (a, b) = (d.local_force(e), t.get(e).unwrap());
-            worst = worst
-                .max((a.fx - b.fx).abs() / a.fx.abs())
-                .max((a.fy - b.fy).abs() / a.fx.abs())
-                .max((a.dfx_de - b.dfx_de).abs() / a.dfx_de.abs());
-        }
-        println!("table: worst relative error {worst:.2e}");
-        assert!(worst < 1e-6, "{worst}");
-        assert!(t.get(0.098).is_none() && t.get(0.102).is_none());
-    }
-
-    /// Toward the nip, a die displacement toward the roller opens the gap and
-    /// lowers the force (self-limiting); the printed Eq 24 does the opposite.
-    #[test]
-    fn force_toward_the_nip_should_limit_itself() {
-        let d = paper_die();
-        let f0 = d.force(0.0, 0.0);
-        assert!(f0.fx < 0.0, "roller at 180 deg: force on the die points to -x");
-        let f1 = d.force(-5e-4, 0.0);
-        assert!(f1.fx.abs() < f0.fx.abs());
-        assert!(f0.k[0][0] > 0.0, "positive direct stiffness");
-        // Two rollers at 180 deg: the radial forces cancel.
-        let mut d2 = paper_die();
-        d2.roller_angles_rad = vec![0.0, std::f64::consts::PI];
-        let f2 = d2.force(0.0, 0.0);
-        assert!(f2.fx.abs() < 1e-6 * f0.fx.abs() && f2.fy.abs() < 1e-6 * f0.fx.abs());
-        // The printed direction: pushing the die along its own displacement runs away.
-        let mut dp = paper_die();
-        dp.force_direction = DieForceDirection::Paper;
-        dp.roller_angles_rad = vec![0.0];
-        assert!(dp.force(0.0, 0.0).k[0][0] < 0.0, "negative stiffness");
-    }
-}
+mod tests;

@@ -14,6 +14,27 @@ pub struct Disk {
 }
 
 impl Disk {
+    /// The gear of Table 3 as a rigid disk at node 6: 113 kg.
+    ///
+    /// ```
+    /// use rotortwin_model::model::Disk;
+    /// let d = Disk::example();
+    /// let (m, g) = (d.mass(), d.gyroscopic());
+    /// assert_eq!(m, m.transpose());
+    /// assert_eq!(g, -g.transpose());
+    /// // The mass acts on both translations, the polar inertia couples the tilts.
+    /// assert_eq!((m[(0, 0)], m[(1, 1)]), (113.0, 113.0));
+    /// assert_eq!(g[(2, 3)], d.polar_inertia_kg_m2);
+    /// ```
+    pub fn example() -> Disk {
+        Disk {
+            node: NodeIndex::from_paper(6).expect("node 6"),
+            mass_kg: 113.0,
+            polar_inertia_kg_m2: 4.0,
+            diametral_inertia_kg_m2: 2.0,
+        }
+    }
+
     /// Mass matrix on (x, y, theta_x, theta_y).
     pub fn mass(&self) -> Mat4 {
         Mat4::from_diagonal(&nalgebra::Vector4::new(

@@ -65,6 +65,39 @@ fn involute(a: f64) -> f64 {
 }
 
 impl GearMesh {
+    /// The helical gear pair of Table 3 at node 6 (restoring mesh force, tooth frequency).
+    ///
+    /// ```
+    /// use rotortwin_model::model::GearMesh;
+    /// let g = GearMesh::example();
+    /// // a_0 = m_n (z1 + z2) / (2 cos beta) = 300.72 mm; the backlash there is b_0.
+    /// assert!((g.centre_distance_m - 0.30072).abs() < 1e-5);
+    /// assert!((g.backlash(0.0, 0.0).0 - g.backlash_m).abs() < 1e-15);
+    /// // Tooth mesh frequency at 300 r/min: 120 teeth x 5 Hz = 600 Hz.
+    /// let w = 300.0 * std::f64::consts::PI / 30.0;
+    /// assert!((g.mesh_omega(w) / (2.0 * std::f64::consts::PI) - 600.0).abs() < 1e-9);
+    /// ```
+    pub fn example() -> GearMesh {
+        let beta = 18f64.to_radians();
+        GearMesh {
+            node: super::NodeIndex::from_paper(6).expect("node 6"),
+            gear_teeth: 120,
+            mass_kg: 113.0,
+            eccentricity_m: 2e-3,
+            centre_distance_m: 4e-3 * (23.0 + 120.0) / (2.0 * beta.cos()),
+            pressure_angle_rad: 20f64.to_radians(),
+            mesh_stiffness_n_per_m: 6.3e6,
+            mesh_stiffness_amplitude_n_per_m: 3.2e5,
+            transmission_error_amplitude_m: 2.2e-5,
+            mesh_damping_ns_per_m: 117.0,
+            backlash_m: 10e-6,
+            friction_coefficient: 0.3,
+            mesh_phase_rad: 0.0,
+            mesh_frequency: MeshFrequency::Tooth,
+            mesh_force: MeshForceSign::Restoring,
+        }
+    }
+
     /// Mesh angular frequency [rad/s] at shaft speed `omega`.
     pub fn mesh_omega(&self, omega: f64) -> f64 {
         match self.mesh_frequency {
@@ -188,24 +221,7 @@ mod tests {
     use super::*;
 
     fn table3() -> GearMesh {
-        let beta = 18f64.to_radians();
-        GearMesh {
-            node: crate::model::NodeIndex::from_paper(6).unwrap(),
-            gear_teeth: 120,
-            mass_kg: 113.0,
-            eccentricity_m: 2e-3,
-            centre_distance_m: 4e-3 * (23.0 + 120.0) / (2.0 * beta.cos()),
-            pressure_angle_rad: 20f64.to_radians(),
-            mesh_stiffness_n_per_m: 6.3e6,
-            mesh_stiffness_amplitude_n_per_m: 3.2e5,
-            transmission_error_amplitude_m: 2.2e-5,
-            mesh_damping_ns_per_m: 117.0,
-            backlash_m: 10e-6,
-            friction_coefficient: 0.3,
-            mesh_phase_rad: 0.0,
-            mesh_frequency: MeshFrequency::Tooth,
-            mesh_force: MeshForceSign::Restoring,
-        }
+        GearMesh::example()
     }
 
     const W300: f64 = 300.0 * std::f64::consts::PI / 30.0;

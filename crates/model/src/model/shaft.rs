@@ -53,6 +53,35 @@ const X_PLANE: [(usize, f64); 4] = [(0, 1.0), (3, 1.0), (4, 1.0), (7, 1.0)];
 const Y_PLANE: [(usize, f64); 4] = [(1, 1.0), (2, -1.0), (5, 1.0), (6, -1.0)];
 
 impl ShaftElement {
+    /// A 50 mm steel element of 150/80 mm section (shear and rotary inertia on).
+    ///
+    /// ```
+    /// use rotortwin_model::model::ShaftElement;
+    /// let e = ShaftElement::example();
+    /// let (m, k, g) = (e.mass(), e.stiffness(), e.gyroscopic());
+    /// assert!((m - m.transpose()).norm() <= 1e-14 * m.norm());
+    /// assert!((k - k.transpose()).norm() <= 1e-14 * k.norm());
+    /// assert!((g + g.transpose()).norm() == 0.0, "G is skew-symmetric");
+    /// // A rigid translation in x carries the element's mass: q^T M q = rho A L.
+    /// let mut q = nalgebra::SVector::<f64, 8>::zeros();
+    /// q[0] = 1.0;
+    /// q[4] = 1.0;
+    /// assert!(((q.transpose() * m * q)[(0, 0)] / e.mass_kg() - 1.0).abs() < 1e-12);
+    /// ```
+    pub fn example() -> ShaftElement {
+        ShaftElement {
+            length_m: 0.05,
+            outer_diameter_m: 0.15,
+            inner_diameter_m: 0.08,
+            youngs_modulus_pa: 210e9,
+            shear_modulus_pa: 210e9 / 2.6,
+            density_kg_per_m3: 7850.0,
+            shear_coefficient: cowper_hollow(0.15, 0.08, 0.3),
+            shear: true,
+            rotary_inertia: true,
+        }
+    }
+
     pub fn area_m2(&self) -> f64 {
         std::f64::consts::PI / 4.0 * (self.outer_diameter_m.powi(2) - self.inner_diameter_m.powi(2))
     }
@@ -196,17 +225,7 @@ mod tests {
     use approx::assert_relative_eq;
 
     fn element() -> ShaftElement {
-        ShaftElement {
-            length_m: 0.05,
-            outer_diameter_m: 0.15,
-            inner_diameter_m: 0.08,
-            youngs_modulus_pa: 210e9,
-            shear_modulus_pa: 210e9 / 2.6,
-            density_kg_per_m3: 7850.0,
-            shear_coefficient: cowper_hollow(0.15, 0.08, 0.3),
-            shear: true,
-            rotary_inertia: true,
-        }
+        ShaftElement::example()
     }
 
     #[test]

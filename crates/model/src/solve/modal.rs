@@ -118,16 +118,7 @@ pub struct LinearSystem {
 /// Complex modal analysis (see module docs).
 pub fn modal(sys: &LinearSystem, speed_rpm: f64, opts: ModalOptions) -> Result<ModalResult, SolveError> {
     let n = sys.m.nrows();
-    let s: Vec<f64> = (0..n)
-        .map(|i| {
-            let mii = sys.m[(i, i)];
-            if mii > 0.0 {
-                1.0 / mii.sqrt()
-            } else {
-                1.0
-            }
-        })
-        .collect();
+    let s = dof_scaling(&sys.m);
     let scale = |a: &DMatrix<f64>| DMatrix::from_fn(n, n, |i, j| a[(i, j)] * s[i] * s[j]);
     let (ms, ds, ks) = (scale(&sys.m), scale(&sys.d), scale(&sys.k));
     let (nm, nd, nk) = (ms.norm(), ds.norm(), ks.norm());
@@ -143,20 +134,7 @@ pub fn modal(sys: &LinearSystem, speed_rpm: f64, opts: ModalOptions) -> Result<M
     let d2 = &ds * (gamma * delta);
     let k2 = &ks * delta;
     let mu = companion_eigenvalues(&m2, &d2, &k2)?;
-
-    let mut overdamped = 0;
-    let mut candidates: Vec<C64> = Vec::new();
-    for m in mu.iter() {
-        let l = m * gamma;
-        let zeta = -l.re / l.norm();
-        if l.im.abs() <= 1e-6 * l.norm() || zeta >= opts.max_damping_ratio {
-            overdamped += 1;
-        } else if l.im > 0.0 {
-            candidates.push(l);
-        }
-    }
-    candidates.sort_by(|a, b| a.im.partial_cmp(&b.im).unwrap_or(std::cmp::Ordering::Equal));
-
+    let (overdamped, candidates) = oscillatory_roots(mu.iter().map(|m| m * gamma), opts);
     let pencil = Pencil {
         m: &ms,
         d: &ds,
@@ -165,42 +143,7 @@ pub fn modal(sys: &LinearSystem, speed_rpm: f64, opts: ModalOptions) -> Result<M
         nd,
         nk,
     };
-    let mut accepted: Vec<(C64, DVector<C64>, f64)> = Vec::new();
-    let mut spurious = 0;
-    let mut i = 0;
-    // Refine in ascending frequency until enough modes are accepted; group
-    // near-equal roots so a degenerate pair gets a two-dimensional eigenspace.
-    while i < candidates.len() && accepted.len() < opts.count + 2 {
-        let mut j = i + 1;
-        while j < candidates.len() && (candidates[j] - candidates[i]).norm() <= 1e-6 * candidates[i].norm() {
-            j += 1;
-        }
-        let cluster = &candidates[i..j];
-        let mean = cluster.iter().sum::<C64>() / cluster.len() as f64;
-        if cluster.len() >= 2 {
-            match pencil.refine_pair(mean, &s, &sys.node_xy) {
-                Some(pairs) => {
-                    for (l, v, eta) in pairs {
-                        if eta <= opts.max_backward_error {
-                            accepted.push((l, v, eta));
-                        } else {
-                            spurious += 1;
-                        }
-                    }
-                    spurious += cluster.len().saturating_sub(2);
-                }
-                None => spurious += cluster.len(),
-            }
-        } else {
-            match pencil.refine(mean) {
-                Some((l, v, eta)) if eta <= opts.max_backward_error && l.im > 1e-6 * l.norm() => {
-                    accepted.push((l, v, eta))
-                }
-                _ => spurious += 1,
-            }
-        }
-        i = j;
-    }
+    let (mut accepted, spurious) = pencil.refine_all(&candidates, &s, &sys.node_xy, opts);
     accepted.sort_by(|a, b| a.0.im.partial_cmp(&b.0.im).unwrap_or(std::cmp::Ordering::Equal));
     let modes: Vec<Mode> = accepted
         .into_iter()
@@ -220,6 +163,91 @@ pub fn modal(sys: &LinearSystem, speed_rpm: f64, opts: ModalOptions) -> Result<M
         min_damping_ratio,
         unstable_modes,
     })
+}
+
+/// DOF scaling S = diag(M)^-1/2 (1 where the mass is not positive).
+fn dof_scaling(m: &DMatrix<f64>) -> Vec<f64> {
+    (0..m.nrows())
+        .map(|i| {
+            let mii = m[(i, i)];
+            if mii > 0.0 {
+                1.0 / mii.sqrt()
+            } else {
+                1.0
+            }
+        })
+        .collect()
+}
+
+/// Counts the overdamped roots (real, or damped at or above the limit) and
+/// returns them with the oscillatory roots of positive imaginary part in
+/// ascending frequency.
+fn oscillatory_roots(roots: impl Iterator<Item = C64>, opts: ModalOptions) -> (usize, Vec<C64>) {
+    let mut overdamped = 0;
+    let mut candidates: Vec<C64> = Vec::new();
+    for l in roots {
+        let zeta = -l.re / l.norm();
+        if l.im.abs() <= 1e-6 * l.norm() || zeta >= opts.max_damping_ratio {
+            overdamped += 1;
+        } else if l.im > 0.0 {
+            candidates.push(l);
+        }
+    }
+    candidates.sort_by(|a, b| a.im.partial_cmp(&b.im).unwrap_or(std::cmp::Ordering::Equal));
+    (overdamped, candidates)
+}
+
+impl Pencil<'_> {
+    /// Refines the candidates in ascending frequency until enough modes are
+    /// accepted, grouping near-equal roots so a degenerate pair gets a
+    /// two-dimensional eigenspace. Returns the accepted (lambda, vector,
+    /// backward error) and the number of spurious roots.
+    #[allow(clippy::type_complexity)]
+    fn refine_all(
+        &self,
+        candidates: &[C64],
+        s: &[f64],
+        node_xy: &[(usize, usize)],
+        opts: ModalOptions,
+    ) -> (Vec<(C64, DVector<C64>, f64)>, usize) {
+        let mut accepted: Vec<(C64, DVector<C64>, f64)> = Vec::new();
+        let mut spurious = 0;
+        let mut i = 0;
+        while i < candidates.len() && accepted.len() < opts.count + 2 {
+            let mut j = i + 1;
+            while j < candidates.len()
+                && (candidates[j] - candidates[i]).norm() <= 1e-6 * candidates[i].norm()
+            {
+                j += 1;
+            }
+            let cluster = &candidates[i..j];
+            let mean = cluster.iter().sum::<C64>() / cluster.len() as f64;
+            if cluster.len() >= 2 {
+                match self.refine_pair(mean, s, node_xy) {
+                    Some(pairs) => {
+                        for (l, v, eta) in pairs {
+                            if eta <= opts.max_backward_error {
+                                accepted.push((l, v, eta));
+                            } else {
+                                spurious += 1;
+                            }
+                        }
+                        spurious += cluster.len().saturating_sub(2);
+                    }
+                    None => spurious += cluster.len(),
+                }
+            } else {
+                match self.refine(mean) {
+                    Some((l, v, eta)) if eta <= opts.max_backward_error && l.im > 1e-6 * l.norm() => {
+                        accepted.push((l, v, eta))
+                    }
+                    _ => spurious += 1,
+                }
+            }
+            i = j;
+        }
+        (accepted, spurious)
+    }
 }
 
 fn make_mode(l: C64, v: &DVector<C64>, eta: f64, s: &[f64], node_xy: &[(usize, usize)]) -> Mode {

@@ -112,75 +112,22 @@ pub fn equilibrium_with_loads(
         return linear(rotor, k, load);
     }
     let n = rotor.dofs.n();
-    let mut fmax = load.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1.0);
-    if mesh {
-        let mut fd = vec![0.0; n];
-        rotor.add_steady_loads(&vec![0.0; n], 1.0, &mut fd, None);
-        fmax = fd.iter().fold(fmax, |a, v| a.max(v.abs()));
-    }
-    let tol_r = opts.rel_residual * fmax;
+    let p = Problem {
+        rotor,
+        k,
+        load,
+        cage_angles,
+        opts,
+        tol_r: opts.rel_residual * largest_load(rotor, load, mesh),
+        mesh,
+    };
     let mut u = vec![0.0; n];
     let mut total_iter = 0;
-    // Homotopy: a spring in parallel with each contact keeps the tangent
-    // regular while the shaft crosses the clearance; it is relaxed to zero.
-    let k_ref = rotor
-        .bearings
-        .iter()
-        .map(|b| b.stiffness_n_per_m)
-        .fold(0.0, f64::max);
-    let contact_stages: &[f64] = if rotor.has_pedestals() {
-        &[1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 0.0]
-    } else {
-        &[0.0]
-    };
-    let mut stages: Vec<(f64, f64)> = contact_stages.iter().map(|&f| (f, 0.0)).collect();
-    stages.extend(die_steps.iter().map(|&s| (0.0, s)));
     let mut last_res = f64::INFINITY;
+    let stages = load_stages(rotor, die_steps);
     let last_stage = stages.len() - 1;
     for (si, &(frac, die_scale)) in stages.iter().enumerate() {
-        let k_reg = frac * k_ref;
-        let steady = if mesh { Some(die_scale) } else { None };
-        let mut converged = false;
-        for _ in 0..opts.max_iterations_per_stage {
-            total_iter += 1;
-            let (r, j) = residual_and_tangent(rotor, k, load, cage_angles, &u, k_reg, steady, true);
-            let j = j.expect("tangent requested");
-            let rn = max_abs(&r);
-            let mut du = r.clone();
-            j.lu()?.solve_in_place(&mut du)?;
-            // Backtracking line search on max |R|.
-            let mut step = 1.0;
-            let mut accepted = false;
-            for _ in 0..30 {
-                let trial: Vec<f64> = u.iter().zip(&du).map(|(a, b)| a + step * b).collect();
-                let (rt, _) = residual_and_tangent(rotor, k, load, cage_angles, &trial, k_reg, steady, false);
-                let rtn = max_abs(&rt);
-                if rtn.is_finite() && (rtn < rn || rtn <= tol_r) {
-                    u = trial;
-                    last_res = rtn;
-                    accepted = true;
-                    break;
-                }
-                step *= 0.5;
-            }
-            if !accepted {
-                // Take the full step anyway: the line search only guards against divergence.
-                for (a, b) in u.iter_mut().zip(&du) {
-                    *a += b;
-                }
-            }
-            let dun = max_abs(&du) * step;
-            if !u.iter().all(|v| v.is_finite()) {
-                return Err(SolveError::Numerical {
-                    what: "static equilibrium",
-                    detail: "displacement became non-finite; check support stiffness and loads".into(),
-                });
-            }
-            if last_res <= tol_r.max(1e-9) && dun <= opts.abs_increment_m.max(1e-12) {
-                converged = true;
-                break;
-            }
-        }
+        let converged = p.newton_stage(&mut u, frac, die_scale, &mut total_iter, &mut last_res)?;
         if !converged && (frac == 0.0 && die_scale == 0.0 && die_steps.is_empty() || si == last_stage) {
             return Err(SolveError::NotConverged {
                 what: "static equilibrium with bearing contacts and process loads",
@@ -201,6 +148,136 @@ pub fn equilibrium_with_loads(
         residual_n: last_res,
         nonlinear: true,
     })
+}
+
+/// max |F| of the load and, with the steady loads, of their value at u = 0 (at least 1 N).
+fn largest_load(rotor: &Rotor, load: &[f64], mesh: bool) -> f64 {
+    let n = rotor.dofs.n();
+    let mut fmax = load.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1.0);
+    if mesh {
+        let mut fd = vec![0.0; n];
+        rotor.add_steady_loads(&vec![0.0; n], 1.0, &mut fd, None);
+        fmax = fd.iter().fold(fmax, |a, v| a.max(v.abs()));
+    }
+    fmax
+}
+
+/// The stages (regularising spring as a fraction of the stiffest support, die
+/// load scale): the homotopy spring in parallel with each contact keeps the
+/// tangent regular while the shaft crosses the clearance and is relaxed to
+/// zero; then the die load steps.
+fn load_stages(rotor: &Rotor, die_steps: &[f64]) -> Vec<(f64, f64)> {
+    let contact_stages: &[f64] = if rotor.has_pedestals() {
+        &[1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 0.0]
+    } else {
+        &[0.0]
+    };
+    let mut stages: Vec<(f64, f64)> = contact_stages.iter().map(|&f| (f, 0.0)).collect();
+    stages.extend(die_steps.iter().map(|&s| (0.0, s)));
+    stages
+}
+
+/// The fixed data of one equilibrium solve.
+struct Problem<'a> {
+    rotor: &'a Rotor,
+    k: &'a BandMatrix,
+    load: &'a [f64],
+    cage_angles: &'a [f64],
+    opts: NewtonOptions,
+    /// Residual tolerance [N].
+    tol_r: f64,
+    /// With the steady mesh and die loads.
+    mesh: bool,
+}
+
+impl Problem<'_> {
+    /// Newton with a backtracking line search at one stage; true when it converged.
+    fn newton_stage(
+        &self,
+        u: &mut Vec<f64>,
+        frac: f64,
+        die_scale: f64,
+        total_iter: &mut usize,
+        last_res: &mut f64,
+    ) -> Result<bool, SolveError> {
+        let k_ref = self
+            .rotor
+            .bearings
+            .iter()
+            .map(|b| b.stiffness_n_per_m)
+            .fold(0.0, f64::max);
+        let k_reg = frac * k_ref;
+        let steady = if self.mesh { Some(die_scale) } else { None };
+        for _ in 0..self.opts.max_iterations_per_stage {
+            *total_iter += 1;
+            let (r, j) = self.residual(u, k_reg, steady, true);
+            let j = j.expect("tangent requested");
+            let rn = max_abs(&r);
+            let mut du = r.clone();
+            j.lu()?.solve_in_place(&mut du)?;
+            let step = self.line_search(u, &du, rn, k_reg, steady, last_res);
+            let dun = max_abs(&du) * step;
+            if !u.iter().all(|v| v.is_finite()) {
+                return Err(SolveError::Numerical {
+                    what: "static equilibrium",
+                    detail: "displacement became non-finite; check support stiffness and loads".into(),
+                });
+            }
+            if *last_res <= self.tol_r.max(1e-9) && dun <= self.opts.abs_increment_m.max(1e-12) {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// Backtracking line search on max |R| along `du`: takes the first step that
+    /// lowers it (recording the residual in `last_res`), or else the full step
+    /// anyway (the search only guards against divergence). Returns the step length.
+    fn line_search(
+        &self,
+        u: &mut Vec<f64>,
+        du: &[f64],
+        rn: f64,
+        k_reg: f64,
+        steady: Option<f64>,
+        last_res: &mut f64,
+    ) -> f64 {
+        let mut step = 1.0;
+        for _ in 0..30 {
+            let trial: Vec<f64> = u.iter().zip(du).map(|(a, b)| a + step * b).collect();
+            let (rt, _) = self.residual(&trial, k_reg, steady, false);
+            let rtn = max_abs(&rt);
+            if rtn.is_finite() && (rtn < rn || rtn <= self.tol_r) {
+                *u = trial;
+                *last_res = rtn;
+                return step;
+            }
+            step *= 0.5;
+        }
+        for (a, b) in u.iter_mut().zip(du) {
+            *a += b;
+        }
+        step
+    }
+
+    fn residual(
+        &self,
+        u: &[f64],
+        k_reg: f64,
+        steady: Option<f64>,
+        want_tangent: bool,
+    ) -> (Vec<f64>, Option<BandMatrix>) {
+        residual_and_tangent(
+            self.rotor,
+            self.k,
+            self.load,
+            self.cage_angles,
+            u,
+            k_reg,
+            steady,
+            want_tangent,
+        )
+    }
 }
 
 fn max_abs(v: &[f64]) -> f64 {
