@@ -71,8 +71,12 @@ fn apply_one(root: &mut Value, o: &Override) -> Result<(), MachineError> {
             Value::Table(t) => {
                 if last {
                     if let Some(old) = t.get(*seg) {
-                        check_same_kind(old, &o.value)
-                            .map_err(|m| err(m, format!("give `{}` a value of the same type", o.key)))?;
+                        check_same_kind(old, &o.value).map_err(|m| {
+                            err(
+                                m.to_string(),
+                                format!("give `{}` a value of the same type", o.key),
+                            )
+                        })?;
                     }
                     t.insert((*seg).to_string(), o.value.clone());
                     return Ok(());
@@ -103,8 +107,12 @@ fn apply_one(root: &mut Value, o: &Override) -> Result<(), MachineError> {
                     ));
                 }
                 if last {
-                    check_same_kind(&a[n - 1], &o.value)
-                        .map_err(|m| err(m, format!("give `{}` a value of the same type", o.key)))?;
+                    check_same_kind(&a[n - 1], &o.value).map_err(|m| {
+                        err(
+                            m.to_string(),
+                            format!("give `{}` a value of the same type", o.key),
+                        )
+                    })?;
                     a[n - 1] = o.value.clone();
                     return Ok(());
                 }
@@ -124,9 +132,20 @@ fn apply_one(root: &mut Value, o: &Override) -> Result<(), MachineError> {
     Ok(())
 }
 
+/// An override whose value is of another kind than the value it replaces.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("expected a {expected} but got a {got} (`{value}`)")]
+pub struct KindMismatch {
+    /// TOML type names of the old and the new value.
+    pub expected: &'static str,
+    pub got: &'static str,
+    /// The new value as written in TOML.
+    pub value: String,
+}
+
 /// A replacement must keep the kind of value (numbers may switch between
 /// integer and float); a table cannot be replaced by a scalar.
-fn check_same_kind(old: &Value, new: &Value) -> Result<(), String> {
+fn check_same_kind(old: &Value, new: &Value) -> Result<(), KindMismatch> {
     use Value::*;
     let ok = matches!(
         (old, new),
@@ -139,12 +158,11 @@ fn check_same_kind(old: &Value, new: &Value) -> Result<(), String> {
     if ok {
         Ok(())
     } else {
-        Err(format!(
-            "expected a {} but got a {} (`{}`)",
-            old.type_str(),
-            new.type_str(),
-            new
-        ))
+        Err(KindMismatch {
+            expected: old.type_str(),
+            got: new.type_str(),
+            value: new.to_string(),
+        })
     }
 }
 

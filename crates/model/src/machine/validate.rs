@@ -69,256 +69,283 @@ impl Checker {
 
 pub(super) fn validate(f: &MachineFile) -> Vec<Issue> {
     let mut c = Checker { issues: Vec::new() };
-    c.non_negative("speed_rpm", f.speed_rpm);
-    if f.name.trim().is_empty() {
-        c.push("name", "must not be empty", "give the machine a name");
-    }
-
-    c.positive("material.youngs_modulus_gpa", f.material.youngs_modulus_gpa);
-    c.positive("material.density_kg_per_m3", f.material.density_kg_per_m3);
-    c.range(
-        "material.poisson_ratio",
-        f.material.poisson_ratio,
-        0.0,
-        0.499,
-        "(isotropic solid)",
-    );
-
-    let ne = f.shaft.elements.len();
-    if ne == 0 {
-        c.push(
-            "shaft.elements",
-            "the shaft has no elements",
-            "add `[[shaft.elements]]` tables",
-        );
-    }
-    if ne != f.shaft.element_count {
-        c.push(
-            "shaft.elements",
-            format!(
-                "the file holds {ne} `[[shaft.elements]]` entries but shaft.element_count = {}",
-                f.shaft.element_count
-            ),
-            "add the missing element(s), or correct shaft.element_count if the change is intended",
-        );
-    }
-    for (i, e) in f.shaft.elements.iter().enumerate() {
-        let k = |s: &str| format!("shaft.elements.{}.{s}", i + 1);
-        c.positive(&k("length_mm"), e.length_mm);
-        c.positive(&k("outer_diameter_mm"), e.outer_diameter_mm);
-        c.non_negative(&k("inner_diameter_mm"), e.inner_diameter_mm);
-        if e.inner_diameter_mm.is_finite()
-            && e.outer_diameter_mm.is_finite()
-            && e.inner_diameter_mm >= e.outer_diameter_mm
-            && e.outer_diameter_mm > 0.0
-        {
-            c.push(
-                k("inner_diameter_mm"),
-                format!(
-                    "inner diameter {} mm is not smaller than outer diameter {} mm",
-                    e.inner_diameter_mm, e.outer_diameter_mm
-                ),
-                "the bore must be smaller than the outer diameter",
-            );
-        }
-    }
-    let nodes = ne + 1;
-
-    let d = &f.damping;
-    if let Some(a) = d.alpha0 {
-        c.non_negative("damping.alpha0", a);
-    }
-    if let Some(b) = d.beta0 {
-        c.non_negative("damping.beta0", b);
-    }
-    if d.profile == DampingProfile::Custom && (d.alpha0.is_none() || d.beta0.is_none()) {
-        c.push(
-            "damping.profile",
-            "profile \"custom\" needs both damping.alpha0 and damping.beta0",
-            "add both coefficients, or choose profile \"physical\" or \"paper\"",
-        );
-    }
-
-    let bearings = f.bearings.ordered();
-    if bearings.is_empty() {
-        c.push(
-            "bearings",
-            "no bearings are defined",
-            "add `[bearings.1]` and `[bearings.2]` tables",
-        );
-    }
-    for (idx, (n, _)) in bearings.iter().enumerate() {
-        if *n != idx + 1 {
-            c.push(
-                format!("bearings.{n}"),
-                "bearings must be numbered 1, 2, ... without gaps",
-                format!("rename it to `[bearings.{}]`", idx + 1),
-            );
-        }
-    }
-    let mut seen_nodes: Vec<usize> = Vec::new();
-    for (n, b) in &bearings {
-        let k = |s: &str| format!("bearings.{n}.{s}");
-        c.node(&k("node"), b.node, nodes);
-        if seen_nodes.contains(&b.node) {
-            c.push(
-                k("node"),
-                format!("node {} already carries another bearing", b.node),
-                "give each bearing its own node",
-            );
-        }
-        seen_nodes.push(b.node);
-        c.positive(&k("outer_race_radius_mm"), b.outer_race_radius_mm);
-        c.positive(&k("inner_race_radius_mm"), b.inner_race_radius_mm);
-        if b.inner_race_radius_mm >= b.outer_race_radius_mm {
-            c.push(
-                k("inner_race_radius_mm"),
-                "the inner-race radius must be smaller than the outer-race radius",
-                "check Table 2: R_b > r",
-            );
-        }
-        if b.ball_count < 3 {
-            c.push(
-                k("ball_count"),
-                format!("{} balls cannot carry a radial load", b.ball_count),
-                "use the bearing's ball count (>= 3)",
-            );
-        }
-        c.positive(
-            &k("contact_stiffness_gn_per_m1_5"),
-            b.contact_stiffness_gn_per_m1_5,
-        );
-        c.range(
-            &k("hertz_exponent"),
-            b.hertz_exponent,
-            1.0,
-            2.0,
-            "(3/2 for balls, 10/9 for rollers)",
-        );
-        c.non_negative(&k("clearance_um"), b.clearance_um);
-        c.positive(&k("stiffness_n_per_m"), b.stiffness_n_per_m);
-        c.non_negative(&k("damping_ns_per_m"), b.damping_ns_per_m);
-        if f.bearings.support == SupportModel::HertzPedestal {
-            c.positive(&k("pedestal_mass_kg"), b.pedestal_mass_kg);
-        } else {
-            c.non_negative(&k("pedestal_mass_kg"), b.pedestal_mass_kg);
-        }
-    }
-
-    let g = &f.gear;
-    c.node("gear.node", g.node, nodes);
-    c.positive("gear.mass_kg", g.mass_kg);
-    c.non_negative("gear.polar_inertia_kg_m2", g.polar_inertia_kg_m2);
-    c.non_negative("gear.diametral_inertia_kg_m2", g.diametral_inertia_kg_m2);
-    c.non_negative("gear.eccentricity_mm", g.eccentricity_mm);
-    if g.pinion_teeth == 0 {
-        c.push(
-            "gear.pinion_teeth",
-            "must be > 0",
-            "use Table 3's tooth count (23)",
-        );
-    }
-    if g.gear_teeth == 0 {
-        c.push(
-            "gear.gear_teeth",
-            "must be > 0",
-            "use Table 3's tooth count (120)",
-        );
-    }
-    c.positive("gear.normal_module_mm", g.normal_module_mm);
-    c.range(
-        "gear.pressure_angle_deg",
-        g.pressure_angle_deg,
-        5.0,
-        45.0,
-        "degrees",
-    );
-    c.range("gear.helix_angle_deg", g.helix_angle_deg, 0.0, 45.0, "degrees");
-    c.positive("gear.face_width_mm", g.face_width_mm);
-    c.positive("gear.mesh_stiffness_n_per_m", g.mesh_stiffness_n_per_m);
-    c.non_negative(
-        "gear.mesh_stiffness_amplitude_n_per_m",
-        g.mesh_stiffness_amplitude_n_per_m,
-    );
-    if g.mesh_stiffness_amplitude_n_per_m >= g.mesh_stiffness_n_per_m {
-        c.push(
-            "gear.mesh_stiffness_amplitude_n_per_m",
-            "k_a >= k_m makes the mesh stiffness negative",
-            "keep k_a below k_m",
-        );
-    }
-    c.non_negative(
-        "gear.transmission_error_amplitude_um",
-        g.transmission_error_amplitude_um,
-    );
-    c.non_negative("gear.mesh_damping_ns_per_m", g.mesh_damping_ns_per_m);
-    c.non_negative("gear.backlash_um", g.backlash_um);
-    c.range("gear.friction_coefficient", g.friction_coefficient, 0.0, 1.0, "");
-    c.finite("gear.mesh_phase_deg", g.mesh_phase_deg);
-
-    let di = &f.die;
-    c.node("die.node", di.node, nodes);
-    c.positive("die.eccentricity_m", di.eccentricity_m);
-    c.positive("die.inner_radius_m", di.inner_radius_m);
-    c.positive("die.roller_radius_m", di.roller_radius_m);
-    c.positive("die.compressed_thickness_m", di.compressed_thickness_m);
-    c.positive("die.feed_thickness_m", di.feed_thickness_m);
-    c.positive("die.width_m", di.width_m);
-    c.positive("die.pressure_coefficient_pa", di.pressure_coefficient_pa);
-    c.positive("die.pressure_exponent", di.pressure_exponent);
-    c.positive("die.plateau_pressure_mpa", di.plateau_pressure_mpa);
-    c.range("die.friction_coefficient", di.friction_coefficient, 0.0, 1.0, "");
-    c.non_negative("die.process_damping_ns_per_m", di.process_damping_ns_per_m);
-    let nip_gap = di.inner_radius_m - di.eccentricity_m - di.roller_radius_m;
-    if nip_gap.is_finite() && nip_gap <= 0.0 {
-        c.push(
-            "die.eccentricity_m",
-            format!("the roller does not fit: r_h - e - r_r = {:.4} m", nip_gap),
-            "the nip gap r_h - e - r_r must be positive; check the radii and the eccentricity",
-        );
-    }
-    if nip_gap.is_finite() && nip_gap > 0.0 && nip_gap <= di.compressed_thickness_m {
-        c.push(
-            "die.compressed_thickness_m",
-            format!(
-                "d = {} m is not smaller than the nip gap {:.4} m",
-                di.compressed_thickness_m, nip_gap
-            ),
-            "the compressed layer must be thinner than the nip gap",
-        );
-    }
-    if di.roller_count == 0 {
-        c.push(
-            "die.roller_count",
-            "must be at least 1",
-            "1 reproduces the paper; the SZLH420 has 2",
-        );
-    }
-    if di.roller_angles_deg.len() != di.roller_count {
-        c.push(
-            "die.roller_angles_deg",
-            format!(
-                "{} angle(s) given for {} roller(s)",
-                di.roller_angles_deg.len(),
-                di.roller_count
-            ),
-            "give one angle per roller, e.g. [0.0, 180.0] for two",
-        );
-    }
-    for (i, a) in di.roller_angles_deg.iter().enumerate() {
-        c.finite(&format!("die.roller_angles_deg.{}", i + 1), *a);
-    }
-
+    c.general(f);
+    let nodes = c.shaft(&f.shaft);
+    c.damping(&f.damping);
+    c.bearings(&f.bearings, nodes);
+    c.gear(&f.gear, nodes);
+    c.die(&f.die, nodes);
     c.non_negative("gravity.acceleration_m_per_s2", f.gravity.acceleration_m_per_s2);
+    c.layout(f);
+    c.issues
+}
 
-    for (n, b) in &bearings {
-        if b.node == g.node || b.node == di.node {
-            c.push(
-                format!("bearings.{n}.node"),
-                format!("node {} also carries the gear or the die", b.node),
-                "a bearing, the gear and the die act at different nodes (paper: 2, 9, 6, 19)",
+impl Checker {
+    /// Speed, name and material.
+    fn general(&mut self, f: &MachineFile) {
+        self.non_negative("speed_rpm", f.speed_rpm);
+        if f.name.trim().is_empty() {
+            self.push("name", "must not be empty", "give the machine a name");
+        }
+
+        self.positive("material.youngs_modulus_gpa", f.material.youngs_modulus_gpa);
+        self.positive("material.density_kg_per_m3", f.material.density_kg_per_m3);
+        self.range(
+            "material.poisson_ratio",
+            f.material.poisson_ratio,
+            0.0,
+            0.499,
+            "(isotropic solid)",
+        );
+    }
+
+    /// The shaft's elements; returns the number of nodes.
+    fn shaft(&mut self, shaft: &Shaft) -> usize {
+        let ne = shaft.elements.len();
+        if ne == 0 {
+            self.push(
+                "shaft.elements",
+                "the shaft has no elements",
+                "add `[[shaft.elements]]` tables",
+            );
+        }
+        if ne != shaft.element_count {
+            self.push(
+                "shaft.elements",
+                format!(
+                    "the file holds {ne} `[[shaft.elements]]` entries but shaft.element_count = {}",
+                    shaft.element_count
+                ),
+                "add the missing element(s), or correct shaft.element_count if the change is intended",
+            );
+        }
+        for (i, e) in shaft.elements.iter().enumerate() {
+            let k = |s: &str| format!("shaft.elements.{}.{s}", i + 1);
+            self.positive(&k("length_mm"), e.length_mm);
+            self.positive(&k("outer_diameter_mm"), e.outer_diameter_mm);
+            self.non_negative(&k("inner_diameter_mm"), e.inner_diameter_mm);
+            if e.inner_diameter_mm.is_finite()
+                && e.outer_diameter_mm.is_finite()
+                && e.inner_diameter_mm >= e.outer_diameter_mm
+                && e.outer_diameter_mm > 0.0
+            {
+                self.push(
+                    k("inner_diameter_mm"),
+                    format!(
+                        "inner diameter {} mm is not smaller than outer diameter {} mm",
+                        e.inner_diameter_mm, e.outer_diameter_mm
+                    ),
+                    "the bore must be smaller than the outer diameter",
+                );
+            }
+        }
+        ne + 1
+    }
+
+    /// Rayleigh damping.
+    fn damping(&mut self, d: &Damping) {
+        if let Some(a) = d.alpha0 {
+            self.non_negative("damping.alpha0", a);
+        }
+        if let Some(b) = d.beta0 {
+            self.non_negative("damping.beta0", b);
+        }
+        if d.profile == DampingProfile::Custom && (d.alpha0.is_none() || d.beta0.is_none()) {
+            self.push(
+                "damping.profile",
+                "profile \"custom\" needs both damping.alpha0 and damping.beta0",
+                "add both coefficients, or choose profile \"physical\" or \"paper\"",
             );
         }
     }
-    c.issues
+
+    /// The bearings, their numbering and their nodes.
+    fn bearings(&mut self, bearings_file: &Bearings, nodes: usize) {
+        let bearings = bearings_file.ordered();
+        if bearings.is_empty() {
+            self.push(
+                "bearings",
+                "no bearings are defined",
+                "add `[bearings.1]` and `[bearings.2]` tables",
+            );
+        }
+        for (idx, (n, _)) in bearings.iter().enumerate() {
+            if *n != idx + 1 {
+                self.push(
+                    format!("bearings.{n}"),
+                    "bearings must be numbered 1, 2, ... without gaps",
+                    format!("rename it to `[bearings.{}]`", idx + 1),
+                );
+            }
+        }
+        let mut seen_nodes: Vec<usize> = Vec::new();
+        for (n, b) in &bearings {
+            let k = |s: &str| format!("bearings.{n}.{s}");
+            self.node(&k("node"), b.node, nodes);
+            if seen_nodes.contains(&b.node) {
+                self.push(
+                    k("node"),
+                    format!("node {} already carries another bearing", b.node),
+                    "give each bearing its own node",
+                );
+            }
+            seen_nodes.push(b.node);
+            self.positive(&k("outer_race_radius_mm"), b.outer_race_radius_mm);
+            self.positive(&k("inner_race_radius_mm"), b.inner_race_radius_mm);
+            if b.inner_race_radius_mm >= b.outer_race_radius_mm {
+                self.push(
+                    k("inner_race_radius_mm"),
+                    "the inner-race radius must be smaller than the outer-race radius",
+                    "check Table 2: R_b > r",
+                );
+            }
+            if b.ball_count < 3 {
+                self.push(
+                    k("ball_count"),
+                    format!("{} balls cannot carry a radial load", b.ball_count),
+                    "use the bearing's ball count (>= 3)",
+                );
+            }
+            self.positive(
+                &k("contact_stiffness_gn_per_m1_5"),
+                b.contact_stiffness_gn_per_m1_5,
+            );
+            self.range(
+                &k("hertz_exponent"),
+                b.hertz_exponent,
+                1.0,
+                2.0,
+                "(3/2 for balls, 10/9 for rollers)",
+            );
+            self.non_negative(&k("clearance_um"), b.clearance_um);
+            self.positive(&k("stiffness_n_per_m"), b.stiffness_n_per_m);
+            self.non_negative(&k("damping_ns_per_m"), b.damping_ns_per_m);
+            if bearings_file.support == SupportModel::HertzPedestal {
+                self.positive(&k("pedestal_mass_kg"), b.pedestal_mass_kg);
+            } else {
+                self.non_negative(&k("pedestal_mass_kg"), b.pedestal_mass_kg);
+            }
+        }
+    }
+
+    /// The gear and its mesh.
+    fn gear(&mut self, g: &Gear, nodes: usize) {
+        self.node("gear.node", g.node, nodes);
+        self.positive("gear.mass_kg", g.mass_kg);
+        self.non_negative("gear.polar_inertia_kg_m2", g.polar_inertia_kg_m2);
+        self.non_negative("gear.diametral_inertia_kg_m2", g.diametral_inertia_kg_m2);
+        self.non_negative("gear.eccentricity_mm", g.eccentricity_mm);
+        if g.pinion_teeth == 0 {
+            self.push(
+                "gear.pinion_teeth",
+                "must be > 0",
+                "use Table 3's tooth count (23)",
+            );
+        }
+        if g.gear_teeth == 0 {
+            self.push(
+                "gear.gear_teeth",
+                "must be > 0",
+                "use Table 3's tooth count (120)",
+            );
+        }
+        self.positive("gear.normal_module_mm", g.normal_module_mm);
+        self.range(
+            "gear.pressure_angle_deg",
+            g.pressure_angle_deg,
+            5.0,
+            45.0,
+            "degrees",
+        );
+        self.range("gear.helix_angle_deg", g.helix_angle_deg, 0.0, 45.0, "degrees");
+        self.positive("gear.face_width_mm", g.face_width_mm);
+        self.positive("gear.mesh_stiffness_n_per_m", g.mesh_stiffness_n_per_m);
+        self.non_negative(
+            "gear.mesh_stiffness_amplitude_n_per_m",
+            g.mesh_stiffness_amplitude_n_per_m,
+        );
+        if g.mesh_stiffness_amplitude_n_per_m >= g.mesh_stiffness_n_per_m {
+            self.push(
+                "gear.mesh_stiffness_amplitude_n_per_m",
+                "k_a >= k_m makes the mesh stiffness negative",
+                "keep k_a below k_m",
+            );
+        }
+        self.non_negative(
+            "gear.transmission_error_amplitude_um",
+            g.transmission_error_amplitude_um,
+        );
+        self.non_negative("gear.mesh_damping_ns_per_m", g.mesh_damping_ns_per_m);
+        self.non_negative("gear.backlash_um", g.backlash_um);
+        self.range("gear.friction_coefficient", g.friction_coefficient, 0.0, 1.0, "");
+        self.finite("gear.mesh_phase_deg", g.mesh_phase_deg);
+    }
+
+    /// The ring die and its rollers.
+    fn die(&mut self, di: &Die, nodes: usize) {
+        self.node("die.node", di.node, nodes);
+        self.positive("die.eccentricity_m", di.eccentricity_m);
+        self.positive("die.inner_radius_m", di.inner_radius_m);
+        self.positive("die.roller_radius_m", di.roller_radius_m);
+        self.positive("die.compressed_thickness_m", di.compressed_thickness_m);
+        self.positive("die.feed_thickness_m", di.feed_thickness_m);
+        self.positive("die.width_m", di.width_m);
+        self.positive("die.pressure_coefficient_pa", di.pressure_coefficient_pa);
+        self.positive("die.pressure_exponent", di.pressure_exponent);
+        self.positive("die.plateau_pressure_mpa", di.plateau_pressure_mpa);
+        self.range("die.friction_coefficient", di.friction_coefficient, 0.0, 1.0, "");
+        self.non_negative("die.process_damping_ns_per_m", di.process_damping_ns_per_m);
+        let nip_gap = di.inner_radius_m - di.eccentricity_m - di.roller_radius_m;
+        if nip_gap.is_finite() && nip_gap <= 0.0 {
+            self.push(
+                "die.eccentricity_m",
+                format!("the roller does not fit: r_h - e - r_r = {:.4} m", nip_gap),
+                "the nip gap r_h - e - r_r must be positive; check the radii and the eccentricity",
+            );
+        }
+        if nip_gap.is_finite() && nip_gap > 0.0 && nip_gap <= di.compressed_thickness_m {
+            self.push(
+                "die.compressed_thickness_m",
+                format!(
+                    "d = {} m is not smaller than the nip gap {:.4} m",
+                    di.compressed_thickness_m, nip_gap
+                ),
+                "the compressed layer must be thinner than the nip gap",
+            );
+        }
+        if di.roller_count == 0 {
+            self.push(
+                "die.roller_count",
+                "must be at least 1",
+                "1 reproduces the paper; the SZLH420 has 2",
+            );
+        }
+        if di.roller_angles_deg.len() != di.roller_count {
+            self.push(
+                "die.roller_angles_deg",
+                format!(
+                    "{} angle(s) given for {} roller(s)",
+                    di.roller_angles_deg.len(),
+                    di.roller_count
+                ),
+                "give one angle per roller, e.g. [0.0, 180.0] for two",
+            );
+        }
+        for (i, a) in di.roller_angles_deg.iter().enumerate() {
+            self.finite(&format!("die.roller_angles_deg.{}", i + 1), *a);
+        }
+    }
+
+    /// Bearings, gear and die at different nodes.
+    fn layout(&mut self, f: &MachineFile) {
+        for (n, b) in &f.bearings.ordered() {
+            if b.node == f.gear.node || b.node == f.die.node {
+                self.push(
+                    format!("bearings.{n}.node"),
+                    format!("node {} also carries the gear or the die", b.node),
+                    "a bearing, the gear and the die act at different nodes (paper: 2, 9, 6, 19)",
+                );
+            }
+        }
+    }
 }

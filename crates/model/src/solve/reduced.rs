@@ -61,48 +61,17 @@ pub fn craig_bampton(
     let kii = sub(&kd, &interior, &interior);
     let kib = sub(&kd, &interior, boundary);
     let mii = sub(&md, &interior, &interior);
-    let err = |d: &str| SolveError::Numerical {
-        what: "Craig-Bampton reduction",
-        detail: d.to_string(),
-    };
     let klu = kii.clone().lu();
-    let psi = -klu
-        .solve(&kib)
-        .ok_or_else(|| err("the interior stiffness is singular: is the shaft held at the boundary DOFs?"))?;
+    let psi = -klu.solve(&kib).ok_or_else(|| {
+        cb_error("the interior stiffness is singular: is the shaft held at the boundary DOFs?")
+    })?;
     let fi = DVector::from_iterator(ni, interior.iter().map(|&i| load[i]));
     let ritz = klu
         .solve(&fi)
-        .ok_or_else(|| err("interior static solve failed"))?;
-    // Fixed-interface modes: L^-1 K_ii L^-T y = lambda y with M_ii = L L^T.
-    let chol = mii
-        .clone()
-        .cholesky()
-        .ok_or_else(|| err("the interior mass matrix is not positive definite"))?;
-    let l = chol.l();
-    let linv = l
-        .clone()
-        .try_inverse()
-        .ok_or_else(|| err("singular mass factor"))?;
-    let a = &linv * &kii * linv.transpose();
-    let a = (&a + a.transpose()) * 0.5;
-    let eig = a.symmetric_eigen();
-    let mut order: Vec<usize> = (0..ni).collect();
-    order.sort_by(|&p, &q| {
-        eig.eigenvalues[p]
-            .partial_cmp(&eig.eigenvalues[q])
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    let wc2 = (2.0 * std::f64::consts::PI * cutoff_hz).powi(2);
-    let kept: Vec<usize> = order
-        .iter()
-        .copied()
-        .filter(|&p| eig.eigenvalues[p] <= wc2)
-        .collect();
-    let highest_mode_hz = kept
-        .last()
-        .map(|&p| eig.eigenvalues[p].max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
-        .unwrap_or(0.0);
-    let nm = kept.len();
+        .ok_or_else(|| cb_error("interior static solve failed"))?;
+    let modes = fixed_interface_modes(&kii, &mii, cutoff_hz)?;
+    let highest_mode_hz = modes.highest_hz;
+    let nm = modes.shapes.len();
     let r = nb + nm + usize::from(ritz.norm() > 0.0);
     let mut t = DMatrix::<f64>::zeros(n, r);
     for (j, &b) in boundary.iter().enumerate() {
@@ -111,9 +80,7 @@ pub fn craig_bampton(
             t[(i, j)] = psi[(ii, j)];
         }
     }
-    for (c, &p) in kept.iter().enumerate() {
-        let y = eig.eigenvectors.column(p);
-        let phi = linv.transpose() * y; // M-normalised
+    for (c, phi) in modes.shapes.iter().enumerate() {
         for (ii, &i) in interior.iter().enumerate() {
             t[(i, nb + c)] = phi[ii];
         }
@@ -138,6 +105,63 @@ pub fn craig_bampton(
         modes: nm,
         highest_mode_hz,
     })
+}
+
+fn cb_error(d: &str) -> SolveError {
+    SolveError::Numerical {
+        what: "Craig-Bampton reduction",
+        detail: d.to_string(),
+    }
+}
+
+/// The M-normalised fixed-interface modes below the cut-off, lowest first.
+struct FixedInterfaceModes {
+    shapes: Vec<DVector<f64>>,
+    /// Frequency of the highest one kept [Hz] (0 if none).
+    highest_hz: f64,
+}
+
+/// Fixed-interface modes of `(K_ii, M_ii)` up to `cutoff_hz`:
+/// L^-1 K_ii L^-T y = lambda y with M_ii = L L^T, phi = L^-T y.
+fn fixed_interface_modes(
+    kii: &DMatrix<f64>,
+    mii: &DMatrix<f64>,
+    cutoff_hz: f64,
+) -> Result<FixedInterfaceModes, SolveError> {
+    let ni = kii.nrows();
+    let chol = mii
+        .clone()
+        .cholesky()
+        .ok_or_else(|| cb_error("the interior mass matrix is not positive definite"))?;
+    let l = chol.l();
+    let linv = l
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| cb_error("singular mass factor"))?;
+    let a = &linv * kii * linv.transpose();
+    let a = (&a + a.transpose()) * 0.5;
+    let eig = a.symmetric_eigen();
+    let mut order: Vec<usize> = (0..ni).collect();
+    order.sort_by(|&p, &q| {
+        eig.eigenvalues[p]
+            .partial_cmp(&eig.eigenvalues[q])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let wc2 = (2.0 * std::f64::consts::PI * cutoff_hz).powi(2);
+    let kept: Vec<usize> = order
+        .iter()
+        .copied()
+        .filter(|&p| eig.eigenvalues[p] <= wc2)
+        .collect();
+    let highest_hz = kept
+        .last()
+        .map(|&p| eig.eigenvalues[p].max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
+        .unwrap_or(0.0);
+    let shapes = kept
+        .iter()
+        .map(|&p| linv.transpose() * eig.eigenvectors.column(p)) // M-normalised
+        .collect();
+    Ok(FixedInterfaceModes { shapes, highest_hz })
 }
 
 /// State in reduced coordinates.
