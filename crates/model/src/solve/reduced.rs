@@ -18,8 +18,8 @@
 //! tests and reported in docs/performance.md.
 
 use super::newmark::{
-    boundary_newton, invert_small, BoundaryStep, BoundaryWork, ForceState, NewmarkOptions, NonlinearForces,
-    Stats,
+    add_columns, boundary_newton, invert_small, BoundaryWork, Coefficients, ForceState, NewmarkOptions,
+    NonlinearForces, Stats,
 };
 use super::SolveError;
 use crate::model::BandMatrix;
@@ -61,48 +61,17 @@ pub fn craig_bampton(
     let kii = sub(&kd, &interior, &interior);
     let kib = sub(&kd, &interior, boundary);
     let mii = sub(&md, &interior, &interior);
-    let err = |d: &str| SolveError::Numerical {
-        what: "Craig-Bampton reduction",
-        detail: d.to_string(),
-    };
     let klu = kii.clone().lu();
-    let psi = -klu
-        .solve(&kib)
-        .ok_or_else(|| err("the interior stiffness is singular: is the shaft held at the boundary DOFs?"))?;
+    let psi = -klu.solve(&kib).ok_or_else(|| {
+        cb_error("the interior stiffness is singular: is the shaft held at the boundary DOFs?")
+    })?;
     let fi = DVector::from_iterator(ni, interior.iter().map(|&i| load[i]));
     let ritz = klu
         .solve(&fi)
-        .ok_or_else(|| err("interior static solve failed"))?;
-    // Fixed-interface modes: L^-1 K_ii L^-T y = lambda y with M_ii = L L^T.
-    let chol = mii
-        .clone()
-        .cholesky()
-        .ok_or_else(|| err("the interior mass matrix is not positive definite"))?;
-    let l = chol.l();
-    let linv = l
-        .clone()
-        .try_inverse()
-        .ok_or_else(|| err("singular mass factor"))?;
-    let a = &linv * &kii * linv.transpose();
-    let a = (&a + a.transpose()) * 0.5;
-    let eig = a.symmetric_eigen();
-    let mut order: Vec<usize> = (0..ni).collect();
-    order.sort_by(|&p, &q| {
-        eig.eigenvalues[p]
-            .partial_cmp(&eig.eigenvalues[q])
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    let wc2 = (2.0 * std::f64::consts::PI * cutoff_hz).powi(2);
-    let kept: Vec<usize> = order
-        .iter()
-        .copied()
-        .filter(|&p| eig.eigenvalues[p] <= wc2)
-        .collect();
-    let highest_mode_hz = kept
-        .last()
-        .map(|&p| eig.eigenvalues[p].max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
-        .unwrap_or(0.0);
-    let nm = kept.len();
+        .ok_or_else(|| cb_error("interior static solve failed"))?;
+    let modes = fixed_interface_modes(&kii, &mii, cutoff_hz)?;
+    let highest_mode_hz = modes.highest_hz;
+    let nm = modes.shapes.len();
     let r = nb + nm + usize::from(ritz.norm() > 0.0);
     let mut t = DMatrix::<f64>::zeros(n, r);
     for (j, &b) in boundary.iter().enumerate() {
@@ -111,9 +80,7 @@ pub fn craig_bampton(
             t[(i, j)] = psi[(ii, j)];
         }
     }
-    for (c, &p) in kept.iter().enumerate() {
-        let y = eig.eigenvectors.column(p);
-        let phi = linv.transpose() * y; // M-normalised
+    for (c, phi) in modes.shapes.iter().enumerate() {
         for (ii, &i) in interior.iter().enumerate() {
             t[(i, nb + c)] = phi[ii];
         }
@@ -140,6 +107,63 @@ pub fn craig_bampton(
     })
 }
 
+fn cb_error(d: &str) -> SolveError {
+    SolveError::Numerical {
+        what: "Craig-Bampton reduction",
+        detail: d.to_string(),
+    }
+}
+
+/// The M-normalised fixed-interface modes below the cut-off, lowest first.
+struct FixedInterfaceModes {
+    shapes: Vec<DVector<f64>>,
+    /// Frequency of the highest one kept [Hz] (0 if none).
+    highest_hz: f64,
+}
+
+/// Fixed-interface modes of `(K_ii, M_ii)` up to `cutoff_hz`:
+/// L^-1 K_ii L^-T y = lambda y with M_ii = L L^T, phi = L^-T y.
+fn fixed_interface_modes(
+    kii: &DMatrix<f64>,
+    mii: &DMatrix<f64>,
+    cutoff_hz: f64,
+) -> Result<FixedInterfaceModes, SolveError> {
+    let ni = kii.nrows();
+    let chol = mii
+        .clone()
+        .cholesky()
+        .ok_or_else(|| cb_error("the interior mass matrix is not positive definite"))?;
+    let l = chol.l();
+    let linv = l
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| cb_error("singular mass factor"))?;
+    let a = &linv * kii * linv.transpose();
+    let a = (&a + a.transpose()) * 0.5;
+    let eig = a.symmetric_eigen();
+    let mut order: Vec<usize> = (0..ni).collect();
+    order.sort_by(|&p, &q| {
+        eig.eigenvalues[p]
+            .partial_cmp(&eig.eigenvalues[q])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let wc2 = (2.0 * std::f64::consts::PI * cutoff_hz).powi(2);
+    let kept: Vec<usize> = order
+        .iter()
+        .copied()
+        .filter(|&p| eig.eigenvalues[p] <= wc2)
+        .collect();
+    let highest_hz = kept
+        .last()
+        .map(|&p| eig.eigenvalues[p].max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
+        .unwrap_or(0.0);
+    let shapes = kept
+        .iter()
+        .map(|&p| linv.transpose() * eig.eigenvectors.column(p)) // M-normalised
+        .collect();
+    Ok(FixedInterfaceModes { shapes, highest_hz })
+}
+
 /// State in reduced coordinates.
 #[derive(Debug, Clone)]
 pub struct ReducedState {
@@ -155,8 +179,7 @@ pub struct ReducedNewmark<F: NonlinearForces> {
     red: Reduced,
     forces: F,
     opts: NewmarkOptions,
-    a0: f64,
-    a1: f64,
+    coef: Coefficients,
     /// K_eff^-1 M_r, K_eff^-1 D_r (row-major r x r) and K_eff^-1 f.
     p1: Vec<f64>,
     p2: Vec<f64>,
@@ -183,10 +206,8 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
                 detail: "force DOFs differ from the boundary".into(),
             });
         }
-        let dt = opts.dt_s;
-        let a0 = 1.0 / (opts.beta * dt * dt);
-        let a1 = opts.gamma / (opts.beta * dt);
-        let keff = &red.k + &red.m * a0 + &red.d * a1;
+        let coef = Coefficients::new(&opts);
+        let keff = &red.k + &red.m * coef.a0 + &red.d * coef.a1;
         let inv = keff.try_inverse().ok_or_else(|| SolveError::Numerical {
             what: "reduced Newmark",
             detail: "the reduced effective matrix is singular".into(),
@@ -212,8 +233,7 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
             red,
             forces,
             opts,
-            a0,
-            a1,
+            coef,
             p1,
             p2,
             g0,
@@ -294,18 +314,10 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
     pub fn step(&mut self, s: &mut ReducedState) -> Result<(), SolveError> {
         let r = s.q.len();
         let nb = self.red.boundary.len();
-        let dt = self.opts.dt_s;
-        let (beta, gamma) = (self.opts.beta, self.opts.gamma);
-        let (a0, a1) = (self.a0, self.a1);
-        let a2 = 1.0 / (beta * dt);
-        let a3 = 1.0 / (2.0 * beta) - 1.0;
-        let b2 = 1.0 - gamma / beta;
-        let b3 = dt * (1.0 - gamma / (2.0 * beta));
-        let t_new = s.t + dt;
+        let c = self.coef;
         let [pm, pd, w] = &mut self.buf_r;
         for i in 0..r {
-            pm[i] = a0 * s.q[i] + a2 * s.v[i] + a3 * s.a[i];
-            pd[i] = a1 * s.q[i] - b2 * s.v[i] - b3 * s.a[i];
+            (pm[i], pd[i]) = c.predictor(s.q[i], s.v[i], s.a[i]);
         }
         w.copy_from_slice(&self.g0);
         for i in 0..r {
@@ -314,21 +326,8 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
                 + r2.iter().zip(pd.iter()).map(|(a, b)| a * b).sum::<f64>();
         }
         if nb > 0 {
-            let bs = BoundaryStep {
-                zs: &self.zs,
-                zs_inv: &self.zs_inv,
-                w: &w[..nb],
-                u: &s.q[..nb],
-                v: &s.v[..nb],
-                a: &s.a[..nb],
-                a1,
-                b2,
-                b3,
-                dt,
-                t_prev: s.t,
-                t_new,
-                opts: &self.opts,
-            };
+            let prev = [&s.q[..nb], &s.v[..nb], &s.a[..nb]];
+            let bs = c.boundary_step(&self.zs, &self.zs_inv, &w[..nb], prev, s.t, &self.opts);
             boundary_newton(
                 &self.forces,
                 &self.red.boundary,
@@ -339,24 +338,12 @@ impl<F: NonlinearForces> ReducedNewmark<F> {
                 &mut self.stats,
             )?;
         }
-        let f_final = &self.bnd.f_final;
-        for j in 0..nb {
-            let f = f_final[j];
-            if f != 0.0 {
-                for i in 0..r {
-                    w[i] += self.z[j * r + i] * f;
-                }
-            }
-        }
+        add_columns(w, &self.z, &self.bnd.f_final);
         for i in 0..r {
-            let dq = w[i] - s.q[i];
-            let vn = a1 * dq + b2 * s.v[i] + b3 * s.a[i];
-            let an = a0 * dq - a2 * s.v[i] - a3 * s.a[i];
-            s.v[i] = vn;
-            s.a[i] = an;
+            (s.v[i], s.a[i]) = c.update(w[i] - s.q[i], s.v[i], s.a[i]);
             s.q[i] = w[i];
         }
-        s.t = t_new;
+        s.t += c.dt;
         self.stats.steps += 1;
         Ok(())
     }
