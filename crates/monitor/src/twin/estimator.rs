@@ -99,81 +99,139 @@ pub fn fit(
     if n_used == 0 {
         return None;
     }
-    let ((c0, c1), (e0, e1)) = map.range();
-    let nc = (((c1 - c0) / 2e-6).round() as usize).max(1);
-    let ne = (((e1 - e0) / 1e-4).round() as usize).max(1);
-    let mut pts = Vec::with_capacity((nc + 1) * (ne + 1));
-    let mut best = (f64::INFINITY, c0, e0);
-    for i in 0..=nc {
-        for j in 0..=ne {
-            let c = c0 + (c1 - c0) * i as f64 / nc as f64;
-            let e = e0 + (e1 - e0) * j as f64 / ne as f64;
-            let v = chi2(
-                map,
-                m,
-                speed_rpm,
-                Params {
-                    clearance_m: c,
-                    eccentricity_m: e,
-                },
-                cfg,
-            );
-            if v < best.0 {
-                best = (v, c, e);
-            }
-            pts.push((c, e, v));
+    let grid = FitGrid::over(map);
+    let (mut pts, chi2_min) = grid.chi2(map, m, speed_rpm, cfg);
+    let birge = (chi2_min / n_used as f64).max(1.0);
+    // Posterior weights (replacing chi^2 in place).
+    for p in pts.iter_mut() {
+        p.2 = (-(p.2 - chi2_min) / (2.0 * birge)).exp();
+    }
+    let (params, cov) = grid.moments(&pts);
+    Some(Fit {
+        params,
+        cov,
+        chi2: chi2_min,
+        used: n_used,
+        clearance_loglik: grid.clearance_loglik(&pts, e_belief),
+        c0_m: grid.c.0,
+        dc_m: grid.cell().0,
+    })
+}
+
+/// The uniform grid of a fit over the map's range: `nc` cells of about
+/// 2 um in clearance, `ne` of about 0.1 mm in eccentricity.
+struct FitGrid {
+    c: (f64, f64),
+    e: (f64, f64),
+    nc: usize,
+    ne: usize,
+}
+
+/// The fit grid's cells [m].
+const FIT_DC_M: f64 = 2e-6;
+const FIT_DE_M: f64 = 1e-4;
+
+impl FitGrid {
+    fn over(map: &SensitivityMap) -> Self {
+        let (c, e) = map.range();
+        FitGrid {
+            c,
+            e,
+            nc: (((c.1 - c.0) / FIT_DC_M).round() as usize).max(1),
+            ne: (((e.1 - e.0) / FIT_DE_M).round() as usize).max(1),
         }
     }
-    let birge = (best.0 / n_used as f64).max(1.0);
-    // Posterior weights (replacing chi^2 in place), and the eccentricity
-    // belief's weight of each eccentricity column.
-    for p in pts.iter_mut() {
-        p.2 = (-(p.2 - best.0) / (2.0 * birge)).exp();
+
+    fn clearance(&self, i: usize) -> f64 {
+        self.c.0 + (self.c.1 - self.c.0) * i as f64 / self.nc as f64
     }
-    let e_weight: Vec<f64> = (0..=ne)
-        .map(|j| {
-            let e = e0 + (e1 - e0) * j as f64 / ne as f64;
-            e_belief.map_or(1.0, |(em, es)| (-0.5 * ((e - em) / es.max(1e-9)).powi(2)).exp())
-        })
-        .collect();
-    let (mut sw, mut mc, mut me) = (0.0, 0.0, 0.0);
-    let mut marginal = vec![0.0; nc + 1];
-    for (k, &(c, e, w)) in pts.iter().enumerate() {
-        sw += w;
-        mc += w * c;
-        me += w * e;
-        marginal[k / (ne + 1)] += w * e_weight[k % (ne + 1)];
+
+    fn eccentricity(&self, j: usize) -> f64 {
+        self.e.0 + (self.e.1 - self.e.0) * j as f64 / self.ne as f64
     }
-    let top = marginal.iter().cloned().fold(0.0, f64::max).max(1e-300);
-    let clearance_loglik = marginal.iter().map(|w| (w / top).max(1e-300).ln()).collect();
-    mc /= sw;
-    me /= sw;
-    let (mut vcc, mut vee, mut vce) = (0.0, 0.0, 0.0);
-    for &(c, e, w) in &pts {
-        let w = w / sw;
-        vcc += w * (c - mc) * (c - mc);
-        vee += w * (e - me) * (e - me);
-        vce += w * (c - mc) * (e - me);
+
+    /// The cell's size (clearance, eccentricity) [m].
+    fn cell(&self) -> (f64, f64) {
+        (
+            (self.c.1 - self.c.0) / self.nc as f64,
+            (self.e.1 - self.e.0) / self.ne as f64,
+        )
     }
-    // A posterior narrower than a cell is limited by the grid: floor at the
-    // variance of a uniform cell.
-    let (cell_c, cell_e) = ((c1 - c0) / nc as f64, (e1 - e0) / ne as f64);
-    let cov = [
-        [vcc.max(cell_c * cell_c / 12.0), vce],
-        [vce, vee.max(cell_e * cell_e / 12.0)],
-    ];
-    Some(Fit {
-        params: Params {
+
+    /// chi^2 at every node (clearance-major: (c, e, chi^2)), and its minimum.
+    fn chi2(
+        &self,
+        map: &SensitivityMap,
+        m: &Features,
+        speed_rpm: f64,
+        cfg: &FitConfig,
+    ) -> (Vec<(f64, f64, f64)>, f64) {
+        let mut pts = Vec::with_capacity((self.nc + 1) * (self.ne + 1));
+        let mut best = f64::INFINITY;
+        for i in 0..=self.nc {
+            for j in 0..=self.ne {
+                let p = Params {
+                    clearance_m: self.clearance(i),
+                    eccentricity_m: self.eccentricity(j),
+                };
+                let v = chi2(map, m, speed_rpm, p, cfg);
+                if v < best {
+                    best = v;
+                }
+                pts.push((p.clearance_m, p.eccentricity_m, v));
+            }
+        }
+        (pts, best)
+    }
+
+    /// The posterior mean and covariance of weighted nodes.
+    fn moments(&self, pts: &[(f64, f64, f64)]) -> (Params, [[f64; 2]; 2]) {
+        let (mut sw, mut mc, mut me) = (0.0, 0.0, 0.0);
+        for &(c, e, w) in pts {
+            sw += w;
+            mc += w * c;
+            me += w * e;
+        }
+        mc /= sw;
+        me /= sw;
+        let (mut vcc, mut vee, mut vce) = (0.0, 0.0, 0.0);
+        for &(c, e, w) in pts {
+            let w = w / sw;
+            vcc += w * (c - mc) * (c - mc);
+            vee += w * (e - me) * (e - me);
+            vce += w * (c - mc) * (e - me);
+        }
+        // A posterior narrower than a cell is limited by the grid: floor at the
+        // variance of a uniform cell.
+        let (cell_c, cell_e) = self.cell();
+        let cov = [
+            [vcc.max(cell_c * cell_c / 12.0), vce],
+            [vce, vee.max(cell_e * cell_e / 12.0)],
+        ];
+        let params = Params {
             clearance_m: mc,
             eccentricity_m: me,
-        },
-        cov,
-        chi2: best.0,
-        used: n_used,
-        clearance_loglik,
-        c0_m: c0,
-        dc_m: cell_c,
-    })
+        };
+        (params, cov)
+    }
+
+    /// The log-likelihood of each clearance node (0 at its maximum): the
+    /// weights marginal over eccentricity, each eccentricity column weighted
+    /// by the eccentricity belief.
+    fn clearance_loglik(&self, pts: &[(f64, f64, f64)], e_belief: Option<(f64, f64)>) -> Vec<f64> {
+        let e_weight: Vec<f64> = (0..=self.ne)
+            .map(|j| {
+                let e = self.eccentricity(j);
+                e_belief.map_or(1.0, |(em, es)| (-0.5 * ((e - em) / es.max(1e-9)).powi(2)).exp())
+            })
+            .collect();
+        let mut marginal = vec![0.0; self.nc + 1];
+        for (k, &(_, _, w)) in pts.iter().enumerate() {
+            marginal[k / (self.ne + 1)] += w * e_weight[k % (self.ne + 1)];
+        }
+        let top = marginal.iter().cloned().fold(0.0, f64::max).max(1e-300);
+        marginal.iter().map(|w| (w / top).max(1e-300).ln()).collect()
+    }
 }
 
 /// The clearance filter: a grid over (clearance, wear rate per window),
@@ -460,134 +518,4 @@ impl Tracker {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A fit with a Gaussian likelihood of clearance (mean c, sigma sc) on
-    /// the map's 2 um grid over 0-100 um, and an eccentricity (e, se).
-    fn z(c: f64, e: f64, sc: f64, se: f64) -> Fit {
-        z_with(c, e, sc, se, |_| f64::NEG_INFINITY)
-    }
-
-    /// As [`z`], with the log-likelihood at least `tail(c)`.
-    fn z_with(c: f64, e: f64, sc: f64, se: f64, tail: impl Fn(f64) -> f64) -> Fit {
-        let loglik = (0..=50)
-            .map(|k| {
-                let x = k as f64 * 2e-6;
-                (-0.5 * ((x - c) / sc).powi(2)).max(tail(x))
-            })
-            .collect();
-        Fit {
-            params: Params {
-                clearance_m: c,
-                eccentricity_m: e,
-            },
-            cov: [[sc * sc, 0.0], [0.0, se * se]],
-            chi2: 0.0,
-            used: 8,
-            clearance_loglik: loglik,
-            c0_m: 0.0,
-            dc_m: 2e-6,
-        }
-    }
-
-    fn start() -> Params {
-        Params {
-            clearance_m: 10e-6,
-            eccentricity_m: 0.1,
-        }
-    }
-
-    #[test]
-    fn the_tracker_should_average_repeated_fits_down_by_root_n() {
-        let mut t = Tracker::new(start(), [1.0, 1.0], [1e-12, 0.0], 100e-6);
-        for _ in 0..16 {
-            t.update(&z(50e-6, 0.1005, 4e-6, 2e-4));
-        }
-        let c = t.params().clearance_m;
-        assert!(
-            (c - 50e-6).abs() < 0.1e-6 && (t.e - 0.1005).abs() < 1e-9,
-            "{c} {}",
-            t.e
-        );
-        // Eccentricity: 16 equal measurements give sigma / 4.
-        assert!((t.sigma()[1] / 5e-5 - 1.0).abs() < 1e-3, "{:?}", t.sigma());
-        // Clearance with an unknown constant rate: a straight-line fit of 16
-        // points has sigma_end = sigma sqrt(2 (2n - 1) / (n (n + 1))) =
-        // 0.486 sigma. The grid's 0.25 um/window rate cells are about the
-        // rate's own sigma here (0.22 um/window), so allow 10 %.
-        assert!(
-            (t.sigma()[0] / (4e-6 * 0.4859) - 1.0).abs() < 0.10,
-            "{:?}",
-            t.sigma()
-        );
-    }
-
-    #[test]
-    fn the_clearance_filter_should_follow_a_wear_ramp_without_lag() {
-        let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
-        // Fits of a ramp of 1.5 um per window: after the filter has learnt
-        // the rate, the estimate sits on the ramp.
-        for k in 0..40 {
-            t.update(&z(10e-6 + 1.5e-6 * k as f64, 0.1, 5e-6, 2e-4));
-        }
-        let truth = 10e-6 + 1.5e-6 * 39.0;
-        let c = t.params().clearance_m;
-        assert!((c - truth).abs() < 1e-6, "{c} vs {truth}");
-        assert!((t.rate() - 1.5e-6).abs() < 0.1e-6, "rate {}", t.rate());
-    }
-
-    #[test]
-    fn a_long_shallow_likelihood_tail_should_die_out_as_windows_multiply() {
-        // A peak at 10 um (sigma 2 um) over a tail only 2.5 below it from 30
-        // to 100 um: one window's mean is far up the tail.
-        let tail = |c: f64| if c >= 30e-6 { -2.5 } else { f64::NEG_INFINITY };
-        let one = z_with(10e-6, 0.1, 2e-6, 2e-4, tail);
-        let (mut sw, mut sc) = (0.0, 0.0);
-        for (k, l) in one.clearance_loglik.iter().enumerate() {
-            sw += l.exp();
-            sc += l.exp() * k as f64 * 2e-6;
-        }
-        assert!(sc / sw > 25e-6, "one window's mean {}", sc / sw);
-        let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
-        for _ in 0..10 {
-            t.update(&one);
-        }
-        let c = t.params().clearance_m;
-        assert!((c - 10e-6).abs() < 0.5e-6, "{c}");
-        assert!(t.sigma()[0] < 2e-6, "{:?}", t.sigma());
-    }
-
-    #[test]
-    fn a_clearance_step_should_be_found_within_a_few_windows() {
-        // 20 windows at 80 um, then a new bearing at 10 um.
-        let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
-        for _ in 0..20 {
-            t.update(&z(80e-6, 0.1, 3e-6, 2e-4));
-        }
-        assert!((t.params().clearance_m - 80e-6).abs() < 1e-6);
-        for _ in 0..5 {
-            t.update(&z(10e-6, 0.1, 3e-6, 2e-4));
-        }
-        let c = t.params().clearance_m;
-        assert!((c - 10e-6).abs() < 2e-6, "{c}");
-    }
-
-    #[test]
-    fn a_huge_rate_change_should_give_a_kernel_no_wider_than_the_rate_axis() {
-        // q = inf would ask for an infinite kernel; it spreads the rate
-        // evenly instead.
-        let mut t = Tracker::new(start(), [30e-6, 1e-3], [f64::INFINITY, 0.1e-3], 100e-6);
-        t.update(&z(20e-6, 0.1, 3e-6, 2e-4));
-        let (c, var, _) = t.grid.moments();
-        assert!(c.is_finite() && var.is_finite());
-    }
-
-    #[test]
-    fn a_restored_grid_of_other_steps_should_not_be_valid() {
-        let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
-        assert!(t.is_valid());
-        t.grid.dr_m = 1e-300;
-        assert!(!t.is_valid());
-    }
-}
+mod tests;

@@ -1,0 +1,129 @@
+use super::*;
+
+/// A fit with a Gaussian likelihood of clearance (mean c, sigma sc) on
+/// the map's 2 um grid over 0-100 um, and an eccentricity (e, se).
+fn z(c: f64, e: f64, sc: f64, se: f64) -> Fit {
+    z_with(c, e, sc, se, |_| f64::NEG_INFINITY)
+}
+
+/// As [`z`], with the log-likelihood at least `tail(c)`.
+fn z_with(c: f64, e: f64, sc: f64, se: f64, tail: impl Fn(f64) -> f64) -> Fit {
+    let loglik = (0..=50)
+        .map(|k| {
+            let x = k as f64 * 2e-6;
+            (-0.5 * ((x - c) / sc).powi(2)).max(tail(x))
+        })
+        .collect();
+    Fit {
+        params: Params {
+            clearance_m: c,
+            eccentricity_m: e,
+        },
+        cov: [[sc * sc, 0.0], [0.0, se * se]],
+        chi2: 0.0,
+        used: 8,
+        clearance_loglik: loglik,
+        c0_m: 0.0,
+        dc_m: 2e-6,
+    }
+}
+
+fn start() -> Params {
+    Params {
+        clearance_m: 10e-6,
+        eccentricity_m: 0.1,
+    }
+}
+
+#[test]
+fn the_tracker_should_average_repeated_fits_down_by_root_n() {
+    let mut t = Tracker::new(start(), [1.0, 1.0], [1e-12, 0.0], 100e-6);
+    for _ in 0..16 {
+        t.update(&z(50e-6, 0.1005, 4e-6, 2e-4));
+    }
+    let c = t.params().clearance_m;
+    assert!(
+        (c - 50e-6).abs() < 0.1e-6 && (t.e - 0.1005).abs() < 1e-9,
+        "{c} {}",
+        t.e
+    );
+    // Eccentricity: 16 equal measurements give sigma / 4.
+    assert!((t.sigma()[1] / 5e-5 - 1.0).abs() < 1e-3, "{:?}", t.sigma());
+    // Clearance with an unknown constant rate: a straight-line fit of 16
+    // points has sigma_end = sigma sqrt(2 (2n - 1) / (n (n + 1))) =
+    // 0.486 sigma. The grid's 0.25 um/window rate cells are about the
+    // rate's own sigma here (0.22 um/window), so allow 10 %.
+    assert!(
+        (t.sigma()[0] / (4e-6 * 0.4859) - 1.0).abs() < 0.10,
+        "{:?}",
+        t.sigma()
+    );
+}
+
+#[test]
+fn the_clearance_filter_should_follow_a_wear_ramp_without_lag() {
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+    // Fits of a ramp of 1.5 um per window: after the filter has learnt
+    // the rate, the estimate sits on the ramp.
+    for k in 0..40 {
+        t.update(&z(10e-6 + 1.5e-6 * k as f64, 0.1, 5e-6, 2e-4));
+    }
+    let truth = 10e-6 + 1.5e-6 * 39.0;
+    let c = t.params().clearance_m;
+    assert!((c - truth).abs() < 1e-6, "{c} vs {truth}");
+    assert!((t.rate() - 1.5e-6).abs() < 0.1e-6, "rate {}", t.rate());
+}
+
+#[test]
+fn a_long_shallow_likelihood_tail_should_die_out_as_windows_multiply() {
+    // A peak at 10 um (sigma 2 um) over a tail only 2.5 below it from 30
+    // to 100 um: one window's mean is far up the tail.
+    let tail = |c: f64| if c >= 30e-6 { -2.5 } else { f64::NEG_INFINITY };
+    let one = z_with(10e-6, 0.1, 2e-6, 2e-4, tail);
+    let (mut sw, mut sc) = (0.0, 0.0);
+    for (k, l) in one.clearance_loglik.iter().enumerate() {
+        sw += l.exp();
+        sc += l.exp() * k as f64 * 2e-6;
+    }
+    assert!(sc / sw > 25e-6, "one window's mean {}", sc / sw);
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+    for _ in 0..10 {
+        t.update(&one);
+    }
+    let c = t.params().clearance_m;
+    assert!((c - 10e-6).abs() < 0.5e-6, "{c}");
+    assert!(t.sigma()[0] < 2e-6, "{:?}", t.sigma());
+}
+
+#[test]
+fn a_clearance_step_should_be_found_within_a_few_windows() {
+    // 20 windows at 80 um, then a new bearing at 10 um.
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+    for _ in 0..20 {
+        t.update(&z(80e-6, 0.1, 3e-6, 2e-4));
+    }
+    assert!((t.params().clearance_m - 80e-6).abs() < 1e-6);
+    for _ in 0..5 {
+        t.update(&z(10e-6, 0.1, 3e-6, 2e-4));
+    }
+    let c = t.params().clearance_m;
+    assert!((c - 10e-6).abs() < 2e-6, "{c}");
+}
+
+#[test]
+fn a_huge_rate_change_should_give_a_kernel_no_wider_than_the_rate_axis() {
+    // q = inf would ask for an infinite kernel; it spreads the rate
+    // evenly instead.
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], [f64::INFINITY, 0.1e-3], 100e-6);
+    t.update(&z(20e-6, 0.1, 3e-6, 2e-4));
+    let (c, var, _) = t.grid.moments();
+    assert!(c.is_finite() && var.is_finite());
+}
+
+#[test]
+fn a_restored_grid_of_other_steps_should_not_be_valid() {
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+    assert!(t.is_valid());
+    t.grid.dr_m = 1e-300;
+    assert!(!t.is_valid());
+}
