@@ -30,9 +30,9 @@ pub fn run(a: &SynthArgs) -> Result<(), CliError> {
         path: a.scenario.clone(),
         source,
     })?;
-    let mut sc = crate::synth::parse(&text).map_err(|message| CliError::Argument {
+    let mut sc = crate::synth::parse(&text).map_err(|e| CliError::Argument {
         arg: "--scenario",
-        message,
+        message: e.to_string(),
     })?;
     if let Some(seed) = a.seed {
         sc.seed = seed;

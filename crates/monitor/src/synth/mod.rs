@@ -301,9 +301,20 @@ impl Rng {
     }
 }
 
+/// Why a scenario is refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// Not a scenario's TOML.
+    #[error("{0}")]
+    Toml(#[from] toml::de::Error),
+    /// Read, but with values out of range: every problem found.
+    #[error("{}", .0.join("; "))]
+    Invalid(Vec<String>),
+}
+
 /// Parses and checks a scenario.
-pub fn parse(text: &str) -> Result<Scenario, String> {
-    let s: Scenario = toml::from_str(text).map_err(|e| e.to_string())?;
+pub fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+    let s: Scenario = toml::from_str(text)?;
     let ss = &s.session;
     let mut errs = Vec::new();
     if ss.captures < 2 {
@@ -340,7 +351,7 @@ pub fn parse(text: &str) -> Result<Scenario, String> {
     if errs.is_empty() {
         Ok(s)
     } else {
-        Err(errs.join("; "))
+        Err(ScenarioError::Invalid(errs))
     }
 }
 
@@ -369,9 +380,36 @@ pub fn generate(
     sc: &Scenario,
     progress: &(dyn Fn() + Sync),
 ) -> Result<(Vec<Message>, Vec<Truth>), rotortwin_model::solve::SolveError> {
+    let truth = scripted_truth(sc);
+    let signals = simulate(machine, sc, &truth, progress)?;
+    let mut msgs = Vec::new();
+    let mut seq = 0u64;
+    for (k, ((x, y), t)) in signals.into_iter().zip(&truth).enumerate() {
+        // Each capture's own generator: noise, disturbance phases, losses.
+        let mut crng = Rng::new(sc.seed.wrapping_mul(1_000_003).wrapping_add(k as u64));
+        let (mut ax, mut ay) = measured(sc, &x, &y, &mut crng);
+        if t.fault {
+            let target = if sc.fault.axis == "x" { &mut ax } else { &mut ay };
+            apply_fault(&sc.fault.kind, target);
+        }
+        if let Some(st) = &sc.sensor.speed_topic {
+            msgs.push(Message {
+                topic: st.clone(),
+                log_time_ns: t.t_ns as u64,
+                payload: format!(r#"{{"t_ns":{},"speed_rpm":{:.3}}}"#, t.t_ns, t.speed_rpm).into_bytes(),
+            });
+        }
+        capture_blocks(sc, t, [&ax, &ay], &mut seq, &mut crng, &mut msgs);
+    }
+    Ok((msgs, truth))
+}
+
+/// The scripted truth of every capture: its time, the drift courses, the
+/// speed's random walk (sequential from the seed) and whether the sensor
+/// is faulty.
+fn scripted_truth(sc: &Scenario) -> Vec<Truth> {
     let ss = &sc.session;
     let n = ss.captures;
-    // Speed random walk and the truth, sequentially from the seed.
     let mut rng = Rng::new(sc.seed);
     let mut speed = sc.speed.rpm;
     let mut truth = Vec::with_capacity(n);
@@ -387,6 +425,20 @@ pub fn generate(
             fault,
         });
     }
+    truth
+}
+
+/// A capture's sensor accelerations, x and y [m/s^2].
+type Accelerations = (Vec<f64>, Vec<f64>);
+
+/// The model's sensor accelerations (x, y) of every capture, in parallel.
+fn simulate(
+    machine: &MachineFile,
+    sc: &Scenario,
+    truth: &[Truth],
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<Accelerations>, rotortwin_model::solve::SolveError> {
+    let ss = &sc.session;
     let run = RunSpec {
         fs_hz: ss.fs_hz,
         samples: ss.capture_samples,
@@ -398,10 +450,11 @@ pub fn generate(
         node: sc.sensor.node,
         pedestal: true,
     };
-    let signals = truth
+    truth
         .par_iter()
         .map(|t| {
             let p = Params {
+                // The scenario's clearance is in um, the model's in m.
                 clearance_m: t.clearance_um * 1e-6,
                 eccentricity_m: t.eccentricity_m,
             };
@@ -409,139 +462,93 @@ pub fn generate(
             progress();
             r
         })
-        .collect::<Result<Vec<_>, _>>()?;
+        .collect()
+}
+
+/// What the accelerometer records of the model's accelerations: its white
+/// noise and the plant's disturbances (the y direction sees 0.7 of them).
+fn measured(sc: &Scenario, x: &[f64], y: &[f64], crng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+    let fs_hz = sc.session.fs_hz;
     let g = 9.806_65;
-    let sigma_noise = sc.noise.density_ug_per_sqrt_hz * 1e-6 * g * (ss.fs_hz / 2.0).sqrt();
+    let sigma_noise = sc.noise.density_ug_per_sqrt_hz * 1e-6 * g * (fs_hz / 2.0).sqrt();
     let d = &sc.disturbance;
-    let mut msgs = Vec::new();
-    let mut seq = 0u64;
-    for (k, ((x, y), t)) in signals.into_iter().zip(&truth).enumerate() {
-        let mut crng = Rng::new(sc.seed.wrapping_mul(1_000_003).wrapping_add(k as u64));
-        let (ph_m, ph_f) = (2.0 * PI * crng.uniform(), 2.0 * PI * crng.uniform());
-        let dist = |i: usize, rng: &mut Rng| {
-            let tt = i as f64 / ss.fs_hz;
-            d.motor_m_per_s2 * (2.0 * PI * d.motor_hz * tt + ph_m).sin()
-                + d.feeder_m_per_s2 * (2.0 * PI * d.feeder_hz * tt + ph_f).sin()
-                + d.broadband_m_per_s2 * rng.normal()
-        };
-        let mut ax: Vec<f64> = x
-            .iter()
-            .enumerate()
-            .map(|(i, v)| v + sigma_noise * crng.normal() + dist(i, &mut crng))
-            .collect();
-        let mut ay: Vec<f64> = y
-            .iter()
-            .enumerate()
-            .map(|(i, v)| v + sigma_noise * crng.normal() + 0.7 * dist(i, &mut crng))
-            .collect();
-        if t.fault {
-            let target = if sc.fault.axis == "x" { &mut ax } else { &mut ay };
-            match sc.fault.kind.as_str() {
-                "dead-axis" => target.iter_mut().for_each(|v| *v = 0.0012),
-                "saturation" => {
-                    for (i, v) in target.iter_mut().enumerate() {
-                        if i % 97 == 0 {
-                            *v = 160.0;
-                        }
-                        *v = v.clamp(-156.9, 156.9);
-                    }
+    let (ph_m, ph_f) = (2.0 * PI * crng.uniform(), 2.0 * PI * crng.uniform());
+    let dist = |i: usize, rng: &mut Rng| {
+        let tt = i as f64 / fs_hz;
+        d.motor_m_per_s2 * (2.0 * PI * d.motor_hz * tt + ph_m).sin()
+            + d.feeder_m_per_s2 * (2.0 * PI * d.feeder_hz * tt + ph_f).sin()
+            + d.broadband_m_per_s2 * rng.normal()
+    };
+    let ax: Vec<f64> = x
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v + sigma_noise * crng.normal() + dist(i, crng))
+        .collect();
+    let ay: Vec<f64> = y
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v + sigma_noise * crng.normal() + 0.7 * dist(i, crng))
+        .collect();
+    (ax, ay)
+}
+
+/// A sensor fault on one axis's samples (a dropout loses blocks instead).
+fn apply_fault(kind: &str, target: &mut [f64]) {
+    match kind {
+        "dead-axis" => target.iter_mut().for_each(|v| *v = 0.0012),
+        "saturation" => {
+            for (i, v) in target.iter_mut().enumerate() {
+                if i % 97 == 0 {
+                    *v = 160.0;
                 }
-                _ => {}
+                *v = v.clamp(-156.9, 156.9);
             }
         }
-        if let Some(st) = &sc.sensor.speed_topic {
-            msgs.push(Message {
-                topic: st.clone(),
-                log_time_ns: t.t_ns as u64,
-                payload: format!(r#"{{"t_ns":{},"speed_rpm":{:.3}}}"#, t.t_ns, t.speed_rpm).into_bytes(),
-            });
-        }
-        let b = ss.block_samples;
-        for j in 0..ss.capture_samples / b {
-            let s = seq;
-            seq += 1;
-            if (t.fault && sc.fault.kind == "dropout") || crng.uniform() < sc.loss.packet_loss {
-                continue;
-            }
-            let t0 = t.t_ns + ((j * b) as f64 * 1e9 / ss.fs_hz).round() as i64;
-            let (xb, yb) = (&ax[j * b..(j + 1) * b], &ay[j * b..(j + 1) * b]);
-            let payload = if sc.sensor.format == "sparkplug-b" {
-                let blk = AccelBlock {
-                    sensor: sc.sensor.id.clone(),
-                    seq: s,
-                    t0_ns: t0,
-                    fs_hz: ss.fs_hz,
-                    axes: [Some(xb.to_vec()), Some(yb.to_vec()), None],
-                };
-                encode_block(&blk, (t0 / 1_000_000) as u64, true)
-            } else {
-                block_json(&sc.sensor.id, s, t0, ss.fs_hz, xb, yb)
-            };
-            // Arrival: at the end of the block plus a radio/gateway delay.
-            let arrival = t0 + ((b as f64 / ss.fs_hz) * 1e9) as i64 + 20_000_000;
-            msgs.push(Message {
-                topic: sc.sensor.topic.clone(),
-                log_time_ns: arrival as u64,
-                payload,
-            });
-        }
+        _ => {}
     }
-    Ok((msgs, truth))
+}
+
+/// A capture's blocks as messages, each numbered (lost ones too) and
+/// arriving after its end; some lost on the radio link, all of a dropout.
+fn capture_blocks(
+    sc: &Scenario,
+    t: &Truth,
+    [ax, ay]: [&[f64]; 2],
+    seq: &mut u64,
+    crng: &mut Rng,
+    msgs: &mut Vec<Message>,
+) {
+    let ss = &sc.session;
+    let b = ss.block_samples;
+    for j in 0..ss.capture_samples / b {
+        let s = *seq;
+        *seq += 1;
+        if (t.fault && sc.fault.kind == "dropout") || crng.uniform() < sc.loss.packet_loss {
+            continue;
+        }
+        let t0 = t.t_ns + ((j * b) as f64 * 1e9 / ss.fs_hz).round() as i64;
+        let (xb, yb) = (&ax[j * b..(j + 1) * b], &ay[j * b..(j + 1) * b]);
+        let payload = if sc.sensor.format == "sparkplug-b" {
+            let blk = AccelBlock {
+                sensor: sc.sensor.id.clone(),
+                seq: s,
+                t0_ns: t0,
+                fs_hz: ss.fs_hz,
+                axes: [Some(xb.to_vec()), Some(yb.to_vec()), None],
+            };
+            encode_block(&blk, (t0 / 1_000_000) as u64, true)
+        } else {
+            block_json(&sc.sensor.id, s, t0, ss.fs_hz, xb, yb)
+        };
+        // Arrival: at the end of the block plus a radio/gateway delay.
+        let arrival = t0 + ((b as f64 / ss.fs_hz) * 1e9) as i64 + 20_000_000;
+        msgs.push(Message {
+            topic: sc.sensor.topic.clone(),
+            log_time_ns: arrival as u64,
+            payload,
+        });
+    }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn courses_should_ramp_and_step_where_scripted() {
-        let r = Course {
-            kind: "ramp".into(),
-            from: 10.0,
-            to: Some(80.0),
-            start: 0.2,
-            end: 0.8,
-        };
-        for (f, want) in [(0.0, 10.0), (0.2, 10.0), (0.5, 45.0), (0.8, 80.0), (1.0, 80.0)] {
-            assert!((r.at(f) - want).abs() < 1e-12, "{f}: {}", r.at(f));
-        }
-        let s = Course {
-            kind: "step".into(),
-            from: 0.1,
-            to: Some(0.101),
-            start: 0.4,
-            end: 1.0,
-        };
-        assert_eq!((s.at(0.39), s.at(0.4)), (0.1, 0.101));
-    }
-
-    #[test]
-    fn the_rng_should_be_reproducible_and_roughly_standard_normal() {
-        let mut a = Rng::new(7);
-        let mut b = Rng::new(7);
-        let xs: Vec<f64> = (0..20000).map(|_| a.normal()).collect();
-        assert!(xs
-            .iter()
-            .zip((0..20000).map(|_| b.normal()))
-            .all(|(x, y)| *x == y));
-        let m = xs.iter().sum::<f64>() / xs.len() as f64;
-        let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / xs.len() as f64;
-        // Standard errors: 0.007 for the mean, 0.01 for the variance.
-        assert!(m.abs() < 0.03 && (v - 1.0).abs() < 0.04, "{m} {v}");
-    }
-
-    #[test]
-    fn a_scenario_with_a_negative_speed_or_another_axis_should_be_refused_not_panic() {
-        let text = std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/replay/scenarios/baseline.toml"
-        ))
-        .unwrap();
-        assert!(parse(&text).is_ok());
-        let bad = text.replace("[session]", "[speed]\nrpm = -300.0\n\n[session]");
-        let e = parse(&bad).unwrap_err();
-        assert!(e.contains("speed: rpm"), "{e}");
-        let bad = text.replace("[session]", "[fault]\naxis = \"z\"\n\n[session]");
-        assert!(parse(&bad).unwrap_err().contains("fault.axis"));
-    }
-}
+mod tests;
