@@ -13,9 +13,83 @@ use rotortwin_model::analysis::{amplitude_spectrum, Spectrum, Window};
 use serde::{Deserialize, Serialize};
 
 pub const N: usize = 8;
-pub const NAMES: [&str; N] = [
-    "mesh_x", "mesh_y", "vc_x", "vc_y", "band_x", "band_y", "rms_x", "rms_y",
-];
+
+/// One feature: an index into a [`Features`]' `values`, `noise` and
+/// `spread`, in their order, and its name for output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Feature {
+    MeshX,
+    MeshY,
+    VcX,
+    VcY,
+    BandX,
+    BandY,
+    RmsX,
+    RmsY,
+}
+
+impl Feature {
+    /// Every feature, in the arrays' order.
+    pub const ALL: [Feature; N] = [
+        Feature::MeshX,
+        Feature::MeshY,
+        Feature::VcX,
+        Feature::VcY,
+        Feature::BandX,
+        Feature::BandY,
+        Feature::RmsX,
+        Feature::RmsY,
+    ];
+
+    /// Its place in the feature arrays.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            Feature::MeshX => "mesh_x",
+            Feature::MeshY => "mesh_y",
+            Feature::VcX => "vc_x",
+            Feature::VcY => "vc_y",
+            Feature::BandX => "band_x",
+            Feature::BandY => "band_y",
+            Feature::RmsX => "rms_x",
+            Feature::RmsY => "rms_y",
+        }
+    }
+
+    /// The gear-mesh line of direction `d` (0: x, 1: y).
+    pub const fn mesh(d: usize) -> Feature {
+        [Feature::MeshX, Feature::MeshY][d]
+    }
+
+    /// The varying-compliance line of direction `d`.
+    pub const fn vc(d: usize) -> Feature {
+        [Feature::VcX, Feature::VcY][d]
+    }
+
+    /// The support-mode band RMS of direction `d`.
+    pub const fn band(d: usize) -> Feature {
+        [Feature::BandX, Feature::BandY][d]
+    }
+
+    /// The 10-1000 Hz RMS of direction `d`.
+    pub const fn rms(d: usize) -> Feature {
+        [Feature::RmsX, Feature::RmsY][d]
+    }
+}
+
+/// The features' names for output, in the arrays' order.
+pub const NAMES: [&str; N] = {
+    let mut names = [""; N];
+    let mut i = 0;
+    while i < N {
+        names[i] = Feature::ALL[i].name();
+        i += 1;
+    }
+    names
+};
 /// The support-mode band [Hz].
 pub const BAND_HZ: (f64, f64) = (150.0, 350.0);
 /// Hann equivalent noise bandwidth [bins].
@@ -30,7 +104,7 @@ pub struct Lines {
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Features {
-    /// Feature values [m/s^2], in the order of [`NAMES`].
+    /// Feature values [m/s^2], in the order of [`Feature::ALL`].
     pub values: [f64; N],
     /// One-sigma noise of each value [m/s^2].
     pub noise: [f64; N],
@@ -43,6 +117,28 @@ pub struct Features {
     /// the rotor quasi-periodic or chaotic, paper section 4).
     #[serde(default)]
     pub spread: [f64; N],
+}
+
+impl Features {
+    /// The value of a feature [m/s^2].
+    pub fn value(&self, f: Feature) -> f64 {
+        self.values[f.index()]
+    }
+
+    /// The one-sigma noise of a feature [m/s^2].
+    pub fn noise_of(&self, f: Feature) -> f64 {
+        self.noise[f.index()]
+    }
+
+    /// The model's window-to-window spread of a feature (log units).
+    pub fn spread_of(&self, f: Feature) -> f64 {
+        self.spread[f.index()]
+    }
+
+    fn set(&mut self, f: Feature, value: f64, noise: f64) {
+        self.values[f.index()] = value;
+        self.noise[f.index()] = noise;
+    }
 }
 
 /// The frequency of the largest bin in `lo..=hi` [Hz] (0 when the range
@@ -116,15 +212,15 @@ pub fn from_spectra(spectra: [&Spectrum; 2], lines: Lines) -> Features {
         let fl_mesh = floor_near(s, lines.mesh_hz);
         let fl_vc = floor_near(s, lines.vc_hz);
         let fl_band = floor_near(s, (BAND_HZ.0 + BAND_HZ.1) / 2.0);
-        out.values[d] = mesh.amplitude_m_per_s2;
-        out.values[2 + d] = vc.amplitude_m_per_s2;
-        out.values[4 + d] = band;
-        out.values[6 + d] = rms;
-        out.noise[d] = fl_mesh;
-        out.noise[2 + d] = fl_vc;
+        out.set(Feature::mesh(d), mesh.amplitude_m_per_s2, fl_mesh);
+        out.set(Feature::vc(d), vc.amplitude_m_per_s2, fl_vc);
         // The RMS the floor alone would give over the band's bins.
-        out.noise[4 + d] = fl_band * (nb as f64 / (2.0 * ENBW)).sqrt();
-        out.noise[6 + d] = fl_band * (nr as f64 / (2.0 * ENBW)).sqrt();
+        out.set(
+            Feature::band(d),
+            band,
+            fl_band * (nb as f64 / (2.0 * ENBW)).sqrt(),
+        );
+        out.set(Feature::rms(d), rms, fl_band * (nr as f64 / (2.0 * ENBW)).sqrt());
         out.mesh_hz[d] = mesh.frequency_hz;
         out.mode_hz[d] = mode;
     }
@@ -164,13 +260,41 @@ mod tests {
             },
         );
         let rel = |a: f64, b: f64| (a / b - 1.0).abs();
-        assert!(rel(f.values[0], 0.1) < 0.01, "{:?}", f.values);
-        assert!(rel(f.values[2], 0.01) < 0.02, "{:?}", f.values);
-        assert!(rel(f.values[4], 0.2 / 2f64.sqrt()) < 0.01, "{:?}", f.values);
+        assert!(rel(f.value(Feature::MeshX), 0.1) < 0.01, "{:?}", f.values);
+        assert!(rel(f.value(Feature::VcX), 0.01) < 0.02, "{:?}", f.values);
+        assert!(
+            rel(f.value(Feature::BandX), 0.2 / 2f64.sqrt()) < 0.01,
+            "{:?}",
+            f.values
+        );
         let total = (0.1f64.powi(2) + 0.01f64.powi(2) + 0.2f64.powi(2)).sqrt() / 2f64.sqrt();
-        assert!(rel(f.values[6], total) < 0.01, "{:?}", f.values);
+        assert!(rel(f.value(Feature::RmsX), total) < 0.01, "{:?}", f.values);
         assert!((f.mode_hz[0] - 240.0).abs() < 1.0);
         assert!((f.mesh_hz[0] - 600.0).abs() < 0.1);
-        assert!(f.noise[0] < 1e-4, "a clean signal has a low floor: {:?}", f.noise);
+        assert!(
+            f.noise_of(Feature::MeshX) < 1e-4,
+            "a clean signal has a low floor: {:?}",
+            f.noise
+        );
+    }
+
+    #[test]
+    fn the_feature_enum_should_keep_the_arrays_order_and_names() {
+        assert_eq!(
+            NAMES,
+            ["mesh_x", "mesh_y", "vc_x", "vc_y", "band_x", "band_y", "rms_x", "rms_y"]
+        );
+        for (i, f) in Feature::ALL.iter().enumerate() {
+            assert_eq!(f.index(), i);
+        }
+        for d in 0..2 {
+            let at = [
+                Feature::mesh(d),
+                Feature::vc(d),
+                Feature::band(d),
+                Feature::rms(d),
+            ];
+            assert_eq!(at.map(Feature::index), [d, 2 + d, 4 + d, 6 + d]);
+        }
     }
 }
