@@ -64,6 +64,12 @@ impl MapSpec {
         self.speed_rpm.len() * self.clearance_um.len() * self.eccentricity_m.len()
     }
 
+    /// The clearance of grid node `ic` [m] (the spec, stored in the cache,
+    /// keeps the machine file's micrometres).
+    fn clearance_m(&self, ic: usize) -> f64 {
+        self.clearance_um[ic] * 1e-6
+    }
+
     fn point(&self, i: usize) -> (f64, Params) {
         let ne = self.eccentricity_m.len();
         let nc = self.clearance_um.len();
@@ -72,7 +78,7 @@ impl MapSpec {
         (
             self.speed_rpm[is],
             Params {
-                clearance_m: self.clearance_um[ic] * 1e-6,
+                clearance_m: self.clearance_m(ic),
                 eccentricity_m: self.eccentricity_m[ie],
             },
         )
@@ -117,10 +123,19 @@ struct MapFile {
     points: Vec<Features>,
 }
 
-impl TryFrom<MapFile> for SensitivityMap {
-    type Error = String;
+/// Why a stored map is refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MapFileError {
+    #[error("map grid {0} is empty, not finite or not ascending")]
+    Grid(&'static str),
+    #[error("map has {points} points for a grid of {grid}")]
+    Points { points: usize, grid: usize },
+}
 
-    fn try_from(f: MapFile) -> Result<Self, String> {
+impl TryFrom<MapFile> for SensitivityMap {
+    type Error = MapFileError;
+
+    fn try_from(f: MapFile) -> Result<Self, MapFileError> {
         let s = &f.spec;
         for (name, g) in [
             ("speed_rpm", &s.speed_rpm),
@@ -128,15 +143,14 @@ impl TryFrom<MapFile> for SensitivityMap {
             ("eccentricity_m", &s.eccentricity_m),
         ] {
             if g.is_empty() || g.iter().any(|v| !v.is_finite()) || g.windows(2).any(|w| w[1] <= w[0]) {
-                return Err(format!("map grid {name} is empty, not finite or not ascending"));
+                return Err(MapFileError::Grid(name));
             }
         }
         if f.points.len() != s.points() {
-            return Err(format!(
-                "map has {} points for a grid of {}",
-                f.points.len(),
-                s.points()
-            ));
+            return Err(MapFileError::Points {
+                points: f.points.len(),
+                grid: s.points(),
+            });
         }
         Ok(SensitivityMap::assemble(f.key, f.spec, f.points))
     }
@@ -292,9 +306,12 @@ impl SensitivityMap {
 
     /// The grid's parameter range: ((c_min, c_max) [m], (e_min, e_max) [m]).
     pub fn range(&self) -> ((f64, f64), (f64, f64)) {
-        let c = &self.spec.clearance_um;
-        let e = &self.spec.eccentricity_m;
-        ((c[0] * 1e-6, c[c.len() - 1] * 1e-6), (e[0], e[e.len() - 1]))
+        let s = &self.spec;
+        let e = &s.eccentricity_m;
+        (
+            (s.clearance_m(0), s.clearance_m(s.clearance_um.len() - 1)),
+            (e[0], e[e.len() - 1]),
+        )
     }
 
     /// The grid points of the cell that holds a speed and parameter point,
@@ -303,6 +320,10 @@ impl SensitivityMap {
     fn corners(&self, speed_rpm: f64, p: Params) -> ([(usize, f64); 8], usize) {
         let s = &self.spec;
         let (s0, s1, ws) = Self::bracket(&s.speed_rpm, speed_rpm);
+        // The grid stays in the spec's um and the parameter is converted to
+        // it, not the reverse: the fit's nodes fall on the map's, and
+        // whether a neighbour gets a (tiny) weight, and with it its
+        // roughness in `predict`, depends on the conversion's last bit.
         let (c0, c1, wc) = Self::bracket(&s.clearance_um, p.clearance_m * 1e6);
         let (e0, e1, we) = Self::bracket(&s.eccentricity_m, p.eccentricity_m);
         let (nc, ne) = (s.clearance_um.len(), s.eccentricity_m.len());
@@ -361,11 +382,12 @@ impl SensitivityMap {
 
 #[cfg(test)]
 mod tests {
+    use super::super::features::Feature;
     use super::*;
 
-    /// A small map whose feature 0 is exp(a speed + b clearance) (smooth,
-    /// linear in log) and feature 1 alternates between two values along
-    /// clearance (rough).
+    /// A small map whose x mesh line is exp(a speed + b clearance) (smooth,
+    /// linear in log) and whose y mesh line alternates between two values
+    /// along clearance (rough).
     fn small_map() -> SensitivityMap {
         let mut spec = MapSpec::default_for(300.0, 2, true);
         spec.speed_rpm = vec![295.0, 300.0, 305.0];
@@ -375,9 +397,9 @@ mod tests {
             .map(|i| {
                 let (speed, p) = spec.point(i);
                 let mut values = [1e-3; N];
-                values[0] = (0.01 * speed + 0.05 * p.clearance_m * 1e6).exp() * 1e-3;
+                values[Feature::MeshX.index()] = (0.01 * speed + 0.05 * p.clearance_m * 1e6).exp() * 1e-3;
                 let ic = (p.clearance_m * 1e6 / 10.0).round() as usize;
-                values[1] = if ic.is_multiple_of(2) { 1e-3 } else { 2e-3 };
+                values[Feature::MeshY.index()] = if ic.is_multiple_of(2) { 1e-3 } else { 2e-3 };
                 Features {
                     values,
                     ..Default::default()
@@ -397,11 +419,16 @@ mod tests {
         let f = m.predict(300.0, p);
         // Linear in log: interpolation is exact, no roughness.
         let exact = (0.01 * 300.0 + 0.05 * 15.0f64).exp() * 1e-3;
-        assert!((f.values[0] / exact - 1.0).abs() < 1e-9);
-        assert!(f.spread[0] < 1e-9, "{}", f.spread[0]);
+        assert!((f.value(Feature::MeshX) / exact - 1.0).abs() < 1e-9);
+        assert!(
+            f.spread_of(Feature::MeshX) < 1e-9,
+            "{}",
+            f.spread_of(Feature::MeshX)
+        );
         // Alternating by ln 2 along clearance: each interior node is ln 2 off
         // its neighbours' interpolation, so the spread is of that order.
-        assert!(f.spread[1] > 0.3 && f.spread[1] < 0.7, "{}", f.spread[1]);
+        let rough = f.spread_of(Feature::MeshY);
+        assert!(rough > 0.3 && rough < 0.7, "{rough}");
     }
 
     #[test]
