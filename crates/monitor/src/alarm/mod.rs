@@ -29,10 +29,11 @@ pub enum State {
     ReturnedUnacknowledged,
 }
 
-/// Which side of the limit is abnormal.
+/// Which side of the limit is abnormal: the alarm trips above or below it.
+/// (Not a rotor direction; serialised as the alarm config's `direction`.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
-pub enum Direction {
+pub enum Trip {
     Above,
     Below,
 }
@@ -42,7 +43,9 @@ pub struct AlarmConfig {
     pub limit: f64,
     /// Clear only inside `limit - deadband` (Above) or `limit + deadband` (Below).
     pub deadband: f64,
-    pub direction: Direction,
+    /// Stored under its former name, so state files keep their form.
+    #[serde(rename = "direction")]
+    pub trip: Trip,
     /// Consecutive violations to raise (>= 1).
     pub raise_count: u32,
     /// Consecutive clears to clear (>= 1).
@@ -124,16 +127,16 @@ impl Alarm {
     }
 
     fn violates(&self, v: f64) -> bool {
-        match self.cfg.direction {
-            Direction::Above => v >= self.cfg.limit,
-            Direction::Below => v <= self.cfg.limit,
+        match self.cfg.trip {
+            Trip::Above => v >= self.cfg.limit,
+            Trip::Below => v <= self.cfg.limit,
         }
     }
 
     fn inside(&self, v: f64) -> bool {
-        match self.cfg.direction {
-            Direction::Above => v < self.cfg.limit - self.cfg.deadband,
-            Direction::Below => v > self.cfg.limit + self.cfg.deadband,
+        match self.cfg.trip {
+            Trip::Above => v < self.cfg.limit - self.cfg.deadband,
+            Trip::Below => v > self.cfg.limit + self.cfg.deadband,
         }
     }
 
@@ -277,7 +280,7 @@ mod tests {
         AlarmConfig {
             limit: 40.0,
             deadband: 5.0,
-            direction: Direction::Above,
+            trip: Trip::Above,
             raise_count: 3,
             clear_count: 2,
             latch,
@@ -409,7 +412,7 @@ mod tests {
         let mut a = Alarm::new(AlarmConfig {
             limit: 0.5,
             deadband: 0.1,
-            direction: Direction::Below,
+            trip: Trip::Below,
             raise_count: 1,
             clear_count: 1,
             latch: false,
@@ -441,5 +444,17 @@ mod tests {
         a.acknowledge(3, "op", "bearing noise");
         let back: Alarm = serde_json::from_str(&serde_json::to_string(&a).unwrap()).unwrap();
         assert_eq!(back, a);
+    }
+
+    #[test]
+    fn the_trip_side_should_keep_its_serialised_name_and_values() {
+        let v = serde_json::to_value(cfg(false)).unwrap();
+        assert_eq!(v["direction"], "above");
+        assert!(v.get("trip").is_none());
+        let mut below = cfg(false);
+        below.trip = Trip::Below;
+        let back: AlarmConfig = serde_json::from_value(serde_json::to_value(below).unwrap()).unwrap();
+        assert_eq!(back, below);
+        assert_eq!(serde_json::to_value(below).unwrap()["direction"], "below");
     }
 }

@@ -12,7 +12,7 @@ pub mod features;
 pub mod map;
 pub mod model;
 
-use crate::alarm::{Alarm, AlarmConfig, Direction, State, Transition};
+use crate::alarm::{Alarm, AlarmConfig, State, Transition, Trip};
 use estimator::{fit, FitConfig, Tracker, DETECT_SNR};
 use features::Features;
 use map::SensitivityMap;
@@ -240,7 +240,7 @@ fn alarm(limit: f64, deadband: f64, n: u32, latch: bool) -> Alarm {
     Alarm::new(AlarmConfig {
         limit,
         deadband,
-        direction: Direction::Above,
+        trip: Trip::Above,
         raise_count: n.max(1),
         clear_count: n.max(1),
         latch,
