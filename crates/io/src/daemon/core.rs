@@ -714,17 +714,17 @@ impl Core {
                         if let (Some(x), Some(y)) = (get(Direction::X), get(Direction::Y)) {
                             let twin_started = std::time::Instant::now();
                             let twin = self.twins[ai].as_mut().expect("checked");
-                            let step = twin.on_window(
-                                w.t0_ns,
+                            let step = twin.on_window(rotortwin_monitor::twin::TwinWindow {
+                                t0_ns: w.t0_ns,
                                 x,
                                 y,
-                                w.fs_hz,
+                                fs_hz: w.fs_hz,
                                 speed_rpm,
-                                vmax,
-                                c.missing_blocks - m0,
-                                c.blocks - b0,
-                                m.recv_ns,
-                            );
+                                velocity_rms_m_per_s: vmax,
+                                lost_blocks: c.missing_blocks - m0,
+                                received_blocks: c.blocks - b0,
+                                recv_ns: m.recv_ns,
+                            });
                             self.metrics.set(
                                 "rotortwin_twin_lag_seconds",
                                 labels!["asset" => asset.clone()],

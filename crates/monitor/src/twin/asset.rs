@@ -1,0 +1,340 @@
+//! The twin of one asset in step with its data: each window of its sensor
+//! is checked for sensor faults, fitted and filtered, checked for
+//! conformance with the model, and evaluated by the alarms. Every quantity
+//! is SI here; the operator's units are met only in the settings, the
+//! alarms ([`Kind::alarm_unit_per_si`]) and [`Estimates`].
+
+use super::bank::AlarmBank;
+use super::conformance::{conformance, Compared, Conformance};
+use super::estimator::{fit, FitConfig, Tracker};
+use super::features::{self, Features, Lines};
+use super::map::SensitivityMap;
+use super::model::Params;
+use super::sensor::window_fault;
+use super::settings::TwinSettings;
+use super::snapshot::Snapshot;
+use super::vocabulary::{AlarmEvent, Kind, Severity};
+use crate::alarm::Alarm;
+use rotortwin_model::analysis::Spectrum;
+use serde::Serialize;
+use std::sync::Arc;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Estimate {
+    pub value: f64,
+    pub sigma: f64,
+}
+
+/// The drift estimates as users read them: clearance in um, eccentricity
+/// in m.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Estimates {
+    pub clearance_um: Estimate,
+    pub eccentricity_m: Estimate,
+}
+
+/// What one window did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TwinStep {
+    pub asset: String,
+    pub t0_ns: i64,
+    /// None when the sensor was faulty (not evaluated).
+    pub conformance: Option<Conformance>,
+    pub estimates: Estimates,
+    pub sensor_fault: Option<&'static str>,
+    pub events: Vec<AlarmEvent>,
+}
+
+/// The longest shelve an operator may ask for [s]: 30 days.
+pub const MAX_SHELVE_S: f64 = 30.0 * 86_400.0;
+
+/// The drift filters' prior standard deviations of (clearance,
+/// eccentricity) around the nominal parameters [m].
+const PRIOR_SIGMA_M: [f64; 2] = [30e-6, 1e-3];
+
+/// One rotor direction of the twin's sensor in a window: the samples
+/// [m/s^2], their Hann amplitude spectrum and RMS (mean removed), as the
+/// window's indicators computed them.
+#[derive(Debug, Clone, Copy)]
+pub struct Axis<'a> {
+    pub samples: &'a [f64],
+    pub spectrum: &'a Spectrum,
+    pub rms_m_per_s2: f64,
+}
+
+/// One window of the twin's sensor.
+#[derive(Debug, Clone, Copy)]
+pub struct TwinWindow<'a> {
+    /// When the window's first sample was taken (sensor clock) [ns].
+    pub t0_ns: i64,
+    /// Its rotor x and y directions.
+    pub x: Axis<'a>,
+    pub y: Axis<'a>,
+    pub fs_hz: f64,
+    /// The speed in use [r/min].
+    pub speed_rpm: f64,
+    /// The largest velocity RMS of the window's axes [m/s].
+    pub velocity_rms_m_per_s: f64,
+    /// Blocks lost and received since the previous window.
+    pub lost_blocks: u64,
+    pub received_blocks: u64,
+    /// When the window's last block arrived (receiving clock) [ns].
+    pub recv_ns: i64,
+}
+
+impl TwinWindow<'_> {
+    /// When the window ends (sensor clock) [ns]: the time of its events.
+    pub fn end_ns(&self) -> i64 {
+        self.t0_ns
+            .saturating_add((self.x.samples.len() as f64 / self.fs_hz * 1e9) as i64)
+    }
+}
+
+/// 1 for a true condition, 0 for a false one: the value of a flag alarm.
+fn flag(on: bool) -> f64 {
+    if on {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+pub struct AssetTwin {
+    pub asset: String,
+    pub cfg: TwinSettings,
+    map: Arc<SensitivityMap>,
+    lines: Lines,
+    nominal: Params,
+    tracker: Tracker,
+    alarms: AlarmBank,
+    pub windows: u64,
+    pub passes: u64,
+    pub evaluated: u64,
+    last_window_ns: Option<i64>,
+    last_step: Option<TwinStep>,
+}
+
+impl AssetTwin {
+    /// `iso_limits_mm_s`: the B/C and C/D boundaries of the asset's group.
+    pub fn new(
+        asset: &str,
+        cfg: TwinSettings,
+        map: Arc<SensitivityMap>,
+        lines_at_nominal: Lines,
+        nominal: Params,
+        iso_limits_mm_s: (f64, f64),
+    ) -> Self {
+        let alarms = AlarmBank::new(asset, cfg.alarms(iso_limits_mm_s));
+        let q = [cfg.clearance_rate_change_m(), cfg.eccentricity_walk_m()];
+        let tracker = Tracker::new(nominal, PRIOR_SIGMA_M, q, map.range().0 .1);
+        AssetTwin {
+            asset: asset.to_string(),
+            cfg,
+            map,
+            lines: lines_at_nominal,
+            nominal,
+            tracker,
+            alarms,
+            windows: 0,
+            passes: 0,
+            evaluated: 0,
+            last_window_ns: None,
+            last_step: None,
+        }
+    }
+
+    pub fn estimates(&self) -> Estimates {
+        let s = self.tracker.sigma();
+        let p = self.tracker.params();
+        Estimates {
+            clearance_um: Estimate {
+                value: p.clearance_m * 1e6,
+                sigma: s[0] * 1e6,
+            },
+            eccentricity_m: Estimate {
+                value: p.eccentricity_m,
+                sigma: s[1],
+            },
+        }
+    }
+
+    pub fn alarms(&self) -> &[(Kind, Severity, Alarm)] {
+        self.alarms.alarms()
+    }
+
+    pub fn last_step(&self) -> Option<&TwinStep> {
+        self.last_step.as_ref()
+    }
+
+    pub fn pass_ratio(&self) -> f64 {
+        if self.evaluated == 0 {
+            f64::NAN
+        } else {
+            self.passes as f64 / self.evaluated as f64
+        }
+    }
+
+    /// One window of the twin's sensor: sensor faults first (a faulty
+    /// sensor suppresses the machine alarms), then, when the sensor is
+    /// sound, the fit, conformance and machine alarms.
+    pub fn on_window(&mut self, w: TwinWindow<'_>) -> TwinStep {
+        let now = w.end_ns();
+        self.windows += 1;
+        // No-data is judged on the receiving clock, so an offset sensor
+        // clock cannot fake it.
+        self.last_window_ns = Some(w.recv_ns);
+        let fault = window_fault(&self.cfg, &w);
+        let mut events = self.alarms.evaluate(Kind::Sensor, flag(fault.is_some()), now);
+        let faulty = fault.is_some() || self.alarms.condition(Kind::Sensor);
+        events.extend(self.alarms.suppress_machine(faulty, now));
+        let conformance = (!faulty).then(|| self.evaluate(&w, now, &mut events));
+        let step = TwinStep {
+            asset: self.asset.clone(),
+            t0_ns: w.t0_ns,
+            conformance,
+            estimates: self.estimates(),
+            sensor_fault: fault,
+            events,
+        };
+        self.last_step = Some(step.clone());
+        step
+    }
+
+    /// A sound window: fit and filter the estimates, check conformance at
+    /// them, and evaluate the machine alarms.
+    fn evaluate(&mut self, w: &TwinWindow<'_>, now: i64, events: &mut Vec<AlarmEvent>) -> Conformance {
+        let speed_rpm = w.speed_rpm;
+        let spectra = [w.x.spectrum, w.y.spectrum];
+        let m = features::from_spectra(spectra, self.lines_at(speed_rpm));
+        self.track(&m, speed_rpm);
+        let est = self.tracker.params();
+        let predicted = self.map.predict(speed_rpm, est);
+        let cell = self.map.bracketing(speed_rpm, est);
+        let compared = Compared {
+            measured: &m,
+            predicted: &predicted,
+            cell: &cell,
+            spectra,
+        };
+        let c = conformance(&self.cfg, &compared);
+        self.evaluated += 1;
+        if c.pass {
+            self.passes += 1;
+        }
+        let de = (est.eccentricity_m - self.nominal.eccentricity_m).abs();
+        for (kind, value) in [
+            (Kind::Conformance, flag(!c.pass)),
+            (Kind::Clearance, est.clearance_m),
+            (Kind::Eccentricity, de),
+            (Kind::Iso20816, w.velocity_rms_m_per_s),
+        ] {
+            events.extend(self.alarms.evaluate(kind, value, now));
+        }
+        c
+    }
+
+    /// The lines at a speed (they scale with it from the nominal's).
+    fn lines_at(&self, speed_rpm: f64) -> Lines {
+        let nominal_rpm = self.map.spec.nominal_rpm();
+        Lines {
+            mesh_hz: self.lines.mesh_hz * speed_rpm / nominal_rpm,
+            vc_hz: self.lines.vc_hz * speed_rpm / nominal_rpm,
+        }
+    }
+
+    /// Fits a window's features and updates the drift filters with the fit.
+    fn track(&mut self, m: &Features, speed_rpm: f64) {
+        let cfg = FitConfig {
+            model_floor: self.cfg.model_floor,
+        };
+        tracing::trace!(values = ?m.values, noise = ?m.noise, speed_rpm, "twin features");
+        if let Some(f) = fit(&self.map, m, speed_rpm, &cfg, Some(self.tracker.e_belief())) {
+            tracing::trace!(fit = ?f, "twin fit");
+            self.tracker.update(&f);
+        }
+    }
+
+    /// Time passing without windows (no data is a sensor fault).
+    pub fn on_time(&mut self, now_ns: i64) -> Vec<AlarmEvent> {
+        let mut events = Vec::new();
+        if let Some(last) = self.last_window_ns {
+            if now_ns.saturating_sub(last) as f64 > self.cfg.no_data_ns() {
+                // The silence has lasted no_data_s: persisted already,
+                // whatever the sensor alarm's count in windows.
+                events = self.alarms.evaluate_persisted(Kind::Sensor, 1.0, now_ns);
+                events.extend(self.alarms.suppress_machine(true, now_ns));
+            }
+        }
+        events
+    }
+
+    /// Operator acknowledgement of the alarms of a kind and severity (None:
+    /// any), or all.
+    pub fn acknowledge(
+        &mut self,
+        kind: Option<Kind>,
+        severity: Option<Severity>,
+        by: &str,
+        comment: &str,
+        now: i64,
+    ) -> Vec<AlarmEvent> {
+        let select = |k, s| kind.is_none_or(|x| x == k) && severity.is_none_or(|x| x == s);
+        self.alarms.acknowledge(select, by, comment, now)
+    }
+
+    /// When a shelve of `duration_s` from `now` ends, or None when the
+    /// duration is not a positive number of seconds up to
+    /// [`MAX_SHELVE_S`] (a shelved alarm must come back: ISA-18.2 shelving
+    /// is time-limited).
+    pub fn shelve_until(now: i64, duration_s: f64) -> Option<i64> {
+        (duration_s.is_finite() && duration_s > 0.0 && duration_s <= MAX_SHELVE_S)
+            .then(|| now.saturating_add((duration_s * 1e9) as i64))
+    }
+
+    /// Shelves one alarm until `until_ns`.
+    pub fn shelve(&mut self, kind: Kind, severity: Severity, until_ns: i64, now: i64) -> Vec<AlarmEvent> {
+        self.alarms.shelve(kind, severity, until_ns, now)
+    }
+
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            tracker: Some(self.tracker.clone()),
+            alarms: self.alarms.alarms().to_vec(),
+            windows: self.windows,
+            passes: self.passes,
+            evaluated: self.evaluated,
+        }
+    }
+
+    /// Restores a snapshot taken with the same alarm set; alarms whose kind
+    /// and severity are not in it keep their fresh state.
+    pub fn restore(&mut self, s: Snapshot) {
+        // Snapshot's reader has checked it (`lenient_tracker`).
+        match s.tracker {
+            Some(t) => self.tracker = t,
+            None => tracing::warn!(
+                asset = %self.asset,
+                "the saved drift-filter state is of another version or malformed; the filters start afresh (alarms are restored)"
+            ),
+        }
+        self.alarms.restore(s.alarms);
+        self.windows = s.windows;
+        self.passes = s.passes;
+        self.evaluated = s.evaluated;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_shelve_should_be_positive_and_at_most_thirty_days() {
+        let now = 1_000;
+        assert_eq!(AssetTwin::shelve_until(now, 60.0), Some(now + 60_000_000_000));
+        for d in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e30, MAX_SHELVE_S + 1.0] {
+            assert_eq!(AssetTwin::shelve_until(now, d), None, "{d}");
+        }
+        assert!(AssetTwin::shelve_until(i64::MAX - 10, MAX_SHELVE_S).is_some());
+    }
+}

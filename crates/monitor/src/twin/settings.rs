@@ -1,0 +1,174 @@
+//! The twin's settings (the `[asset.twin]` config table): thresholds in the
+//! operator's units, as the config names them; the twin reads them in SI
+//! through the methods here, and as alarm configs in each alarm's unit.
+
+use super::vocabulary::{Kind, Severity};
+use crate::alarm::{AlarmConfig, Trip};
+use serde::{Deserialize, Serialize};
+
+/// Thresholds and tolerances of the twin (the `[asset.twin]` config table).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TwinSettings {
+    pub enabled: bool,
+    /// The sensors' sample rate the model map is made for [Hz].
+    pub sample_rate_hz: f64,
+    pub clearance_alert_um: f64,
+    pub clearance_danger_um: f64,
+    pub clearance_deadband_um: f64,
+    /// Thresholds on |e - e_nominal|.
+    pub eccentricity_alert_mm: f64,
+    pub eccentricity_danger_mm: f64,
+    pub eccentricity_deadband_mm: f64,
+    /// Consecutive windows to raise and to clear a machine alarm.
+    pub persistence: u32,
+    /// Consecutive failing (passing) windows to raise (clear) conformance lost.
+    pub conformance_persistence: u32,
+    /// Paper section 3: spectral peaks within 5 %, time-domain amplitude within 10 %.
+    pub frequency_tolerance: f64,
+    pub amplitude_tolerance: f64,
+    pub time_amplitude_tolerance: f64,
+    /// A line's amplitude is checked only when it stands this far above its noise.
+    pub amplitude_check_snr: f64,
+    /// An axis whose RMS is below this is dead [m/s^2].
+    pub dead_axis_rms_m_per_s2: f64,
+    /// Samples at or beyond this are saturated [m/s^2] (A302-like: 16 g).
+    pub saturation_m_per_s2: f64,
+    /// Lost blocks over blocks received, per window, that counts as a fault.
+    pub max_loss_ratio: f64,
+    /// No window for this long is a sensor fault [s].
+    pub no_data_s: f64,
+    /// Drift filters: change of the clearance wear rate per window^2, and
+    /// the eccentricity random walk per window.
+    pub clearance_rate_change_um: f64,
+    pub eccentricity_walk_mm: f64,
+    /// Relative model-form error of each feature in the fit.
+    pub model_floor: f64,
+    /// Latch alarms (stay active until acknowledged and reset).
+    pub latch: bool,
+}
+
+impl Default for TwinSettings {
+    fn default() -> Self {
+        TwinSettings {
+            enabled: true,
+            sample_rate_hz: 2560.0,
+            clearance_alert_um: 40.0,
+            clearance_danger_um: 70.0,
+            clearance_deadband_um: 3.0,
+            eccentricity_alert_mm: 0.5,
+            eccentricity_danger_mm: 1.5,
+            eccentricity_deadband_mm: 0.1,
+            persistence: 3,
+            conformance_persistence: 5,
+            frequency_tolerance: 0.05,
+            amplitude_tolerance: 0.05,
+            time_amplitude_tolerance: 0.10,
+            amplitude_check_snr: 20.0,
+            dead_axis_rms_m_per_s2: 0.003,
+            saturation_m_per_s2: 156.9,
+            max_loss_ratio: 0.2,
+            no_data_s: 60.0,
+            clearance_rate_change_um: 0.3,
+            eccentricity_walk_mm: 0.1,
+            model_floor: 0.05,
+            latch: false,
+        }
+    }
+}
+
+impl TwinSettings {
+    /// The clearance filter's change of wear rate per window^2 [m].
+    pub fn clearance_rate_change_m(&self) -> f64 {
+        self.clearance_rate_change_um * 1e-6
+    }
+
+    /// The eccentricity filter's random walk per window [m].
+    pub fn eccentricity_walk_m(&self) -> f64 {
+        self.eccentricity_walk_mm * 1e-3
+    }
+
+    /// Silence longer than this is a sensor fault [ns].
+    pub fn no_data_ns(&self) -> f64 {
+        self.no_data_s * 1e9
+    }
+
+    /// The twin's alarms with their configs, limits in each alarm's unit
+    /// ([`Kind::alarm_unit_per_si`]). `iso_limits_mm_s`: the B/C and C/D
+    /// boundaries of the asset's group.
+    pub fn alarms(&self, iso_limits_mm_s: (f64, f64)) -> Vec<(Kind, Severity, AlarmConfig)> {
+        let n = self.persistence;
+        let above = |limit: f64, deadband: f64, n: u32| AlarmConfig {
+            limit,
+            deadband,
+            trip: Trip::Above,
+            raise_count: n.max(1),
+            clear_count: n.max(1),
+            latch: self.latch,
+        };
+        let (c, e) = (
+            (
+                self.clearance_deadband_um,
+                [self.clearance_alert_um, self.clearance_danger_um],
+            ),
+            (
+                self.eccentricity_deadband_mm,
+                [self.eccentricity_alert_mm, self.eccentricity_danger_mm],
+            ),
+        );
+        let iso = (0.1, [iso_limits_mm_s.0, iso_limits_mm_s.1]);
+        let mut out = vec![(
+            Kind::Conformance,
+            Severity::Alert,
+            above(0.5, 0.0, self.conformance_persistence),
+        )];
+        for (kind, (deadband, limits)) in [
+            (Kind::Clearance, c),
+            (Kind::Eccentricity, e),
+            (Kind::Iso20816, iso),
+        ] {
+            for (severity, limit) in [Severity::Alert, Severity::Danger].into_iter().zip(limits) {
+                out.push((kind, severity, above(limit, deadband, n)));
+            }
+        }
+        out.push((Kind::Sensor, Severity::Alert, above(0.5, 0.0, 2)));
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_alarms_should_be_the_twins_eight_in_their_order_and_units() {
+        let s = TwinSettings {
+            latch: true,
+            ..Default::default()
+        };
+        let got: Vec<_> = s
+            .alarms((2.8, 7.1))
+            .into_iter()
+            .map(|(k, sv, c)| (k, sv, c.limit, c.deadband, c.raise_count, c.clear_count))
+            .collect();
+        use Kind::*;
+        use Severity::*;
+        assert_eq!(
+            got,
+            vec![
+                (Conformance, Alert, 0.5, 0.0, 5, 5),
+                (Clearance, Alert, 40.0, 3.0, 3, 3),
+                (Clearance, Danger, 70.0, 3.0, 3, 3),
+                (Eccentricity, Alert, 0.5, 0.1, 3, 3),
+                (Eccentricity, Danger, 1.5, 0.1, 3, 3),
+                (Iso20816, Alert, 2.8, 0.1, 3, 3),
+                (Iso20816, Danger, 7.1, 0.1, 3, 3),
+                (Sensor, Alert, 0.5, 0.0, 2, 2),
+            ]
+        );
+        assert!(s
+            .alarms((2.8, 7.1))
+            .iter()
+            .all(|(_, _, c)| c.latch && c.trip == Trip::Above));
+    }
+}
