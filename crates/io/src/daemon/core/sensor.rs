@@ -12,7 +12,7 @@ use rotortwin_monitor::monitor::defects::from_contact;
 use rotortwin_monitor::monitor::indicators::indicators_and_spectrum;
 use rotortwin_monitor::monitor::mounting::{AxisMap, Direction};
 use rotortwin_monitor::monitor::pipeline::{Event, Window};
-use rotortwin_monitor::twin::{AlarmEvent, Axis, TwinStep};
+use rotortwin_monitor::twin::{AlarmEvent, Axis, TwinStep, TwinWindow};
 
 /// A window's samples of each mapped rotor direction, sign applied, in the
 /// order of the sensor's axis map.
@@ -246,17 +246,17 @@ impl Core {
             .fold(0.0, f64::max);
         let started = self.stopwatch.now_ns();
         let twin = self.assets[ai].twin.as_mut()?;
-        let step = twin.on_window(
-            w.t0_ns,
+        let step = twin.on_window(TwinWindow {
+            t0_ns: w.t0_ns,
             x,
             y,
-            w.fs_hz,
-            an.report.speed_rpm,
-            vmax,
-            c.missing_blocks - m0,
-            c.blocks - b0,
+            fs_hz: w.fs_hz,
+            speed_rpm: an.report.speed_rpm,
+            velocity_rms_m_per_s: vmax,
+            lost_blocks: c.missing_blocks - m0,
+            received_blocks: c.blocks - b0,
             recv_ns,
-        );
+        });
         let lag_s = self.stopwatch.now_ns().saturating_sub(started) as f64 * 1e-9;
         TwinStepped { step: &step, lag_s }.emit(&mut self.metrics);
         self.twin_gauges(ai);
