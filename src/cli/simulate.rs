@@ -105,58 +105,8 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
     let m = a.machine.load()?;
     let rotor = Rotor::from_machine(&m.file);
     let speed = a.speed_rpm.unwrap_or(m.file.speed_rpm);
-    if !(a.duration_s > 0.0 && a.duration_s.is_finite()) {
-        return Err(CliError::Argument {
-            arg: "--duration-s",
-            message: format!("{} must be > 0", a.duration_s),
-        });
-    }
-    if !(a.dt_s > 0.0 && a.dt_s < a.duration_s) {
-        return Err(CliError::Argument {
-            arg: "--dt-s",
-            message: format!("{} must be > 0 and below the duration", a.dt_s),
-        });
-    }
-    if a.discard_s >= a.duration_s || a.discard_s < 0.0 {
-        return Err(CliError::Argument {
-            arg: "--discard-s",
-            message: "must be >= 0 and below --duration-s".into(),
-        });
-    }
-    let probes = parse_nodes(&a.nodes, &rotor)?;
-    let mut pedestals = Vec::new();
-    for &b in &a.pedestals {
-        if b == 0 || b > rotor.bearings.len() || !rotor.has_pedestals() {
-            return Err(CliError::Argument {
-                arg: "--pedestal",
-                message: format!(
-                    "bearing {b} has no pedestal; bearings are 1 to {} and need bearings.support = \"hertz-pedestal\"",
-                    rotor.bearings.len()
-                ),
-            });
-        }
-        pedestals.push(b - 1);
-    }
-    let opts = TimeOptions {
-        speed_rpm: speed,
-        duration_s: a.duration_s,
-        newmark: NewmarkOptions {
-            dt_s: a.dt_s,
-            gamma: a.gamma,
-            beta: a.beta,
-            ..Default::default()
-        },
-        start: if a.start == StartArg::Rest {
-            Start::Rest
-        } else {
-            Start::Equilibrium
-        },
-        ramp_s: a.ramp_s,
-        output_every: a.output_every.max(1),
-        probes,
-        pedestals,
-        reduction_cutoff_hz: a.reduce_hz,
-    };
+    validate(a)?;
+    let opts = time_options(a, &rotor, speed)?;
     let wall = std::time::Instant::now();
     let resp = rotor.run_time_response(&opts)?;
     let wall_s = wall.elapsed().as_secs_f64();
@@ -179,45 +129,110 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
     if a.json {
         println!("{json}");
     } else {
-        println!(
-            "{}: {} steps of {} s at {} r/min in {:.2} s wall ({:.1} x real time), {:.2} Newton iterations a step",
-            m.file.name,
-            out.steps,
-            a.dt_s,
-            speed,
-            wall_s,
-            a.duration_s / wall_s.max(1e-9),
-            out.newton_iterations_per_step
-        );
-        for n in &out.nodes {
-            let label = match n.pedestal {
-                Some(b) => format!("pedestal {b}"),
-                None => format!("node {:>2}", n.node),
-            };
-            println!(
-                "{label}: max |x| {:.4} mm, max |y| {:.4} mm; mean ({:.4}, {:.4}) mm; p-p ({:.3}, {:.3}) um; x: {:?}",
-                n.max_abs_x_m * 1e3,
-                n.max_abs_y_m * 1e3,
-                n.mean_x_m * 1e3,
-                n.mean_y_m * 1e3,
-                n.pp_x_m * 1e6,
-                n.pp_y_m * 1e6,
-                n.motion
-            );
-            let pk: Vec<String> = n
-                .peaks_x
-                .iter()
-                .map(|p| format!("{:.2} Hz {:.3} um", p.frequency_hz, p.amplitude_m * 1e6))
-                .collect();
-            println!("         x peaks: {}", pk.join(", "));
-        }
-        for f in files {
-            println!("wrote {}", f.display());
-        }
-        println!("wrote {}", a.out.join("timeseries.csv").display());
-        println!("wrote {}", a.out.join("summary.json").display());
+        print_text(a, &m.file.name, &out, &files);
     }
     Ok(())
+}
+
+fn validate(a: &SimulateArgs) -> Result<(), CliError> {
+    if !(a.duration_s > 0.0 && a.duration_s.is_finite()) {
+        return Err(CliError::Argument {
+            arg: "--duration-s",
+            message: format!("{} must be > 0", a.duration_s),
+        });
+    }
+    if !(a.dt_s > 0.0 && a.dt_s < a.duration_s) {
+        return Err(CliError::Argument {
+            arg: "--dt-s",
+            message: format!("{} must be > 0 and below the duration", a.dt_s),
+        });
+    }
+    if a.discard_s >= a.duration_s || a.discard_s < 0.0 {
+        return Err(CliError::Argument {
+            arg: "--discard-s",
+            message: "must be >= 0 and below --duration-s".into(),
+        });
+    }
+    Ok(())
+}
+
+/// The solver's options from the arguments: the probed nodes and pedestals
+/// checked against the rotor.
+fn time_options(a: &SimulateArgs, rotor: &Rotor, speed: f64) -> Result<TimeOptions, CliError> {
+    let probes = parse_nodes(&a.nodes, rotor)?;
+    let mut pedestals = Vec::new();
+    for &b in &a.pedestals {
+        if b == 0 || b > rotor.bearings.len() || !rotor.has_pedestals() {
+            return Err(CliError::Argument {
+                arg: "--pedestal",
+                message: format!(
+                    "bearing {b} has no pedestal; bearings are 1 to {} and need bearings.support = \"hertz-pedestal\"",
+                    rotor.bearings.len()
+                ),
+            });
+        }
+        pedestals.push(b - 1);
+    }
+    Ok(TimeOptions {
+        speed_rpm: speed,
+        duration_s: a.duration_s,
+        newmark: NewmarkOptions {
+            dt_s: a.dt_s,
+            gamma: a.gamma,
+            beta: a.beta,
+            ..Default::default()
+        },
+        start: if a.start == StartArg::Rest {
+            Start::Rest
+        } else {
+            Start::Equilibrium
+        },
+        ramp_s: a.ramp_s,
+        output_every: a.output_every.max(1),
+        probes,
+        pedestals,
+        reduction_cutoff_hz: a.reduce_hz,
+    })
+}
+
+fn print_text(a: &SimulateArgs, machine_name: &str, out: &SimulateOut, files: &[PathBuf]) {
+    println!(
+        "{}: {} steps of {} s at {} r/min in {:.2} s wall ({:.1} x real time), {:.2} Newton iterations a step",
+        machine_name,
+        out.steps,
+        a.dt_s,
+        out.speed_rpm,
+        out.wall_s,
+        a.duration_s / out.wall_s.max(1e-9),
+        out.newton_iterations_per_step
+    );
+    for n in &out.nodes {
+        let label = match n.pedestal {
+            Some(b) => format!("pedestal {b}"),
+            None => format!("node {:>2}", n.node),
+        };
+        println!(
+            "{label}: max |x| {:.4} mm, max |y| {:.4} mm; mean ({:.4}, {:.4}) mm; p-p ({:.3}, {:.3}) um; x: {:?}",
+            n.max_abs_x_m * 1e3,
+            n.max_abs_y_m * 1e3,
+            n.mean_x_m * 1e3,
+            n.mean_y_m * 1e3,
+            n.pp_x_m * 1e6,
+            n.pp_y_m * 1e6,
+            n.motion
+        );
+        let pk: Vec<String> = n
+            .peaks_x
+            .iter()
+            .map(|p| format!("{:.2} Hz {:.3} um", p.frequency_hz, p.amplitude_m * 1e6))
+            .collect();
+        println!("         x peaks: {}", pk.join(", "));
+    }
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    println!("wrote {}", a.out.join("timeseries.csv").display());
+    println!("wrote {}", a.out.join("summary.json").display());
 }
 
 /// `n19` for node 19, `p1` for the pedestal of bearing 1.

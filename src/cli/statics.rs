@@ -1,7 +1,9 @@
 //! `rotortwin static`: static equilibrium under the steady loads and bearing reactions.
 
 use super::{to_json, CliError, MachineArgs};
+use crate::machine::SupportModel;
 use crate::model::{NodeIndex, Rotor, DOF_TX, DOF_TY, DOF_X, DOF_Y};
+use crate::solve::statics::StaticSolution;
 use clap::Args;
 use serde::Serialize;
 
@@ -41,7 +43,7 @@ struct PedestalOut {
 
 #[derive(Serialize)]
 struct StaticOut {
-    support: crate::machine::SupportModel,
+    support: SupportModel,
     nonlinear: bool,
     newton_iterations: usize,
     nodes: Vec<NodeOut>,
@@ -53,6 +55,18 @@ pub fn run(a: &StaticArgs) -> Result<(), CliError> {
     let m = a.machine.load()?;
     let rotor = Rotor::from_machine(&m.file);
     let st = rotor.run_static()?;
+    let out = static_out(&rotor, &st, m.file.bearings.support);
+    if a.json {
+        println!("{}", to_json(&out));
+    } else {
+        print_table(&m.file.name, &out);
+    }
+    Ok(())
+}
+
+/// The equilibrium as printed: every node's displacement, the bearing
+/// reactions and the pedestals' displacement.
+fn static_out(rotor: &Rotor, st: &StaticSolution, support: SupportModel) -> StaticOut {
     let d = &rotor.dofs;
     let nodes: Vec<NodeOut> = (0..rotor.node_count())
         .map(|i| {
@@ -82,8 +96,8 @@ pub fn run(a: &StaticArgs) -> Result<(), CliError> {
             })
         })
         .collect();
-    let out = StaticOut {
-        support: m.file.bearings.support,
+    StaticOut {
+        support,
         nonlinear: st.nonlinear,
         newton_iterations: st.iterations,
         nodes,
@@ -97,50 +111,48 @@ pub fn run(a: &StaticArgs) -> Result<(), CliError> {
             })
             .collect(),
         pedestals,
-    };
-    if a.json {
-        println!("{}", to_json(&out));
-    } else {
-        println!(
-            "{}: static equilibrium under the steady loads ({} supports{})",
-            m.file.name,
-            out.support,
-            if out.nonlinear {
-                format!(", Newton {} iterations", out.newton_iterations)
-            } else {
-                String::new()
-            }
-        );
-        println!(
-            "{:>4} {:>9} {:>12} {:>12} {:>13} {:>13}",
-            "node", "z [mm]", "x [um]", "y [um]", "theta_x [urad]", "theta_y [urad]"
-        );
-        for n in &out.nodes {
-            println!(
-                "{:>4} {:>9.1} {:>12.4} {:>12.4} {:>13.4} {:>13.4}",
-                n.node,
-                n.z_m * 1e3,
-                n.x_m * 1e6,
-                n.y_m * 1e6,
-                n.theta_x_rad * 1e6,
-                n.theta_y_rad * 1e6
-            );
-        }
-        for r in &out.reactions {
-            println!(
-                "bearing {}: fx = {:.2} N, fy = {:.2} N (force on the shaft)",
-                r.bearing, r.fx_n, r.fy_n
-            );
-        }
-        for p in &out.pedestals {
-            println!(
-                "pedestal {}: x = {:.4} um, y = {:.4} um, {} balls loaded",
-                p.bearing,
-                p.x_m * 1e6,
-                p.y_m * 1e6,
-                p.loaded_balls
-            );
-        }
     }
-    Ok(())
+}
+
+fn print_table(machine_name: &str, out: &StaticOut) {
+    println!(
+        "{}: static equilibrium under the steady loads ({} supports{})",
+        machine_name,
+        out.support,
+        if out.nonlinear {
+            format!(", Newton {} iterations", out.newton_iterations)
+        } else {
+            String::new()
+        }
+    );
+    println!(
+        "{:>4} {:>9} {:>12} {:>12} {:>13} {:>13}",
+        "node", "z [mm]", "x [um]", "y [um]", "theta_x [urad]", "theta_y [urad]"
+    );
+    for n in &out.nodes {
+        println!(
+            "{:>4} {:>9.1} {:>12.4} {:>12.4} {:>13.4} {:>13.4}",
+            n.node,
+            n.z_m * 1e3,
+            n.x_m * 1e6,
+            n.y_m * 1e6,
+            n.theta_x_rad * 1e6,
+            n.theta_y_rad * 1e6
+        );
+    }
+    for r in &out.reactions {
+        println!(
+            "bearing {}: fx = {:.2} N, fy = {:.2} N (force on the shaft)",
+            r.bearing, r.fx_n, r.fy_n
+        );
+    }
+    for p in &out.pedestals {
+        println!(
+            "pedestal {}: x = {:.4} um, y = {:.4} um, {} balls loaded",
+            p.bearing,
+            p.x_m * 1e6,
+            p.y_m * 1e6,
+            p.loaded_balls
+        );
+    }
 }

@@ -4,8 +4,8 @@
 use super::simulate::parse_nodes;
 use super::{to_json, write_file, CliError, MachineArgs};
 use crate::analysis::Motion;
-use crate::machine::Override;
-use crate::model::Rotor;
+use crate::machine::{Machine, Override};
+use crate::model::{NodeIndex, Rotor};
 use crate::solve::newmark::{NewmarkOptions, Start};
 use crate::solve::response::summarize;
 use crate::solve::TimeOptions;
@@ -83,31 +83,9 @@ struct SweepOut {
 }
 
 pub fn run(a: &SweepArgs) -> Result<(), CliError> {
-    if a.steps < 2 {
-        return Err(CliError::Argument {
-            arg: "--steps",
-            message: "need at least 2 parameter values".into(),
-        });
-    }
-    if !(a.discard_s >= 0.0 && a.discard_s < a.duration_s) {
-        return Err(CliError::Argument {
-            arg: "--discard-s",
-            message: "must be >= 0 and below --duration-s".into(),
-        });
-    }
+    validate(a)?;
     let base = a.machine.load()?;
-    let values: Vec<f64> = (0..a.steps)
-        .map(|i| a.from + (a.to - a.from) * i as f64 / (a.steps - 1) as f64)
-        .collect();
-    // Validate every variant before running anything, so a bad key fails at once.
-    let mut machines = Vec::with_capacity(values.len());
-    for v in &values {
-        let mut o = base.overrides.clone();
-        for key in std::iter::once(&a.param).chain(&a.with) {
-            o.push(Override::parse(&format!("{key}={v}"))?);
-        }
-        machines.push(crate::files::load_machine(&base.path, &o)?);
-    }
+    let (values, machines) = variants(a, &base)?;
     let speed = a.speed_rpm.unwrap_or(base.file.speed_rpm);
     let node = parse_nodes(&[a.node], &Rotor::from_machine(&base.file))?[0];
     let bar = indicatif::ProgressBar::new(values.len() as u64);
@@ -120,37 +98,9 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
         .par_iter()
         .zip(values.par_iter())
         .map(|(m, &value)| {
-            let rotor = Rotor::from_machine(&m.file);
-            let opts = TimeOptions {
-                speed_rpm: speed,
-                duration_s: a.duration_s,
-                newmark: NewmarkOptions {
-                    dt_s: a.dt_s,
-                    ..Default::default()
-                },
-                start: Start::Equilibrium,
-                ramp_s: 0.0,
-                output_every: 1,
-                probes: vec![node],
-                pedestals: vec![],
-                reduction_cutoff_hz: a.reduce_hz,
-            };
-            let resp = rotor.run_time_response(&opts)?;
-            let s = summarize(&resp, a.discard_s, 3).remove(0);
+            let p = run_point(a, m, value, speed, node)?;
             bar.inc(1);
-            Ok(PointOut {
-                value,
-                poincare_x_m: s.poincare_x.iter().map(|p| p.0).collect(),
-                poincare_y_m: s.poincare_y.iter().map(|p| p.0).collect(),
-                max_abs_x_m: s.max_abs_x_m,
-                max_abs_y_m: s.max_abs_y_m,
-                mean_x_m: s.mean_x_m,
-                mean_y_m: s.mean_y_m,
-                pp_x_m: s.pp_x_m,
-                pp_y_m: s.pp_y_m,
-                motion: s.motion,
-                motion_y: s.motion_y,
-            })
+            Ok(p)
         })
         .collect();
     bar.finish_and_clear();
@@ -165,6 +115,95 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
         wall_s: wall.elapsed().as_secs_f64(),
         points,
     };
+    let (json, files) = write_outputs(a, &out, &base.file.name)?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print_text(a, &out, &files);
+    }
+    Ok(())
+}
+
+fn validate(a: &SweepArgs) -> Result<(), CliError> {
+    if a.steps < 2 {
+        return Err(CliError::Argument {
+            arg: "--steps",
+            message: "need at least 2 parameter values".into(),
+        });
+    }
+    if !(a.discard_s >= 0.0 && a.discard_s < a.duration_s) {
+        return Err(CliError::Argument {
+            arg: "--discard-s",
+            message: "must be >= 0 and below --duration-s".into(),
+        });
+    }
+    Ok(())
+}
+
+/// The swept values and one machine per value, every variant validated
+/// before running anything, so a bad key fails at once.
+fn variants(a: &SweepArgs, base: &Machine) -> Result<(Vec<f64>, Vec<Machine>), CliError> {
+    let values: Vec<f64> = (0..a.steps)
+        .map(|i| a.from + (a.to - a.from) * i as f64 / (a.steps - 1) as f64)
+        .collect();
+    let mut machines = Vec::with_capacity(values.len());
+    for v in &values {
+        let mut o = base.overrides.clone();
+        for key in std::iter::once(&a.param).chain(&a.with) {
+            o.push(Override::parse(&format!("{key}={v}"))?);
+        }
+        machines.push(crate::files::load_machine(&base.path, &o)?);
+    }
+    Ok((values, machines))
+}
+
+/// One run of the sweep: the time response at `value`, summarised at `node`.
+fn run_point(
+    a: &SweepArgs,
+    m: &Machine,
+    value: f64,
+    speed: f64,
+    node: NodeIndex,
+) -> Result<PointOut, CliError> {
+    let rotor = Rotor::from_machine(&m.file);
+    let opts = TimeOptions {
+        speed_rpm: speed,
+        duration_s: a.duration_s,
+        newmark: NewmarkOptions {
+            dt_s: a.dt_s,
+            ..Default::default()
+        },
+        start: Start::Equilibrium,
+        ramp_s: 0.0,
+        output_every: 1,
+        probes: vec![node],
+        pedestals: vec![],
+        reduction_cutoff_hz: a.reduce_hz,
+    };
+    let resp = rotor.run_time_response(&opts)?;
+    let s = summarize(&resp, a.discard_s, 3).remove(0);
+    Ok(PointOut {
+        value,
+        poincare_x_m: s.poincare_x.iter().map(|p| p.0).collect(),
+        poincare_y_m: s.poincare_y.iter().map(|p| p.0).collect(),
+        max_abs_x_m: s.max_abs_x_m,
+        max_abs_y_m: s.max_abs_y_m,
+        mean_x_m: s.mean_x_m,
+        mean_y_m: s.mean_y_m,
+        pp_x_m: s.pp_x_m,
+        pp_y_m: s.pp_y_m,
+        motion: s.motion,
+        motion_y: s.motion_y,
+    })
+}
+
+/// bifurcation.csv, bifurcation.json and the figure; returns the JSON and
+/// the figure's files.
+fn write_outputs(
+    a: &SweepArgs,
+    out: &SweepOut,
+    machine_name: &str,
+) -> Result<(String, Vec<PathBuf>), CliError> {
     let mut csv = String::from("value,axis,poincare_m\n");
     for p in &out.points {
         for v in &p.poincare_x_m {
@@ -175,7 +214,7 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
         }
     }
     write_file(&a.out.join("bifurcation.csv"), &csv)?;
-    let json = to_json(&out);
+    let json = to_json(out);
     write_file(&a.out.join("bifurcation.json"), &json)?;
     let runs: Vec<(f64, Vec<f64>, Vec<f64>)> = out
         .points
@@ -192,33 +231,32 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
     let fig = crate::plot::bifurcation::BifurcationFigure {
         title: format!(
             "{}: bifurcation over {} at node {}, {} r/min, about each run's mean",
-            base.file.name, a.param, a.node, speed
+            machine_name, a.param, a.node, out.speed_rpm
         ),
         param_label: a.param.clone(),
         runs: &runs,
     };
     let files = crate::plot::bifurcation::draw(&fig, &a.out, "bifurcation")?;
-    if a.json {
-        println!("{json}");
-    } else {
-        for p in &out.points {
-            println!(
-                "{} = {}: max |x| {:.4} mm, max |y| {:.4} mm, p-p ({:.3}, {:.3}) um, {:?}",
-                a.param,
-                p.value,
-                p.max_abs_x_m * 1e3,
-                p.max_abs_y_m * 1e3,
-                p.pp_x_m * 1e6,
-                p.pp_y_m * 1e6,
-                p.motion
-            );
-        }
-        for f in files {
-            println!("wrote {}", f.display());
-        }
-        println!("wrote {}", a.out.join("bifurcation.csv").display());
-        println!("wrote {}", a.out.join("bifurcation.json").display());
-        println!("{} runs in {:.1} s wall", out.points.len(), out.wall_s);
+    Ok((json, files))
+}
+
+fn print_text(a: &SweepArgs, out: &SweepOut, files: &[PathBuf]) {
+    for p in &out.points {
+        println!(
+            "{} = {}: max |x| {:.4} mm, max |y| {:.4} mm, p-p ({:.3}, {:.3}) um, {:?}",
+            a.param,
+            p.value,
+            p.max_abs_x_m * 1e3,
+            p.max_abs_y_m * 1e3,
+            p.pp_x_m * 1e6,
+            p.pp_y_m * 1e6,
+            p.motion
+        );
     }
-    Ok(())
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    println!("wrote {}", a.out.join("bifurcation.csv").display());
+    println!("wrote {}", a.out.join("bifurcation.json").display());
+    println!("{} runs in {:.1} s wall", out.points.len(), out.wall_s);
 }

@@ -3,6 +3,8 @@
 
 use super::{CliError, MachineArgs};
 use crate::ingest::{ChannelKind, Recorder, RecorderOptions, SessionHeader};
+use crate::machine::Machine;
+use crate::synth::{Scenario, Truth};
 use clap::Args;
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
@@ -26,17 +28,7 @@ pub struct SynthArgs {
 
 pub fn run(a: &SynthArgs) -> Result<(), CliError> {
     let m = a.machine.load()?;
-    let text = std::fs::read_to_string(&a.scenario).map_err(|source| CliError::Write {
-        path: a.scenario.clone(),
-        source,
-    })?;
-    let mut sc = crate::synth::parse(&text).map_err(|message| CliError::Argument {
-        arg: "--scenario",
-        message,
-    })?;
-    if let Some(seed) = a.seed {
-        sc.seed = seed;
-    }
+    let (text, sc) = load_scenario(a)?;
     let n = sc.session.captures as u64;
     let bar = super::progress_bar(n, "captures", format!("synth {}", sc.name));
     let tick = || {
@@ -48,6 +40,49 @@ pub fn run(a: &SynthArgs) -> Result<(), CliError> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    let header = session_header(&m, &sc, text, &truth);
+    let opts = RecorderOptions {
+        zstd_level: 19,
+        ..Default::default()
+    };
+    let mut r = Recorder::create(&a.out, opts, header, channel_kinds(&sc))?;
+    for msg in &msgs {
+        r.write(&msg.topic, msg.log_time_ns, &msg.payload)?;
+    }
+    r.finish()?;
+    let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
+    println!(
+        "{}: {} messages, {} captures, {:.2} MB (synthetic, seed {})",
+        a.out.display(),
+        msgs.len(),
+        n,
+        size as f64 / 1e6,
+        sc.seed
+    );
+    Ok(())
+}
+
+/// The scenario file's text and the scenario parsed from it, with `--seed`
+/// applied.
+fn load_scenario(a: &SynthArgs) -> Result<(String, Scenario), CliError> {
+    let text = std::fs::read_to_string(&a.scenario).map_err(|source| CliError::Write {
+        path: a.scenario.clone(),
+        source,
+    })?;
+    let mut sc = crate::synth::parse(&text).map_err(|message| CliError::Argument {
+        arg: "--scenario",
+        message,
+    })?;
+    if let Some(seed) = a.seed {
+        sc.seed = seed;
+    }
+    Ok((text, sc))
+}
+
+/// The session's `rotortwin.session` metadata (marked synthetic, with the
+/// scenario, seed, machine hash and ground truth) and the machine and
+/// scenario files as attachments.
+fn session_header(m: &Machine, sc: &Scenario, text: String, truth: &[Truth]) -> SessionHeader {
     let mut md = BTreeMap::new();
     md.insert("synthetic".to_string(), "true".to_string());
     md.insert(
@@ -67,13 +102,13 @@ pub fn run(a: &SynthArgs) -> Result<(), CliError> {
     );
     md.insert(
         "truth".to_string(),
-        serde_json::to_string(&truth).expect("truth serialises"),
+        serde_json::to_string(truth).expect("truth serialises"),
     );
     md.insert(
         "rotortwin_version".to_string(),
         env!("CARGO_PKG_VERSION").to_string(),
     );
-    let header = SessionHeader {
+    SessionHeader {
         metadata: BTreeMap::from([("rotortwin.session".to_string(), md)]),
         attachments: vec![
             (
@@ -87,7 +122,12 @@ pub fn run(a: &SynthArgs) -> Result<(), CliError> {
                 text.into_bytes(),
             ),
         ],
-    };
+    }
+}
+
+/// The recorder's channel per topic: the accelerometer's format and the
+/// speed topic, if any.
+fn channel_kinds(sc: &Scenario) -> HashMap<String, ChannelKind> {
     let mut kinds = HashMap::new();
     kinds.insert(
         sc.sensor.topic.clone(),
@@ -100,23 +140,5 @@ pub fn run(a: &SynthArgs) -> Result<(), CliError> {
     if let Some(t) = &sc.sensor.speed_topic {
         kinds.insert(t.clone(), ChannelKind::SpeedJsonV1);
     }
-    let opts = RecorderOptions {
-        zstd_level: 19,
-        ..Default::default()
-    };
-    let mut r = Recorder::create(&a.out, opts, header, kinds)?;
-    for msg in &msgs {
-        r.write(&msg.topic, msg.log_time_ns, &msg.payload)?;
-    }
-    r.finish()?;
-    let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
-    println!(
-        "{}: {} messages, {} captures, {:.2} MB (synthetic, seed {})",
-        a.out.display(),
-        msgs.len(),
-        n,
-        size as f64 / 1e6,
-        sc.seed
-    );
-    Ok(())
+    kinds
 }

@@ -4,6 +4,7 @@
 use super::{both_formats, PlotError};
 use crate::solve::campbell::CampbellResult;
 use crate::solve::modal::Whirl;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -15,26 +16,25 @@ pub fn draw(result: &CampbellResult, title: &str, dir: &Path) -> Result<Vec<Path
     })
 }
 
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+/// A mode's marker colour by its whirl.
+fn colour(w: Whirl) -> RGBColor {
+    match w {
+        Whirl::Forward => RGBColor(200, 30, 30),
+        Whirl::Backward => RGBColor(30, 70, 200),
+        Whirl::Planar => RGBColor(110, 110, 110),
+    }
+}
+
 fn render<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     r: &CampbellResult,
     title: &str,
-) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+) -> DrawResult<DB> {
     root.fill(&WHITE)?;
-    let smin = r.points.first().map(|p| p.speed_rpm).unwrap_or(0.0);
-    let smax = r
-        .points
-        .last()
-        .map(|p| p.speed_rpm)
-        .unwrap_or(1.0)
-        .max(smin + 1.0);
-    let fmax = r
-        .points
-        .iter()
-        .flat_map(|p| p.modes.iter().map(|m| m.frequency_hz))
-        .fold(0.0f64, f64::max)
-        * 1.25;
-    let fmax = fmax.max(2.0 * smax / 60.0).max(1.0);
+    let (smin, smax, fmax) = extent(r);
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 24))
         .margin(15)
@@ -51,16 +51,47 @@ fn render<DB: DrawingBackend>(
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.0}"))
         .draw()?;
+    draw_modes(&mut chart, r)?;
+    draw_orders_and_legend(&mut chart, smin, smax)?;
+    for cs in &r.critical_speeds {
+        chart.draw_series(std::iter::once(Cross::new(
+            (cs.speed_rpm, cs.frequency_hz),
+            8,
+            BLACK.stroke_width(2),
+        )))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()?;
+    Ok(())
+}
 
+/// The axes' extent: speed range [r/min] and top frequency [Hz], with room
+/// above the highest mode and for the 2X line.
+fn extent(r: &CampbellResult) -> (f64, f64, f64) {
+    let smin = r.points.first().map(|p| p.speed_rpm).unwrap_or(0.0);
+    let smax = r
+        .points
+        .last()
+        .map(|p| p.speed_rpm)
+        .unwrap_or(1.0)
+        .max(smin + 1.0);
+    let fmax = r
+        .points
+        .iter()
+        .flat_map(|p| p.modes.iter().map(|m| m.frequency_hz))
+        .fold(0.0f64, f64::max)
+        * 1.25;
+    (smin, smax, fmax.max(2.0 * smax / 60.0).max(1.0))
+}
+
+/// Each mode's frequency against speed: a grey line, markers by whirl.
+fn draw_modes<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, r: &CampbellResult) -> DrawResult<DB> {
     let nmodes = r.points.iter().map(|p| p.modes.len()).max().unwrap_or(0);
-    let fwd = RGBColor(200, 30, 30);
-    let bwd = RGBColor(30, 70, 200);
-    let pla = RGBColor(110, 110, 110);
-    let colour = |w: Whirl| match w {
-        Whirl::Forward => fwd,
-        Whirl::Backward => bwd,
-        Whirl::Planar => pla,
-    };
     for i in 0..nmodes {
         let pts: Vec<(f64, f64, Whirl)> = r
             .points
@@ -76,6 +107,15 @@ fn render<DB: DrawingBackend>(
                 .map(|p| Circle::new((p.0, p.1), 4, colour(p.2).filled())),
         )?;
     }
+    Ok(())
+}
+
+/// The 1X and 2X excitation lines and the whirl markers' legend entries.
+fn draw_orders_and_legend<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    smin: f64,
+    smax: f64,
+) -> DrawResult<DB> {
     for (order, label, style) in [
         (1.0, "1X", BLACK.stroke_width(2)),
         (2.0, "2X", RGBColor(120, 120, 120).stroke_width(1)),
@@ -99,19 +139,5 @@ fn render<DB: DrawingBackend>(
             .label(name)
             .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
     }
-    for cs in &r.critical_speeds {
-        chart.draw_series(std::iter::once(Cross::new(
-            (cs.speed_rpm, cs.frequency_hz),
-            8,
-            BLACK.stroke_width(2),
-        )))?;
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()?;
     Ok(())
 }

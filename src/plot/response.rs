@@ -2,6 +2,7 @@
 //! axis: time response, FFT, phase diagram and Poincare section.
 
 use super::{both_formats, PlotError};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -47,44 +48,63 @@ fn decimate<T: Copy>(v: &[T], max: usize) -> Vec<T> {
     v.iter().step_by(step).copied().collect()
 }
 
-fn render<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    f: &ResponseFigure,
-) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+const BLUE: RGBColor = RGBColor(30, 70, 200);
+
+fn render<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, f: &ResponseFigure) -> DrawResult<DB> {
     root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(40);
     title.titled(&f.title, ("sans-serif", 24))?;
     let panels = body.split_evenly((2, 2));
-    let blue = RGBColor(30, 70, 200);
-    let label = ("sans-serif", 15);
-    let desc = ("sans-serif", 17);
+    time_panel(&panels[0], f)?;
+    fft_panel(&panels[1], f)?;
+    phase_panels(&panels[2], &panels[3], f)
+}
 
-    // (a) time response [mm].
+/// One panel's chart with its caption, axis ranges and axis descriptions.
+fn panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    x: (f64, f64),
+    y: (f64, f64),
+    desc: (&str, &str),
+) -> Result<Chart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let mut c = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)?;
+    c.configure_mesh()
+        .x_desc(desc.0)
+        .y_desc(desc.1)
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()?;
+    Ok(c)
+}
+
+/// (a) time response [mm].
+fn time_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, f: &ResponseFigure) -> DrawResult<DB> {
     let t: Vec<f64> = decimate(f.t_s, 4000);
     let x: Vec<f64> = decimate(f.x_m, 4000).iter().map(|v| v * 1e3).collect();
     let (t0, t1) = (
         t.first().copied().unwrap_or(0.0),
         t.last().copied().unwrap_or(1.0).max(1e-9),
     );
-    let (y0, y1) = range(x.iter().copied());
-    let mut c = ChartBuilder::on(&panels[0])
-        .caption("time response", ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
-        .build_cartesian_2d(t0..t1, y0..y1)?;
-    c.configure_mesh()
-        .x_desc("t [s]")
-        .y_desc("displacement [mm]")
-        .label_style(label)
-        .axis_desc_style(desc)
-        .draw()?;
+    let y = range(x.iter().copied());
+    let mut c = panel(area, "time response", (t0, t1), y, ("t [s]", "displacement [mm]"))?;
     c.draw_series(LineSeries::new(
         t.iter().copied().zip(x.iter().copied()),
-        blue.stroke_width(1),
+        BLUE.stroke_width(1),
     ))?;
+    Ok(())
+}
 
-    // (b) FFT [um].
+/// (b) FFT [um].
+fn fft_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, f: &ResponseFigure) -> DrawResult<DB> {
     let pts: Vec<(f64, f64)> = f
         .spectrum_hz
         .iter()
@@ -93,21 +113,23 @@ fn render<DB: DrawingBackend>(
         .map(|(fr, a)| (*fr, a * 1e6))
         .collect();
     let amax = pts.iter().map(|p| p.1).fold(0.0f64, f64::max).max(1e-12) * 1.1;
-    let mut c = ChartBuilder::on(&panels[1])
-        .caption("FFT (Hann, amplitude)", ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
-        .build_cartesian_2d(0.0..f.f_max_hz, 0.0..amax)?;
-    c.configure_mesh()
-        .x_desc("f [Hz]")
-        .y_desc("amplitude [um]")
-        .label_style(label)
-        .axis_desc_style(desc)
-        .draw()?;
-    c.draw_series(LineSeries::new(pts, blue.stroke_width(1)))?;
+    let mut c = panel(
+        area,
+        "FFT (Hann, amplitude)",
+        (0.0, f.f_max_hz),
+        (0.0, amax),
+        ("f [Hz]", "amplitude [um]"),
+    )?;
+    c.draw_series(LineSeries::new(pts, BLUE.stroke_width(1)))?;
+    Ok(())
+}
 
-    // (c) phase diagram [mm, mm/s].
+/// (c) phase diagram [mm, mm/s] and (d) the Poincare section on the same axes.
+fn phase_panels<DB: DrawingBackend>(
+    phase: &DrawingArea<DB, Shift>,
+    poincare: &DrawingArea<DB, Shift>,
+    f: &ResponseFigure,
+) -> DrawResult<DB> {
     let xv: Vec<(f64, f64)> = decimate(
         &f.x_m
             .iter()
@@ -116,41 +138,16 @@ fn render<DB: DrawingBackend>(
             .collect::<Vec<_>>(),
         6000,
     );
-    let (a0, a1) = range(xv.iter().map(|p| p.0));
-    let (b0, b1) = range(xv.iter().map(|p| p.1));
-    let mut c = ChartBuilder::on(&panels[2])
-        .caption("phase diagram", ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
-        .build_cartesian_2d(a0..a1, b0..b1)?;
-    c.configure_mesh()
-        .x_desc("displacement [mm]")
-        .y_desc("velocity [mm/s]")
-        .label_style(label)
-        .axis_desc_style(desc)
-        .draw()?;
-    c.draw_series(LineSeries::new(xv, blue.mix(0.6).stroke_width(1)))?;
-
-    // (d) Poincare section, same axes as the phase diagram.
-    let mut c = ChartBuilder::on(&panels[3])
-        .caption(
-            format!(
-                "Poincare section, once per revolution ({} points)",
-                f.poincare.len()
-            ),
-            ("sans-serif", 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
-        .build_cartesian_2d(a0..a1, b0..b1)?;
-    c.configure_mesh()
-        .x_desc("displacement [mm]")
-        .y_desc("velocity [mm/s]")
-        .label_style(label)
-        .axis_desc_style(desc)
-        .draw()?;
+    let a = range(xv.iter().map(|p| p.0));
+    let b = range(xv.iter().map(|p| p.1));
+    let desc = ("displacement [mm]", "velocity [mm/s]");
+    let mut c = panel(phase, "phase diagram", a, b, desc)?;
+    c.draw_series(LineSeries::new(xv, BLUE.mix(0.6).stroke_width(1)))?;
+    let caption = format!(
+        "Poincare section, once per revolution ({} points)",
+        f.poincare.len()
+    );
+    let mut c = panel(poincare, &caption, a, b, desc)?;
     c.draw_series(
         f.poincare
             .iter()
