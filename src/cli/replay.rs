@@ -2,15 +2,13 @@
 //! pipeline over a recording, as fast as it can (or paced).
 
 use super::CliError;
-use crate::alarm::Transition;
 use crate::daemon::replay::{replay_with, ReplaySettings};
 use crate::daemon::run::WindowSink;
+use crate::daemon::summary::{AlarmLog, ReplaySummary};
 use crate::daemon::{Core, Output};
 use crate::ingest::ReplayOptions;
 use crate::twin::AlarmEvent;
 use clap::Args;
-use serde::Serialize;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// Replay a recorded session through the same decode and analysis path as
@@ -46,33 +44,6 @@ pub struct ReplayArgs {
     pub no_twin: bool,
 }
 
-#[derive(Serialize, Clone)]
-struct AlarmRecord {
-    asset: String,
-    kind: &'static str,
-    severity: &'static str,
-    raised_ns: i64,
-    cleared_ns: Option<i64>,
-}
-
-#[derive(Serialize)]
-struct Summary {
-    session: String,
-    messages: u64,
-    windows: u64,
-    /// Windows whose conformance checks all passed, over windows evaluated
-    /// (null without a twin).
-    conformance_pass_ratio: Option<f64>,
-    estimates: Option<crate::twin::Estimates>,
-    alarms: Vec<AlarmRecord>,
-    twin_windows: u64,
-    wall_s: f64,
-    decode_errors: BTreeMap<String, u64>,
-    missing_blocks: u64,
-    error: Option<String>,
-    synthetic: Option<String>,
-}
-
 pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
     if let Some(k) = a.pace {
         if !(k.is_finite() && k > 0.0) {
@@ -99,30 +70,11 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
         crate::daemon::twin::maps(&s, &super::Bar::new("model runs"))?
     };
     let core = Core::with_twins(&s, maps);
-    let mut alarms: Vec<AlarmRecord> = Vec::new();
+    let mut alarms = AlarmLog::default();
     let mut on_events = |ev: &[AlarmEvent]| {
         for e in ev {
             println!("{}", serde_json::to_string(e).expect("events serialise"));
-            match e.transition {
-                Transition::Raised => alarms.push(AlarmRecord {
-                    asset: e.asset.clone(),
-                    kind: e.kind.label(),
-                    severity: e.severity.label(),
-                    raised_ns: e.time_ns,
-                    cleared_ns: None,
-                }),
-                Transition::Cleared => {
-                    if let Some(r) = alarms.iter_mut().rev().find(|r| {
-                        r.asset == e.asset
-                            && r.kind == e.kind.label()
-                            && r.severity == e.severity.label()
-                            && r.cleared_ns.is_none()
-                    }) {
-                        r.cleared_ns = Some(e.time_ns);
-                    }
-                }
-                _ => {}
-            }
+            alarms.push(e);
         }
     };
     let r = replay_with(core, &a.session, &opts, |o, _| match o {
@@ -143,87 +95,71 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
             source,
         })?;
     }
-    let decode_errors: BTreeMap<String, u64> = r
-        .core
-        .metrics
-        .sum_by("rotortwin_decode_errors_total", "reason")
-        .into_iter()
-        .map(|(k, v)| (k, v as u64))
-        .collect();
-    let twin = (0..s.assets.len()).find_map(|i| r.core.twin(i));
-    let summary = Summary {
-        session: a.session.display().to_string(),
-        messages: r.messages,
-        windows: r.windows,
-        conformance_pass_ratio: twin.map(|t| t.pass_ratio()).filter(|v| v.is_finite()),
-        estimates: twin.map(|t| t.estimates()),
-        alarms: alarms.clone(),
-        twin_windows: twin.map(|t| t.windows).unwrap_or(0),
-        wall_s: r.wall.as_secs_f64(),
-        decode_errors,
-        missing_blocks: r.core.metrics.sum("rotortwin_ingest_missing_blocks_total", &[]) as u64,
-        error: r.error.clone(),
-        synthetic: r
-            .header
-            .metadata
-            .get("rotortwin.session")
-            .and_then(|m| m.get("synthetic").cloned()),
-    };
+    let summary = ReplaySummary::new(&a.session, &r, s.assets.len(), alarms.into_records());
     if let Some(e) = &r.error {
         eprintln!("warning: {e}");
     }
     if a.json {
         println!("{}", serde_json::to_string(&summary).expect("summary serialises"));
     } else {
-        println!("session          {}", summary.session);
-        println!("messages         {}", summary.messages);
-        println!("windows          {}", summary.windows);
-        println!("missing blocks   {}", summary.missing_blocks);
-        for (k, v) in &summary.decode_errors {
-            println!("decode errors    {k}: {v}");
-        }
-        println!("wall time        {:.3} s", summary.wall_s);
-        if let Some(e) = &summary.estimates {
-            println!(
-                "estimates        clearance {:.1} +- {:.1} um, eccentricity {:.5} +- {:.5} m",
-                e.clearance_um.value, e.clearance_um.sigma, e.eccentricity_m.value, e.eccentricity_m.sigma
-            );
-        }
-        if let Some(p) = summary.conformance_pass_ratio {
-            println!(
-                "conformance      {:.1} % of {} windows within the paper's tolerances",
-                p * 100.0,
-                summary.twin_windows
-            );
-        }
-        for al in &summary.alarms {
-            println!(
-                "alarm            {} {} {}: raised {} cleared {}",
-                al.asset,
-                al.kind,
-                al.severity,
-                al.raised_ns,
-                al.cleared_ns.map(|c| c.to_string()).unwrap_or("-".into())
-            );
-        }
-        for h in r.core.health(0) {
-            for sn in h.sensors {
-                if let Some(w) = sn.last_window {
-                    for ax in w.axes {
-                        println!(
-                            "{} node {} {:<5}  v_rms {:.3} mm/s (zone {:?}), a_rms {:.3} m/s2, 1X {:.4} m/s2",
-                            h.asset,
-                            sn.node,
-                            ax.direction.label(),
-                            ax.indicators.velocity_rms_m_per_s * 1e3,
-                            ax.indicators.iso_zone,
-                            ax.indicators.acceleration_rms_m_per_s2,
-                            ax.indicators.one_x.amplitude_m_per_s2
-                        );
-                    }
+        print_summary(&summary);
+        print_last_windows(&r.core);
+    }
+    Ok(())
+}
+
+fn print_summary(summary: &ReplaySummary) {
+    println!("session          {}", summary.session);
+    println!("messages         {}", summary.messages);
+    println!("windows          {}", summary.windows);
+    println!("missing blocks   {}", summary.missing_blocks);
+    for (k, v) in &summary.decode_errors {
+        println!("decode errors    {k}: {v}");
+    }
+    println!("wall time        {:.3} s", summary.wall_s);
+    if let Some(e) = &summary.estimates {
+        println!(
+            "estimates        clearance {:.1} +- {:.1} um, eccentricity {:.5} +- {:.5} m",
+            e.clearance_um.value, e.clearance_um.sigma, e.eccentricity_m.value, e.eccentricity_m.sigma
+        );
+    }
+    if let Some(p) = summary.conformance_pass_ratio {
+        println!(
+            "conformance      {:.1} % of {} windows within the paper's tolerances",
+            p * 100.0,
+            summary.twin_windows
+        );
+    }
+    for al in &summary.alarms {
+        println!(
+            "alarm            {} {} {}: raised {} cleared {}",
+            al.asset,
+            al.kind.label(),
+            al.severity.label(),
+            al.raised_ns,
+            al.cleared_ns.map(|c| c.to_string()).unwrap_or("-".into())
+        );
+    }
+}
+
+/// Each sensor axis's indicators in its last window.
+fn print_last_windows(core: &Core) {
+    for h in core.health(0) {
+        for sn in h.sensors {
+            if let Some(w) = sn.last_window {
+                for ax in w.axes {
+                    println!(
+                        "{} node {} {:<5}  v_rms {:.3} mm/s (zone {:?}), a_rms {:.3} m/s2, 1X {:.4} m/s2",
+                        h.asset,
+                        sn.node,
+                        ax.direction.label(),
+                        ax.indicators.velocity_rms_m_per_s * 1e3,
+                        ax.indicators.iso_zone,
+                        ax.indicators.acceleration_rms_m_per_s2,
+                        ax.indicators.one_x.amplitude_m_per_s2
+                    );
                 }
             }
         }
     }
-    Ok(())
 }

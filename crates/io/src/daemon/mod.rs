@@ -8,6 +8,7 @@ pub mod http;
 pub mod metrics;
 pub mod replay;
 pub mod run;
+pub mod summary;
 pub mod twin;
 
 pub use config::{load, Settings};
