@@ -11,6 +11,7 @@ pub mod estimator;
 pub mod features;
 pub mod map;
 pub mod model;
+pub mod sensitivity;
 
 use crate::alarm::{Alarm, AlarmConfig, Direction, State, Transition};
 use estimator::{fit, FitConfig, Tracker, DETECT_SNR};
