@@ -5,6 +5,8 @@
 use super::run::block_on;
 use super::CliError;
 use crate::ingest::mqtt::{self, SourceEvent};
+use crate::twin::{Kind, Severity};
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::Args;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -17,12 +19,12 @@ pub struct AckArgs {
     pub config: PathBuf,
     #[arg(long)]
     pub asset: String,
-    /// conformance, clearance, eccentricity, iso20816 or sensor (default: all).
-    #[arg(long)]
-    pub kind: Option<String>,
-    /// alert or danger (default: both).
-    #[arg(long)]
-    pub severity: Option<String>,
+    /// The alarm kind (default: all).
+    #[arg(long, value_parser = kind_parser())]
+    pub kind: Option<Kind>,
+    /// The alarm severity (default: both).
+    #[arg(long, value_parser = severity_parser())]
+    pub severity: Option<Severity>,
     /// Who acknowledges (kept with the alarm for the audit trail).
     #[arg(long)]
     pub by: String,
@@ -31,6 +33,42 @@ pub struct AckArgs {
     /// Shelve for this many seconds instead of acknowledging (needs --kind and --severity).
     #[arg(long, value_name = "T")]
     pub shelve_s: Option<f64>,
+}
+
+/// Every alarm kind, in the order of the enum.
+const KINDS: [Kind; 5] = [
+    Kind::Conformance,
+    Kind::Clearance,
+    Kind::Eccentricity,
+    Kind::Iso20816,
+    Kind::Sensor,
+];
+const SEVERITIES: [Severity; 2] = [Severity::Alert, Severity::Danger];
+
+/// Fails to compile when a kind or severity is added but not listed above.
+const _: fn(Kind, Severity) = |k, s| {
+    match k {
+        Kind::Conformance | Kind::Clearance | Kind::Eccentricity | Kind::Iso20816 | Kind::Sensor => {}
+    }
+    match s {
+        Severity::Alert | Severity::Danger => {}
+    }
+};
+
+/// `--kind`: one of the kinds' labels (their serde names).
+fn kind_parser() -> impl clap::builder::TypedValueParser<Value = Kind> {
+    PossibleValuesParser::new(KINDS.map(Kind::label))
+        .map(|v| *KINDS.iter().find(|k| k.label() == v).expect("a possible value"))
+}
+
+/// `--severity`: one of the severities' labels (their serde names).
+fn severity_parser() -> impl clap::builder::TypedValueParser<Value = Severity> {
+    PossibleValuesParser::new(SEVERITIES.map(Severity::label)).map(|v| {
+        *SEVERITIES
+            .iter()
+            .find(|s| s.label() == v)
+            .expect("a possible value")
+    })
 }
 
 pub fn run(a: &AckArgs) -> Result<(), CliError> {
@@ -47,40 +85,7 @@ pub fn run(a: &AckArgs) -> Result<(), CliError> {
             message: format!("no asset `{}` in {}", a.asset, a.config.display()),
         });
     }
-    for (arg, v, allowed) in [
-        (
-            "--kind",
-            &a.kind,
-            &["conformance", "clearance", "eccentricity", "iso20816", "sensor"][..],
-        ),
-        ("--severity", &a.severity, &["alert", "danger"][..]),
-    ] {
-        if let Some(v) = v {
-            if !allowed.contains(&v.as_str()) {
-                return Err(CliError::Argument {
-                    arg,
-                    message: format!("`{v}`: use one of {}", allowed.join(", ")),
-                });
-            }
-        }
-    }
-    if let Some(d) = a.shelve_s {
-        if a.kind.is_none() || a.severity.is_none() {
-            return Err(CliError::Argument {
-                arg: "--shelve-s",
-                message: "shelving needs --kind and --severity".into(),
-            });
-        }
-        if crate::twin::AssetTwin::shelve_until(0, d).is_none() {
-            return Err(CliError::Argument {
-                arg: "--shelve-s",
-                message: format!(
-                    "{d} is not a positive number of seconds up to {} (30 days)",
-                    crate::twin::MAX_SHELVE_S
-                ),
-            });
-        }
-    }
+    check_shelve(a)?;
     // Never the daemon's own client id: the broker would disconnect it.
     m.client_id = format!("{}-cli-{}", m.client_id, std::process::id());
     m.clean_session = true;
@@ -89,31 +94,61 @@ pub fn run(a: &AckArgs) -> Result<(), CliError> {
     let body = serde_json::json!({
         "kind": a.kind, "severity": a.severity, "by": a.by, "comment": a.comment, "duration_s": a.shelve_s,
     });
-    let result: Result<(), String> = block_on(async move {
-        let (tx, mut rx) = tokio::sync::mpsc::channel(16);
-        let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-        let (publisher, task) = mqtt::spawn(m, vec![], None, tx, stop_rx);
-        let connected = tokio::time::timeout(Duration::from_secs(10), async {
-            while let Some(ev) = rx.recv().await {
-                if let SourceEvent::Connected { .. } = ev {
-                    return true;
-                }
-            }
-            false
-        })
-        .await
-        .unwrap_or(false);
-        if !connected {
-            return Err("cannot reach the MQTT broker within 10 s; check [mqtt] in the config".to_string());
-        }
-        publisher
-            .publish(&topic, serde_json::to_vec(&body).unwrap_or_default(), false)
-            .await?;
-        tokio::time::sleep(Duration::from_millis(500)).await;
-        publisher.disconnect().await;
-        let _ = tokio::time::timeout(Duration::from_secs(2), task).await;
-        println!("sent {verb} to {topic}");
-        Ok(())
-    })?;
+    let result: Result<(), String> = block_on(send(m, topic, body, verb))?;
     result.map_err(|e| CliError::Runtime(anyhow::anyhow!(e)))
+}
+
+/// Shelving names one alarm and a duration the daemon accepts.
+fn check_shelve(a: &AckArgs) -> Result<(), CliError> {
+    let Some(d) = a.shelve_s else { return Ok(()) };
+    if a.kind.is_none() || a.severity.is_none() {
+        return Err(CliError::Argument {
+            arg: "--shelve-s",
+            message: "shelving needs --kind and --severity".into(),
+        });
+    }
+    if crate::twin::AssetTwin::shelve_until(0, d).is_none() {
+        return Err(CliError::Argument {
+            arg: "--shelve-s",
+            message: format!(
+                "{d} is not a positive number of seconds up to {} (30 days)",
+                crate::twin::MAX_SHELVE_S
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Connects with its own client id, publishes the command once and
+/// disconnects.
+async fn send(
+    m: mqtt::MqttSettings,
+    topic: String,
+    body: serde_json::Value,
+    verb: &'static str,
+) -> Result<(), String> {
+    let (tx, mut rx) = tokio::sync::mpsc::channel(16);
+    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let (publisher, task) = mqtt::spawn(m, vec![], None, tx, stop_rx);
+    let connected = tokio::time::timeout(Duration::from_secs(10), async {
+        while let Some(ev) = rx.recv().await {
+            if let SourceEvent::Connected { .. } = ev {
+                return true;
+            }
+        }
+        false
+    })
+    .await
+    .unwrap_or(false);
+    if !connected {
+        return Err("cannot reach the MQTT broker within 10 s; check [mqtt] in the config".to_string());
+    }
+    publisher
+        .publish(&topic, serde_json::to_vec(&body).unwrap_or_default(), false)
+        .await?;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    publisher.disconnect().await;
+    let _ = tokio::time::timeout(Duration::from_secs(2), task).await;
+    println!("sent {verb} to {topic}");
+    Ok(())
 }
