@@ -1,4 +1,5 @@
-//! `rotortwin check`: validate a machine file and summarise the model it builds.
+//! `rotortwin check`: validate a machine file and summarise the model it
+//! builds, or validate a daemon config and every machine file it names.
 
 use super::{CliError, MachineArgs};
 use crate::model::Rotor;

@@ -39,7 +39,8 @@ pub enum Command {
     Campbell(campbell::CampbellArgs),
     /// Static equilibrium (gravity, contacts, mean mesh, die force) and bearing reactions.
     Static(statics::StaticArgs),
-    /// Validate a machine file without running anything.
+    /// Validate a machine file (--machine) or a daemon config and every machine
+    /// file it names (--config), without running anything.
     Check(check::CheckArgs),
     /// Time response of the full nonlinear model (figures, CSV, JSON).
     Simulate(simulate::SimulateArgs),
