@@ -16,7 +16,10 @@ pub enum DaemonError {
     #[error("cannot create {}: {source}", path.display())]
     WindowsOut { path: PathBuf, source: std::io::Error },
     #[error("cannot listen for metrics on {addr}; change metrics.listen or free the port: {source}")]
-    Listen { addr: SocketAddr, source: std::io::Error },
+    Listen {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
     #[error("cannot start the analysis thread: {0}")]
     Thread(std::io::Error),
     #[error("the analysis thread panicked")]

@@ -11,10 +11,11 @@ pub mod metrics;
 pub mod replay;
 pub mod run;
 pub mod state;
+pub mod summary;
 pub mod twin;
 
 pub use crate::clock;
 pub use config::{load, Settings};
-pub use error::DaemonError;
 pub use core::{Action, Body, Core, Incoming, Input, WindowReport};
+pub use error::DaemonError;
 pub use metrics::Metrics;

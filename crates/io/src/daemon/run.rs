@@ -15,14 +15,14 @@
 //! analysis thread work through what is queued and publish the final health,
 //! disconnect, then close the recording.
 
-use crate::clock::wall_now_ns;
 use super::config::Settings;
 use super::core::{Action, Body, Core, Incoming, Input, WindowReport};
 use super::events::{HealthPublished, MqttConnected, MqttDisconnected, RecordFailed, Recorded, ShellStarted};
 use super::metrics::MetricsSnapshot;
+use super::DaemonError;
+use crate::clock::wall_now_ns;
 use crate::ingest::mqtt::{self, Publisher, SourceEvent, Will};
 use crate::ingest::{ChannelKind, Recorder, SessionHeader};
-use super::DaemonError;
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -48,7 +48,10 @@ impl Progress for Quiet {
 }
 
 /// Loads or computes every asset's map.
-pub fn maps(s: &Settings, progress: &dyn Progress) -> Result<Vec<Option<Arc<SensitivityMap>>>, super::DaemonError> {
+pub fn maps(
+    s: &Settings,
+    progress: &dyn Progress,
+) -> Result<Vec<Option<Arc<SensitivityMap>>>, super::DaemonError> {
     let dir = s.cache_dir.clone();
     let mut out = Vec::new();
     for (ai, a) in s.assets.iter().enumerate() {

@@ -27,6 +27,7 @@ pub mod estimator;
 pub mod features;
 pub mod map;
 pub mod model;
+pub mod sensitivity;
 pub mod sensor;
 pub mod settings;
 pub mod snapshot;

@@ -17,10 +17,10 @@ mod sensor;
 #[cfg(test)]
 pub(crate) mod tests;
 
-use crate::clock::Stopwatch;
 use super::config::{Asset, Sensor, Settings};
 use super::events::{AlarmTransitioned, InternalEvent, PayloadKind, PayloadRejected, Started, TwinGauges};
 use super::metrics::Metrics;
+use crate::clock::Stopwatch;
 use crate::ingest::{DecodeLimits, Decoder, SpeedSample};
 use health::{AlarmState, AssetHealth};
 use rotortwin_codec::PayloadFormat;
