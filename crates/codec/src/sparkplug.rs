@@ -224,8 +224,9 @@ impl Decoder for SparkplugB {
                 self.limits.max_payload_bytes,
             ));
         }
+        let bad_topic = || DecodeError::BadTopic(topic.chars().take(128).collect());
         let Some((ty, edge, device)) = parse_topic(topic) else {
-            return Err(DecodeError::BadTopic(topic.chars().take(128).collect()));
+            return Err(bad_topic());
         };
         if let Some(n) = count_metrics(payload).filter(|&n| n > MAX_METRICS) {
             return Err(DecodeError::Protobuf(format!(
@@ -236,76 +237,119 @@ impl Decoder for SparkplugB {
         let key = format!("{edge}/{}", device.unwrap_or(""));
         match ty {
             "DBIRTH" | "NBIRTH" => {
-                if self.aliases.len() < MAX_DEVICES || self.aliases.contains_key(&key) {
-                    let table = self.aliases.entry(key).or_default();
-                    table.clear();
-                    for m in &p.metrics {
-                        if let (Some(a), Some(n)) = (m.alias, &m.name) {
-                            if table.len() < MAX_ALIASES_PER_DEVICE {
-                                table.insert(a, n.clone());
-                            }
-                        }
+                self.birth(key, &p);
+                Ok(Decoded::Control)
+            }
+            "DDATA" => {
+                let device = device.ok_or_else(bad_topic)?;
+                let metrics =
+                    DataMetrics::read(&p, self.aliases.get(&key), self.limits.max_samples_per_axis)?;
+                metrics.into_decoded(device, p.timestamp, self.limits.max_samples_per_axis)
+            }
+            "NDATA" | "NDEATH" | "DDEATH" | "STATE" | "NCMD" | "DCMD" => Ok(Decoded::Control),
+            _ => Err(bad_topic()),
+        }
+    }
+}
+
+impl SparkplugB {
+    /// A birth certificate: the device's alias table, afresh (bounded in
+    /// devices and aliases).
+    fn birth(&mut self, key: String, p: &Payload) {
+        if self.aliases.len() < MAX_DEVICES || self.aliases.contains_key(&key) {
+            let table = self.aliases.entry(key).or_default();
+            table.clear();
+            for m in &p.metrics {
+                if let (Some(a), Some(n)) = (m.alias, &m.name) {
+                    if table.len() < MAX_ALIASES_PER_DEVICE {
+                        table.insert(a, n.clone());
                     }
                 }
-                return Ok(Decoded::Control);
             }
-            "DDATA" => {}
-            "NDATA" | "NDEATH" | "DDEATH" | "STATE" | "NCMD" | "DCMD" => return Ok(Decoded::Control),
-            _ => return Err(DecodeError::BadTopic(topic.chars().take(128).collect())),
         }
-        let Some(device) = device else {
-            return Err(DecodeError::BadTopic(topic.chars().take(128).collect()));
-        };
-        let table = self.aliases.get(&key);
+    }
+}
+
+/// The metrics of a DDATA payload in rotortwin's convention.
+struct DataMetrics {
+    axes: [Option<Vec<f64>>; 3],
+    fs_hz: Option<f64>,
+    seq: Option<u64>,
+    t0_ns: Option<i64>,
+    scale: f64,
+    speed: Option<f64>,
+}
+
+impl DataMetrics {
+    /// Reads the metrics it knows, by name or by the birth's alias; other
+    /// metrics of the device are not ours.
+    fn read(p: &Payload, table: Option<&HashMap<u64, String>>, max: usize) -> Result<Self, DecodeError> {
         let name_of = |m: &Metric| -> Option<String> {
             m.name
                 .clone()
                 .or_else(|| m.alias.and_then(|a| table.and_then(|t| t.get(&a).cloned())))
         };
-        let max = self.limits.max_samples_per_axis;
-        let mut axes: [Option<Vec<f64>>; 3] = [None, None, None];
-        let (mut fs_hz, mut seq, mut t0_ns, mut scale) = (None, None, None, 1.0);
-        let mut speed = None;
+        let mut d = DataMetrics {
+            axes: [None, None, None],
+            fs_hz: None,
+            seq: None,
+            t0_ns: None,
+            scale: 1.0,
+            speed: None,
+        };
         for m in &p.metrics {
             let Some(name) = name_of(m) else { continue };
             match name.as_str() {
-                "accel/x" => axes[0] = Some(as_array(m, &name, max)?),
-                "accel/y" => axes[1] = Some(as_array(m, &name, max)?),
-                "accel/z" => axes[2] = Some(as_array(m, &name, max)?),
-                "fs_hz" => fs_hz = Some(as_f64(m, &name)?),
-                "block_seq" => seq = Some(as_u64(m, &name)?),
-                "t0_ns" => t0_ns = Some(as_u64(m, &name)? as i64),
-                "speed_rpm" => speed = Some(as_f64(m, &name)?),
+                "accel/x" => d.axes[0] = Some(as_array(m, &name, max)?),
+                "accel/y" => d.axes[1] = Some(as_array(m, &name, max)?),
+                "accel/z" => d.axes[2] = Some(as_array(m, &name, max)?),
+                "fs_hz" => d.fs_hz = Some(as_f64(m, &name)?),
+                "block_seq" => d.seq = Some(as_u64(m, &name)?),
+                "t0_ns" => d.t0_ns = Some(as_u64(m, &name)? as i64),
+                "speed_rpm" => d.speed = Some(as_f64(m, &name)?),
                 "unit" => {
-                    scale = match &m.value {
+                    d.scale = match &m.value {
                         Some(metric::Value::StringValue(u)) => unit_scale(u)?,
                         _ => return Err(DecodeError::BadMetric(name)),
                     }
                 }
-                _ => {} // other metrics of the device are not ours
+                _ => {}
             }
         }
-        let ts_ns = p.timestamp.map(|ms| (ms as i64).saturating_mul(1_000_000));
-        if let Some(rpm) = speed {
-            if axes.iter().all(Option::is_none) {
+        Ok(d)
+    }
+
+    /// A speed reading (a speed and no axes) or a checked block.
+    fn into_decoded(
+        mut self,
+        device: &str,
+        timestamp_ms: Option<u64>,
+        max: usize,
+    ) -> Result<Decoded, DecodeError> {
+        let ts_ns = timestamp_ms.map(|ms| (ms as i64).saturating_mul(1_000_000));
+        if let Some(rpm) = self.speed {
+            if self.axes.iter().all(Option::is_none) {
                 let speed_rpm = check_speed(rpm)?;
                 let t_ns = ts_ns.ok_or_else(|| DecodeError::BadMetric("timestamp".into()))?;
                 return Ok(Decoded::Speed(SpeedSample { t_ns, speed_rpm }));
             }
         }
-        check_axes(&axes, max)?;
-        let fs_hz = check_sample_rate(fs_hz.ok_or_else(|| DecodeError::BadMetric("fs_hz".into()))?)?;
-        let seq = seq.ok_or_else(|| DecodeError::BadMetric("block_seq".into()))?;
-        let t0_ns = t0_ns
+        check_axes(&self.axes, max)?;
+        let fs_hz = check_sample_rate(self.fs_hz.ok_or_else(|| DecodeError::BadMetric("fs_hz".into()))?)?;
+        let seq = self
+            .seq
+            .ok_or_else(|| DecodeError::BadMetric("block_seq".into()))?;
+        let t0_ns = self
+            .t0_ns
             .or(ts_ns)
             .ok_or_else(|| DecodeError::BadMetric("t0_ns".into()))?;
-        scale_finite(&mut axes, scale)?;
+        scale_finite(&mut self.axes, self.scale)?;
         Ok(Decoded::Accel(AccelBlock {
             sensor: device.chars().take(128).collect(),
             seq,
             t0_ns,
             fs_hz,
-            axes,
+            axes: self.axes,
         }))
     }
 }

@@ -206,18 +206,7 @@ mod tests {
 
     #[test]
     fn the_summary_json_should_keep_the_replay_lines_fields_and_names() {
-        let text = r#"
-[[asset]]
-name = "mill-1"
-machine = "szlh420.toml"
-[[asset.sensor]]
-id = "A302-0017"
-topic = "bs951/A302-0017/accel"
-node = 2
-axes = { x = "+x", y = "-y" }
-"#;
-        let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/x.toml");
-        let s = super::super::config::from_text(text, &config).unwrap();
+        let s = crate::daemon::core::tests::settings();
         let mut core = Core::new(&s);
         for reason in ["json", "json", "seq"] {
             core.emit(PayloadRejected {

@@ -226,21 +226,23 @@ mod tests {
         assert!(e.contains("numbered from 1"), "{e}");
     }
 
+    /// The message of the error an override gives on the bundled tree.
+    fn error_of(set: &str) -> String {
+        let mut t = tree();
+        apply(&mut t, &[Override::parse(set).unwrap()])
+            .unwrap_err()
+            .to_string()
+    }
+
     #[test]
     fn missing_intermediate_table_should_name_the_key() {
-        let mut t = tree();
-        let e = apply(&mut t, &[Override::parse("bearing.1.clearance_um=4").unwrap()])
-            .unwrap_err()
-            .to_string();
+        let e = error_of("bearing.1.clearance_um=4");
         assert!(e.contains("bearing.1.clearance_um"), "{e}");
     }
 
     #[test]
     fn wrong_kind_of_value_should_be_rejected() {
-        let mut t = tree();
-        let e = apply(&mut t, &[Override::parse("speed_rpm=fast").unwrap()])
-            .unwrap_err()
-            .to_string();
+        let e = error_of("speed_rpm=fast");
         assert!(e.contains("speed_rpm") && e.contains("expected a float"), "{e}");
     }
 

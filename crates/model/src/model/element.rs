@@ -12,19 +12,27 @@ use nalgebra::SMatrix;
 /// A linear element with `N` DOFs: its local matrices and where they go.
 ///
 /// A matrix the element does not have is `None` (nothing is added, not even
-/// zeros). `index` is the element's position among the elements of its kind
+/// zeros); that is what the provided methods return. `index` is the element's position among the elements of its kind
 /// (a shaft element's left node, a bearing's number minus one).
 pub trait LinearElement<const N: usize> {
     /// Global DOF of each row and column of the local matrices.
     fn dofs(&self, map: &DofMap, index: usize) -> [usize; N];
     /// Mass matrix.
-    fn m(&self, map: &DofMap, index: usize) -> Option<SMatrix<f64, N, N>>;
+    fn m(&self, _map: &DofMap, _index: usize) -> Option<SMatrix<f64, N, N>> {
+        None
+    }
     /// Stiffness matrix.
-    fn k(&self, map: &DofMap, index: usize) -> Option<SMatrix<f64, N, N>>;
+    fn k(&self, _map: &DofMap, _index: usize) -> Option<SMatrix<f64, N, N>> {
+        None
+    }
     /// Damping matrix (besides the rotor's Rayleigh damping).
-    fn c(&self, map: &DofMap, index: usize) -> Option<SMatrix<f64, N, N>>;
+    fn c(&self, _map: &DofMap, _index: usize) -> Option<SMatrix<f64, N, N>> {
+        None
+    }
     /// Gyroscopic matrix per unit spin speed.
-    fn g(&self, map: &DofMap, index: usize) -> Option<SMatrix<f64, N, N>>;
+    fn g(&self, _map: &DofMap, _index: usize) -> Option<SMatrix<f64, N, N>> {
+        None
+    }
 }
 
 /// The four global band matrices an element adds into.
@@ -112,9 +120,6 @@ impl LinearElement<8> for ShaftElement {
     fn k(&self, _: &DofMap, _: usize) -> Option<M8> {
         Some(self.stiffness())
     }
-    fn c(&self, _: &DofMap, _: usize) -> Option<M8> {
-        None
-    }
     fn g(&self, _: &DofMap, _: usize) -> Option<M8> {
         Some(self.gyroscopic())
     }
@@ -126,12 +131,6 @@ impl LinearElement<4> for Disk {
     }
     fn m(&self, _: &DofMap, _: usize) -> Option<M4> {
         Some(self.mass())
-    }
-    fn k(&self, _: &DofMap, _: usize) -> Option<M4> {
-        None
-    }
-    fn c(&self, _: &DofMap, _: usize) -> Option<M4> {
-        None
     }
     fn g(&self, _: &DofMap, _: usize) -> Option<M4> {
         Some(self.gyroscopic())
@@ -159,9 +158,6 @@ impl LinearElement<2> for Bearing {
     fn c(&self, _: &DofMap, _: usize) -> Option<M2> {
         Some(M2::from_diagonal_element(self.damping_ns_per_m))
     }
-    fn g(&self, _: &DofMap, _: usize) -> Option<M2> {
-        None
-    }
 }
 
 /// The die's process damper on its node's (x, y).
@@ -169,16 +165,7 @@ impl LinearElement<2> for Die {
     fn dofs(&self, map: &DofMap, _: usize) -> [usize; 2] {
         [map.node(self.node, DOF_X), map.node(self.node, DOF_Y)]
     }
-    fn m(&self, _: &DofMap, _: usize) -> Option<M2> {
-        None
-    }
-    fn k(&self, _: &DofMap, _: usize) -> Option<M2> {
-        None
-    }
     fn c(&self, _: &DofMap, _: usize) -> Option<M2> {
         Some(M2::from_diagonal_element(self.process_damping_ns_per_m))
-    }
-    fn g(&self, _: &DofMap, _: usize) -> Option<M2> {
-        None
     }
 }

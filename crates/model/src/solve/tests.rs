@@ -297,17 +297,14 @@ fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
 /// The full nonlinear model runs from its equilibrium without error, stays
 /// near it (the die offset dominates, the vibration is micrometres), and its
 /// Newton iterations stay few (the note: 2-3 for Hertz contacts).
-#[test]
-fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
+/// `duration_s` at 300 r/min and dt = 1e-4 s from the loaded equilibrium,
+/// recording nodes 19 and 2 and the pedestal of bearing 1 (reduced to
+/// `cut` Hz when given).
+fn from_equilibrium(duration_s: f64, cut: Option<f64>) -> super::TimeOptions {
     use super::newmark::{NewmarkOptions, Start};
-    use super::TimeOptions;
-    let r = szlh420(&[]);
-    let st = r.run_static().unwrap();
-    let n19 = NodeIndex::from_paper(19).unwrap();
-    let x_eq = st.u[r.dofs.node(n19, crate::model::DOF_X)];
-    let o = TimeOptions {
+    super::TimeOptions {
         speed_rpm: 300.0,
-        duration_s: 0.2,
+        duration_s,
         newmark: NewmarkOptions {
             dt_s: 1e-4,
             ..Default::default()
@@ -315,11 +312,22 @@ fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
         start: Start::Equilibrium,
         ramp_s: 0.0,
         output_every: 1,
-        probes: vec![n19, NodeIndex::from_paper(2).unwrap()],
+        probes: vec![
+            NodeIndex::from_paper(19).unwrap(),
+            NodeIndex::from_paper(2).unwrap(),
+        ],
         pedestals: vec![0],
-        reduction_cutoff_hz: None,
-    };
-    let res = r.run_time_response(&o).unwrap();
+        reduction_cutoff_hz: cut,
+    }
+}
+
+#[test]
+fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
+    let r = szlh420(&[]);
+    let st = r.run_static().unwrap();
+    let n19 = NodeIndex::from_paper(19).unwrap();
+    let x_eq = st.u[r.dofs.node(n19, crate::model::DOF_X)];
+    let res = r.run_time_response(&from_equilibrium(0.2, None)).unwrap();
     assert_eq!(res.t_s.len(), 2001);
     let x = &res.probes[0].x_m;
     let dev = x.iter().fold(0.0f64, |a, v| a.max((v - x_eq).abs()));
@@ -366,27 +374,9 @@ fn die_friction_should_destabilise_a_mode_that_process_damping_restores() {
 /// and the node-2 spectral peaks of both.
 #[test]
 fn reduced_model_should_track_the_full_model() {
-    use super::newmark::{NewmarkOptions, Start};
-    use super::TimeOptions;
     use crate::analysis::{amplitude_spectrum, Window};
     let r = szlh420(&[]);
-    let mk = |cut: Option<f64>| TimeOptions {
-        speed_rpm: 300.0,
-        duration_s: 1.0,
-        newmark: NewmarkOptions {
-            dt_s: 1e-4,
-            ..Default::default()
-        },
-        start: Start::Equilibrium,
-        ramp_s: 0.0,
-        output_every: 1,
-        probes: vec![
-            NodeIndex::from_paper(19).unwrap(),
-            NodeIndex::from_paper(2).unwrap(),
-        ],
-        pedestals: vec![0],
-        reduction_cutoff_hz: cut,
-    };
+    let mk = |cut: Option<f64>| from_equilibrium(1.0, cut);
     let full = r.run_time_response(&mk(None)).unwrap();
     let peaks = |x: &[f64]| amplitude_spectrum(&x[2000..], 1e4, Window::Hann).peaks(4, 1e-3);
     for cut in [2000.0, 5000.0, 20000.0] {

@@ -52,14 +52,8 @@ mod tests {
     /// BSF = 96.2 / 29.8 x 5 x (1 - 0.023990) = 15.754 Hz.
     #[test]
     fn defect_frequencies_should_match_a_hand_calculation_for_the_6412() {
-        let c = HertzContact {
-            ball_count: 19,
-            contact_stiffness: 8.05e9,
-            exponent: 1.5,
-            clearance_m: 10e-6,
-            outer_race_radius_m: 55.55e-3,
-            inner_race_radius_m: 40.65e-3,
-        };
+        // The 6412 of the bundled machine file.
+        let c = HertzContact::example();
         let f = from_contact(&c, 5.0);
         assert!((f.ftf_hz - 2.11279).abs() < 1e-4, "{f:?}");
         assert!((f.bpfo_hz - 40.143).abs() < 1e-3);

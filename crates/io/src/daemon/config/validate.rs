@@ -247,21 +247,55 @@ impl LimitsSection {
     }
 }
 
+/// A name, id or topic that must be valid and used once: an issue under
+/// `key` when it is not valid (`invalid`: message and fix) or already in
+/// `seen` (`twice`: message and fix); added to `seen` otherwise.
+fn unique(
+    issues: &mut Checks,
+    key: &str,
+    value: &str,
+    valid: bool,
+    seen: &mut HashSet<String>,
+    invalid: (String, &str),
+    twice: (String, &str),
+) {
+    if !valid {
+        issues.push(key, invalid.0, invalid.1);
+    } else if !seen.insert(value.to_string()) {
+        issues.push(key, twice.0, twice.1);
+    }
+}
+
+/// A topic that must be valid and used once.
+fn unique_topic(issues: &mut Checks, topic: &str, topics: &mut HashSet<String>, fix_twice: &str) {
+    unique(
+        issues,
+        "topic",
+        topic,
+        valid_topic(topic),
+        topics,
+        (format!("`{topic}` is not a valid topic"), "no + or # wildcards"),
+        (format!("topic `{topic}` is used twice"), fix_twice),
+    );
+}
+
 impl AssetSection {
     fn validate_name(&self, issues: &mut Checks, names: &mut HashSet<String>) {
-        if !valid_name(&self.name) {
-            issues.push(
-                "name",
+        unique(
+            issues,
+            "name",
+            &self.name,
+            valid_name(&self.name),
+            names,
+            (
                 format!("`{}` is not a valid asset name", self.name),
                 "use 1-64 letters, digits, `-` or `_` (it appears in topics and metric labels)",
-            );
-        } else if !names.insert(self.name.clone()) {
-            issues.push(
-                "name",
+            ),
+            (
                 format!("asset `{}` is named twice", self.name),
                 "give each asset its own name",
-            );
-        }
+            ),
+        );
     }
 }
 
@@ -273,19 +307,7 @@ impl SpeedSection {
             issues.push("stale_after_s", "not positive", "use e.g. 10");
         }
         if let Some(t) = &self.topic {
-            if !valid_topic(t) {
-                issues.push(
-                    "topic",
-                    format!("`{t}` is not a valid topic"),
-                    "no + or # wildcards",
-                );
-            } else if !topics.insert(t.clone()) {
-                issues.push(
-                    "topic",
-                    format!("topic `{t}` is used twice"),
-                    "one topic per source",
-                );
-            }
+            unique_topic(issues, t, topics, "one topic per source");
         }
     }
 }
@@ -293,32 +315,22 @@ impl SpeedSection {
 impl SensorSection {
     /// Checks the id and topic (`ids` and `topics` collect those seen).
     fn validate_ident(&self, issues: &mut Checks, ids: &mut HashSet<String>, topics: &mut HashSet<String>) {
-        if self.id.is_empty() || self.id.len() > 128 {
-            issues.push(
-                "id",
-                "empty or over 128 characters",
+        unique(
+            issues,
+            "id",
+            &self.id,
+            !self.id.is_empty() && self.id.len() <= 128,
+            ids,
+            (
+                "empty or over 128 characters".to_string(),
                 "use the sensor's id, e.g. A302-0017",
-            );
-        } else if !ids.insert(self.id.clone()) {
-            issues.push(
-                "id",
+            ),
+            (
                 format!("sensor `{}` appears twice", self.id),
                 "list each sensor once",
-            );
-        }
-        if !valid_topic(&self.topic) {
-            issues.push(
-                "topic",
-                format!("`{}` is not a valid topic", self.topic),
-                "no + or # wildcards",
-            );
-        } else if !topics.insert(self.topic.clone()) {
-            issues.push(
-                "topic",
-                format!("topic `{}` is used twice", self.topic),
-                "give each sensor its own topic",
-            );
-        }
+            ),
+        );
+        unique_topic(issues, &self.topic, topics, "give each sensor its own topic");
         if self.format == PayloadFormat::SparkplugB {
             self.validate_sparkplug_topic(issues);
         }

@@ -5,27 +5,38 @@ use rotortwin_monitor::monitor::pipeline::Window;
 use std::f64::consts::PI;
 use std::path::Path;
 
-pub(crate) fn settings() -> Settings {
-    let text = r#"
+/// The test asset: mill-1 on the bundled machine file, one two-axis
+/// sensor at node 2 (y mapped to -y), with `speed` as its `[asset.speed]`
+/// table and `extra` after it.
+pub(crate) fn settings_with(speed: &str, extra: &str) -> Settings {
+    let text = format!(
+        r#"
 [[asset]]
 name = "mill-1"
 machine = "szlh420.toml"
 [asset.speed]
-topic = "plant/mill-1/speed"
-[asset.analysis]
-window_samples = 1024
-overlap = 0.0
+{speed}
+{extra}
 [[asset.sensor]]
 id = "A302-0017"
 topic = "bs951/A302-0017/accel"
 node = 2
-axes = { x = "+x", y = "-y" }
-"#;
+axes = {{ x = "+x", y = "-y" }}
+"#
+    );
     config::from_text(
-        text,
+        &text,
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/x.toml"),
     )
     .unwrap()
+}
+
+/// The test asset with a JSON speed topic and windows of 1024 samples.
+pub(crate) fn settings() -> Settings {
+    settings_with(
+        r#"topic = "plant/mill-1/speed""#,
+        "[asset.analysis]\nwindow_samples = 1024\noverlap = 0.0",
+    )
 }
 
 fn block_json(seq: u64, n: usize, amp: f64) -> String {
@@ -186,24 +197,10 @@ fn a_measured_speed_should_be_used_until_it_goes_stale() {
 
 #[test]
 fn a_sparkplug_speed_topic_should_also_receive_its_birth_certificate() {
-    let text = r#"
-[[asset]]
-name = "mill-1"
-machine = "szlh420.toml"
-[asset.speed]
-topic = "spBv1.0/plant/DDATA/edge-1/speed-1"
-format = "sparkplug-b"
-[[asset.sensor]]
-id = "A302-0017"
-topic = "bs951/A302-0017/accel"
-node = 2
-axes = { x = "+x", y = "-y" }
-"#;
-    let s = config::from_text(
-        text,
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/x.toml"),
-    )
-    .unwrap();
+    let s = settings_with(
+        "topic = \"spBv1.0/plant/DDATA/edge-1/speed-1\"\nformat = \"sparkplug-b\"",
+        "",
+    );
     let t = Core::new(&s).topics();
     assert!(
         t.contains(&"spBv1.0/plant/DDATA/edge-1/speed-1".to_string()),
