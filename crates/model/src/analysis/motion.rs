@@ -271,29 +271,25 @@ mod tests {
     #[test]
     fn duffing_oscillator_in_its_chaotic_regime_should_be_chaotic() {
         let om = 1.2;
-        let (pts, scale) = rk4_section(
-            |x, v, t| -0.3 * v + x - x * x * x + 0.5 * (om * t).cos(),
-            1.0,
-            0.0,
-            2.0 * PI / om,
-            200,
-            1600,
-            100,
-        );
+        // Its section under forcing `f`, after `discard` periods.
+        let duffing = |f: f64, periods: usize, discard: usize| {
+            rk4_section(
+                |x, v, t| -0.3 * v + x - x * x * x + f * (om * t).cos(),
+                1.0,
+                0.0,
+                2.0 * PI / om,
+                200,
+                periods,
+                discard,
+            )
+        };
+        let (pts, scale) = duffing(0.5, 1600, 100);
         let c = classify(&pts, scale, MotionOptions::default());
         println!("Duffing: {c:?}");
         assert_eq!(c.motion, Motion::Chaotic, "{c:?}");
         assert!(c.k_01.unwrap() > 0.8);
         // The same oscillator with weak forcing settles on a period-1 orbit.
-        let (pts, scale) = rk4_section(
-            |x, v, t| -0.3 * v + x - x * x * x + 0.2 * (om * t).cos(),
-            1.0,
-            0.0,
-            2.0 * PI / om,
-            200,
-            600,
-            400,
-        );
+        let (pts, scale) = duffing(0.2, 600, 400);
         assert_eq!(
             classify(&pts, scale, MotionOptions::default()).motion,
             Motion::Period1

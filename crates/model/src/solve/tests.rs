@@ -272,7 +272,7 @@ fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
     let r = szlh420(&[]);
     let st = r.run_static().unwrap();
     let i = NodeIndex::from_paper(19).unwrap();
-    let x19 = st.u[r.dofs.node(i, crate::model::DOF_X)];
+    let x19 = static_x19(&r);
     let y19 = st.u[r.dofs.node(i, DOF_Y)];
     println!(
         "node 19 equilibrium: x = {:.4} mm, y = {:.4} mm, {} Newton iterations",
@@ -297,6 +297,14 @@ fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
 /// The full nonlinear model runs from its equilibrium without error, stays
 /// near it (the die offset dominates, the vibration is micrometres), and its
 /// Newton iterations stay few (the note: 2-3 for Hertz contacts).
+/// The loaded static x offset of node 19 [m].
+fn static_x19(r: &crate::model::Rotor) -> f64 {
+    let st = r.run_static().unwrap();
+    st.u[r
+        .dofs
+        .node(NodeIndex::from_paper(19).unwrap(), crate::model::DOF_X)]
+}
+
 /// `duration_s` at 300 r/min and dt = 1e-4 s from the loaded equilibrium,
 /// recording nodes 19 and 2 and the pedestal of bearing 1 (reduced to
 /// `cut` Hz when given).
@@ -324,9 +332,7 @@ fn from_equilibrium(duration_s: f64, cut: Option<f64>) -> super::TimeOptions {
 #[test]
 fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
     let r = szlh420(&[]);
-    let st = r.run_static().unwrap();
-    let n19 = NodeIndex::from_paper(19).unwrap();
-    let x_eq = st.u[r.dofs.node(n19, crate::model::DOF_X)];
+    let x_eq = static_x19(&r);
     let res = r.run_time_response(&from_equilibrium(0.2, None)).unwrap();
     assert_eq!(res.t_s.len(), 2001);
     let x = &res.probes[0].x_m;
@@ -415,19 +421,12 @@ fn reduced_model_should_track_the_full_model() {
                     && (a.amplitude / b.amplitude - 1.0).abs() < 0.01
             );
         }
-        println!(
-            "  full node 2 y peaks {:?}",
-            peaks(&full.probes[1].y_m)
+        for (name, res) in [("full", &full), ("red ", &red)] {
+            let p: Vec<_> = peaks(&res.probes[1].y_m)
                 .iter()
                 .map(|p| (p.frequency_hz, p.amplitude))
-                .collect::<Vec<_>>()
-        );
-        println!(
-            "  red  node 2 y peaks {:?}",
-            peaks(&red.probes[1].y_m)
-                .iter()
-                .map(|p| (p.frequency_hz, p.amplitude))
-                .collect::<Vec<_>>()
-        );
+                .collect();
+            println!("  {name} node 2 y peaks {p:?}");
+        }
     }
 }

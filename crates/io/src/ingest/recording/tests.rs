@@ -97,19 +97,35 @@ fn replay_should_filter_by_topic_and_time() {
     assert_eq!(got, vec![10, 12, 14, 16, 18]);
 }
 
+/// Records `n` messages of `payload(i)` on topic `a` at log times 0..n
+/// into `dir/name`; the files written.
+fn record(
+    dir: &std::path::Path,
+    name: &str,
+    opts: RecorderOptions,
+    n: u64,
+    payload: impl Fn(u64) -> Vec<u8>,
+) -> Vec<std::path::PathBuf> {
+    let mut r = Recorder::create(&dir.join(name), opts, header(), kinds()).unwrap();
+    for i in 0..n {
+        r.write("a", i, &payload(i)).unwrap();
+    }
+    r.finish().unwrap()
+}
+
 #[test]
 fn rotation_by_size_should_split_files_and_lose_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("s.mcap");
-    let opts = RecorderOptions {
-        rotate_bytes: Some(1000),
-        ..Default::default()
-    };
-    let mut r = Recorder::create(&out, opts, header(), kinds()).unwrap();
-    for i in 0..100u64 {
-        r.write("a", i, &[7u8; 100]).unwrap();
-    }
-    let files = r.finish().unwrap();
+    let files = record(
+        dir.path(),
+        "s.mcap",
+        RecorderOptions {
+            rotate_bytes: Some(1000),
+            ..Default::default()
+        },
+        100,
+        |_| vec![7u8; 100],
+    );
     assert_eq!(files.len(), 10);
     assert_eq!(files[1], dir.path().join("s-001.mcap"));
     let mut n = 0;
@@ -124,16 +140,12 @@ fn rotation_by_size_should_split_files_and_lose_nothing() {
 #[test]
 fn rotation_by_time_should_start_a_file_per_interval() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("t.mcap");
     let opts = RecorderOptions {
         rotate_ns: Some(10),
         ..Default::default()
     };
-    let mut r = Recorder::create(&out, opts, SessionHeader::default(), kinds()).unwrap();
-    for i in 0..35u64 {
-        r.write("a", i, b"{}").unwrap();
-    }
-    assert_eq!(r.finish().unwrap().len(), 4);
+    let files = record(dir.path(), "t.mcap", opts, 35, |_| b"{}".to_vec());
+    assert_eq!(files.len(), 4);
 }
 
 #[test]
