@@ -73,7 +73,38 @@ impl BandMatrix {
         }
     }
 
+    /// Adds the dense block `a` on rows and columns `dofs`: entry (r, c) of
+    /// `a` goes to (dofs\[r\], dofs\[c\]). The band is checked once for the
+    /// block (its DOFs' spread), not per entry; the DOFs must be distinct,
+    /// as an element's are, so each entry receives one addition.
+    pub fn add_block<const N: usize>(
+        &mut self,
+        dofs: &[usize; N],
+        a: &nalgebra::SMatrix<f64, N, N>,
+    ) -> Result<(), BandError> {
+        let (lo, hi) = dofs
+            .iter()
+            .fold((usize::MAX, 0), |(lo, hi), &d| (lo.min(d), hi.max(d)));
+        if N > 0 && !(hi < self.n && hi - lo <= self.kl.min(self.ku)) {
+            return Err(BandError::OutsideBand {
+                row: hi,
+                col: lo,
+                kl: self.kl,
+                ku: self.ku,
+            });
+        }
+        let diag = self.kl + self.ku;
+        for (c, &j) in dofs.iter().enumerate() {
+            let col = j * self.ldab + diag - j;
+            for (r, &i) in dofs.iter().enumerate() {
+                self.ab[col + i] += a[(r, c)];
+            }
+        }
+        Ok(())
+    }
+
     /// Adds `v` to entry (i, j).
+    #[inline]
     pub fn add(&mut self, i: usize, j: usize, v: f64) -> Result<(), BandError> {
         if !self.in_band(i, j) {
             return Err(BandError::OutsideBand {
@@ -284,6 +315,26 @@ mod tests {
         a.mul_vec(&x, &mut ax);
         let r: f64 = ax.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
         assert!(r < 1e-10, "residual {r}");
+    }
+
+    #[test]
+    fn a_block_should_add_as_its_entries_do_and_be_refused_outside_the_band() {
+        let mut seed = 7;
+        let a = nalgebra::SMatrix::<f64, 3, 3>::from_fn(|_, _| pseudo_random(&mut seed));
+        let dofs = [4, 2, 5];
+        let (mut by_block, mut by_entry) = (BandMatrix::zeros(8, 3, 3), BandMatrix::zeros(8, 3, 3));
+        by_block.add(2, 2, 1.5).unwrap();
+        by_entry.add(2, 2, 1.5).unwrap();
+        by_block.add_block(&dofs, &a).unwrap();
+        for r in 0..3 {
+            for c in 0..3 {
+                by_entry.add(dofs[r], dofs[c], a[(r, c)]).unwrap();
+            }
+        }
+        assert_eq!(by_block.ab, by_entry.ab, "bit for bit");
+        // A spread of 4 does not fit a half-bandwidth of 3.
+        assert!(by_block.add_block(&[1, 5, 3], &a).is_err());
+        assert!(by_block.add_block(&[6, 7, 8], &a).is_err(), "row 8 of 8");
     }
 
     #[test]

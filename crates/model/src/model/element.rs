@@ -43,29 +43,20 @@ pub struct Targets<'a> {
     pub g: &'a mut BandMatrix,
 }
 
-/// Adds every entry of the element's matrices, row by row, matrix by matrix.
+/// Adds the element's matrices into their targets, one block each. An
+/// element's DOFs are distinct, so each entry of a global matrix gets one
+/// contribution per element, in element order.
 fn add_element<const N: usize>(el: &impl LinearElement<N>, map: &DofMap, index: usize, t: &mut Targets) {
     let d = el.dofs(map, index);
-    let (me, ke, ce, ge) = (
-        el.m(map, index),
-        el.k(map, index),
-        el.c(map, index),
-        el.g(map, index),
-    );
-    for r in 0..N {
-        for c in 0..N {
-            for (a, target) in [
-                (&me, &mut *t.m),
-                (&ke, &mut *t.k),
-                (&ce, &mut *t.c),
-                (&ge, &mut *t.g),
-            ] {
-                if let Some(a) = a {
-                    target.add(d[r], d[c], a[(r, c)]).expect("element within band");
-                }
-            }
+    let add = |target: &mut BandMatrix, a: Option<SMatrix<f64, N, N>>| {
+        if let Some(a) = a {
+            target.add_block(&d, &a).expect("element within band");
         }
-    }
+    };
+    add(t.m, el.m(map, index));
+    add(t.k, el.k(map, index));
+    add(t.c, el.c(map, index));
+    add(t.g, el.g(map, index));
 }
 
 /// One linear element of the rotor, by kind.

@@ -1,0 +1,226 @@
+use super::*;
+
+const TOPIC: &str = "spBv1.0/plant/DDATA/bs951-01/A302-0017";
+
+fn block() -> AccelBlock {
+    AccelBlock {
+        sensor: "A302-0017".into(),
+        seq: 77,
+        t0_ns: 1_700_000_000_123_456_789,
+        fs_hz: 2560.0,
+        axes: [Some(vec![0.5, -1.25, 3.0]), Some(vec![0.0, 2.0, -4.5]), None],
+    }
+}
+
+#[test]
+fn a_double_array_block_should_round_trip_exactly() {
+    let b = block();
+    let bytes = encode_block(&b, 1_700_000_000_123, false);
+    let d = SparkplugB::default().decode(TOPIC, &bytes).unwrap();
+    assert_eq!(d, Decoded::Accel(b));
+}
+
+#[test]
+fn a_float_array_block_should_decode_to_f32_precision() {
+    let mut b = block();
+    b.axes[0] = Some(vec![0.1, 0.2, 0.3]);
+    let bytes = encode_block(&b, 0, true);
+    let Decoded::Accel(d) = SparkplugB::default().decode(TOPIC, &bytes).unwrap() else {
+        panic!()
+    };
+    let x = d.axes[0].as_ref().unwrap();
+    assert_eq!(x[0], 0.1f32 as f64);
+    assert!((x[2] - 0.3).abs() < 1e-7);
+}
+
+#[test]
+fn aliases_declared_in_dbirth_should_name_ddata_metrics() {
+    let mut dec = SparkplugB::default();
+    let birth = Payload {
+        timestamp: Some(1),
+        metrics: vec![
+            Metric {
+                name: Some("accel/x".into()),
+                alias: Some(1),
+                datatype: Some(datatype::DOUBLE_ARRAY),
+                value: Some(metric::Value::BytesValue(vec![])),
+                ..Default::default()
+            },
+            Metric {
+                name: Some("fs_hz".into()),
+                alias: Some(2),
+                datatype: Some(datatype::DOUBLE),
+                value: Some(metric::Value::DoubleValue(1.0)),
+                ..Default::default()
+            },
+            Metric {
+                name: Some("block_seq".into()),
+                alias: Some(3),
+                datatype: Some(datatype::UINT64),
+                value: Some(metric::Value::LongValue(0)),
+                ..Default::default()
+            },
+        ],
+        seq: Some(0),
+        ..Default::default()
+    };
+    let btopic = TOPIC.replace("DDATA", "DBIRTH");
+    assert_eq!(
+        dec.decode(&btopic, &birth.encode_to_vec()).unwrap(),
+        Decoded::Control
+    );
+    let data = Payload {
+        timestamp: Some(5),
+        metrics: vec![
+            Metric {
+                alias: Some(1),
+                datatype: Some(datatype::DOUBLE_ARRAY),
+                value: Some(metric::Value::BytesValue(
+                    [1.0f64, 2.0].iter().flat_map(|v| v.to_le_bytes()).collect(),
+                )),
+                ..Default::default()
+            },
+            Metric {
+                alias: Some(2),
+                datatype: Some(datatype::DOUBLE),
+                value: Some(metric::Value::DoubleValue(1000.0)),
+                ..Default::default()
+            },
+            Metric {
+                alias: Some(3),
+                datatype: Some(datatype::UINT64),
+                value: Some(metric::Value::LongValue(9)),
+                ..Default::default()
+            },
+        ],
+        seq: Some(1),
+        ..Default::default()
+    };
+    let Decoded::Accel(b) = dec.decode(TOPIC, &data.encode_to_vec()).unwrap() else {
+        panic!()
+    };
+    assert_eq!((b.seq, b.fs_hz, b.t0_ns), (9, 1000.0, 5_000_000));
+    assert_eq!(b.axes[0].as_ref().unwrap(), &vec![1.0, 2.0]);
+}
+
+#[test]
+fn bad_payloads_should_give_their_reasons() {
+    let mut dec = SparkplugB::default();
+    assert_eq!(
+        dec.decode(TOPIC, b"\xff\xff\xff").unwrap_err().reason(),
+        "protobuf"
+    );
+    assert_eq!(
+        dec.decode("spBv1.0/g/DDATA", &[]).unwrap_err().reason(),
+        "bad_topic"
+    );
+    assert_eq!(dec.decode("plant/x/y/z", &[]).unwrap_err().reason(), "bad_topic");
+    let mut b = block();
+    b.axes[0] = Some(vec![f64::NAN, 0.0, 0.0]);
+    assert_eq!(
+        dec.decode(TOPIC, &encode_block(&b, 0, false))
+            .unwrap_err()
+            .reason(),
+        "non_finite"
+    );
+    let mut b = block();
+    b.fs_hz = 0.0;
+    assert_eq!(
+        dec.decode(TOPIC, &encode_block(&b, 0, false))
+            .unwrap_err()
+            .reason(),
+        "bad_sample_rate"
+    );
+    let mut b = block();
+    b.axes[1] = Some(vec![1.0]);
+    assert_eq!(
+        dec.decode(TOPIC, &encode_block(&b, 0, false))
+            .unwrap_err()
+            .reason(),
+        "unequal_axes"
+    );
+    let mut small = SparkplugB::new(DecodeLimits {
+        max_payload_bytes: 1 << 20,
+        max_samples_per_axis: 2,
+    });
+    assert_eq!(
+        small
+            .decode(TOPIC, &encode_block(&block(), 0, false))
+            .unwrap_err()
+            .reason(),
+        "too_many_samples"
+    );
+    // A packed array whose length is not a whole number of floats.
+    let p = Payload {
+        metrics: vec![Metric {
+            name: Some("accel/x".into()),
+            datatype: Some(datatype::FLOAT_ARRAY),
+            value: Some(metric::Value::BytesValue(vec![0, 0, 0])),
+            ..Default::default()
+        }],
+        ..Default::default()
+    };
+    assert_eq!(
+        dec.decode(TOPIC, &p.encode_to_vec()).unwrap_err().reason(),
+        "bad_metric"
+    );
+}
+
+#[test]
+fn a_speed_metric_should_decode_as_a_speed_reading() {
+    let p = Payload {
+        timestamp: Some(2_000),
+        metrics: vec![Metric {
+            name: Some("speed_rpm".into()),
+            datatype: Some(datatype::DOUBLE),
+            value: Some(metric::Value::DoubleValue(301.5)),
+            ..Default::default()
+        }],
+        ..Default::default()
+    };
+    assert_eq!(
+        SparkplugB::default()
+            .decode("spBv1.0/plant/DDATA/e/drive", &p.encode_to_vec())
+            .unwrap(),
+        Decoded::Speed(SpeedSample {
+            t_ns: 2_000_000_000,
+            speed_rpm: 301.5
+        })
+    );
+}
+
+#[test]
+fn arbitrary_bytes_should_never_panic() {
+    let mut st = 7u64;
+    let mut dec = SparkplugB::default();
+    let good = encode_block(&block(), 1, false);
+    for len in 0..400 {
+        let mut bytes: Vec<u8> = good.clone();
+        bytes.truncate(len.min(good.len()));
+        for _ in 0..(len % 7) {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let i = (st >> 33) as usize % bytes.len().max(1);
+            if let Some(b) = bytes.get_mut(i) {
+                *b = (st >> 17) as u8;
+            }
+        }
+        let _ = dec.decode(TOPIC, &bytes);
+    }
+}
+
+#[test]
+fn the_metric_count_should_match_prost_and_bound_a_flood_of_empty_metrics() {
+    let bytes = encode_block(&block(), 1_700_000_000_123, false);
+    let p = Payload::decode(bytes.as_slice()).unwrap();
+    assert_eq!(count_metrics(&bytes), Some(p.metrics.len()));
+    // 100 000 empty metrics (0x12 0x00 each): 200 kB that would decode to
+    // about 12 MB; refused before decoding.
+    let flood: Vec<u8> = std::iter::repeat_n([0x12u8, 0x00], 100_000).flatten().collect();
+    let e = SparkplugB::default().decode(TOPIC, &flood).unwrap_err();
+    assert!(e.to_string().contains("100000 metrics"), "{e}");
+    // A cut length prefix is not counted; prost reports it.
+    assert_eq!(count_metrics(&[0x12, 0x05, 0x01]), None);
+    assert!(SparkplugB::default().decode(TOPIC, &[0x12, 0x05, 0x01]).is_err());
+}
