@@ -272,7 +272,7 @@ fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
     let r = szlh420(&[]);
     let st = r.run_static().unwrap();
     let i = NodeIndex::from_paper(19).unwrap();
-    let x19 = static_x19(&r);
+    let x19 = st.u[r.dofs.node(i, crate::model::DOF_X)];
     let y19 = st.u[r.dofs.node(i, DOF_Y)];
     println!(
         "node 19 equilibrium: x = {:.4} mm, y = {:.4} mm, {} Newton iterations",
@@ -294,9 +294,6 @@ fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
     );
 }
 
-/// The full nonlinear model runs from its equilibrium without error, stays
-/// near it (the die offset dominates, the vibration is micrometres), and its
-/// Newton iterations stay few (the note: 2-3 for Hertz contacts).
 /// The loaded static x offset of node 19 [m].
 fn static_x19(r: &crate::model::Rotor) -> f64 {
     let st = r.run_static().unwrap();
@@ -329,6 +326,9 @@ fn from_equilibrium(duration_s: f64, cut: Option<f64>) -> super::TimeOptions {
     }
 }
 
+/// The full nonlinear model runs from its equilibrium without error, stays
+/// near it (the die offset dominates, the vibration is micrometres), and its
+/// Newton iterations stay few (the note: 2-3 for Hertz contacts).
 #[test]
 fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
     let r = szlh420(&[]);
