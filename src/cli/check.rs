@@ -142,5 +142,10 @@ pub fn run(a: &CheckArgs) -> Result<(), CliError> {
         f.damping.profile
     );
     println!("  speed            {} r/min", f.speed_rpm);
+    let sense = match f.rotation {
+        crate::machine::Rotation::Ccw => "ccw (spin about +z)",
+        crate::machine::Rotation::Cw => "cw (spin about -z)",
+    };
+    println!("  rotation         {sense}, seen from the die end");
     Ok(())
 }

@@ -14,6 +14,13 @@
 // Numerical kernels index small matrices by (row, column) on purpose.
 #![allow(clippy::needless_range_loop)]
 
+/// Revision of the model's physics: bumped whenever the same machine file
+/// gives other results (a fixed sign, a new term), so that caches keyed on
+/// it (the twin's map) are never reused across such a change.
+/// 2: one rotation sense for every term (issue 11); the die friction now
+/// opposes the die surface.
+pub const MODEL_REVISION: u32 = 2;
+
 pub mod analysis;
 pub mod machine;
 pub mod model;

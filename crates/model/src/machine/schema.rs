@@ -18,6 +18,10 @@ pub struct MachineFile {
     pub name: String,
     /// Rotor speed used by analyses unless a command overrides it [r/min].
     pub speed_rpm: f64,
+    /// Sense of rotation seen from the die end (+z): every direction-dependent
+    /// term follows it (docs/model.md, "Rotation sense").
+    #[serde(default)]
+    pub rotation: Rotation,
     pub material: Material,
     pub shaft: Shaft,
     pub damping: Damping,
@@ -25,6 +29,29 @@ pub struct MachineFile {
     pub gear: Gear,
     pub die: Die,
     pub gravity: Gravity,
+}
+
+/// Sense of rotation of the shaft, seen from the die end of the shaft (from
+/// +z, looking toward node 1, with +x to the right and +y up).
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Rotation {
+    /// Counter-clockwise: spin about +z, from +x toward +y.
+    #[default]
+    Ccw,
+    /// Clockwise: spin about -z.
+    Cw,
+}
+
+impl Rotation {
+    /// +1 for a spin about +z, -1 about -z: the signed spin speed is
+    /// `sign() * omega`.
+    pub fn sign(self) -> f64 {
+        match self {
+            Rotation::Ccw => 1.0,
+            Rotation::Cw => -1.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
@@ -202,6 +229,15 @@ pub struct BearingSpec {
     pub damping_ns_per_m: f64,
     /// Pedestal (outer ring + housing) mass of the `hertz-pedestal` model [kg].
     pub pedestal_mass_kg: f64,
+    /// Where ball 1 sits at t = 0: its angle from the bottom of the bearing
+    /// (-y, the gravity direction) in the sense of rotation [deg]. 90 puts it
+    /// on +x for a ccw machine (the model's original convention).
+    #[serde(default = "default_ball_angle_deg")]
+    pub ball_angle_deg: f64,
+}
+
+fn default_ball_angle_deg() -> f64 {
+    90.0
 }
 
 /// Which frequency drives the mesh stiffness and transmission error (Eqs 10-11).
@@ -258,6 +294,11 @@ pub struct Gear {
     pub gear_teeth: u32,
     pub normal_module_mm: f64,
     pub pressure_angle_deg: f64,
+    /// Direction of the pinion centre seen from the gear centre, from +x
+    /// toward +y [deg], in the dynamic centre distance of Eq 14. Default: the
+    /// pressure angle, as Eq 14 is printed (`a_0 cos alpha_0 + x`, `a_0 sin alpha_0 + y`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pinion_angle_deg: Option<f64>,
     pub helix_angle_deg: f64,
     pub face_width_mm: f64,
     /// k_m [N/m].

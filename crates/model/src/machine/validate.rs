@@ -225,6 +225,7 @@ impl Checker {
             } else {
                 self.non_negative(&k("pedestal_mass_kg"), b.pedestal_mass_kg);
             }
+            self.finite(&k("ball_angle_deg"), b.ball_angle_deg);
         }
     }
 
@@ -279,6 +280,9 @@ impl Checker {
         self.non_negative("gear.backlash_um", g.backlash_um);
         self.range("gear.friction_coefficient", g.friction_coefficient, 0.0, 1.0, "");
         self.finite("gear.mesh_phase_deg", g.mesh_phase_deg);
+        if let Some(a) = g.pinion_angle_deg {
+            self.finite("gear.pinion_angle_deg", a);
+        }
     }
 
     /// The ring die and its rollers.

@@ -2,6 +2,7 @@
 //! paper's Eqs 4-9 (Hertz contact with radial clearance, balls carried by the cage).
 
 use super::NodeIndex;
+use crate::machine::Rotation;
 
 /// Geometry and support data of one bearing, SI units.
 #[derive(Debug, Clone, PartialEq)]
@@ -15,6 +16,10 @@ pub struct Bearing {
     pub damping_ns_per_m: f64,
     pub pedestal_mass_kg: f64,
     pub contact: HertzContact,
+    /// Ball 1 at t = 0: its angle from the bottom (-y) in the sense of rotation [rad].
+    pub ball_angle_rad: f64,
+    /// Sense of rotation: the cage turns with the shaft.
+    pub rotation: Rotation,
 }
 
 /// Hertz ball contact with clearance (Eqs 4-9).
@@ -65,7 +70,30 @@ impl Bearing {
             damping_ns_per_m: 2e3,
             pedestal_mass_kg: 20.0,
             contact: HertzContact::example(),
+            ball_angle_rad: std::f64::consts::FRAC_PI_2,
+            rotation: Rotation::Ccw,
         }
+    }
+
+    /// Angle of ball 1 from +x toward +y at time `t` and shaft speed `omega`
+    /// [rad/s]: it starts `ball_angle_rad` from the bottom of the bearing in the
+    /// sense of rotation and turns with the cage (Eq 6) in that sense. A
+    /// mirror image of the machine (x -> -x, the other sense) gives the mirror
+    /// image of the ball set.
+    ///
+    /// ```
+    /// use rotortwin_model::machine::Rotation;
+    /// use rotortwin_model::model::Bearing;
+    /// let mut b = Bearing::example();
+    /// // 90 deg from the bottom, ccw: ball 1 starts on +x.
+    /// assert!(b.cage_angle(0.0, 0.0).abs() < 1e-15);
+    /// b.rotation = Rotation::Cw;
+    /// // ... and on -x for the mirror-image (cw) machine.
+    /// assert!((b.cage_angle(0.0, 0.0).cos() + 1.0).abs() < 1e-15);
+    /// ```
+    pub fn cage_angle(&self, omega: f64, t: f64) -> f64 {
+        -std::f64::consts::FRAC_PI_2
+            + self.rotation.sign() * (self.ball_angle_rad + self.contact.cage_speed(omega) * t)
     }
 }
 

@@ -15,13 +15,19 @@
 //!   0.1 % of the force here);
 //! - friction (Eq 23) `F_hx = F_cx + mu F_cy`, `F_hy = F_cy + mu F_cx`.
 //!
-//! The local frame has x toward the nip and y turned +90 deg from it. The force on
+//! The local frame has x toward the nip (n, the unit vector from the die
+//! centre to the roller centre) and y upstream of it: 90 deg against the
+//! sense of rotation, `t = s (n_y, -n_x)` with s = +1 for a ccw machine (spin
+//! about +z) and -1 for cw. The die surface at the nip moves along -t, so
+//! material is drawn in from the +t side: that is where the compression zone
+//! 0 <= theta <= theta_max lies, and the friction of Eq 23 (`+mu F_cx` along
+//! t) opposes the die surface's motion, taking power out of it. The force on
 //! the die points toward the nip (`force_direction = "toward-nip"`), so a die
 //! displacement toward the nip opens the gap and limits the force: the dynamic
 //! eccentricity (Eq 24) is the exact distance between the fixed roller centre
 //! and the displaced die centre.
 
-use crate::machine::{DieForceDirection, GapForm, PressureLaw};
+use crate::machine::{DieForceDirection, GapForm, PressureLaw, Rotation};
 
 /// Die and roller data in SI units.
 #[derive(Debug, Clone, PartialEq)]
@@ -44,6 +50,8 @@ pub struct Die {
     pub roller_angles_rad: Vec<f64>,
     /// Process damping at the die node, x and y [N s/m].
     pub process_damping_ns_per_m: f64,
+    /// Sense of rotation: it decides which side of the nip is upstream.
+    pub rotation: Rotation,
 }
 
 /// Force on the die in its local frame (x toward the nip) and its derivative
@@ -133,7 +141,25 @@ impl Die {
             force_direction: DieForceDirection::TowardNip,
             roller_angles_rad: vec![std::f64::consts::PI],
             process_damping_ns_per_m: 0.0,
+            rotation: Rotation::Ccw,
         }
+    }
+
+    /// The upstream tangent `t = s (n_y, -n_x)` at a nip in direction `n`
+    /// (module docs): the side the compression zone and the friction are on.
+    pub fn upstream(&self, n: [f64; 2]) -> [f64; 2] {
+        let s = self.rotation.sign();
+        [s * n[1], -s * n[0]]
+    }
+
+    /// Velocity of the die surface at the nip in direction `n` [m/s] at shaft
+    /// speed `omega` [rad/s] (the die spinning about its centre): `-t omega r_h`.
+    pub fn surface_velocity(&self, n: [f64; 2], omega: f64) -> [f64; 2] {
+        let t = self.upstream(n);
+        [
+            -t[0] * omega * self.inner_radius_m,
+            -t[1] * omega * self.inner_radius_m,
+        ]
     }
 
     /// Gap between roller and die at angle `theta` from the nip, eccentricity `e`.
@@ -383,21 +409,19 @@ impl Die {
             return None;
         }
         let n = [dx / e, dy / e];
-        let t = [-n[1], n[0]];
+        let t = self.upstream(n);
+        let s = self.rotation.sign();
         let lf = local(e);
         let f = [lf.fx * n[0] + lf.fy * t[0], lf.fx * n[1] + lf.fy * t[1]];
         // dF/du = -(dFn/de) n n^T - (dFt/de) t n^T + Fn dn/du + Ft dt/du,
-        // with de/du = -n, dn/du = -(I - n n^T)/e, dt/du = R90 dn/du.
+        // with de/du = -n, dn/du = -(I - n n^T)/e, dt/du = s R(-90) dn/du.
+        let dn = |r: usize, c: usize| -(id_of(r, c) - n[r] * n[c]) / e;
         let mut dfdu = [[0.0; 2]; 2];
         for r in 0..2 {
             for c in 0..2 {
-                let dn_rc = -(id_of(r, c) - n[r] * n[c]) / e;
-                // t = (-n_y, n_x): dt_x/du_c = -dn_y/du_c, dt_y/du_c = dn_x/du_c.
-                let dt_rc = if r == 0 {
-                    (id_of(1, c) - n[1] * n[c]) / e
-                } else {
-                    -(id_of(0, c) - n[0] * n[c]) / e
-                };
+                let dn_rc = dn(r, c);
+                // t = s (n_y, -n_x): dt_x/du_c = s dn_y/du_c, dt_y/du_c = -s dn_x/du_c.
+                let dt_rc = if r == 0 { s * dn(1, c) } else { -s * dn(0, c) };
                 dfdu[r][c] =
                     -lf.dfx_de * n[r] * n[c] - lf.dfy_de * t[r] * n[c] + lf.fx * dn_rc + lf.fy * dt_rc;
             }
@@ -425,13 +449,15 @@ impl Die {
         let lf = local(e);
         let de_dxl = 1.0;
         let de_dyl = yl / root;
-        // The printed model pushes the die along +x of the roller frame.
-        let f = [lf.fx * c - lf.fy * s, lf.fx * s + lf.fy * c];
+        // The printed model pushes the die along +x of the roller frame; its
+        // tangential part lies upstream, as in the toward-nip model.
+        let [tx, ty] = self.upstream([c, s]);
+        let f = [lf.fx * c + lf.fy * tx, lf.fx * s + lf.fy * ty];
         let de_du = [de_dxl * c - de_dyl * s, de_dxl * s + de_dyl * c];
         let mut dfdu = [[0.0; 2]; 2];
         for col in 0..2 {
-            dfdu[0][col] = (lf.dfx_de * c - lf.dfy_de * s) * de_du[col];
-            dfdu[1][col] = (lf.dfx_de * s + lf.dfy_de * c) * de_du[col];
+            dfdu[0][col] = (lf.dfx_de * c + lf.dfy_de * tx) * de_du[col];
+            dfdu[1][col] = (lf.dfx_de * s + lf.dfy_de * ty) * de_du[col];
         }
         (f, dfdu)
     }

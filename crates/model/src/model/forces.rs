@@ -145,7 +145,7 @@ impl NonlinearElement for Bearing {
     #[inline]
     fn add_force(&self, ctx: &ForceContext, out: &mut ForceBlock) {
         let (sx, sy, px, py) = (out.u(0), out.u(1), out.u(2), out.u(3));
-        let cage = self.contact.cage_speed(ctx.omega) * ctx.t;
+        let cage = self.cage_angle(ctx.omega, ctx.t);
         let cf = self.contact.force(sx - px, sy - py, cage);
         out.add_f(0, cf.fx);
         out.add_f(1, cf.fy);

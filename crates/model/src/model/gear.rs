@@ -19,10 +19,17 @@
 //! - unbalance `M e omega^2 (sin omega t, -cos omega t)` (Eq 17). The gear's
 //!   weight P of Eq 17 is part of the gravity load vector, not of this model.
 //!
+//! The rotation sense (`rotation`) sets the sense in which the unbalance
+//! turns (`omega t` becomes `-omega t` for cw, so the mass starts at the
+//! bottom either way) and the sliding sense of the tooth friction (its x force
+//! changes sign); the pinion's direction in Eq 14 is `pinion_angle_rad`
+//! (the printed alpha_0 by default). A cw machine mirrored about the y-z
+//! plane is the ccw machine.
+//!
 //! Eq 17 adds `+F_a` to y; with `mesh_force = "restoring"` (note) the mesh
 //! force opposes the mesh deflection, `F_y = -F_a`; `"paper"` keeps `+F_a`.
 
-use crate::machine::{MeshForceSign, MeshFrequency};
+use crate::machine::{MeshForceSign, MeshFrequency, Rotation};
 
 /// Gear mesh data in SI units.
 #[derive(Debug, Clone, PartialEq)]
@@ -35,6 +42,9 @@ pub struct GearMesh {
     pub centre_distance_m: f64,
     /// alpha_0 [rad] (the printed pressure angle).
     pub pressure_angle_rad: f64,
+    /// Direction of the pinion centre from the gear centre, from +x toward +y
+    /// [rad], in the dynamic centre distance of Eq 14 (alpha_0 as printed).
+    pub pinion_angle_rad: f64,
     pub mesh_stiffness_n_per_m: f64,
     pub mesh_stiffness_amplitude_n_per_m: f64,
     pub transmission_error_amplitude_m: f64,
@@ -44,6 +54,7 @@ pub struct GearMesh {
     pub mesh_phase_rad: f64,
     pub mesh_frequency: MeshFrequency,
     pub mesh_force: MeshForceSign,
+    pub rotation: Rotation,
 }
 
 /// Force on the gear node and its tangent matrices `K = -dF/du`, `C = -dF/dv`
@@ -86,6 +97,7 @@ impl GearMesh {
             eccentricity_m: 2e-3,
             centre_distance_m: 4e-3 * (23.0 + 120.0) / (2.0 * beta.cos()),
             pressure_angle_rad: 20f64.to_radians(),
+            pinion_angle_rad: 20f64.to_radians(),
             mesh_stiffness_n_per_m: 6.3e6,
             mesh_stiffness_amplitude_n_per_m: 3.2e5,
             transmission_error_amplitude_m: 2.2e-5,
@@ -95,6 +107,7 @@ impl GearMesh {
             mesh_phase_rad: 0.0,
             mesh_frequency: MeshFrequency::Tooth,
             mesh_force: MeshForceSign::Restoring,
+            rotation: Rotation::Ccw,
         }
     }
 
@@ -109,7 +122,8 @@ impl GearMesh {
     /// Backlash b(x, y) of Eq 14 and its gradient.
     pub fn backlash(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
         let (a0, al0) = (self.centre_distance_m, self.pressure_angle_rad);
-        let (bx, by) = (a0 * al0.cos() + x, a0 * al0.sin() + y);
+        let phi = self.pinion_angle_rad;
+        let (bx, by) = (a0 * phi.cos() + x, a0 * phi.sin() + y);
         let ap = bx.hypot(by);
         let arg = a0 * al0.cos() / ap;
         if arg >= 1.0 {
@@ -192,7 +206,8 @@ impl GearMesh {
             MeshForceSign::Restoring => -1.0,
             MeshForceSign::Paper => 1.0,
         };
-        let mu = self.friction_coefficient;
+        // The tooth friction slides in the sense of rotation.
+        let mu = self.rotation.sign() * self.friction_coefficient;
         let mut out = MeshForce {
             mesh_force_n: fa,
             backlash_m: b,
@@ -208,7 +223,7 @@ impl GearMesh {
         out.c[0][1] = -lambda * mu * cm;
         if unbalance {
             let fe = self.mass_kg * self.eccentricity_m * omega * omega;
-            let (so, co) = (omega * t).sin_cos();
+            let (so, co) = (self.rotation.sign() * omega * t).sin_cos();
             out.fx += fe * so;
             out.fy -= fe * co;
         }

@@ -13,7 +13,7 @@ pub mod forces;
 pub mod gear;
 pub mod shaft;
 
-use crate::machine::{MachineFile, ShearFormula, SupportModel};
+use crate::machine::{MachineFile, Rotation, ShearFormula, SupportModel};
 pub use banded::{BandError, BandLu, BandMatrix};
 pub use bearing::{Bearing, ContactForce, HertzContact};
 pub use die::{Die, DieForce};
@@ -96,6 +96,9 @@ pub struct Rotor {
     pub gear: Option<GearMesh>,
     /// Ring-die extrusion at the die node (None: no process load).
     pub die: Option<Die>,
+    /// Sense of rotation; set it with [`Rotor::set_rotation`] so that every
+    /// direction-dependent part follows.
+    rotation: Rotation,
 }
 
 /// Global band matrices of the linear part of the model.
@@ -108,7 +111,9 @@ pub struct Matrices {
     pub k: BandMatrix,
     /// Rayleigh damping of shaft and disks plus the support dampers.
     pub c: BandMatrix,
-    /// Gyroscopic matrix per unit spin speed (the term is `Omega G q_dot`).
+    /// Gyroscopic matrix per unit spin speed in the sense of rotation (the
+    /// term is `Omega G q_dot`, Omega = |speed|): the elements' G for a spin
+    /// about +z, negated for a cw machine.
     pub g: BandMatrix,
 }
 
@@ -138,7 +143,29 @@ impl Rotor {
             (f.gear.model == crate::machine::GearModel::Mesh).then(|| gear_mesh_from_machine(&f.gear));
         rotor.die =
             (f.die.process_load == crate::machine::ProcessLoad::Extrusion).then(|| die_from_machine(&f.die));
+        rotor.set_rotation(f.rotation);
         rotor
+    }
+
+    /// The sense of rotation.
+    pub fn rotation(&self) -> Rotation {
+        self.rotation
+    }
+
+    /// Sets the sense of rotation of the rotor and of every part whose force
+    /// depends on it (bearing cages, gear friction and unbalance, die friction
+    /// and compression zone); the gyroscopic matrix follows in `assemble`.
+    pub fn set_rotation(&mut self, r: Rotation) {
+        self.rotation = r;
+        for b in &mut self.bearings {
+            b.rotation = r;
+        }
+        if let Some(g) = &mut self.gear {
+            g.rotation = r;
+        }
+        if let Some(d) = &mut self.die {
+            d.rotation = r;
+        }
     }
 
     /// Builds a rotor from parts (used by tests and by `from_machine`).
@@ -182,6 +209,7 @@ impl Rotor {
             },
             gear: None,
             die: None,
+            rotation: Rotation::Ccw,
         }
     }
 
@@ -257,6 +285,9 @@ impl Rotor {
         };
         for part in self.linear_parts().filter(|p| p.is_rotor()) {
             part.add_to(&self.dofs, &mut t);
+        }
+        if self.rotation == Rotation::Cw {
+            g = g.scaled(-1.0);
         }
         (m, k, g)
     }
@@ -365,9 +396,11 @@ impl Rotor {
         }
         for (bi, br) in self.bearings.iter().enumerate() {
             let (dx, dy) = self.bearing_relative_displacement(bi, u);
-            let cf = br
-                .contact
-                .force(dx, dy, cage_angles.get(bi).copied().unwrap_or(0.0));
+            let cage = cage_angles
+                .get(bi)
+                .copied()
+                .unwrap_or_else(|| br.cage_angle(0.0, 0.0));
+            let cf = br.contact.force(dx, dy, cage);
             let sx = self.dofs.node(br.node, DOF_X);
             let sy = self.dofs.node(br.node, DOF_Y);
             let px = self.dofs.pedestal(bi, 0).expect("pedestal");
@@ -458,6 +491,8 @@ fn bearings_from_machine(b: &crate::machine::Bearings) -> Vec<Bearing> {
                 outer_race_radius_m: b.outer_race_radius_mm * 1e-3,
                 inner_race_radius_m: b.inner_race_radius_mm * 1e-3,
             },
+            ball_angle_rad: b.ball_angle_deg.to_radians(),
+            rotation: Rotation::Ccw,
         })
         .collect()
 }
@@ -473,6 +508,7 @@ fn gear_mesh_from_machine(g: &crate::machine::Gear) -> GearMesh {
         centre_distance_m: g.normal_module_mm * 1e-3 * (g.pinion_teeth + g.gear_teeth) as f64
             / (2.0 * beta.cos()),
         pressure_angle_rad: g.pressure_angle_deg.to_radians(),
+        pinion_angle_rad: g.pinion_angle_deg.unwrap_or(g.pressure_angle_deg).to_radians(),
         mesh_stiffness_n_per_m: g.mesh_stiffness_n_per_m,
         mesh_stiffness_amplitude_n_per_m: g.mesh_stiffness_amplitude_n_per_m,
         transmission_error_amplitude_m: g.transmission_error_amplitude_um * 1e-6,
@@ -482,6 +518,7 @@ fn gear_mesh_from_machine(g: &crate::machine::Gear) -> GearMesh {
         mesh_phase_rad: g.mesh_phase_deg.to_radians(),
         mesh_frequency: g.mesh_frequency,
         mesh_force: g.mesh_force,
+        rotation: Rotation::Ccw,
     }
 }
 
@@ -504,6 +541,7 @@ fn die_from_machine(d: &crate::machine::Die) -> Die {
         force_direction: d.force_direction,
         roller_angles_rad: d.roller_angles_deg.iter().map(|a| a.to_radians()).collect(),
         process_damping_ns_per_m: d.process_damping_ns_per_m,
+        rotation: Rotation::Ccw,
     }
 }
 

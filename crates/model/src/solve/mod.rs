@@ -34,9 +34,9 @@ use statics::{NewtonOptions, StaticSolution};
 /// The analyses as methods of the rotor, in the manner of ROSS's
 /// `run_static`, `run_modal` and `run_campbell`.
 impl Rotor {
-    /// Cage angles at t = 0 (ball 1 of each bearing on +x).
+    /// Angle of ball 1 of each bearing at t = 0 ([`crate::model::Bearing::cage_angle`]).
     pub fn initial_cage_angles(&self) -> Vec<f64> {
-        vec![0.0; self.bearings.len()]
+        self.bearings.iter().map(|b| b.cage_angle(0.0, 0.0)).collect()
     }
 
     /// Static equilibrium under all steady loads: gravity, the Hertz contacts
@@ -85,6 +85,7 @@ impl Rotor {
             })
             .collect();
         LinearSystem {
+            spin: self.rotation().sign(),
             m: mats.m.to_dense(),
             d: d.to_dense(),
             k: k.to_dense(),
@@ -361,3 +362,6 @@ fn drive<S>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod rotation_tests;

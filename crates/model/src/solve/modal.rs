@@ -26,8 +26,9 @@
 //! # Whirl
 //! From the eigenvector's translations at the shaft nodes,
 //! `w = sum 2 Im(X conj Y) / sum (|X|^2 + |Y|^2)` lies in [-1, 1]: +1 is a
-//! circular orbit turning with the shaft (forward, spin about +z), -1 against
-//! it (backward), |w| < 1e-3 planar. A degenerate pair (equal eigenvalues, as
+//! circular orbit turning from +x toward +y; multiplied by the spin sign
+//! (`LinearSystem::spin`), +1 is an orbit turning with the shaft (forward),
+//! -1 against it (backward), |w| < 1e-3 planar. A degenerate pair (equal eigenvalues, as
 //! for an isotropic rotor at rest) is split into its forward and backward
 //! circular combinations, the limit of the pair as the speed tends to zero.
 
@@ -107,6 +108,9 @@ impl Default for ModalOptions {
 /// The linearised system at an operating point, dense.
 #[derive(Debug, Clone)]
 pub struct LinearSystem {
+    /// Sense of the spin: +1 about +z (ccw), -1 about -z (cw). It decides
+    /// which orbit sense is forward whirl.
+    pub spin: f64,
     pub m: DMatrix<f64>,
     /// C + Omega G.
     pub d: DMatrix<f64>,
@@ -148,7 +152,7 @@ pub fn modal(sys: &LinearSystem, speed_rpm: f64, opts: ModalOptions) -> Result<M
     let modes: Vec<Mode> = accepted
         .into_iter()
         .take(opts.count)
-        .map(|(l, v, eta)| make_mode(l, &v, eta, &s, &sys.node_xy))
+        .map(|(l, v, eta)| make_mode(l, &v, eta, &s, sys))
         .collect();
     let min_damping_ratio = modes
         .iter()
@@ -250,8 +254,9 @@ impl Pencil<'_> {
     }
 }
 
-fn make_mode(l: C64, v: &DVector<C64>, eta: f64, s: &[f64], node_xy: &[(usize, usize)]) -> Mode {
-    let w = whirl_ratio(v, s, node_xy);
+fn make_mode(l: C64, v: &DVector<C64>, eta: f64, s: &[f64], sys: &LinearSystem) -> Mode {
+    let node_xy = &sys.node_xy;
+    let w = sys.spin * whirl_ratio(v, s, node_xy);
     let whirl = if w > 1e-3 {
         Whirl::Forward
     } else if w < -1e-3 {

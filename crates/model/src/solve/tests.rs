@@ -104,6 +104,7 @@ fn modal_should_reproduce_a_damped_oscillator_exactly() {
     let (m, k, zeta): (f64, f64, f64) = (3.0, 4.0e6, 0.05);
     let w = (k / m).sqrt();
     let sys = LinearSystem {
+        spin: 1.0,
         m: DMatrix::from_element(1, 1, m),
         d: DMatrix::from_element(1, 1, 2.0 * zeta * w * m),
         k: DMatrix::from_element(1, 1, k),
@@ -142,6 +143,7 @@ fn spinning_disk_should_split_into_the_closed_form_forward_and_backward_whirl() 
     // above the disk moves by (a theta_y, -a theta_x), a rotation of (theta_x, theta_y)
     // by -90 deg, which keeps the sense of the orbit: so measure (theta_x, theta_y).
     let sys = LinearSystem {
+        spin: 1.0,
         m: mm,
         d: gg * omega,
         k: kk,
@@ -267,6 +269,8 @@ fn campbell_branches_should_diverge_with_speed() {
 
 /// Note, reference figures: static equilibrium at node 19 with series
 /// supports and a 50 MPa plateau, x = -1.79 mm; tolerance 3 % (issue 3).
+/// y = +0.565 mm is the independent implementation's figure with the die
+/// friction opposing the die surface (issue 11); tolerance 5 %.
 #[test]
 fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
     let r = szlh420(&[]);
@@ -281,6 +285,7 @@ fn nonlinear_static_equilibrium_at_node_19_should_match_the_note() {
         st.iterations
     );
     assert!((x19 / -1.79e-3 - 1.0).abs() < 0.03, "x19 = {x19}");
+    assert!((y19 / 0.565e-3 - 1.0).abs() < 0.05, "y19 = {y19}");
     // Force balance: bearing reactions + mesh + die + weight = 0.
     let mut f = vec![0.0; r.dofs.n()];
     r.add_steady_loads(&st.u, 1.0, &mut f, None);

@@ -1,5 +1,5 @@
 use super::*;
-use crate::machine::{DieForceDirection, PressureLaw};
+use crate::machine::{DieForceDirection, PressureLaw, Rotation};
 
 fn paper_die() -> Die {
     Die::example()
@@ -88,17 +88,22 @@ fn eccentricity_derivative_should_match_finite_differences() {
 
 #[test]
 fn tangent_stiffness_should_match_finite_differences_in_both_directions() {
-    for (dir, angles) in [
+    let cases = [
         (DieForceDirection::TowardNip, vec![std::f64::consts::PI]),
         (
             DieForceDirection::TowardNip,
             vec![0.7, 0.7 + std::f64::consts::PI],
         ),
         (DieForceDirection::Paper, vec![0.3]),
-    ] {
+    ];
+    for ((dir, angles), rotation) in cases
+        .into_iter()
+        .flat_map(|c| [(c.clone(), Rotation::Ccw), (c, Rotation::Cw)])
+    {
         let mut d = paper_die();
         d.force_direction = dir;
         d.roller_angles_rad = angles;
+        d.rotation = rotation;
         let (ux, uy) = (-3e-4, 2e-4);
         let f = d.force(ux, uy);
         let h = 1e-9;
@@ -115,7 +120,7 @@ fn tangent_stiffness_should_match_finite_differences_in_both_directions() {
             for c in 0..2 {
                 assert!(
                     (f.k[r][c] - num[r][c]).abs() < 1e-5 * scale,
-                    "{dir:?} k[{r}][{c}] {} vs {}",
+                    "{dir:?} {rotation:?} k[{r}][{c}] {} vs {}",
                     f.k[r][c],
                     num[r][c]
                 );
@@ -162,4 +167,44 @@ fn force_toward_the_nip_should_limit_itself() {
     dp.force_direction = DieForceDirection::Paper;
     dp.roller_angles_rad = vec![0.0];
     assert!(dp.force(0.0, 0.0).k[0][0] < 0.0, "negative stiffness");
+}
+
+/// The die spins at omega about +z (ccw) or -z (cw); its surface velocity is
+/// computed here from omega x r, independently of the model's frame. Two
+/// physical facts must hold for both senses and any roller position: the
+/// friction of Eq 23 takes power out of the die surface at the nip, and the
+/// compression zone lies upstream, where the die surface carries the material
+/// toward the nip.
+#[test]
+fn friction_power_at_the_nip_should_be_negative_for_both_senses() {
+    let omega = 300.0 * std::f64::consts::PI / 30.0;
+    for rotation in [Rotation::Ccw, Rotation::Cw] {
+        let spin = rotation.sign() * omega;
+        let velocity = |r: [f64; 2]| [-spin * r[1], spin * r[0]];
+        for phi in [std::f64::consts::PI, 0.0, 0.7, 2.0, 4.5] {
+            let mut d = paper_die();
+            d.rotation = rotation;
+            d.roller_angles_rad = vec![phi];
+            let mut frictionless = d.clone();
+            frictionless.friction_coefficient = 0.0;
+            let (f, f0) = (d.force(0.0, 0.0), frictionless.force(0.0, 0.0));
+            let n = [phi.cos(), phi.sin()];
+            let v_nip = velocity([d.inner_radius_m * n[0], d.inner_radius_m * n[1]]);
+            let power = (f.fx - f0.fx) * v_nip[0] + (f.fy - f0.fy) * v_nip[1];
+            assert!(power < 0.0, "{rotation:?} phi {phi}: friction power {power} W");
+            // The model's own surface velocity agrees with omega x r.
+            let vm = d.surface_velocity(n, omega);
+            assert!((vm[0] - v_nip[0]).abs() < 1e-12 && (vm[1] - v_nip[1]).abs() < 1e-12);
+            // The frictionless force points at the zone's centre of pressure,
+            // which the surface carries toward the nip.
+            let m = f0.fx.hypot(f0.fy);
+            let c = [d.inner_radius_m * f0.fx / m, d.inner_radius_m * f0.fy / m];
+            let vc = velocity(c);
+            let to_nip = [d.inner_radius_m * n[0] - c[0], d.inner_radius_m * n[1] - c[1]];
+            assert!(
+                vc[0] * to_nip[0] + vc[1] * to_nip[1] > 0.0,
+                "{rotation:?} phi {phi}: zone downstream"
+            );
+        }
+    }
 }
