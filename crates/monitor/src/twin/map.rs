@@ -41,7 +41,7 @@ impl MapSpec {
             // it. Every 5 um to 40 um, then every 10 um.
             clearance_um: vec![
                 0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0,
-                60.0, 70.0, 80.0, 90.0, 100.0,
+                60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0,
             ],
             eccentricity_m: vec![0.0995, 0.1000, 0.1005, 0.1010, 0.1015],
             fs_hz: 2560.0,
@@ -233,6 +233,7 @@ pub fn key(machine_sha256: &str, spec: &MapSpec) -> String {
     // Bumped whenever the sensor model or the features change, so a cache
     // made by other code is never reused.
     h.update(b"rotortwin-map-format-3");
+    h.update(rotortwin_model::MODEL_REVISION.to_le_bytes());
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
