@@ -9,12 +9,15 @@
 //! - [`analysis`]: spectra, Poincare sections and motion classification;
 //! - [`solve`]: static equilibrium, complex modal analysis, Campbell diagrams,
 //!   Newmark-beta time integration and response summaries (it uses `analysis`,
-//!   never the other way round).
+//!   never the other way round);
+//! - [`calibrate`]: model updating, the fit of machine-file parameters to
+//!   measured targets (it uses `solve`).
 
 // Numerical kernels index small matrices by (row, column) on purpose.
 #![allow(clippy::needless_range_loop)]
 
 pub mod analysis;
+pub mod calibrate;
 pub mod machine;
 pub mod model;
 pub mod solve;
