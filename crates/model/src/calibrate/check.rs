@@ -185,11 +185,14 @@ pub fn lookup<'a>(tree: &'a Value, key: &str) -> Result<&'a Value, String> {
         walked.push_str(seg);
         cur = match cur {
             Value::Table(t) => t.get(seg).ok_or_else(|| {
-                let known: Vec<&str> = t.keys().map(String::as_str).collect();
-                format!(
-                    "`{walked}` is not in the machine file (keys here: {})",
-                    known.join(", ")
-                )
+                let known: Vec<String> = t.keys().cloned().collect();
+                match crate::machine::closest(seg, &known) {
+                    Some(best) => format!("`{walked}` is not in the machine file; did you mean `{best}`?"),
+                    None => format!(
+                        "`{walked}` is not in the machine file (keys here: {})",
+                        known.join(", ")
+                    ),
+                }
             })?,
             Value::Array(a) => {
                 let n: usize = seg

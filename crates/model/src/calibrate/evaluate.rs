@@ -115,13 +115,7 @@ impl Engine<'_> {
     }
 
     /// The values of the targets of run `ri`.
-    fn run(
-        &self,
-        ri: usize,
-        run: &Run,
-        x: &[f64],
-        track: &[Tracked],
-    ) -> Result<RunValues, CalibrateError> {
+    fn run(&self, ri: usize, run: &Run, x: &[f64], track: &[Tracked]) -> Result<RunValues, CalibrateError> {
         let targets: Vec<(usize, &Target)> = self
             .problem
             .targets

@@ -244,7 +244,7 @@ pub fn calibrated_machine(
                         "upper"
                     }
                 ),
-                (None, Some(se)) => format!("standard error {}", writer::number(se)),
+                (None, Some(se)) => format!("standard error {se:.2e}"),
                 (None, None) => "not identifiable".to_string(),
             };
             writer::Change {

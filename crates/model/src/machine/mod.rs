@@ -266,7 +266,7 @@ fn expected_names(inner: &str) -> Vec<String> {
 }
 
 /// The expected name nearest to `field` (edit distance at most 2, or 3 for long names).
-fn closest(field: &str, expected: &[String]) -> Option<String> {
+pub(crate) fn closest(field: &str, expected: &[String]) -> Option<String> {
     let limit = if field.len() > 10 { 3 } else { 2 };
     expected
         .iter()
