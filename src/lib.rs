@@ -6,7 +6,8 @@
 //! figures ([`plot`]). It re-exports the workspace's library crates under
 //! their module names, so `rotortwin::model::Rotor` and
 //! `rotortwin::daemon::Core` name the same items as the crates do:
-//! - `rotortwin-model` (pure): [`machine`], [`model`], [`analysis`], [`solve`];
+//! - `rotortwin-model` (pure): [`machine`], [`model`], [`analysis`], [`solve`],
+//!   [`calibrate`];
 //! - `rotortwin-codec` (pure): the payload decoders, under [`ingest`];
 //! - `rotortwin-monitor` (pure): [`monitor`], [`twin`], [`alarm`], [`synth`];
 //! - `rotortwin-io`: [`ingest`] (MQTT, MCAP) and [`daemon`].
@@ -17,7 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub use rotortwin_io::{daemon, files, ingest};
-pub use rotortwin_model::{analysis, machine, model, solve};
+pub use rotortwin_model::{analysis, calibrate, machine, model, solve};
 pub use rotortwin_monitor::{alarm, monitor, synth, twin};
 
 pub mod cli;

@@ -4,6 +4,7 @@
 //! `--set`, arguments) is invalid.
 
 mod ack;
+mod calibrate;
 mod campbell;
 mod check;
 mod modes;
@@ -46,6 +47,9 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Bifurcation diagram over a machine-file key (parallel, with progress).
     Sweep(sweep::SweepArgs),
+    /// Fit machine-file parameters to measured targets (model updating):
+    /// fitted values, standard errors, identifiability, calibrated machine file.
+    Calibrate(calibrate::CalibrateArgs),
     Run(run::RunArgs),
     Record(record::RecordArgs),
     Replay(replay::ReplayArgs),
@@ -95,6 +99,14 @@ pub enum CliError {
     Runtime(#[from] anyhow::Error),
     #[error(transparent)]
     Daemon(#[from] crate::daemon::DaemonError),
+    #[error(transparent)]
+    Calibrate(#[from] crate::calibrate::CalibrateError),
+    #[error("cannot read {path}: {source} (check the path and permissions)")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("cannot write {path}: {source}")]
     Write {
         path: PathBuf,
@@ -106,7 +118,11 @@ pub enum CliError {
 impl CliError {
     fn exit_code(&self) -> u8 {
         match self {
-            CliError::Machine(_) | CliError::Argument { .. } | CliError::Config(_) => 2,
+            CliError::Machine(_)
+            | CliError::Argument { .. }
+            | CliError::Config(_)
+            | CliError::Read { .. }
+            | CliError::Calibrate(crate::calibrate::CalibrateError::Spec { .. }) => 2,
             _ => 1,
         }
     }
@@ -157,6 +173,23 @@ impl crate::daemon::twin::Progress for Bar {
     }
 }
 
+impl crate::calibrate::Progress for Bar {
+    fn start(&self, what: &str, len: u64) {
+        crate::daemon::twin::Progress::start(self, what, len);
+    }
+    fn tick(&self) {
+        crate::daemon::twin::Progress::tick(self);
+    }
+    fn note(&self, message: &str) {
+        if let Some(b) = self.bar.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+            b.set_message(message.to_string());
+        }
+    }
+    fn finish(&self) {
+        crate::daemon::twin::Progress::finish(self);
+    }
+}
+
 /// A progress bar on a terminal (None otherwise: logs and pipes stay clean).
 pub fn progress_bar(len: u64, unit: &str, msg: String) -> Option<indicatif::ProgressBar> {
     if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
@@ -203,6 +236,7 @@ pub fn main() -> ExitCode {
         Command::Check(a) => check::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Sweep(a) => sweep::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
         Command::Run(a) => run::run(a),
         Command::Record(a) => record::run(a),
         Command::Replay(a) => replay::run(a),

@@ -4,6 +4,7 @@
 //! is needed.
 
 pub mod bifurcation;
+pub mod calibration;
 pub mod campbell;
 pub mod response;
 pub mod twin;
