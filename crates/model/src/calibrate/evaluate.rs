@@ -133,26 +133,34 @@ impl Engine<'_> {
             source,
         };
         let any = |f: fn(Quantity) -> bool| targets.iter().any(|(_, t)| f(t.quantity));
-        let statics = if any(|q| q == Quantity::StaticOffset) {
-            Some(rotor.run_static().map_err(solve)?)
-        } else {
-            None
-        };
-        let modal = if any(Quantity::is_modal) {
-            let opts = ModalOptions {
-                count: run.modes,
-                ..Default::default()
-            };
-            Some(rotor.run_modal(run.speed_rpm, opts).map_err(solve)?)
-        } else {
-            None
-        };
         let places = probe_places(&targets);
-        let resp = if any(Quantity::needs_time_response) {
-            Some(self.time_response(&rotor, run, &places).map_err(solve)?)
-        } else {
-            None
-        };
+        // The three analyses are independent: the time response (the longest)
+        // runs beside the statics and the modes.
+        let ((statics, modal), resp) = rayon::join(
+            || {
+                let statics = any(|q| q == Quantity::StaticOffset)
+                    .then(|| rotor.run_static())
+                    .transpose();
+                let opts = ModalOptions {
+                    count: run.modes,
+                    ..Default::default()
+                };
+                let modal = any(Quantity::is_modal)
+                    .then(|| rotor.run_modal(run.speed_rpm, opts))
+                    .transpose();
+                (statics, modal)
+            },
+            || {
+                any(Quantity::needs_time_response)
+                    .then(|| self.time_response(&rotor, run, &places))
+                    .transpose()
+            },
+        );
+        let (statics, modal, resp) = (
+            statics.map_err(solve)?,
+            modal.map_err(solve)?,
+            resp.map_err(solve)?,
+        );
         let mut out = Vec::with_capacity(targets.len());
         for (ti, t) in targets {
             let (v, tr) = match t.quantity {
@@ -335,7 +343,11 @@ fn whirl_matches(w: Option<WhirlSpec>, m: &Mode) -> bool {
 
 /// The tracked mode among `modes`: by MAC against the tracked shape, or, at
 /// the first evaluation, the one nearest `near_hz` of the right whirl.
-fn pick_mode(t: &Target, modes: &[Mode], track: &Tracked) -> Result<(f64, Tracked), CalibrateError> {
+pub(crate) fn pick_mode(
+    t: &Target,
+    modes: &[Mode],
+    track: &Tracked,
+) -> Result<(f64, Tracked), CalibrateError> {
     let lost = |message: String| CalibrateError::Lost {
         target: t.name.clone(),
         message,

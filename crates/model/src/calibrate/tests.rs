@@ -440,3 +440,58 @@ fn calibrate_should_keep_a_parameter_inside_its_bounds_and_report_it_at_the_boun
     assert!(r.parameters[0].standard_error.is_some() && r.parameters[0].at_bound.is_none());
     assert!(r.chi2_after > 1.0, "the fit cannot reach the truth");
 }
+
+fn mode(
+    f: f64,
+    whirl: crate::solve::modal::Whirl,
+    shape: Vec<(Complex<f64>, Complex<f64>)>,
+) -> crate::solve::modal::Mode {
+    crate::solve::modal::Mode {
+        frequency_hz: f,
+        undamped_frequency_hz: f,
+        damping_ratio: 0.01,
+        log_decrement: 0.0628,
+        whirl,
+        whirl_ratio: 0.0,
+        eigenvalue_re: 0.0,
+        eigenvalue_im: 0.0,
+        backward_error: 0.0,
+        shape,
+    }
+}
+
+#[test]
+fn calibrate_modal_target_should_follow_its_mode_by_shape_not_by_frequency_or_index() {
+    use crate::solve::modal::Whirl;
+    use evaluate::{pick_mode, Tracked};
+    let (_, problem) = prepared(SUPPORTS);
+    let target = &problem.targets[1]; // the forward mode near 105.1 Hz
+    let (one, i) = (Complex::new(1.0, 0.0), Complex::new(0.0, 1.0));
+    let fwd = vec![(one, i), (one * 0.2, i * 0.2)];
+    let bwd = vec![(one, -i), (one * 0.2, -i * 0.2)];
+    // After a step the backward mode is nearest the old frequency and first.
+    let modes = [
+        mode(105.0, Whirl::Backward, bwd.clone()),
+        mode(107.0, Whirl::Forward, fwd.clone()),
+    ];
+    let tracked = Tracked::Mode {
+        shape: fwd.clone(),
+        frequency_hz: 105.1,
+        mac: 1.0,
+    };
+    let (f, t) = pick_mode(target, &modes, &tracked).unwrap();
+    assert_eq!(f, 107.0);
+    assert!(matches!(t, Tracked::Mode { mac, .. } if mac > 0.999));
+    // At the start (no shape yet) the whirl filter and near_hz choose.
+    let start = Tracked::Mode {
+        shape: vec![],
+        frequency_hz: 105.1,
+        mac: 1.0,
+    };
+    assert_eq!(pick_mode(target, &modes, &start).unwrap().0, 107.0);
+    // A forward mode among backward ones only is lost, not replaced.
+    let other = [mode(105.0, Whirl::Backward, bwd)];
+    let lost = tracked;
+    let e = pick_mode(target, &other, &lost).unwrap_err().to_string();
+    assert!(e.contains("MAC"), "{e}");
+}
