@@ -160,6 +160,10 @@ fn print_text(out: &CalibrateOut, name: &str) {
             r.not_identifiable.join(", ")
         );
     }
+    print_residuals(r);
+}
+
+fn print_residuals(r: &Report) {
     println!(
         "\n{:<44} {:>6} {:>12} {:>10} {:>12} {:>12} {:>8} {:>8}",
         "target", "unit", "measured", "sigma", "before", "after", "before", "after"

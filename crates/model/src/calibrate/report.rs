@@ -114,30 +114,7 @@ pub fn build(p: &Problem, lm: &LmOutcome<Vec<Tracked>>, x: &[f64], st: &Statisti
             prior: q.prior,
         })
         .collect();
-    let residuals = p
-        .targets
-        .iter()
-        .enumerate()
-        .map(|(i, t)| {
-            let u = t.unit.si();
-            ResidualOut {
-                target: t.name.clone(),
-                run: p.runs[t.run].name.clone(),
-                quantity: t.quantity,
-                unit: t.unit,
-                measured: t.measured / u,
-                sigma: t.sigma / u,
-                before: (t.measured + lm.r0[i] * t.sigma) / u,
-                after: (t.measured + lm.r[i] * t.sigma) / u,
-                before_sigmas: lm.r0[i],
-                after_sigmas: lm.r[i],
-                mac: match &lm.track[i] {
-                    Tracked::Mode { mac, .. } => Some(*mac),
-                    _ => None,
-                },
-            }
-        })
-        .collect();
+    let residuals = residuals(p, lm);
     let m = p.targets.len();
     let priors = p
         .parameters
@@ -189,4 +166,31 @@ pub fn build(p: &Problem, lm: &LmOutcome<Vec<Tracked>>, x: &[f64], st: &Statisti
         residuals,
         priors,
     }
+}
+
+/// The residual table: each target before and after, in its unit and in sigmas.
+fn residuals(p: &Problem, lm: &LmOutcome<Vec<Tracked>>) -> Vec<ResidualOut> {
+    p.targets
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let u = t.unit.si();
+            ResidualOut {
+                target: t.name.clone(),
+                run: p.runs[t.run].name.clone(),
+                quantity: t.quantity,
+                unit: t.unit,
+                measured: t.measured / u,
+                sigma: t.sigma / u,
+                before: (t.measured + lm.r0[i] * t.sigma) / u,
+                after: (t.measured + lm.r[i] * t.sigma) / u,
+                before_sigmas: lm.r0[i],
+                after_sigmas: lm.r[i],
+                mac: match &lm.track[i] {
+                    Tracked::Mode { mac, .. } => Some(*mac),
+                    _ => None,
+                },
+            }
+        })
+        .collect()
 }
