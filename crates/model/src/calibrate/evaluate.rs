@@ -285,7 +285,10 @@ fn time_value(
             let (f, a) =
                 line(x, 1.0 / resp.sample_dt_s, centre, t.band_hz).ok_or_else(|| CalibrateError::Lost {
                     target: t.name.clone(),
-                    message: format!("no spectral peak within {centre:.3} +- {} Hz", t.band_hz),
+                    message: format!(
+                        "no spectral peak within {centre:.3} +- {} Hz above {LINE_MIN_REL} of the spectrum's largest",
+                        t.band_hz
+                    ),
                 })?;
             let v = if t.quantity == Quantity::LineFrequency {
                 f
@@ -297,18 +300,25 @@ fn time_value(
     }
 }
 
+/// A line must stand above this fraction of the spectrum's largest amplitude
+/// (the rule of the simulate summary's peaks), so that a window of numerical
+/// noise is an error and not a line.
+pub const LINE_MIN_REL: f64 = 1e-3;
+
 /// The largest local maximum of the Hann amplitude spectrum of `x` within
-/// `centre +- band` [Hz], refined between bins: (frequency, amplitude).
+/// `centre +- band` [Hz] and above [`LINE_MIN_REL`] of the largest amplitude,
+/// refined between bins: (frequency, amplitude).
 pub fn line(x: &[f64], fs_hz: f64, centre: f64, band: f64) -> Option<(f64, f64)> {
     let s = amplitude_spectrum(x, fs_hz, Window::Hann);
     let a = &s.amplitude;
     if a.len() < 3 || s.resolution_hz <= 0.0 {
         return None;
     }
+    let floor = LINE_MIN_REL * a.iter().skip(1).fold(0.0f64, |m, v| m.max(*v));
     let lo = (((centre - band) / s.resolution_hz).ceil().max(1.0)) as usize;
     let hi = (((centre + band) / s.resolution_hz).floor() as usize).min(a.len() - 2);
     let k = (lo..=hi)
-        .filter(|&k| a[k] > a[k - 1] && a[k] >= a[k + 1])
+        .filter(|&k| a[k] > a[k - 1] && a[k] >= a[k + 1] && a[k] > floor)
         .max_by(|&i, &j| a[i].total_cmp(&a[j]))?;
     let p = s.refine_at(k);
     Some((p.frequency_hz, p.amplitude))

@@ -146,8 +146,25 @@ struct Point<T> {
     jac: DMatrix<f64>,
 }
 
-/// Minimises `|r(z)|^2` from `z0`.
+/// Minimises `|r(z)|^2` from `z0`; `progress` hears of each accepted step
+/// and is finished whatever the outcome.
 pub fn minimize<P: Residuals>(
+    p: &P,
+    z0: &[f64],
+    track0: P::Track,
+    o: &LmOptions,
+    progress: &dyn Progress,
+) -> Result<LmOutcome<P::Track>, CalibrateError> {
+    progress.start(
+        "calibrate: Levenberg-Marquardt iterations",
+        o.max_iterations as u64,
+    );
+    let out = iterate(p, z0, track0, o, progress);
+    progress.finish();
+    out
+}
+
+fn iterate<P: Residuals>(
     p: &P,
     z0: &[f64],
     track0: P::Track,
@@ -168,10 +185,6 @@ pub fn minimize<P: Residuals>(
     let (mut lambda, mut nu) = (f64::NAN, 2.0);
     let (mut iterations, mut failed) = (0, 0);
     let mut stop = Stop::MaxIterations;
-    progress.start(
-        "calibrate: Levenberg-Marquardt iterations",
-        o.max_iterations as u64,
-    );
     while iterations < o.max_iterations {
         iterations += 1;
         let a = pt.jac.transpose() * &pt.jac;
@@ -209,7 +222,6 @@ pub fn minimize<P: Residuals>(
             }
         }
     }
-    progress.finish();
     Ok(LmOutcome {
         z: pt.z,
         r0,

@@ -207,6 +207,14 @@ fn calibrate_line_should_find_a_tone_in_its_window_only() {
     let (f, a) = line(&x, fs, 120.0, 6.0).unwrap();
     assert!((f - 123.4).abs() < 0.01 && (a - 0.3).abs() < 0.01, "{f} {a}");
     assert!(line(&x, fs, 300.0, 5.0).is_none(), "no peak there");
+    // A window of numerical noise holds local maxima, but no line.
+    let noisy: Vec<f64> = x
+        .iter()
+        .enumerate()
+        .map(|(k, v)| v + 1e-9 * ((k * k) as f64).sin())
+        .collect();
+    assert!(line(&noisy, fs, 300.0, 5.0).is_none(), "noise is not a line");
+    assert!(line(&noisy, fs, 120.0, 6.0).is_some());
 }
 
 fn bundled_text_with(sets: &[(&str, &str)]) -> String {
