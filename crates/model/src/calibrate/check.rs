@@ -102,7 +102,9 @@ pub struct TimeSpec {
 pub struct Run {
     pub name: String,
     pub overrides: Vec<Override>,
-    pub speed_rpm: f64,
+    /// The run's speed; None: the machine file's `speed_rpm` at each
+    /// evaluation (so it follows a free `speed_rpm`).
+    pub speed_rpm: Option<f64>,
     pub time: Option<TimeSpec>,
     pub modes: usize,
 }
@@ -444,7 +446,7 @@ fn check_run(
     let run = Run {
         name: name.to_string(),
         overrides,
-        speed_rpm,
+        speed_rpm: r.speed_rpm,
         time,
         modes: r.modes,
     };

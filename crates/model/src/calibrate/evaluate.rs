@@ -128,6 +128,7 @@ impl Engine<'_> {
         }
         let file = self.machine(run, x)?;
         let rotor = Rotor::from_machine(&file);
+        let speed_rpm = run.speed_rpm.unwrap_or(file.speed_rpm);
         let solve = |source| CalibrateError::Solve {
             run: run.name.clone(),
             source,
@@ -146,13 +147,13 @@ impl Engine<'_> {
                     ..Default::default()
                 };
                 let modal = any(Quantity::is_modal)
-                    .then(|| rotor.run_modal(run.speed_rpm, opts))
+                    .then(|| rotor.run_modal(speed_rpm, opts))
                     .transpose();
                 (statics, modal)
             },
             || {
                 any(Quantity::needs_time_response)
-                    .then(|| self.time_response(&rotor, run, &places))
+                    .then(|| self.time_response(&rotor, run, speed_rpm, &places))
                     .transpose()
             },
         );
@@ -186,6 +187,7 @@ impl Engine<'_> {
         &self,
         rotor: &Rotor,
         run: &Run,
+        speed_rpm: f64,
         places: &[Place],
     ) -> Result<TimeResponse, crate::solve::SolveError> {
         let t = run
@@ -207,7 +209,7 @@ impl Engine<'_> {
             })
             .collect();
         rotor.run_time_response(&TimeOptions {
-            speed_rpm: run.speed_rpm,
+            speed_rpm,
             duration_s: t.duration_s,
             newmark: NewmarkOptions {
                 dt_s: t.dt_s,
