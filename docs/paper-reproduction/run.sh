@@ -3,7 +3,7 @@
 # Output goes to out/paper (not committed); the figures used by
 # docs/paper-reproduction.md are copied next to this script.
 # Run from the repository root: bash docs/paper-reproduction/run.sh
-# Takes about 3 minutes on 2 cores.
+# Takes about 3 minutes on 2 cores (the calibration itself about 2 s).
 set -euo pipefail
 B=target/release/rotortwin
 cargo build --release --quiet
@@ -31,6 +31,27 @@ $B sweep --machine $M --param die.eccentricity_m --from 0.098 --to 0.102 --steps
    --duration-s 10 --discard-s 2 --out "$O/sweep_e" --json > "$O/sweep_e.json"
 $B sweep --machine $M --param bearings.1.clearance_um --with bearings.2.clearance_um \
    --from 10 --to 80 --steps 8 --duration-s 10 --discard-s 2 --out "$O/sweep_c" --json > "$O/sweep_c.json"
+# Calibrated to the paper's baseline (configs/calibration/paper-baseline.toml),
+# then the paper's other five cases with the calibrated file, nothing refitted.
+$B calibrate --machine $M --spec configs/calibration/paper-baseline.toml \
+   --out "$O/calibration" --json > "$O/calibration.json"
+C="$O/calibration/calibrated.toml"
+csim() { # name, then --set arguments
+  local name=$1; shift
+  $B simulate --machine "$C" "$@" --duration-s 20 --discard-s 2 --node 19 --node 2 \
+     --output-every 2 --out "$O/$name" --json > "$O/$name.json"
+}
+csim cal_baseline &
+csim cal_l7_120 --set shaft.elements.7.length_mm=120
+wait
+csim cal_e_0099 --set die.eccentricity_m=0.099 &
+csim cal_e_0101 --set die.eccentricity_m=0.101
+wait
+csim cal_c_40 --set bearings.1.clearance_um=40 --set bearings.2.clearance_um=40 &
+csim cal_c_80 --set bearings.1.clearance_um=80 --set bearings.2.clearance_um=80
+wait
+cp "$O/calibration/residuals.png" docs/paper-reproduction/calibration_residuals.png
+cp "$O/cal_baseline/node19_x.png" docs/paper-reproduction/cal_baseline_node19_x.png
 D=docs/paper-reproduction
 for c in baseline l7_120 e_0101 c_80; do
   cp "$O/$c/node19_x.png" "$D/${c}_node19_x.png"
