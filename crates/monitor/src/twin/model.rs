@@ -188,6 +188,59 @@ mod tests {
         assert!((gain(0.0) - 1.0).abs() < 1e-12);
     }
 
+    /// The map runs the Craig-Bampton model (modes to 2 kHz); the synthetic
+    /// sessions run the full band model, so that test data and the map never
+    /// come from the same approximation. Both must agree on what the twin
+    /// reads at the housing of bearing 1, nominal state, 300 r/min, one
+    /// 4096-sample window: the mesh lines within 1 % (the reduction's error
+    /// on the housing's lines is 0.1 %, docs/model.md), the support-mode
+    /// peak within one bin (0.625 Hz), the support band and the 10-1000 Hz
+    /// RMS within 3 % (the feature floor is 5 %, docs/twin.md).
+    #[test]
+    fn the_reduced_and_full_models_should_agree_on_the_twins_features() {
+        use crate::twin::features::{features, Feature};
+        let f = rotortwin_model::machine::bundled(&[]).unwrap();
+        let probe = Probe {
+            node: 2,
+            pedestal: true,
+        };
+        let spec = |cut| RunSpec {
+            fs_hz: 2560.0,
+            samples: 4096,
+            settle_s: 0.6,
+            oversample: 4,
+            reduction_cutoff_hz: cut,
+        };
+        let lines = crate::twin::map::lines_at(&f, 2, 300.0);
+        let run = |cut| {
+            let (x, y) = sensor_accel(&f, nominal(&f), 300.0, probe, &spec(cut)).unwrap();
+            features(&x, &y, 2560.0, lines)
+        };
+        let (full, red) = (run(None), run(Some(2000.0)));
+        for feat in Feature::ALL {
+            let (a, b) = (full.value(feat), red.value(feat));
+            println!(
+                "{}: full {a:.5e}, reduced {b:.5e} ({:+.2} %)",
+                feat.name(),
+                100.0 * (b / a - 1.0)
+            );
+        }
+        println!(
+            "support-mode peak: full {:?} Hz, reduced {:?} Hz",
+            full.mode_hz, red.mode_hz
+        );
+        let rel = |feat: Feature| (red.value(feat) / full.value(feat) - 1.0).abs();
+        for d in 0..2 {
+            assert!(rel(Feature::mesh(d)) < 0.01, "mesh {d}");
+            assert!(rel(Feature::band(d)) < 0.03, "band {d}");
+            assert!(rel(Feature::rms(d)) < 0.03, "rms {d}");
+            assert!(
+                (full.mode_hz[d] - red.mode_hz[d]).abs() <= 0.625 + 1e-9,
+                "mode peak {d}"
+            );
+        }
+    }
+
     #[test]
     fn decimation_should_keep_a_passband_tone_in_phase() {
         let fs = 10_240.0;
