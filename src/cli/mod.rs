@@ -173,9 +173,14 @@ impl crate::daemon::twin::Progress for Bar {
     }
 }
 
+/// The calibration's length is an upper bound (`max_iterations`): the fit
+/// usually stops well before it, so the bar shows the time spent, not a
+/// time left that would overstate it.
 impl crate::calibrate::Progress for Bar {
     fn start(&self, what: &str, len: u64) {
-        crate::daemon::twin::Progress::start(self, what, len);
+        let unit = format!("{} at most", self.unit);
+        *self.bar.lock().unwrap_or_else(|p| p.into_inner()) =
+            styled_bar(len, &unit, "{elapsed} elapsed", what.to_string());
     }
     fn tick(&self) {
         crate::daemon::twin::Progress::tick(self);
@@ -192,13 +197,19 @@ impl crate::calibrate::Progress for Bar {
 
 /// A progress bar on a terminal (None otherwise: logs and pipes stay clean).
 pub fn progress_bar(len: u64, unit: &str, msg: String) -> Option<indicatif::ProgressBar> {
+    styled_bar(len, unit, "{eta} left", msg)
+}
+
+/// A progress bar ending in `tail` (an indicatif template field such as
+/// `{eta} left`), on a terminal only.
+fn styled_bar(len: u64, unit: &str, tail: &str, msg: String) -> Option<indicatif::ProgressBar> {
     if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         return None;
     }
     let b = indicatif::ProgressBar::new(len);
     b.set_style(
         indicatif::ProgressStyle::with_template(&format!(
-            "{{msg}} [{{bar:40}}] {{pos}}/{{len}} {unit}, {{eta}} left"
+            "{{msg}} [{{bar:40}}] {{pos}}/{{len}} {unit}, {tail}"
         ))
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
