@@ -18,7 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub use rotortwin_io::{daemon, files, ingest};
-pub use rotortwin_model::{analysis, calibrate, machine, model, solve};
+pub use rotortwin_model::{analysis, calibrate, machine, model, progress, solve};
 pub use rotortwin_monitor::{alarm, monitor, synth, twin};
 
 pub mod cli;

@@ -44,7 +44,13 @@ pub fn run(a: &CalibrateArgs) -> Result<(), CliError> {
     })?;
     let (spec, problem) = calibrate::prepare(&spec_text, &a.spec, &text, &a.machine)?;
     let wall = std::time::Instant::now();
-    let report = calibrate::calibrate(&problem, &spec.solver, &text, &a.machine, &Bar::new("iterations"))?;
+    let report = calibrate::calibrate(
+        &problem,
+        &spec.solver,
+        &text,
+        &a.machine,
+        &Bar::at_most("iterations"),
+    )?;
     let wall_s = wall.elapsed().as_secs_f64();
     let calibrated = calibrate::calibrated_machine(&text, &report, &a.spec.display().to_string())?;
     let calibrated_path = a.out.join("calibrated.toml");

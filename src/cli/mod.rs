@@ -141,10 +141,14 @@ pub(crate) fn write_file(path: &std::path::Path, contents: &str) -> Result<(), C
     })
 }
 
-/// The daemon's progress reports drawn as a bar on a terminal (nothing
-/// otherwise: logs and pipes stay clean).
+/// Progress reports drawn as a bar on a terminal (nothing otherwise: logs
+/// and pipes stay clean).
 pub struct Bar {
     unit: &'static str,
+    /// The length is an upper bound (a fit's `max_iterations`, which it
+    /// usually stops well before): show the time spent, not a time left
+    /// that would overstate it.
+    at_most: bool,
     bar: std::sync::Mutex<Option<indicatif::ProgressBar>>,
 }
 
@@ -152,46 +156,50 @@ impl Bar {
     pub fn new(unit: &'static str) -> Self {
         Bar {
             unit,
+            at_most: false,
             bar: std::sync::Mutex::new(None),
+        }
+    }
+
+    /// A bar whose length is only an upper bound.
+    pub fn at_most(unit: &'static str) -> Self {
+        Bar {
+            at_most: true,
+            ..Bar::new(unit)
+        }
+    }
+
+    fn with_bar(&self, f: impl FnOnce(&indicatif::ProgressBar)) {
+        if let Some(b) = self.bar.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+            f(b);
         }
     }
 }
 
-impl crate::daemon::twin::Progress for Bar {
+impl crate::progress::Progress for Bar {
     fn start(&self, what: &str, len: u64) {
-        *self.bar.lock().unwrap_or_else(|p| p.into_inner()) = progress_bar(len, self.unit, what.to_string());
+        let bar = if self.at_most {
+            styled_bar(
+                len,
+                &format!("{} at most", self.unit),
+                "{elapsed} elapsed",
+                what.to_string(),
+            )
+        } else {
+            progress_bar(len, self.unit, what.to_string())
+        };
+        *self.bar.lock().unwrap_or_else(|p| p.into_inner()) = bar;
     }
     fn tick(&self) {
-        if let Some(b) = self.bar.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
-            b.inc(1);
-        }
+        self.with_bar(|b| b.inc(1));
+    }
+    fn note(&self, message: &str) {
+        self.with_bar(|b| b.set_message(message.to_string()));
     }
     fn finish(&self) {
         if let Some(b) = self.bar.lock().unwrap_or_else(|p| p.into_inner()).take() {
             b.finish_and_clear();
         }
-    }
-}
-
-/// The calibration's length is an upper bound (`max_iterations`): the fit
-/// usually stops well before it, so the bar shows the time spent, not a
-/// time left that would overstate it.
-impl crate::calibrate::Progress for Bar {
-    fn start(&self, what: &str, len: u64) {
-        let unit = format!("{} at most", self.unit);
-        *self.bar.lock().unwrap_or_else(|p| p.into_inner()) =
-            styled_bar(len, &unit, "{elapsed} elapsed", what.to_string());
-    }
-    fn tick(&self) {
-        crate::daemon::twin::Progress::tick(self);
-    }
-    fn note(&self, message: &str) {
-        if let Some(b) = self.bar.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
-            b.set_message(message.to_string());
-        }
-    }
-    fn finish(&self) {
-        crate::daemon::twin::Progress::finish(self);
     }
 }
 

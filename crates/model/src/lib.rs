@@ -27,4 +27,5 @@ pub mod analysis;
 pub mod calibrate;
 pub mod machine;
 pub mod model;
+pub mod progress;
 pub mod solve;

@@ -27,25 +27,7 @@ pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
 }
 
 /// Where a long computation (the maps' model runs) reports its progress.
-/// The command line draws a bar; a service or a test passes [`Quiet`].
-pub trait Progress: Send + Sync {
-    /// A task of `len` steps begins.
-    fn start(&self, what: &str, len: u64);
-    /// One step done.
-    fn tick(&self);
-    /// The task is over.
-    fn finish(&self);
-}
-
-/// Reports nothing.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: &str, _: u64) {}
-    fn tick(&self) {}
-    fn finish(&self) {}
-}
+pub use rotortwin_model::progress::{Progress, Quiet};
 
 /// Loads or computes every asset's map.
 pub fn maps(

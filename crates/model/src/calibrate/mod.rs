@@ -25,7 +25,7 @@ pub mod stats;
 pub mod transform;
 pub mod writer;
 
-use crate::machine::{Issue, MachineError};
+use crate::machine::{format_issues, Issue, MachineError};
 use crate::solve::SolveError;
 use check::Problem;
 use evaluate::{Engine, Tracked};
@@ -55,36 +55,9 @@ pub enum CalibrateError {
     Edit(String),
 }
 
-fn format_issues(issues: &[Issue]) -> String {
-    issues
-        .iter()
-        .map(|i| format!("  - {i}"))
-        .collect::<Vec<_>>()
-        .join("\n")
-}
-
-/// Where a calibration reports its progress (the command line draws a bar;
-/// tests pass [`Quiet`]).
-pub trait Progress: Sync {
-    /// A task of at most `len` steps begins.
-    fn start(&self, what: &str, len: u64);
-    /// One step (an accepted iteration) done.
-    fn tick(&self);
-    /// A line of state (chi^2, damping).
-    fn note(&self, _message: &str) {}
-    /// The task is over.
-    fn finish(&self);
-}
-
-/// Reports nothing.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Quiet;
-
-impl Progress for Quiet {
-    fn start(&self, _: &str, _: u64) {}
-    fn tick(&self) {}
-    fn finish(&self) {}
-}
+/// Where a calibration reports its progress: its length is `max_iterations`,
+/// an upper bound, and `note` carries chi^2 and the damping.
+pub use crate::progress::{Progress, Quiet};
 
 /// Parses and checks a spec against the machine file's text; every problem
 /// is listed with its key and a fix, before any run.

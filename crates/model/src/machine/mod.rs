@@ -56,7 +56,8 @@ pub enum MachineError {
     Invalid { path: PathBuf, issues: Vec<Issue> },
 }
 
-fn format_issues(issues: &[Issue]) -> String {
+/// The issues one a line, as every keyed error of a file lists them.
+pub(crate) fn format_issues(issues: &[Issue]) -> String {
     issues
         .iter()
         .map(|i| format!("  - {i}"))
