@@ -180,16 +180,21 @@ fn prepared() -> (Spec, Problem) {
     .unwrap_or_else(|e| panic!("{e}"))
 }
 
-#[test]
-fn calibrate_should_recover_four_parameters_from_noisy_spectral_targets_within_two_standard_errors() {
-    let wall = std::time::Instant::now();
-    let (spec, mut problem) = prepared();
-    let truth: Vec<f64> = problem
+/// The true parameter values: the file's values times [`TRUTH_FACTORS`].
+fn truth(problem: &Problem) -> Vec<f64> {
+    problem
         .parameters
         .iter()
         .zip(TRUTH_FACTORS)
         .map(|(p, f)| p.machine_value * f)
-        .collect();
+        .collect()
+}
+
+#[test]
+fn calibrate_should_recover_four_parameters_from_noisy_spectral_targets_within_two_standard_errors() {
+    let wall = std::time::Instant::now();
+    let (spec, mut problem) = prepared();
+    let truth = truth(&problem);
     let exact = {
         let e = Engine {
             problem: &problem,
@@ -379,12 +384,7 @@ fn calibrate_should_flag_two_parameters_that_enter_only_as_a_product() {
 fn calibrate_diagnose_standard_errors_by_fd_step() {
     use nalgebra::DMatrix;
     let (_spec, problem) = prepared();
-    let truth: Vec<f64> = problem
-        .parameters
-        .iter()
-        .zip(TRUTH_FACTORS)
-        .map(|(p, f)| p.machine_value * f)
-        .collect();
+    let truth = truth(&problem);
     let e = Engine {
         problem: &problem,
         machine_text: BUNDLED_SZLH420,

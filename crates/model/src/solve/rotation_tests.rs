@@ -9,7 +9,6 @@
 //! larger is a term that does not follow the sense.
 
 use super::modal::{ModalOptions, Whirl};
-use super::newmark::{NewmarkOptions, Start};
 use super::TimeOptions;
 use crate::machine::Rotation;
 use crate::model::{NodeIndex, Rotor, DOF_TY, DOF_X};
@@ -101,21 +100,12 @@ fn mirrored_cw_machine_should_have_the_same_modes_and_whirl_labels() {
 fn mirrored_cw_machine_should_have_the_mirrored_time_response() {
     let (ccw, cw) = pair(&[]);
     let o = TimeOptions {
-        speed_rpm: 300.0,
-        duration_s: 0.05,
-        newmark: NewmarkOptions {
-            dt_s: 1e-4,
-            ..Default::default()
-        },
-        start: Start::Equilibrium,
-        ramp_s: 0.0,
-        output_every: 1,
         probes: vec![
             NodeIndex::from_paper(19).unwrap(),
             NodeIndex::from_paper(6).unwrap(),
         ],
         pedestals: vec![0, 1],
-        reduction_cutoff_hz: None,
+        ..super::tests::from_equilibrium(0.05, None)
     };
     let (a, b) = (
         ccw.run_time_response(&o).unwrap(),

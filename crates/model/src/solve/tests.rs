@@ -310,7 +310,7 @@ fn static_x19(r: &crate::model::Rotor) -> f64 {
 /// `duration_s` at 300 r/min and dt = 1e-4 s from the loaded equilibrium,
 /// recording nodes 19 and 2 and the pedestal of bearing 1 (reduced to
 /// `cut` Hz when given).
-fn from_equilibrium(duration_s: f64, cut: Option<f64>) -> super::TimeOptions {
+pub(super) fn from_equilibrium(duration_s: f64, cut: Option<f64>) -> super::TimeOptions {
     use super::newmark::{NewmarkOptions, Start};
     super::TimeOptions {
         speed_rpm: 300.0,
