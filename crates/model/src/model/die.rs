@@ -468,26 +468,57 @@ impl Die {
 /// nodes; outside the table it falls back to the exact evaluation. With a
 /// 1 um spacing the interpolation error is below 1e-9 of the force (tested), and
 /// the derivative of the interpolant is used as the tangent, so Newton sees a
-/// consistent linearisation.
-#[derive(Debug, Clone)]
+/// consistent linearisation. A node is computed the first time a lookup needs
+/// it (a run visits a few dozen of the 4001 nodes over +-2 mm): the values
+/// are the same as if all were computed up front, without the ~8 ms that
+/// costs at every run.
+#[derive(Debug)]
 pub struct DieTable {
+    die: Die,
     e0: f64,
     h: f64,
-    /// (fx, fy, dfx/de, dfy/de) at e0 + i h.
-    nodes: Vec<[f64; 4]>,
+    /// (fx, fy, dfx/de, dfy/de) at e0 + i h, each computed on first use.
+    nodes: Vec<std::sync::OnceLock<[f64; 4]>>,
+}
+
+impl Clone for DieTable {
+    fn clone(&self) -> Self {
+        DieTable {
+            die: self.die.clone(),
+            e0: self.e0,
+            h: self.h,
+            nodes: self
+                .nodes
+                .iter()
+                .map(|c| {
+                    let n = std::sync::OnceLock::new();
+                    if let Some(v) = c.get() {
+                        let _ = n.set(*v);
+                    }
+                    n
+                })
+                .collect(),
+        }
+    }
 }
 
 impl DieTable {
     /// Tabulates `die` on [e_min, e_max] with spacing `h` [m].
     pub fn new(die: &Die, e_min: f64, e_max: f64, h: f64) -> DieTable {
         let n = ((e_max - e_min) / h).ceil().max(1.0) as usize + 1;
-        let nodes = (0..n)
-            .map(|i| {
-                let lf = die.local_force(e_min + i as f64 * h);
-                [lf.fx, lf.fy, lf.dfx_de, lf.dfy_de]
-            })
-            .collect();
-        DieTable { e0: e_min, h, nodes }
+        DieTable {
+            die: die.clone(),
+            e0: e_min,
+            h,
+            nodes: (0..n).map(|_| std::sync::OnceLock::new()).collect(),
+        }
+    }
+
+    fn node(&self, i: usize) -> &[f64; 4] {
+        self.nodes[i].get_or_init(|| {
+            let lf = self.die.local_force(self.e0 + i as f64 * self.h);
+            [lf.fx, lf.fy, lf.dfx_de, lf.dfy_de]
+        })
     }
 
     /// Interpolated resultant at `e`, or None outside the table.
@@ -498,7 +529,7 @@ impl DieTable {
         }
         let i = x as usize;
         let t = x - i as f64;
-        let (a, b) = (&self.nodes[i], &self.nodes[i + 1]);
+        let (a, b) = (self.node(i), self.node(i + 1));
         let h = self.h;
         let (t2, t3) = (t * t, t * t * t);
         let (h00, h10, h01, h11) = (
