@@ -6,7 +6,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use rotortwin::model::{NodeIndex, Rotor, DOF_X, DOF_Y};
 use rotortwin::solve::newmark::{Newmark, NewmarkOptions, NoForces, Start};
-use rotortwin::solve::TimeOptions;
+use rotortwin::solve::{Integrator, TimeOptions};
 use std::hint::black_box;
 
 fn rotor(sets: &[&str]) -> Rotor {
@@ -17,11 +17,11 @@ fn full_model(c: &mut Criterion) {
     let r = rotor(&[]);
     let mut g = c.benchmark_group("full nonlinear model, 1 simulated s at 300 r/min");
     g.sample_size(10);
-    for (dt, cut) in [
-        (1e-4, None),
-        (1e-5, None),
-        (1e-4, Some(2000.0)),
-        (1e-5, Some(2000.0)),
+    for (dt, integrator) in [
+        (1e-4, Integrator::default()),
+        (1e-4, Integrator::Reference),
+        (1e-5, Integrator::default()),
+        (1e-5, Integrator::Reference),
     ] {
         let o = TimeOptions {
             speed_rpm: 300.0,
@@ -38,11 +38,11 @@ fn full_model(c: &mut Criterion) {
                 NodeIndex::from_paper(2).unwrap(),
             ],
             pedestals: vec![],
-            reduction_cutoff_hz: cut,
+            integrator,
         };
-        let label = match cut {
-            None => format!("dt = {dt:e} s, full band model"),
-            Some(c) => format!("dt = {dt:e} s, Craig-Bampton to {c} Hz"),
+        let label = match integrator {
+            Integrator::Reference => format!("dt = {dt:e} s, reference (full band model)"),
+            Integrator::Fast(_) => format!("dt = {dt:e} s, fast (discrete modal, every mode)"),
         };
         g.bench_function(label, |b| b.iter(|| black_box(r.run_time_response(&o).unwrap())));
     }
@@ -118,7 +118,7 @@ fn sweep_20(c: &mut Criterion) {
         output_every: 1,
         probes: vec![NodeIndex::from_paper(19).unwrap()],
         pedestals: vec![],
-        reduction_cutoff_hz: None,
+        integrator: Integrator::default(),
     };
     let mut g = c.benchmark_group("sweep");
     g.sample_size(10);

@@ -58,6 +58,39 @@ pub enum Command {
     TwinMap(twinmap::TwinMapArgs),
 }
 
+/// The time integrator, shared by `simulate`, `sweep` and `calibrate`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum IntegratorArg {
+    /// Newmark in discrete modal coordinates with a linearised condensed
+    /// Newton step (its accuracy against the reference is in docs/performance.md).
+    Fast,
+    /// The full band model with Newton converged to 1e-13 m (the reference).
+    Reference,
+}
+
+/// Integrator options of the commands that run time responses.
+#[derive(Debug, Args, Clone)]
+pub struct IntegratorArgs {
+    /// Time integrator.
+    #[arg(long, value_enum, default_value_t = IntegratorArg::Fast)]
+    pub integrator: IntegratorArg,
+    /// Fast integrator: keep at most this many modes, replacing the others by
+    /// their static response (faster, approximate; default: every mode, which
+    /// reproduces the reference's linear part exactly).
+    #[arg(long)]
+    pub max_modes: Option<usize>,
+}
+
+impl IntegratorArgs {
+    pub fn integrator(&self) -> crate::solve::Integrator {
+        match self.integrator {
+            IntegratorArg::Fast => crate::solve::Integrator::fast(self.max_modes),
+            IntegratorArg::Reference => crate::solve::Integrator::Reference,
+        }
+    }
+}
+
 /// Options shared by every command that reads a machine file.
 #[derive(Debug, Args, Clone)]
 pub struct MachineArgs {

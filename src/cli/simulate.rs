@@ -45,11 +45,8 @@ pub struct SimulateArgs {
     /// Pedestals (bearing housings) to record, by the paper's bearing number.
     #[arg(long = "pedestal")]
     pub pedestals: Vec<usize>,
-    /// Integrate a Craig-Bampton reduced model keeping the fixed-interface
-    /// modes below this frequency [Hz] (faster; see docs/performance.md for its
-    /// accuracy). Default: the full band model.
-    #[arg(long)]
-    pub reduce_hz: Option<f64>,
+    #[command(flatten)]
+    pub integration: super::IntegratorArgs,
     /// Newmark gamma (1/2: average acceleration).
     #[arg(long, default_value_t = 0.5)]
     pub gamma: f64,
@@ -76,6 +73,8 @@ pub struct SimulateOut {
     pub duration_s: f64,
     pub dt_s: f64,
     pub start: StartArg,
+    /// "fast" or "reference".
+    pub integrator: super::IntegratorArg,
     pub discard_s: f64,
     pub steps: usize,
     pub newton_iterations_per_step: f64,
@@ -116,6 +115,7 @@ pub fn run(a: &SimulateArgs) -> Result<(), CliError> {
         duration_s: a.duration_s,
         dt_s: a.dt_s,
         start: a.start,
+        integrator: a.integration.integrator,
         discard_s: a.discard_s,
         steps: resp.stats.steps,
         newton_iterations_per_step: resp.stats.newton_iterations as f64 / resp.stats.steps.max(1) as f64,
@@ -191,7 +191,7 @@ fn time_options(a: &SimulateArgs, rotor: &Rotor, speed: f64) -> Result<TimeOptio
         output_every: a.output_every.max(1),
         probes,
         pedestals,
-        reduction_cutoff_hz: a.reduce_hz,
+        integrator: a.integration.integrator(),
     })
 }
 

@@ -46,9 +46,8 @@ pub struct SweepArgs {
     /// Also vary these keys together with --param (e.g. both bearings' clearance).
     #[arg(long = "with")]
     pub with: Vec<String>,
-    /// Integrate a Craig-Bampton reduced model with modes below this frequency [Hz].
-    #[arg(long)]
-    pub reduce_hz: Option<f64>,
+    #[command(flatten)]
+    pub integration: super::IntegratorArgs,
     #[arg(long, default_value = "out/sweep")]
     pub out: PathBuf,
     #[arg(long)]
@@ -178,7 +177,7 @@ fn run_point(
         output_every: 1,
         probes: vec![node],
         pedestals: vec![],
-        reduction_cutoff_hz: a.reduce_hz,
+        integrator: a.integration.integrator(),
     };
     let resp = rotor.run_time_response(&opts)?;
     let s = summarize(&resp, a.discard_s, 3).remove(0);

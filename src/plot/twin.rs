@@ -23,7 +23,7 @@ fn render<DB: DrawingBackend>(
     root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(40);
     title.titled(
-        &format!("Twin features vs bearing clearance at {speed:.0} r/min (model, Craig-Bampton 2 kHz)"),
+        &format!("Twin features vs bearing clearance at {speed:.0} r/min (model, fast integrator)"),
         ("sans-serif", 22),
     )?;
     let panels = body.split_evenly((4, 2));

@@ -21,7 +21,10 @@
 /// it (the twin's map) are never reused across such a change.
 /// 2: one rotation sense for every term (issue 11); the die friction now
 /// opposes the die surface.
-pub const MODEL_REVISION: u32 = 2;
+/// 3: the twin's map and the default time response use the fast
+/// integrator (discrete modal coordinates, linearised Newton; issue 12),
+/// and the die table is filled lazily (same values).
+pub const MODEL_REVISION: u32 = 3;
 
 pub mod analysis;
 pub mod calibrate;

@@ -4,7 +4,9 @@
 //! parameters with their transforms, runs with their overrides, targets in
 //! SI units with their place in the model.
 
-use super::spec::{Axis, ParameterSpec, Prior, Quantity, RunSpec, Spec, StartSpec, TargetSpec, WhirlSpec};
+use super::spec::{
+    Axis, IntegratorSpec, ParameterSpec, Prior, Quantity, RunSpec, Spec, StartSpec, TargetSpec, WhirlSpec,
+};
 use super::transform::Transform;
 use crate::machine::{parse_str, Issue, Override};
 use crate::model::{NodeIndex, Rotor};
@@ -93,7 +95,8 @@ pub struct TimeSpec {
     pub discard_s: f64,
     pub start: StartSpec,
     pub ramp_s: f64,
-    pub reduce_hz: Option<f64>,
+    pub integrator: IntegratorSpec,
+    pub max_modes: Option<usize>,
     pub output_every: usize,
 }
 
@@ -437,7 +440,8 @@ fn check_run(
         discard_s: r.discard_s,
         start: r.start,
         ramp_s: r.ramp_s,
-        reduce_hz: r.reduce_hz,
+        integrator: r.integrator,
+        max_modes: r.max_modes,
         output_every: r.output_every,
     });
     if let Some(t) = &time {
@@ -482,11 +486,18 @@ fn check_time(t: &TimeSpec, key: &str, issues: &mut Vec<Issue>) {
             "set output_every = 1",
         ));
     }
-    if t.reduce_hz.is_some_and(|f| f.is_nan() || f <= 0.0) {
+    if t.max_modes == Some(0) {
         issues.push(issue(
-            format!("{key}.reduce_hz"),
-            "must be > 0",
-            "e.g. reduce_hz = 2000",
+            format!("{key}.max_modes"),
+            "must be at least 1",
+            "remove max_modes to keep every mode",
+        ));
+    }
+    if t.max_modes.is_some() && t.integrator == IntegratorSpec::Reference {
+        issues.push(issue(
+            format!("{key}.max_modes"),
+            "applies to the fast integrator only",
+            "remove max_modes, or set integrator = \"fast\"",
         ));
     }
     if t.ramp_s < 0.0 {

@@ -8,14 +8,14 @@
 //! the current parameters best (MAC), not the one at a fixed index.
 
 use super::check::{Place, Problem, Run, Target};
-use super::spec::{Axis, Quantity, StartSpec, WhirlSpec};
+use super::spec::{Axis, IntegratorSpec, Quantity, StartSpec, WhirlSpec};
 use super::CalibrateError;
 use crate::analysis::{amplitude_spectrum, stats, Window};
 use crate::machine::{parse_str, Override};
 use crate::model::{Rotor, DOF_X, DOF_Y};
 use crate::solve::modal::{ModalOptions, Mode, Whirl};
 use crate::solve::newmark::{NewmarkOptions, Start};
-use crate::solve::{response::first_index, TimeOptions, TimeResponse};
+use crate::solve::{response::first_index, Integrator, TimeOptions, TimeResponse};
 use nalgebra::Complex;
 use rayon::prelude::*;
 use std::path::Path;
@@ -223,7 +223,10 @@ impl Engine<'_> {
             output_every: t.output_every,
             probes,
             pedestals,
-            reduction_cutoff_hz: t.reduce_hz,
+            integrator: match t.integrator {
+                IntegratorSpec::Fast => Integrator::fast(t.max_modes),
+                IntegratorSpec::Reference => Integrator::Reference,
+            },
         })
     }
 }

@@ -69,6 +69,14 @@ impl Default for SolverSpec {
 /// Where a time response starts.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
+pub enum IntegratorSpec {
+    #[default]
+    Fast,
+    Reference,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum StartSpec {
     #[default]
     Equilibrium,
@@ -93,8 +101,12 @@ pub struct RunSpec {
     /// Ramp of the die load when starting from rest [s].
     #[serde(default)]
     pub ramp_s: f64,
-    /// Craig-Bampton reduction with modes below this frequency [Hz].
-    pub reduce_hz: Option<f64>,
+    /// The time integrator: "fast" (default; discrete modal coordinates
+    /// with a linearised Newton step) or "reference" (the full band model).
+    #[serde(default)]
+    pub integrator: IntegratorSpec,
+    /// Fast integrator: keep at most this many modes (default: all).
+    pub max_modes: Option<usize>,
     /// Record every k-th step.
     #[serde(default = "one")]
     pub output_every: usize,
@@ -125,7 +137,8 @@ impl Default for RunSpec {
             discard_s: 0.0,
             start: StartSpec::Equilibrium,
             ramp_s: 0.0,
-            reduce_hz: None,
+            integrator: IntegratorSpec::Fast,
+            max_modes: None,
             output_every: 1,
             modes: 12,
             set: vec![],

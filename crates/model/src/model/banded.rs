@@ -120,6 +120,16 @@ impl BandMatrix {
     }
 
     /// `self += a * other` for matrices of the same shape and band.
+    /// Feeds the matrix (shape and every stored value, bit for bit) into a
+    /// hasher: a cache key for what is derived from it.
+    pub fn hash_into(&self, h: &mut impl std::hash::Hasher) {
+        use std::hash::Hash;
+        (self.n, self.kl, self.ku).hash(h);
+        for v in &self.ab {
+            v.to_bits().hash(h);
+        }
+    }
+
     pub fn axpy(&mut self, a: f64, other: &BandMatrix) {
         assert_eq!((self.n, self.kl, self.ku), (other.n, other.kl, other.ku));
         for (s, o) in self.ab.iter_mut().zip(&other.ab) {

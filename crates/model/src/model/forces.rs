@@ -334,3 +334,90 @@ impl NonlinearForces for RotorForces<'_> {
         }
     }
 }
+
+/// One two-component block of the nonlinear forces in *pair coordinates*
+/// (see [`PairForces`]): the force `f`, `K = -df/dp` and `C = -df/dp'`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PairForce {
+    pub f: [f64; 2],
+    pub k: [[f64; 2]; 2],
+    pub c: [[f64; 2]; 2],
+}
+
+/// Where a pair's two coordinates sit among the nonlinear DOFs: `p = u[plus]
+/// - u[minus]` (or `u[plus]` when there is no `minus`), component by component.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PairDofs {
+    pub plus: [usize; 2],
+    pub minus: Option<[usize; 2]>,
+}
+
+/// Nonlinear forces that depend on the DOFs only through 2-component pairs:
+/// a bearing's Hertz force on the ring-to-pedestal displacement (acting +f on
+/// the shaft, -f on the pedestal), the gear mesh and the die on their node's
+/// (x, y). The fast integrator condenses its Newton onto these coordinates,
+/// whose tangent is block diagonal with 2 x 2 blocks (8 unknowns for the
+/// bundled machine instead of 12).
+pub trait PairForces: NonlinearForces {
+    /// The pairs, by position in [`NonlinearForces::dofs`].
+    fn pairs(&self) -> Vec<PairDofs>;
+    /// Forces and tangents at the pair coordinates `p` with rates `pv`
+    /// (2 entries per pair), at time `t` of the step from `t_prev`.
+    fn eval_pairs(&self, t: f64, t_prev: f64, p: &[f64], pv: &[f64], out: &mut [PairForce]);
+}
+
+impl PairForces for RotorForces<'_> {
+    fn pairs(&self) -> Vec<PairDofs> {
+        self.parts
+            .iter()
+            .map(|(off, part)| PairDofs {
+                plus: [*off, off + 1],
+                minus: matches!(part, NonlinearPart::Contact(_)).then_some([off + 2, off + 3]),
+            })
+            .collect()
+    }
+
+    #[inline]
+    fn eval_pairs(&self, t: f64, t_prev: f64, p: &[f64], pv: &[f64], out: &mut [PairForce]) {
+        let omega = self.omega;
+        for (k, ((_, part), o)) in self.parts.iter().zip(out.iter_mut()).enumerate() {
+            let (x, y) = (p[2 * k], p[2 * k + 1]);
+            *o = match part {
+                NonlinearPart::Contact(b) => {
+                    let cf = b.contact.force(x, y, b.cage_angle(omega, t));
+                    let kk = [[cf.kxx, cf.kxy], [cf.kxy, cf.kyy]];
+                    PairForce {
+                        f: [cf.fx, cf.fy],
+                        k: kk,
+                        c: [[0.0; 2]; 2],
+                    }
+                }
+                NonlinearPart::Mesh(g) => {
+                    let lambda = GearMesh::friction_sign_average(g.phase(omega, t_prev), g.phase(omega, t));
+                    let mf = g.force(x, y, pv[2 * k], pv[2 * k + 1], t, omega, lambda, true);
+                    PairForce {
+                        f: [mf.fx, mf.fy],
+                        k: mf.k,
+                        c: mf.c,
+                    }
+                }
+                NonlinearPart::Extrusion(ex) => {
+                    let d = ex.die;
+                    let scale = self.ramp(t);
+                    let df = d.force_with(x, y, |e| {
+                        ex.table
+                            .as_ref()
+                            .and_then(|tb| tb.get(e))
+                            .unwrap_or_else(|| d.local_force(e))
+                    });
+                    let s = |m: [[f64; 2]; 2]| m.map(|r| r.map(|v| v * scale));
+                    PairForce {
+                        f: [scale * df.fx, scale * df.fy],
+                        k: s(df.k),
+                        c: [[0.0; 2]; 2],
+                    }
+                }
+            };
+        }
+    }
+}

@@ -19,7 +19,10 @@ pub use bearing::{Bearing, ContactForce, HertzContact};
 pub use die::{Die, DieForce};
 pub use disk::Disk;
 pub use element::{LinearElement, LinearPart};
-pub use forces::{ForceState, NoForces, NonlinearElement, NonlinearForces, NonlinearPart, RotorForces};
+pub use forces::{
+    ForceState, NoForces, NonlinearElement, NonlinearForces, NonlinearPart, PairDofs, PairForce, PairForces,
+    RotorForces,
+};
 pub use gear::{GearMesh, MeshForce};
 pub use shaft::ShaftElement;
 

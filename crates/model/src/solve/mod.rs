@@ -3,9 +3,9 @@
 //! Pure code: values in, results out.
 
 pub mod campbell;
+pub mod fast;
 pub mod modal;
 pub mod newmark;
-pub mod reduced;
 pub mod response;
 pub mod statics;
 
@@ -147,9 +147,44 @@ pub struct TimeOptions {
     pub probes: Vec<NodeIndex>,
     /// Pedestals to record, by 0-based bearing index (series support model only).
     pub pedestals: Vec<usize>,
-    /// Craig-Bampton reduction of the linear part with fixed-interface modes up
-    /// to this frequency [Hz]; None integrates the full band model.
-    pub reduction_cutoff_hz: Option<f64>,
+    /// Which integrator: the fast one (default) or the full band reference.
+    pub integrator: Integrator,
+}
+
+/// The time integrator of a time response.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Integrator {
+    /// The full band model, Newton converged to `NewmarkOptions`' tolerances
+    /// (1e-13 m): the reference the tests compare against.
+    Reference,
+    /// The same Newmark recurrence in discrete modal coordinates with a
+    /// linearised condensed Newton (`fast::FastNewmark`); its accuracy
+    /// against the reference is measured in docs/performance.md.
+    Fast(fast::FastOptions),
+}
+
+impl Default for Integrator {
+    fn default() -> Self {
+        Integrator::Fast(fast::FastOptions::default())
+    }
+}
+
+impl Integrator {
+    /// The fast integrator keeping at most `max_modes` modes (None: all).
+    pub fn fast(max_modes: Option<usize>) -> Integrator {
+        Integrator::Fast(fast::FastOptions {
+            max_modes,
+            ..fast::FastOptions::default()
+        })
+    }
+
+    /// Its name as the CLI and the reports spell it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Integrator::Reference => "reference",
+            Integrator::Fast(_) => "fast",
+        }
+    }
 }
 
 /// Recorded displacement and acceleration of one node.
@@ -230,8 +265,8 @@ impl Rotor {
                 ay_m_per_s2: Vec::with_capacity(cap),
             })
             .collect();
-        if let Some(cutoff) = o.reduction_cutoff_hz {
-            return self.run_reduced(o, cutoff, &mats, d, load, u0, idx, probes, steps, every);
+        if let Integrator::Fast(fo) = o.integrator {
+            return self.run_fast(o, fo, &mats, d, load, u0, idx, probes, steps, every);
         }
         let mut t_s = Vec::with_capacity(cap);
         let mut record = |s: &newmark::State, t_s: &mut Vec<f64>| {
@@ -260,10 +295,10 @@ impl Rotor {
 
 impl Rotor {
     #[allow(clippy::too_many_arguments)]
-    fn run_reduced(
+    fn run_fast(
         &self,
         o: &TimeOptions,
-        cutoff_hz: f64,
+        fo: fast::FastOptions,
         mats: &Matrices,
         d: crate::model::BandMatrix,
         load: Vec<f64>,
@@ -273,40 +308,32 @@ impl Rotor {
         steps: usize,
         every: usize,
     ) -> Result<TimeResponse, SolveError> {
-        use newmark::NonlinearForces;
         let forces = o.rotor_forces(self);
-        let boundary = forces.dofs().to_vec();
-        let red = reduced::craig_bampton(&mats.m, &d, &mats.k, &load, &boundary, cutoff_hz)?;
+        let outs: Vec<usize> = idx.iter().flat_map(|&(ix, iy)| [ix, iy]).collect();
+        let mut nm = fast::FastNewmark::new(&mats.m, &d, &mats.k, &load, &u0, forces, o.newmark, fo, &outs)?;
         let n = self.dofs.n();
-        let mut nm = reduced::ReducedNewmark::new(red, forces, o.newmark, n)?;
-        let q0 = nm.project(&u0);
-        let r = q0.len();
-        let mut s = nm.initial_state(0.0, q0, vec![0.0; r])?;
-        // Rows of T for the recorded DOFs.
-        let rows: Vec<(Vec<f64>, Vec<f64>)> = idx
-            .iter()
-            .map(|&(ix, iy)| {
-                let t = &nm.reduced().t;
-                (
-                    t.row(ix).iter().copied().collect(),
-                    t.row(iy).iter().copied().collect(),
-                )
-            })
-            .collect();
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let mut s = nm.initial_state(0.0, &u0, &vec![0.0; n])?;
         let mut t_s = Vec::with_capacity(steps / every + 1);
-        let mut record = |s: &reduced::ReducedState, t_s: &mut Vec<f64>| {
+        let mut record = |nm: &fast::FastNewmark<_>, s: &fast::FastState, t_s: &mut Vec<f64>| {
             t_s.push(s.t);
-            for (p, (rx, ry)) in probes.iter_mut().zip(&rows) {
-                p.x_m.push(dot(rx, &s.q));
-                p.y_m.push(dot(ry, &s.q));
-                p.vx_m_per_s.push(dot(rx, &s.v));
-                p.vy_m_per_s.push(dot(ry, &s.v));
-                p.ax_m_per_s2.push(dot(rx, &s.a));
-                p.ay_m_per_s2.push(dot(ry, &s.a));
+            for (k, p) in probes.iter_mut().enumerate() {
+                let [x, vx, ax] = nm.output(2 * k, s);
+                let [y, vy, ay] = nm.output(2 * k + 1, s);
+                p.x_m.push(x);
+                p.y_m.push(y);
+                p.vx_m_per_s.push(vx);
+                p.vy_m_per_s.push(vy);
+                p.ax_m_per_s2.push(ax);
+                p.ay_m_per_s2.push(ay);
             }
         };
-        drive(&mut s, steps, every, |s| nm.step(s), |s| record(s, &mut t_s))?;
+        record(&nm, &s, &mut t_s);
+        for k in 1..=steps {
+            nm.step(&mut s)?;
+            if k % every == 0 {
+                record(&nm, &s, &mut t_s);
+            }
+        }
         Ok(o.response(t_s, every, probes, nm.stats))
     }
 }

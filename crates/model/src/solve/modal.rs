@@ -518,9 +518,11 @@ fn companion_eigenvalues(
     })
 }
 
-/// Parlett-Reinsch balancing by powers of two (eigenvalues unchanged).
-fn balance(a: &mut DMatrix<f64>) {
+/// Parlett-Reinsch balancing by powers of two (eigenvalues unchanged):
+/// `a <- D^-1 a D`; returns the diagonal of D.
+pub(crate) fn balance(a: &mut DMatrix<f64>) -> Vec<f64> {
     let n = a.nrows();
+    let mut d = vec![1.0; n];
     let radix = 2.0f64;
     let mut done = false;
     let mut sweeps = 0;
@@ -560,7 +562,9 @@ fn balance(a: &mut DMatrix<f64>) {
                 for j in 0..n {
                     a[(j, i)] *= f;
                 }
+                d[i] *= f;
             }
         }
     }
+    d
 }

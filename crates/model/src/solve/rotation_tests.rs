@@ -105,7 +105,7 @@ fn mirrored_cw_machine_should_have_the_mirrored_time_response() {
             NodeIndex::from_paper(6).unwrap(),
         ],
         pedestals: vec![0, 1],
-        ..super::tests::from_equilibrium(0.05, None)
+        ..super::tests::from_equilibrium(0.05, super::Integrator::Reference)
     };
     let (a, b) = (
         ccw.run_time_response(&o).unwrap(),

@@ -308,9 +308,9 @@ fn static_x19(r: &crate::model::Rotor) -> f64 {
 }
 
 /// `duration_s` at 300 r/min and dt = 1e-4 s from the loaded equilibrium,
-/// recording nodes 19 and 2 and the pedestal of bearing 1 (reduced to
-/// `cut` Hz when given).
-pub(super) fn from_equilibrium(duration_s: f64, cut: Option<f64>) -> super::TimeOptions {
+/// recording nodes 19 and 2 and the pedestal of bearing 1, with the given
+/// integrator.
+pub(super) fn from_equilibrium(duration_s: f64, integrator: super::Integrator) -> super::TimeOptions {
     use super::newmark::{NewmarkOptions, Start};
     super::TimeOptions {
         speed_rpm: 300.0,
@@ -327,7 +327,7 @@ pub(super) fn from_equilibrium(duration_s: f64, cut: Option<f64>) -> super::Time
             NodeIndex::from_paper(2).unwrap(),
         ],
         pedestals: vec![0],
-        reduction_cutoff_hz: cut,
+        integrator,
     }
 }
 
@@ -338,7 +338,9 @@ pub(super) fn from_equilibrium(duration_s: f64, cut: Option<f64>) -> super::Time
 fn full_model_should_run_from_equilibrium_and_vibrate_about_it() {
     let r = szlh420(&[]);
     let x_eq = static_x19(&r);
-    let res = r.run_time_response(&from_equilibrium(0.2, None)).unwrap();
+    let res = r
+        .run_time_response(&from_equilibrium(0.2, super::Integrator::Reference))
+        .unwrap();
     assert_eq!(res.t_s.len(), 2001);
     let x = &res.probes[0].x_m;
     let dev = x.iter().fold(0.0f64, |a, v| a.max((v - x_eq).abs()));
@@ -379,59 +381,44 @@ fn die_friction_should_destabilise_a_mode_that_process_damping_restores() {
     assert!(damped.min_damping_ratio > 0.002);
 }
 
-/// The Craig-Bampton reduction against the full band model, 0.5 s of the
-/// full nonlinear model from its equilibrium. Printed: the modes kept, the
-/// largest displacement difference relative to the vibration's peak-to-peak,
-/// and the node-2 spectral peaks of both.
+/// The fast integrator against the reference, 1 s of the full nonlinear
+/// model from its equilibrium, nodes 19 and 2 and the housing of bearing 1.
+/// With every mode and Newton converged as tightly as the reference's
+/// (1e-13 m) it is the same recurrence in other coordinates: it must agree
+/// to rounding, amplified by the conditioning of the eigenvector matrix of
+/// the 176 states (seen: 5e-6 to 2e-4 of the vibration's peak-to-peak,
+/// depending on the rounding of the eigensolver's input). Bound: 1e-3 of the
+/// peak-to-peak in displacement and acceleration, with the tight and with
+/// the default linearised step (1e-8 m), which adds nothing visible. The
+/// test fails if the recurrence is wrong: a sign error in the input map,
+/// or the load entering once instead of twice, gives errors of order 1.
 #[test]
-fn reduced_model_should_track_the_full_model() {
-    use crate::analysis::{amplitude_spectrum, Window};
+fn the_fast_integrator_should_reproduce_the_reference() {
     let r = szlh420(&[]);
-    let mk = |cut: Option<f64>| from_equilibrium(1.0, cut);
-    let full = r.run_time_response(&mk(None)).unwrap();
-    let peaks = |x: &[f64]| amplitude_spectrum(&x[2000..], 1e4, Window::Hann).peaks(4, 1e-3);
-    for cut in [2000.0, 5000.0, 20000.0] {
-        let red = r.run_time_response(&mk(Some(cut))).unwrap();
+    let mk = |i| from_equilibrium(1.0, i);
+    let full = r.run_time_response(&mk(super::Integrator::Reference)).unwrap();
+    let tight = super::Integrator::Fast(super::fast::FastOptions {
+        tol_increment_m: 1e-13,
+        ..Default::default()
+    });
+    for (integrator, bound_u, bound_a) in [(tight, 1e-3, 1e-3), (super::Integrator::default(), 1e-3, 1e-3)] {
+        let fast = r.run_time_response(&mk(integrator)).unwrap();
+        assert_eq!(fast.t_s.len(), full.t_s.len());
         for (pi, name) in [(0, "node 19"), (1, "node 2"), (2, "pedestal 1")] {
-            let (a, b) = (&full.probes[pi].y_m, &red.probes[pi].y_m);
-            let pp = crate::analysis::stats(a).peak_to_peak;
-            let diff = a.iter().zip(b).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
-            let (aa, ab) = (&full.probes[pi].ay_m_per_s2, &red.probes[pi].ay_m_per_s2);
-            let ppa = crate::analysis::stats(&aa[2000..]).peak_to_peak;
-            let diffa = aa[2000..]
-                .iter()
-                .zip(&ab[2000..])
-                .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
-            println!(
-                "cut {cut} Hz {name}: y diff {:.3e} of p-p {:.3e} ({:.2} %), accel diff {:.2} % of p-p",
-                diff,
-                pp,
-                100.0 * diff / pp,
-                100.0 * diffa / ppa
-            );
-            // Tolerances: the displacement within 1 % of the vibration with modes to
-            // 2 kHz, and near-exact (0.1 %, 1 % in acceleration) with modes to 20 kHz.
-            assert!(diff < 0.01 * pp, "{cut} {name}");
-            if cut >= 20000.0 {
-                assert!(diff < 1e-3 * pp && diffa < 0.01 * ppa, "{cut} {name}");
-            }
+            let worst = |a: &[f64], b: &[f64]| {
+                let pp = crate::analysis::stats(a).peak_to_peak;
+                a.iter().zip(b).fold(0.0f64, |m, (p, q)| m.max((p - q).abs())) / pp
+            };
+            let (pf, pr) = (&fast.probes[pi], &full.probes[pi]);
+            let du = worst(&pr.x_m, &pf.x_m).max(worst(&pr.y_m, &pf.y_m));
+            let da = worst(&pr.ax_m_per_s2, &pf.ax_m_per_s2).max(worst(&pr.ay_m_per_s2, &pf.ay_m_per_s2));
+            println!("{integrator:?} {name}: displacement {du:.2e}, acceleration {da:.2e} of p-p");
+            assert!(du < bound_u && da < bound_a, "{name}: {du:e} / {da:e}");
         }
-        // The housing spectrum's lines within 1 % in frequency and amplitude.
-        for (a, b) in peaks(&full.probes[1].y_m)
-            .iter()
-            .zip(peaks(&red.probes[1].y_m).iter())
-        {
-            assert!(
-                (a.frequency_hz / b.frequency_hz - 1.0).abs() < 0.01
-                    && (a.amplitude / b.amplitude - 1.0).abs() < 0.01
-            );
-        }
-        for (name, res) in [("full", &full), ("red ", &red)] {
-            let p: Vec<_> = peaks(&res.probes[1].y_m)
-                .iter()
-                .map(|p| (p.frequency_hz, p.amplitude))
-                .collect();
-            println!("  {name} node 2 y peaks {p:?}");
-        }
+        println!(
+            "Newton iterations a step: fast {:.3}, reference {:.3}",
+            fast.stats.newton_iterations as f64 / fast.stats.steps as f64,
+            full.stats.newton_iterations as f64 / full.stats.steps as f64
+        );
     }
 }

@@ -8,10 +8,13 @@
 //! `start + k * capture_interval_s`, of `capture_samples` samples, cut into
 //! blocks. Time is compressed: each capture stands for
 //! `plant_hours_per_capture` of plant operation (stated in the metadata).
-//! Every capture is a full nonlinear Newmark run of the unreduced model at
-//! its own parameters and speed (the twin's map uses the Craig-Bampton
-//! reduced model, so the estimator is not fitted to the very model that
-//! made the data).
+//! Every capture is a full nonlinear Newmark run of the reference integrator
+//! (the full band model) at its own parameters and speed. The twin's map
+//! runs the fast integrator, which is the same recurrence in modal
+//! coordinates (within 2e-4 of the vibration, docs/model.md): the two no
+//! longer differ by an approximation, so these sessions test the twin on
+//! its own model. Data from a plant that is not the model is the
+//! commissioning issue's `[plant]` table.
 
 use crate::twin::model::{sensor_accel, Params, Probe, RunSpec};
 use rayon::prelude::*;
@@ -444,7 +447,7 @@ fn simulate(
         samples: ss.capture_samples,
         settle_s: ss.settle_s,
         oversample: 4,
-        reduction_cutoff_hz: None,
+        fast_integrator: false,
     };
     let probe = Probe {
         node: sc.sensor.node,

@@ -21,7 +21,8 @@ pub struct MapSpec {
     pub samples: usize,
     pub settle_s: f64,
     pub oversample: usize,
-    pub reduction_cutoff_hz: Option<f64>,
+    /// Run the fast integrator (true) or the reference.
+    pub fast_integrator: bool,
     pub node: usize,
     pub pedestal: bool,
 }
@@ -48,7 +49,7 @@ impl MapSpec {
             samples: 4096,
             settle_s: 0.6,
             oversample: 4,
-            reduction_cutoff_hz: Some(2000.0),
+            fast_integrator: true,
             node,
             pedestal,
         }
@@ -253,7 +254,7 @@ impl SensitivityMap {
             samples: 2 * spec.samples,
             settle_s: spec.settle_s,
             oversample: spec.oversample,
-            reduction_cutoff_hz: spec.reduction_cutoff_hz,
+            fast_integrator: spec.fast_integrator,
         };
         let probe = Probe {
             node: spec.node,

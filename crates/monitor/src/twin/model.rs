@@ -43,8 +43,8 @@ pub struct RunSpec {
     /// Internal steps per output sample (the anti-alias filter works at
     /// `oversample * fs_hz`).
     pub oversample: usize,
-    /// Craig-Bampton reduction cut-off [Hz] (None: the full band model).
-    pub reduction_cutoff_hz: Option<f64>,
+    /// Run the fast integrator (true) or the reference (the full band model).
+    pub fast_integrator: bool,
 }
 
 /// The machine file with the parameters applied.
@@ -146,7 +146,11 @@ pub fn sensor_accel(
         output_every: 1,
         probes: if pedestal.is_some() { vec![] } else { vec![node] },
         pedestals: pedestal.into_iter().collect(),
-        reduction_cutoff_hz: spec.reduction_cutoff_hz,
+        integrator: if spec.fast_integrator {
+            rotortwin_model::solve::Integrator::default()
+        } else {
+            rotortwin_model::solve::Integrator::Reference
+        },
     };
     let r = rotor.run_time_response(&o)?;
     let s = r.probes.first().ok_or_else(|| SolveError::Numerical {
@@ -188,16 +192,15 @@ mod tests {
         assert!((gain(0.0) - 1.0).abs() < 1e-12);
     }
 
-    /// The map runs the Craig-Bampton model (modes to 2 kHz); the synthetic
-    /// sessions run the full band model, so that test data and the map never
+    /// The map runs the fast integrator; the synthetic sessions run the
+    /// reference (the full band model), so that test data and the map never
     /// come from the same approximation. Both must agree on what the twin
     /// reads at the housing of bearing 1, nominal state, 300 r/min, one
-    /// 4096-sample window: the mesh lines within 1 % (the reduction's error
-    /// on the housing's lines is 0.1 %, docs/model.md), the support-mode
+    /// 4096-sample window: the mesh lines within 1 %, the support-mode
     /// peak within one bin (0.625 Hz), the support band and the 10-1000 Hz
     /// RMS within 3 % (the feature floor is 5 %, docs/twin.md).
     #[test]
-    fn the_reduced_and_full_models_should_agree_on_the_twins_features() {
+    fn the_fast_and_reference_integrators_should_agree_on_the_twins_features() {
         use crate::twin::features::{features, Feature};
         let f = rotortwin_model::machine::bundled(&[]).unwrap();
         let probe = Probe {
@@ -209,14 +212,14 @@ mod tests {
             samples: 4096,
             settle_s: 0.6,
             oversample: 4,
-            reduction_cutoff_hz: cut,
+            fast_integrator: cut,
         };
         let lines = crate::twin::map::lines_at(&f, 2, 300.0);
         let run = |cut| {
             let (x, y) = sensor_accel(&f, nominal(&f), 300.0, probe, &spec(cut)).unwrap();
             features(&x, &y, 2560.0, lines)
         };
-        let (full, red) = (run(None), run(Some(2000.0)));
+        let (full, red) = (run(false), run(true));
         for feat in Feature::ALL {
             let (a, b) = (full.value(feat), red.value(feat));
             println!(

@@ -1,0 +1,178 @@
+//! The fast integrator's inner kernels: the pass over the packed modes, the
+//! small dense solve of the condensed Newton, and a dot product.
+
+use super::{FastState, MAX_PAIR_COORDS};
+
+/// Modes a block of the packed layout (the SIMD width the kernel is written for).
+pub const LANES: usize = 4;
+
+/// One pass over the packed modes with `N` pair coordinates (monomorphised
+/// so the inner loops unroll, and written lane-wise so they vectorise):
+/// `q = w (f - f_ref)`, `y = z + q`, `z' = rho y + q + 2 g_F`, and
+/// `Re(C z')` for the next predictor. Returns false on a non-finite state.
+#[inline]
+pub(super) fn advance<const N: usize>(
+    packed: &[f64],
+    s: &mut FastState,
+    ft: &[f64; MAX_PAIR_COORDS],
+) -> bool {
+    const L: usize = LANES;
+    let blk = (4 * N + 4) * L;
+    let mut cz = [[0.0; L]; N];
+    let mut finite = true;
+    let states =
+        s.zr.chunks_exact_mut(L)
+            .zip(s.zi.chunks_exact_mut(L))
+            .zip(s.yr.chunks_exact_mut(L).zip(s.yi.chunks_exact_mut(L)));
+    for (m, ((zr, zi), (yr, yi))) in packed.chunks_exact(blk).zip(states) {
+        let row = |r: usize| -> &[f64; L] { m[r * L..(r + 1) * L].try_into().expect("block row") };
+        let (mut qr, mut qi) = ([0.0; L], [0.0; L]);
+        for c in 0..N {
+            let (wr, wi) = (row(c), row(N + c));
+            for l in 0..L {
+                qr[l] += wr[l] * ft[c];
+                qi[l] += wi[l] * ft[c];
+            }
+        }
+        let (rr, ri, gr, gi) = (row(4 * N), row(4 * N + 1), row(4 * N + 2), row(4 * N + 3));
+        let (mut nzr, mut nzi) = ([0.0; L], [0.0; L]);
+        for l in 0..L {
+            let (a, b) = (zr[l] + qr[l], zi[l] + qi[l]);
+            yr[l] = a;
+            yi[l] = b;
+            nzr[l] = rr[l] * a - ri[l] * b + qr[l] + gr[l];
+            nzi[l] = rr[l] * b + ri[l] * a + qi[l] + gi[l];
+            zr[l] = nzr[l];
+            zi[l] = nzi[l];
+        }
+        for c in 0..N {
+            let (cr, ci) = (row(2 * N + c), row(3 * N + c));
+            for l in 0..L {
+                cz[c][l] += cr[l] * nzr[l] - ci[l] * nzi[l];
+            }
+        }
+        finite &= nzr.iter().chain(&nzi).all(|v| v.is_finite());
+    }
+    s.cz = [0.0; MAX_PAIR_COORDS];
+    for c in 0..N {
+        s.cz[c] = (cz[c][0] + cz[c][1]) + (cz[c][2] + cz[c][3]);
+    }
+    finite
+}
+
+/// Dot product with four accumulators (lets the compiler vectorise).
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ar, br) = (ac.remainder(), bc.remainder());
+    for (x, y) in ac.zip(bc) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ar.iter().zip(br) {
+        s += x * y;
+    }
+    s
+}
+
+/// Gaussian elimination with partial pivoting on a row-major n x n matrix in
+/// a fixed-size buffer (n <= MAX_PAIR_COORDS); false if singular.
+#[inline]
+pub(super) fn lu_solve(
+    a: &mut [f64; MAX_PAIR_COORDS * MAX_PAIR_COORDS],
+    b: &mut [f64; MAX_PAIR_COORDS],
+    n: usize,
+) -> bool {
+    let n = n.min(MAX_PAIR_COORDS);
+    for k in 0..n {
+        let mut p = k;
+        let mut best = a[k * n + k].abs();
+        for r in k + 1..n {
+            let v = a[r * n + k].abs();
+            if v > best {
+                best = v;
+                p = r;
+            }
+        }
+        if best == 0.0 || !best.is_finite() {
+            return false;
+        }
+        if p != k {
+            for c in 0..n {
+                a.swap(k * n + c, p * n + c);
+            }
+            b.swap(k, p);
+        }
+        let inv = 1.0 / a[k * n + k];
+        for r in k + 1..n {
+            let f = a[r * n + k] * inv;
+            if f != 0.0 {
+                for c in k + 1..n {
+                    a[r * n + c] -= f * a[k * n + c];
+                }
+                b[r] -= f * b[k];
+            }
+        }
+    }
+    for k in (0..n).rev() {
+        let mut acc = b[k];
+        for c in k + 1..n {
+            acc -= a[k * n + c] * b[c];
+        }
+        b[k] = acc / a[k * n + k];
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+
+    #[test]
+    fn the_small_solver_matches_nalgebra_on_a_random_system() {
+        let n = 8;
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let m = DMatrix::from_fn(n, n, |i, j| rnd() + if i == j { 0.1 } else { 0.0 });
+        let b = DVector::from_fn(n, |_, _| rnd());
+        let x_ref = m.clone().lu().solve(&b).unwrap();
+        let mut a = [0.0; MAX_PAIR_COORDS * MAX_PAIR_COORDS];
+        let mut x = [0.0; MAX_PAIR_COORDS];
+        for i in 0..n {
+            x[i] = b[i];
+            for j in 0..n {
+                a[i * n + j] = m[(i, j)];
+            }
+        }
+        assert!(lu_solve(&mut a, &mut x, n));
+        for i in 0..n {
+            assert!(
+                (x[i] - x_ref[i]).abs() < 1e-12 * x_ref.amax(),
+                "{i}: {} vs {}",
+                x[i],
+                x_ref[i]
+            );
+        }
+    }
+
+    #[test]
+    fn the_dot_product_handles_every_remainder() {
+        for n in 0..11 {
+            let a: Vec<f64> = (0..n).map(|i| i as f64 + 1.0).collect();
+            let b: Vec<f64> = (0..n).map(|i| 2.0 * i as f64 - 3.0).collect();
+            let want: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert_eq!(dot(&a, &b), want, "n = {n}");
+        }
+    }
+}
