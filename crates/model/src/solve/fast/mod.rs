@@ -39,7 +39,7 @@
 //!   against the reference in `crates/model/tests/fast_integrator.rs` and
 //!   docs/performance.md.
 
-use super::newmark::{ForceState, NewmarkOptions, Stats};
+use super::newmark::{NewmarkOptions, Stats};
 use super::SolveError;
 use crate::model::{BandMatrix, PairDofs, PairForce, PairForces};
 use nalgebra::{Complex, DVector};
@@ -254,7 +254,6 @@ impl<F: PairForces> FastNewmark<F> {
             f[2 * kk] = pf.f[0];
             f[2 * kk + 1] = pf.f[1];
         }
-        let _ = ForceState { t, t_prev: t, u, v };
         let padded = kn.div_ceil(LANES) * LANES;
         let (mut yr, mut yi) = (yr, yi);
         yr.resize(padded, 0.0);
