@@ -179,6 +179,66 @@ mod tests {
         }
     }
 
+    /// The ball loop (angles by rotation from the cage angle) against a sum
+    /// over every ball with its own sin/cos (the definition, Eq 5), at 2000 random displacements (inside
+    /// and outside the clearance, every direction) and cage angles, for
+    /// 19 and 25 balls: force within 1e-12 of its scale, tangent within 1e-7.
+    #[test]
+    fn the_rotated_ball_angles_should_give_the_sum_over_every_ball() {
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for balls in [19, 25] {
+            let h = table2(balls);
+            for _ in 0..1000 {
+                let r = 60e-6 * rnd();
+                let th = 2.0 * std::f64::consts::PI * (rnd() - 0.5) * 3.0;
+                let cage = 20.0 * (rnd() - 0.5);
+                let (dx, dy) = (r * th.cos(), r * th.sin());
+                let f = h.force(dx, dy, cage);
+                let (mut fx, mut fy, mut kxx, mut kxy, mut kyy, mut loaded) = (0.0, 0.0, 0.0, 0.0, 0.0, 0);
+                for j in 0..balls {
+                    let a = cage + 2.0 * std::f64::consts::PI * j as f64 / balls as f64;
+                    let d = dx * a.cos() + dy * a.sin() - h.clearance_m;
+                    if d > 0.0 {
+                        let fj = h.contact_stiffness * d.powf(1.5);
+                        let kj = 1.5 * h.contact_stiffness * d.sqrt();
+                        fx -= fj * a.cos();
+                        fy -= fj * a.sin();
+                        kxx += kj * a.cos() * a.cos();
+                        kxy += kj * a.cos() * a.sin();
+                        kyy += kj * a.sin() * a.sin();
+                        loaded += 1;
+                    }
+                }
+                let fs = fx.hypot(fy).max(1.0);
+                let ks = kxx.abs().max(kyy.abs()).max(1.0);
+                assert!(
+                    (f.fx - fx).abs() < 1e-12 * fs && (f.fy - fy).abs() < 1e-12 * fs,
+                    "{balls} {r} {th} {cage}"
+                );
+                // The tangent 1.5 C_b delta^1/2 has an infinite slope at first contact:
+                // a rounding of 1e-21 m in delta there moves it by C_b 3e-11 = 0.4 N/m,
+                // hence 1e-7 of the scale (about 1e8 N/m) for the tangent.
+                assert!(
+                    (f.kxx - kxx).abs() < 1e-7 * ks
+                        && (f.kxy - kxy).abs() < 1e-7 * ks
+                        && (f.kyy - kyy).abs() < 1e-7 * ks
+                );
+                // A ball at the edge of contact carries ~0 force either way; the counts may differ only there.
+                assert!(
+                    (f.loaded_balls as i64 - loaded).abs() <= 1,
+                    "{balls}: {} vs {loaded}",
+                    f.loaded_balls
+                );
+            }
+        }
+    }
+
     /// Interpretation note, reference figures: 8.19e3 N (19 balls) and
     /// 1.08e4 N (25 balls) at 50 um, clearance 10 um; tolerance 1 %.
     /// Hand check for 19 balls: sum over the 9 loaded balls of

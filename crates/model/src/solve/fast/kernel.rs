@@ -3,6 +3,105 @@
 
 use super::{FastState, MAX_PAIR_COORDS};
 
+/// The mode pass on the CPU at hand: AVX2 and FMA intrinsics when `simd`
+/// is true ([`has_avx2_fma`]), else the portable code. The two differ only
+/// in rounding (FMA rounds once where the portable code rounds twice).
+#[inline]
+pub(super) fn advance<const N: usize>(
+    packed: &[f64],
+    s: &mut FastState,
+    ft: &[f64; MAX_PAIR_COORDS],
+    simd: bool,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is true only when the running CPU reports AVX2 and
+        // FMA (`has_avx2_fma`), which is all `advance_avx2` requires.
+        return unsafe { advance_avx2::<N>(packed, s, ft) };
+    }
+    let _ = simd;
+    advance_portable::<N>(packed, s, ft)
+}
+
+/// Whether the running CPU has AVX2 and FMA (checked once per integrator).
+pub(super) fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`advance_portable`] with AVX2/FMA intrinsics, one block of four modes a
+/// register.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn advance_avx2<const N: usize>(
+    packed: &[f64],
+    s: &mut FastState,
+    ft: &[f64; MAX_PAIR_COORDS],
+) -> bool {
+    use std::arch::x86_64::*;
+    const L: usize = LANES;
+    let blk = (4 * N + 4) * L;
+    let nblocks = packed.len() / blk;
+    assert!(
+        s.zr.len() >= nblocks * L
+            && s.zi.len() >= nblocks * L
+            && s.yr.len() >= nblocks * L
+            && s.yi.len() >= nblocks * L
+    );
+    let ftv: [__m256d; N] = std::array::from_fn(|c| _mm256_set1_pd(ft[c]));
+    let mut czr: [__m256d; N] = [_mm256_setzero_pd(); N];
+    let mut check = _mm256_setzero_pd();
+    let zero = _mm256_setzero_pd();
+    for b in 0..nblocks {
+        let m = &packed[b * blk..(b + 1) * blk];
+        let ld = |r: usize| _mm256_loadu_pd(m[r * L..r * L + L].as_ptr());
+        let (mut qr, mut qi) = (zero, zero);
+        for c in 0..N {
+            qr = _mm256_fmadd_pd(ld(c), ftv[c], qr);
+            qi = _mm256_fmadd_pd(ld(N + c), ftv[c], qi);
+        }
+        let o = b * L;
+        let a = _mm256_add_pd(_mm256_loadu_pd(s.zr[o..o + L].as_ptr()), qr);
+        let bb = _mm256_add_pd(_mm256_loadu_pd(s.zi[o..o + L].as_ptr()), qi);
+        _mm256_storeu_pd(s.yr[o..o + L].as_mut_ptr(), a);
+        _mm256_storeu_pd(s.yi[o..o + L].as_mut_ptr(), bb);
+        let (rr, ri, gr, gi) = (ld(4 * N), ld(4 * N + 1), ld(4 * N + 2), ld(4 * N + 3));
+        let nzr = _mm256_add_pd(
+            _mm256_fnmadd_pd(ri, bb, _mm256_mul_pd(rr, a)),
+            _mm256_add_pd(qr, gr),
+        );
+        let nzi = _mm256_add_pd(
+            _mm256_fmadd_pd(ri, a, _mm256_mul_pd(rr, bb)),
+            _mm256_add_pd(qi, gi),
+        );
+        _mm256_storeu_pd(s.zr[o..o + L].as_mut_ptr(), nzr);
+        _mm256_storeu_pd(s.zi[o..o + L].as_mut_ptr(), nzi);
+        for c in 0..N {
+            czr[c] = _mm256_fnmadd_pd(ld(3 * N + c), nzi, _mm256_fmadd_pd(ld(2 * N + c), nzr, czr[c]));
+        }
+        // 0 * x is NaN exactly when x is not finite.
+        check = _mm256_add_pd(
+            check,
+            _mm256_add_pd(_mm256_mul_pd(nzr, zero), _mm256_mul_pd(nzi, zero)),
+        );
+    }
+    s.cz = [0.0; MAX_PAIR_COORDS];
+    for c in 0..N {
+        let mut v = [0.0; L];
+        _mm256_storeu_pd(v.as_mut_ptr(), czr[c]);
+        s.cz[c] = (v[0] + v[1]) + (v[2] + v[3]);
+    }
+    let mut v = [0.0; L];
+    _mm256_storeu_pd(v.as_mut_ptr(), check);
+    v.iter().all(|x| *x == 0.0)
+}
+
 /// Modes a block of the packed layout (the SIMD width the kernel is written for).
 pub const LANES: usize = 4;
 
@@ -10,12 +109,8 @@ pub const LANES: usize = 4;
 /// so the inner loops unroll, and written lane-wise so they vectorise):
 /// `q = w (f - f_ref)`, `y = z + q`, `z' = rho y + q + 2 g_F`, and
 /// `Re(C z')` for the next predictor. Returns false on a non-finite state.
-#[inline]
-pub(super) fn advance<const N: usize>(
-    packed: &[f64],
-    s: &mut FastState,
-    ft: &[f64; MAX_PAIR_COORDS],
-) -> bool {
+#[inline(always)]
+fn advance_portable<const N: usize>(packed: &[f64], s: &mut FastState, ft: &[f64; MAX_PAIR_COORDS]) -> bool {
     const L: usize = LANES;
     let blk = (4 * N + 4) * L;
     let mut cz = [[0.0; L]; N];
@@ -61,7 +156,7 @@ pub(super) fn advance<const N: usize>(
 }
 
 /// Dot product with four accumulators (lets the compiler vectorise).
-#[inline]
+#[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -82,7 +177,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Gaussian elimination with partial pivoting on a row-major n x n matrix in
 /// a fixed-size buffer (n <= MAX_PAIR_COORDS); false if singular.
-#[inline]
+#[inline(always)]
 pub(super) fn lu_solve(
     a: &mut [f64; MAX_PAIR_COORDS * MAX_PAIR_COORDS],
     b: &mut [f64; MAX_PAIR_COORDS],
@@ -174,5 +269,56 @@ mod tests {
             let want: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
             assert_eq!(dot(&a, &b), want, "n = {n}");
         }
+    }
+
+    /// The AVX2/FMA mode pass against the portable one on random data
+    /// (3 blocks, 8 pair coordinates): the same state and predictor within
+    /// 1e-12 of their scale (they differ only by FMA's single rounding).
+    /// Skipped where the CPU has no AVX2/FMA.
+    #[test]
+    fn the_simd_mode_pass_should_match_the_portable_one() {
+        if !has_avx2_fma() {
+            return;
+        }
+        let mut seed = 99u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        const N: usize = 8;
+        let blocks = 3;
+        let packed: Vec<f64> = (0..blocks * (4 * N + 4) * LANES).map(|_| rnd()).collect();
+        let k = blocks * LANES;
+        let mk = |r: &mut dyn FnMut() -> f64| FastState {
+            t: 0.0,
+            zr: (0..k).map(|_| r()).collect(),
+            zi: (0..k).map(|_| r()).collect(),
+            yr: vec![0.0; k],
+            yi: vec![0.0; k],
+            p: [0.0; MAX_PAIR_COORDS],
+            pv: [0.0; MAX_PAIR_COORDS],
+            f: [0.0; MAX_PAIR_COORDS],
+            cz: [0.0; MAX_PAIR_COORDS],
+        };
+        let mut a = mk(&mut rnd);
+        let mut b = a.clone();
+        let mut ft = [0.0; MAX_PAIR_COORDS];
+        ft.iter_mut().take(N).for_each(|v| *v = rnd());
+        assert!(advance::<N>(&packed, &mut a, &ft, true));
+        assert!(advance::<N>(&packed, &mut b, &ft, false));
+        let close = |x: &[f64], y: &[f64]| {
+            x.iter()
+                .zip(y)
+                .all(|(p, q)| (p - q).abs() < 1e-12 * (1.0 + q.abs()))
+        };
+        assert!(close(&a.zr, &b.zr) && close(&a.zi, &b.zi) && close(&a.yr, &b.yr) && close(&a.yi, &b.yi));
+        assert!(close(&a.cz, &b.cz), "{:?} vs {:?}", a.cz, b.cz);
+        // A non-finite input is reported by both.
+        a.zr[5] = f64::NAN;
+        b.zr[5] = f64::NAN;
+        assert!(!advance::<N>(&packed, &mut a, &ft, true));
+        assert!(!advance::<N>(&packed, &mut b, &ft, false));
     }
 }

@@ -49,7 +49,7 @@ mod kernel;
 mod setup;
 pub use basis::ModalBasis;
 pub(crate) use kernel::dot;
-use kernel::{advance, lu_solve, LANES};
+use kernel::{advance, has_avx2_fma, lu_solve, LANES};
 
 type C64 = Complex<f64>;
 
@@ -138,6 +138,8 @@ pub struct FastNewmark<F: PairForces> {
     f_ref: [f64; MAX_PAIR_COORDS],
     kept: Vec<usize>,
     pf: Vec<PairForce>,
+    /// Run the mode pass with AVX2 and FMA (detected at construction).
+    avx2: bool,
     pub stats: Stats,
     /// Modes kept, of the conjugate-reduced total.
     pub modes_kept: usize,
@@ -220,6 +222,7 @@ impl<F: PairForces> FastNewmark<F> {
             modes_kept: kn,
             modes_total: b.candidates.len(),
             kept,
+            avx2: has_avx2_fma(),
             stats: Stats::default(),
         })
     }
@@ -304,23 +307,31 @@ impl<F: PairForces> FastNewmark<F> {
             pw[i] = s.cz[i] + self.p_dc[i];
         }
         let mut f = [0.0; M];
-        if np > 0 {
-            self.condensed_newton(s, &pw, &mut f)?;
+        match np {
+            0 => {}
+            2 => self.condensed_newton::<2>(s, &pw, &mut f)?,
+            4 => self.condensed_newton::<4>(s, &pw, &mut f)?,
+            6 => self.condensed_newton::<6>(s, &pw, &mut f)?,
+            8 => self.condensed_newton::<8>(s, &pw, &mut f)?,
+            10 => self.condensed_newton::<10>(s, &pw, &mut f)?,
+            12 => self.condensed_newton::<12>(s, &pw, &mut f)?,
+            14 => self.condensed_newton::<14>(s, &pw, &mut f)?,
+            _ => self.condensed_newton::<16>(s, &pw, &mut f)?,
         }
         let mut ft = [0.0; M];
         for c in 0..np {
             ft[c] = f[c] - self.f_ref[c];
         }
         let finite = match np {
-            0 => advance::<0>(&self.packed, s, &ft),
-            2 => advance::<2>(&self.packed, s, &ft),
-            4 => advance::<4>(&self.packed, s, &ft),
-            6 => advance::<6>(&self.packed, s, &ft),
-            8 => advance::<8>(&self.packed, s, &ft),
-            10 => advance::<10>(&self.packed, s, &ft),
-            12 => advance::<12>(&self.packed, s, &ft),
-            14 => advance::<14>(&self.packed, s, &ft),
-            _ => advance::<16>(&self.packed, s, &ft),
+            0 => advance::<0>(&self.packed, s, &ft, self.avx2),
+            2 => advance::<2>(&self.packed, s, &ft, self.avx2),
+            4 => advance::<4>(&self.packed, s, &ft, self.avx2),
+            6 => advance::<6>(&self.packed, s, &ft, self.avx2),
+            8 => advance::<8>(&self.packed, s, &ft, self.avx2),
+            10 => advance::<10>(&self.packed, s, &ft, self.avx2),
+            12 => advance::<12>(&self.packed, s, &ft, self.avx2),
+            14 => advance::<14>(&self.packed, s, &ft, self.avx2),
+            _ => advance::<16>(&self.packed, s, &ft, self.avx2),
         };
         s.f = f;
         s.t += self.dt;
@@ -351,14 +362,19 @@ impl<F: PairForces> FastNewmark<F> {
     /// The linearised Newton on the pair coordinates, `p = p_w + Z_p f(p)`;
     /// leaves the pair forces at the accepted point in `f_out` and updates
     /// the pair coordinates and rates of `s`.
-    fn condensed_newton(
+    ///
+    /// Monomorphised on the number of pair coordinates `N` (so the small
+    /// loops and the 8 x 8 solve unroll); `N` must equal `self.np`.
+    #[inline(always)]
+    fn condensed_newton<const N: usize>(
         &mut self,
         s: &mut FastState,
         pw: &[f64; MAX_PAIR_COORDS],
         f_out: &mut [f64; MAX_PAIR_COORDS],
     ) -> Result<(), SolveError> {
         const M: usize = MAX_PAIR_COORDS;
-        let np = self.np;
+        debug_assert_eq!(N, self.np);
+        let np = N;
         let dt = self.dt;
         let a1 = 2.0 / dt;
         let t_new = s.t + dt;
