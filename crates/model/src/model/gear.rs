@@ -143,8 +143,15 @@ impl GearMesh {
     /// Square-wave friction sign averaged over the mesh-phase interval [psi0, psi1]
     /// (+1 on the first half of each mesh cycle, -1 on the second).
     pub fn friction_sign_average(psi0: f64, psi1: f64) -> f64 {
+        // p - 2 pi floor(p / 2 pi) instead of rem_euclid: the same reduction
+        // within rounding, without the software fmod (about 250 instructions,
+        // twice a force evaluation).
+        let wrap = |p: f64| {
+            let tau = 2.0 * std::f64::consts::PI;
+            (p - tau * (p / tau).floor()).clamp(0.0, tau)
+        };
         let tri = |p: f64| {
-            let r = p.rem_euclid(2.0 * std::f64::consts::PI);
+            let r = wrap(p);
             if r < std::f64::consts::PI {
                 r
             } else {
@@ -152,7 +159,7 @@ impl GearMesh {
             }
         };
         if (psi1 - psi0).abs() < 1e-12 {
-            return if psi0.rem_euclid(2.0 * std::f64::consts::PI) < std::f64::consts::PI {
+            return if wrap(psi0) < std::f64::consts::PI {
                 1.0
             } else {
                 -1.0
