@@ -224,7 +224,17 @@ impl Engine<'_> {
             probes,
             pedestals,
             integrator: match t.integrator {
-                IntegratorSpec::Fast => Integrator::fast(t.max_modes),
+                // Finite differences need a model that is smooth in its
+                // parameters: with the default 1e-8 m stop, a perturbed run
+                // may take 1 Newton iteration a step where the nominal took 2,
+                // which puts a step into the difference (seen: a parameter
+                // then came out unidentifiable). Converged to 1e-12 m the
+                // fast integrator is still faster than the reference.
+                IntegratorSpec::Fast => Integrator::Fast(crate::solve::fast::FastOptions {
+                    max_modes: t.max_modes,
+                    tol_increment_m: 1e-12,
+                    ..Default::default()
+                }),
                 IntegratorSpec::Reference => Integrator::Reference,
             },
         })
