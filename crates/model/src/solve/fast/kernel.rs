@@ -1,5 +1,5 @@
-//! The fast integrator's inner kernels: the pass over the packed modes, the
-//! small dense solve of the condensed Newton, and a dot product.
+//! The fast integrator's inner kernels: the pass over the packed modes and a
+//! dot product (the condensed Newton's small solve is `newmark::solve_small`).
 
 use super::{FastState, MAX_PAIR_COORDS};
 
@@ -175,91 +175,9 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-/// Gaussian elimination with partial pivoting on a row-major n x n matrix in
-/// a fixed-size buffer (n <= MAX_PAIR_COORDS); false if singular.
-#[inline(always)]
-pub(super) fn lu_solve(
-    a: &mut [f64; MAX_PAIR_COORDS * MAX_PAIR_COORDS],
-    b: &mut [f64; MAX_PAIR_COORDS],
-    n: usize,
-) -> bool {
-    let n = n.min(MAX_PAIR_COORDS);
-    for k in 0..n {
-        let mut p = k;
-        let mut best = a[k * n + k].abs();
-        for r in k + 1..n {
-            let v = a[r * n + k].abs();
-            if v > best {
-                best = v;
-                p = r;
-            }
-        }
-        if best == 0.0 || !best.is_finite() {
-            return false;
-        }
-        if p != k {
-            for c in 0..n {
-                a.swap(k * n + c, p * n + c);
-            }
-            b.swap(k, p);
-        }
-        let inv = 1.0 / a[k * n + k];
-        for r in k + 1..n {
-            let f = a[r * n + k] * inv;
-            if f != 0.0 {
-                for c in k + 1..n {
-                    a[r * n + c] -= f * a[k * n + c];
-                }
-                b[r] -= f * b[k];
-            }
-        }
-    }
-    for k in (0..n).rev() {
-        let mut acc = b[k];
-        for c in k + 1..n {
-            acc -= a[k * n + c] * b[c];
-        }
-        b[k] = acc / a[k * n + k];
-    }
-    true
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{DMatrix, DVector};
-
-    #[test]
-    fn the_small_solver_matches_nalgebra_on_a_random_system() {
-        let n = 8;
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let m = DMatrix::from_fn(n, n, |i, j| rnd() + if i == j { 0.1 } else { 0.0 });
-        let b = DVector::from_fn(n, |_, _| rnd());
-        let x_ref = m.clone().lu().solve(&b).unwrap();
-        let mut a = [0.0; MAX_PAIR_COORDS * MAX_PAIR_COORDS];
-        let mut x = [0.0; MAX_PAIR_COORDS];
-        for i in 0..n {
-            x[i] = b[i];
-            for j in 0..n {
-                a[i * n + j] = m[(i, j)];
-            }
-        }
-        assert!(lu_solve(&mut a, &mut x, n));
-        for i in 0..n {
-            assert!(
-                (x[i] - x_ref[i]).abs() < 1e-12 * x_ref.amax(),
-                "{i}: {} vs {}",
-                x[i],
-                x_ref[i]
-            );
-        }
-    }
 
     #[test]
     fn the_dot_product_handles_every_remainder() {

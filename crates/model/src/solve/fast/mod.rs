@@ -49,7 +49,7 @@ mod kernel;
 mod setup;
 pub use basis::ModalBasis;
 pub(crate) use kernel::dot;
-use kernel::{advance, has_avx2_fma, lu_solve, LANES};
+use kernel::{advance, has_avx2_fma, LANES};
 
 type C64 = Complex<f64>;
 
@@ -129,8 +129,6 @@ pub struct FastNewmark<F: PairForces> {
     zp_inv: [f64; MAX_PAIR_COORDS * MAX_PAIR_COORDS],
     p_dc: [f64; MAX_PAIR_COORDS],
     outputs: Vec<Output>,
-    /// Global DOFs of the outputs, in order.
-    output_dofs: Vec<usize>,
     /// The modal decomposition (shared through the cache), and the reference
     /// state and forces the modal coordinates are deviations from.
     basis: std::sync::Arc<ModalBasis>,
@@ -141,9 +139,6 @@ pub struct FastNewmark<F: PairForces> {
     /// Run the mode pass with AVX2 and FMA (detected at construction).
     avx2: bool,
     pub stats: Stats,
-    /// Modes kept, of the conjugate-reduced total.
-    pub modes_kept: usize,
-    pub modes_total: usize,
 }
 
 pub(super) fn err(d: impl Into<String>) -> SolveError {
@@ -202,7 +197,6 @@ impl<F: PairForces> FastNewmark<F> {
         let outs = sel.outputs(outputs, &pairs, &dofs, &resid, u_ref);
         let packed = sel.pack(&c_r, &c_i);
         let kept = sel.kept;
-        let kn = kept.len();
         Ok(FastNewmark {
             pf: vec![PairForce::default(); pairs.len()],
             forces,
@@ -215,12 +209,9 @@ impl<F: PairForces> FastNewmark<F> {
             zp_inv,
             p_dc,
             outputs: outs,
-            output_dofs: outputs.to_vec(),
             basis: basis.clone(),
             u_ref: u_ref.to_vec(),
             f_ref,
-            modes_kept: kn,
-            modes_total: b.candidates.len(),
             kept,
             avx2: has_avx2_fma(),
             stats: Stats::default(),
@@ -354,11 +345,6 @@ impl<F: PairForces> FastNewmark<F> {
         out
     }
 
-    /// The global DOFs recorded by [`FastNewmark::output`].
-    pub fn output_dofs(&self) -> &[usize] {
-        &self.output_dofs
-    }
-
     /// The linearised Newton on the pair coordinates, `p = p_w + Z_p f(p)`;
     /// leaves the pair forces at the accepted point in `f_out` and updates
     /// the pair coordinates and rates of `s`.
@@ -416,7 +402,7 @@ impl<F: PairForces> FastNewmark<F> {
                     }
                 }
             }
-            if !lu_solve(&mut jac, &mut rhs, np) {
+            if !super::newmark::solve_small(&mut jac[..np * np], &mut rhs[..np], np) {
                 return Err(err(format!("singular Newton matrix at t = {t_new:.6} s")));
             }
             let mut dn = 0.0f64;

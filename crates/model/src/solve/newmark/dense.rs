@@ -20,6 +20,7 @@ pub(crate) fn invert_small(a: &[f64], n: usize) -> Option<Vec<f64>> {
 
 /// Solves the small dense system `a x = b` in place (Gaussian elimination with
 /// partial pivoting; `a` row-major n x n, overwritten). False if singular.
+#[inline(always)]
 pub(crate) fn solve_small(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     let a = &mut a[..n * n];
     let b = &mut b[..n];
