@@ -402,9 +402,11 @@ impl Die {
         uy: f64,
         local: &impl Fn(f64) -> LocalForce,
     ) -> Option<([f64; 2], [[f64; 2]; 2])> {
-        let (rx, ry) = (self.eccentricity_m * phi.cos(), self.eccentricity_m * phi.sin());
+        let (sp, cp) = phi.sin_cos();
+        let (rx, ry) = (self.eccentricity_m * cp, self.eccentricity_m * sp);
         let (dx, dy) = (rx - ux, ry - uy);
-        let e = dx.hypot(dy);
+        // Not hypot: e is ~0.1 m, far from overflow.
+        let e = (dx * dx + dy * dy).sqrt();
         if e <= 0.0 {
             return None;
         }
@@ -469,7 +471,7 @@ impl Die {
 /// 1 um spacing the interpolation error is below 1e-9 of the force (tested), and
 /// the derivative of the interpolant is used as the tangent, so Newton sees a
 /// consistent linearisation. A node is computed the first time a lookup needs
-/// it (a run visits a few dozen of the 4001 nodes over +-2 mm): the values
+/// it (a run visits a few dozen of the 10 001 nodes over +-5 mm): the values
 /// are the same as if all were computed up front, without the ~8 ms that
 /// costs at every run.
 #[derive(Debug)]

@@ -197,9 +197,13 @@ pub struct Extrusion<'a> {
 }
 
 impl<'a> Extrusion<'a> {
-    /// The die with its resultant tabulated over +-2 mm of eccentricity (1 um steps).
+    /// The die with its resultant tabulated over +-5 mm of eccentricity (1 um
+    /// steps). The die sags toward the rollers by 1.8 mm at 10 um clearance
+    /// and 2.0 mm at 120 um, so +-2 mm was left at the largest clearances
+    /// (every step then fell back to the quadrature, a third of the twin's
+    /// map time); the nodes are computed on first use, so the width is free.
     pub fn tabulated(die: &'a Die) -> Extrusion<'a> {
-        let table = DieTable::new(die, die.eccentricity_m - 2e-3, die.eccentricity_m + 2e-3, 1e-6);
+        let table = DieTable::new(die, die.eccentricity_m - 5e-3, die.eccentricity_m + 5e-3, 1e-6);
         Extrusion {
             die,
             table: Some(table),

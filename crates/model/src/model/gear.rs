@@ -123,8 +123,11 @@ impl GearMesh {
     pub fn backlash(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
         let (a0, al0) = (self.centre_distance_m, self.pressure_angle_rad);
         let phi = self.pinion_angle_rad;
-        let (bx, by) = (a0 * phi.cos() + x, a0 * phi.sin() + y);
-        let ap = bx.hypot(by);
+        let (sp, cp) = phi.sin_cos();
+        let (bx, by) = (a0 * cp + x, a0 * sp + y);
+        // Not hypot: the centre distance is ~0.3 m, far from overflow, and
+        // hypot's extra care costs ~1 % of a time step.
+        let ap = (bx * bx + by * by).sqrt();
         let arg = a0 * al0.cos() / ap;
         if arg >= 1.0 {
             // The centres moved closer than the base-circle distance: fully closed.

@@ -94,11 +94,21 @@ pub fn lowpass_fir(cutoff_ratio: f64, taps: usize) -> Vec<f64> {
 /// Filters with `h` and keeps every `k`-th sample (the filter's delay is
 /// compensated, so the output aligns with the input's sample times).
 pub fn decimate(x: &[f64], h: &[f64], k: usize) -> Vec<f64> {
+    decimate_range(x, h, k, 0, x.len().div_ceil(k.max(1)))
+}
+
+/// The outputs `first..first + count` of [`decimate`] (clipped to its
+/// length), computed without the ones before: the twin keeps only the last
+/// window of a run that starts with its settling time.
+pub fn decimate_range(x: &[f64], h: &[f64], k: usize, first: usize, count: usize) -> Vec<f64> {
+    let k = k.max(1);
     let d = (h.len() - 1) / 2;
     let n = x.len();
-    (0..n)
-        .step_by(k)
-        .map(|i| {
+    let total = n.div_ceil(k);
+    let end = first.saturating_add(count).min(total);
+    (first.min(end)..end)
+        .map(|o| {
+            let i = o * k;
             let mut acc = 0.0;
             for (j, hj) in h.iter().enumerate() {
                 let idx = i as isize + d as isize - j as isize;
@@ -162,9 +172,9 @@ pub fn sensor_accel(
     // mesh harmonic, which would alias to 760 Hz).
     let h = lowpass_fir(0.45 / k as f64, 64 * k + 1);
     let take = |a: &[f64]| -> Vec<f64> {
-        let y = decimate(a, &h, k);
-        let start = y.len().saturating_sub(spec.samples + filter_pad / 2);
-        y[start..start + spec.samples.min(y.len() - start)].to_vec()
+        let total = a.len().div_ceil(k);
+        let start = total.saturating_sub(spec.samples + filter_pad / 2);
+        decimate_range(a, &h, k, start, spec.samples)
     };
     Ok((take(&s.ax_m_per_s2), take(&s.ay_m_per_s2)))
 }
@@ -172,6 +182,22 @@ pub fn sensor_accel(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_decimated_range_should_equal_that_slice_of_the_whole_decimation() {
+        let x: Vec<f64> = (0..1003).map(|i| ((i * 37 % 101) as f64 - 50.0) * 0.01).collect();
+        let h = lowpass_fir(0.45 / 4.0, 65);
+        let all = decimate(&x, &h, 4);
+        assert_eq!(all.len(), 251);
+        for (first, count) in [(0, 251), (200, 40), (240, 40), (251, 5), (0, 0)] {
+            let end = (first + count).min(all.len());
+            assert_eq!(
+                decimate_range(&x, &h, 4, first, count),
+                all[first.min(end)..end],
+                "{first} {count}"
+            );
+        }
+    }
 
     #[test]
     fn the_anti_alias_filter_should_pass_1_khz_and_stop_beyond_nyquist() {

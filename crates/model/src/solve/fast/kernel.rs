@@ -155,6 +155,74 @@ fn advance_portable<const N: usize>(packed: &[f64], s: &mut FastState, ft: &[f64
     finite
 }
 
+/// Rows a block of an output's packed layout: Re and Im of u, v and a.
+pub(super) const OUTPUT_ROWS: usize = 6;
+
+/// `Re(r . y)` for an output's three packed rows (u, v, a) over the modes:
+/// `packed` holds, per block of [`LANES`] modes, the rows
+/// `Re r_u, Im r_u, Re r_v, Im r_v, Re r_a, Im r_a`, each `LANES` wide, so
+/// the state is read once for all three. AVX2/FMA when `simd` is true.
+#[inline]
+pub(super) fn output_rows(packed: &[f64], yr: &[f64], yi: &[f64], simd: bool) -> [f64; 3] {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is true only when the running CPU reports AVX2 and
+        // FMA (`has_avx2_fma`), which is all `output_rows_avx2` requires.
+        return unsafe { output_rows_avx2(packed, yr, yi) };
+    }
+    let _ = simd;
+    output_rows_portable(packed, yr, yi)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn output_rows_avx2(packed: &[f64], yr: &[f64], yi: &[f64]) -> [f64; 3] {
+    use std::arch::x86_64::*;
+    const L: usize = LANES;
+    let blk = OUTPUT_ROWS * L;
+    let nblocks = packed.len() / blk;
+    assert!(yr.len() >= nblocks * L && yi.len() >= nblocks * L);
+    let mut acc = [_mm256_setzero_pd(); 3];
+    for b in 0..nblocks {
+        let m = &packed[b * blk..(b + 1) * blk];
+        let ld = |r: usize| _mm256_loadu_pd(m[r * L..r * L + L].as_ptr());
+        let o = b * L;
+        let (a, bb) = (
+            _mm256_loadu_pd(yr[o..o + L].as_ptr()),
+            _mm256_loadu_pd(yi[o..o + L].as_ptr()),
+        );
+        for (q, acc) in acc.iter_mut().enumerate() {
+            *acc = _mm256_fnmadd_pd(ld(2 * q + 1), bb, _mm256_fmadd_pd(ld(2 * q), a, *acc));
+        }
+    }
+    let mut out = [0.0; 3];
+    for (o, acc) in out.iter_mut().zip(acc) {
+        let mut v = [0.0; L];
+        _mm256_storeu_pd(v.as_mut_ptr(), acc);
+        *o = (v[0] + v[1]) + (v[2] + v[3]);
+    }
+    out
+}
+
+#[inline(always)]
+fn output_rows_portable(packed: &[f64], yr: &[f64], yi: &[f64]) -> [f64; 3] {
+    const L: usize = LANES;
+    let mut acc = [[0.0; L]; 3];
+    let states = yr.chunks_exact(L).zip(yi.chunks_exact(L));
+    for (m, (a, b)) in packed.chunks_exact(OUTPUT_ROWS * L).zip(states) {
+        for (q, acc) in acc.iter_mut().enumerate() {
+            let (re, im) = (
+                &m[2 * q * L..(2 * q + 1) * L],
+                &m[(2 * q + 1) * L..(2 * q + 2) * L],
+            );
+            for l in 0..L {
+                acc[l] += re[l] * a[l] - im[l] * b[l];
+            }
+        }
+    }
+    acc.map(|a| (a[0] + a[1]) + (a[2] + a[3]))
+}
+
 /// Dot product with four accumulators (lets the compiler vectorise).
 #[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -186,6 +254,41 @@ mod tests {
             let b: Vec<f64> = (0..n).map(|i| 2.0 * i as f64 - 3.0).collect();
             let want: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
             assert_eq!(dot(&a, &b), want, "n = {n}");
+        }
+    }
+
+    /// The packed output rows against a plain complex dot product, on both
+    /// paths (3 blocks of random rows and state): within 1e-12 of the scale.
+    #[test]
+    fn the_packed_output_rows_should_equal_the_real_part_of_the_row_times_the_state() {
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let blocks = 3;
+        let packed: Vec<f64> = (0..blocks * OUTPUT_ROWS * LANES).map(|_| rnd()).collect();
+        let yr: Vec<f64> = (0..blocks * LANES).map(|_| rnd()).collect();
+        let yi: Vec<f64> = (0..blocks * LANES).map(|_| rnd()).collect();
+        let mut want = [0.0; 3];
+        for (j, (a, b)) in yr.iter().zip(&yi).enumerate() {
+            let m = &packed[(j / LANES) * OUTPUT_ROWS * LANES..];
+            for (q, w) in want.iter_mut().enumerate() {
+                *w += m[2 * q * LANES + j % LANES] * a - m[(2 * q + 1) * LANES + j % LANES] * b;
+            }
+        }
+        for simd in [false, has_avx2_fma()] {
+            let got = output_rows(&packed, &yr, &yi, simd);
+            for q in 0..3 {
+                assert!(
+                    (got[q] - want[q]).abs() < 1e-12,
+                    "simd {simd}, row {q}: {} vs {}",
+                    got[q],
+                    want[q]
+                );
+            }
         }
     }
 

@@ -82,8 +82,9 @@ impl Default for FastOptions {
 #[derive(Debug, Clone)]
 pub(super) struct Output {
     /// Coefficient rows over the kept modes (real and imaginary parts, the
-    /// conjugate factor included) for u, v and a.
-    rows: [(Vec<f64>, Vec<f64>); 3],
+    /// conjugate factor included) for u, v and a, packed in blocks of
+    /// [`LANES`] modes for `kernel::output_rows` (zero-padded).
+    rows: Vec<f64>,
     /// Direct terms: the truncated modes' static part and, for the
     /// acceleration, `M^-1 (F + E f)`: `value += d . f + d0`.
     direct: [([f64; MAX_PAIR_COORDS], f64); 3],
@@ -338,9 +339,9 @@ impl<F: PairForces> FastNewmark<F> {
     pub fn output(&self, k: usize, s: &FastState) -> [f64; 3] {
         let o = &self.outputs[k];
         let np = self.np;
-        let mut out = [0.0; 3];
-        for (q, ((r, i), (d, d0))) in o.rows.iter().zip(&o.direct).enumerate() {
-            out[q] = dot(r, &s.yr) - dot(i, &s.yi) + dot(&d[..np], &s.f[..np]) + d0;
+        let mut out = kernel::output_rows(&o.rows, &s.yr, &s.yi, self.avx2);
+        for (v, (d, d0)) in out.iter_mut().zip(&o.direct) {
+            *v += dot(&d[..np], &s.f[..np]) + d0;
         }
         out
     }

@@ -223,7 +223,7 @@ impl<'a> Selection<'a> {
                 }
             }
             outs.push(Output {
-                rows: [self.split(&ru), self.split(&rv), self.split(&ra)],
+                rows: pack_output_rows(&[self.split(&ru), self.split(&rv), self.split(&ra)]),
                 direct,
             });
         }
@@ -262,4 +262,20 @@ impl<'a> Selection<'a> {
         }
         packed
     }
+}
+
+/// An output's three rows (u, v, a; real and imaginary parts) in the block
+/// layout `kernel::output_rows` reads, zero-padded to whole blocks.
+fn pack_output_rows(rows: &[(Vec<f64>, Vec<f64>); 3]) -> Vec<f64> {
+    let n = rows[0].0.len();
+    let blocks = n.div_ceil(LANES);
+    let mut packed = Vec::with_capacity(blocks * super::kernel::OUTPUT_ROWS * LANES);
+    for b in 0..blocks {
+        for (re, im) in rows {
+            for part in [re, im] {
+                packed.extend((0..LANES).map(|l| part.get(b * LANES + l).copied().unwrap_or(0.0)));
+            }
+        }
+    }
+    packed
 }
