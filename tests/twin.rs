@@ -83,6 +83,18 @@ fn replay_session(path: &Path) -> Outcome {
     o.eccentricity_m = (est.eccentricity_m.value, est.eccentricity_m.sigma);
     o.pass_ratio = t.pass_ratio();
     o.twin_windows = t.windows;
+    // The bundled config predicts live: every evaluated window was checked
+    // against a live run, none fell back to the map, and only the first
+    // started cold.
+    let live = t.live_stats().expect("the bundled config predicts live");
+    assert_eq!(
+        live.windows,
+        t.evaluated,
+        "{}: a live run for every evaluated window",
+        path.display()
+    );
+    assert_eq!(live.failures, 0, "{}: no live run failed", path.display());
+    assert_eq!(live.cold_starts, 1, "{}: one cold start", path.display());
     let md = &r.header.metadata["rotortwin.session"];
     assert_eq!(md["synthetic"], "true", "bundled sessions say they are synthetic");
     o.truth = serde_json::from_str(&md["truth"]).unwrap();

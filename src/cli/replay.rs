@@ -115,7 +115,20 @@ fn print_summary(summary: &ReplaySummary) {
     for (k, v) in &summary.decode_errors {
         println!("decode errors    {k}: {v}");
     }
-    println!("wall time        {:.3} s", summary.wall_s);
+    println!(
+        "wall time        {:.3} s for {:.1} s recorded ({:.0} x real time)",
+        summary.wall_s, summary.session_s, summary.realtime_factor
+    );
+    if let Some(l) = &summary.live_prediction {
+        println!(
+            "live prediction  {} windows ({} cold starts, {} failed), {:.1} ms a window on average, {:.1} ms at most",
+            l.windows,
+            l.cold_starts,
+            l.failures,
+            1e3 * l.compute_s_total / (l.windows.max(1) as f64),
+            1e3 * l.compute_s_max
+        );
+    }
     if let Some(e) = &summary.estimates {
         println!(
             "estimates        clearance {:.1} +- {:.1} um, eccentricity {:.5} +- {:.5} m",

@@ -34,6 +34,11 @@ impl Stopwatch {
     pub fn now_ns(&self) -> u64 {
         (self.0)()
     }
+
+    /// The same clock as a plain function (for the twin's live prediction).
+    pub fn clock(&self) -> Arc<dyn Fn() -> u64 + Send + Sync> {
+        self.0.clone()
+    }
 }
 
 impl std::fmt::Debug for Stopwatch {

@@ -260,6 +260,23 @@ impl InternalEvent for TwinStepped<'_> {
     fn emit(self, m: &mut Metrics) {
         let step = self.step;
         m.set(Gauge::TwinLagSeconds, labels!["asset" => step.asset], self.lag_s);
+        if let Some(p) = &step.prediction {
+            m.set(
+                Gauge::TwinPredictionSeconds,
+                labels!["asset" => step.asset],
+                p.compute_s,
+            );
+            let start = match (p.source, p.cold_start) {
+                ("map", _) => "none",
+                (_, true) => "cold",
+                (_, false) => "warm",
+            };
+            m.inc(
+                Counter::TwinPredictionsTotal,
+                labels!["asset" => step.asset, "source" => p.source, "start" => start],
+                1.0,
+            );
+        }
         if tracing::enabled!(tracing::Level::DEBUG) {
             let failed: Vec<String> = step
                 .conformance

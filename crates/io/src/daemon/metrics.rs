@@ -130,6 +130,11 @@ families!(
         "rotortwin_alarm_transitions_total",
         "Alarm state transitions by kind, severity and new state."
     ),
+    (
+        TwinPredictionsTotal,
+        "rotortwin_twin_predictions_total",
+        "Windows the twin predicted, by source (live, map) and start (cold, warm; map: none)."
+    ),
 );
 
 families!(
@@ -153,6 +158,7 @@ families!(
     (AlarmActive, "rotortwin_alarm_active", "1 while an alarm is active (unacknowledged or acknowledged), else 0."),
     (AlarmUnacknowledged, "rotortwin_alarm_unacknowledged", "1 while an alarm waits for acknowledgement, else 0."),
     (TwinLagSeconds, "rotortwin_twin_lag_seconds", "The twin's compute time for the last window, on the analysis thread (its lag behind the window's indicators)."),
+    (TwinPredictionSeconds, "rotortwin_twin_prediction_seconds", "Compute time of the last window's live model run (0 when the map predicted it)."),
 );
 
 /// A family of either type.
@@ -220,6 +226,8 @@ pub const FAMILIES: &[Family] = &[
     Family::Gauge(Gauge::AlarmUnacknowledged),
     Family::Counter(Counter::AlarmTransitionsTotal),
     Family::Gauge(Gauge::TwinLagSeconds),
+    Family::Gauge(Gauge::TwinPredictionSeconds),
+    Family::Counter(Counter::TwinPredictionsTotal),
 ];
 
 /// Sorted (label, value) pairs.

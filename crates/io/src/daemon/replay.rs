@@ -24,6 +24,8 @@ pub struct Replay {
     /// A corrupt or truncated file: what was read before it still counts.
     pub error: Option<String>,
     pub wall: Duration,
+    /// The recorded time the messages span (first to last log time) [s].
+    pub session_s: f64,
 }
 
 /// Replays `path` through `core`; `on_action` sees every action the core
@@ -37,6 +39,7 @@ pub fn replay_with(
     let mut reader = SessionReader::open(path, opts.session.clone())?;
     let started = Instant::now();
     let mut first_log: Option<u64> = None;
+    let mut span: Option<(u64, u64)> = None;
     let (mut messages, mut windows) = (0u64, 0u64);
     let mut error = None;
     while let Some(m) = reader.next_message() {
@@ -59,6 +62,9 @@ pub fn replay_with(
             }
         }
         messages += 1;
+        span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, b)| {
+            (a.min(m.log_time_ns), b.max(m.log_time_ns))
+        }));
         // A log time past the clock's range (a damaged record) saturates.
         let t = i64::try_from(m.log_time_ns).unwrap_or(i64::MAX);
         let incoming = Incoming {
@@ -82,6 +88,7 @@ pub fn replay_with(
         windows,
         error,
         wall: started.elapsed(),
+        session_s: span.map_or(0.0, |(a, b)| (b - a) as f64 * 1e-9),
     })
 }
 

@@ -4,6 +4,7 @@
 
 use super::replay::Replay;
 use rotortwin_monitor::alarm::Transition;
+use rotortwin_monitor::twin::live::LiveStats;
 use rotortwin_monitor::twin::{AlarmEvent, Estimates, Kind, Severity};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -75,6 +76,12 @@ pub struct ReplaySummary {
     pub estimates: Option<Estimates>,
     pub alarms: Vec<AlarmRecord>,
     pub twin_windows: u64,
+    /// The twin's live prediction (null without a twin or with
+    /// `prediction = "map"`).
+    pub live_prediction: Option<LiveStats>,
+    /// The recorded time the session spans, and it over the wall time.
+    pub session_s: f64,
+    pub realtime_factor: f64,
     pub wall_s: f64,
     pub decode_errors: BTreeMap<String, u64>,
     pub missing_blocks: u64,
@@ -105,6 +112,9 @@ impl ReplaySummary {
             estimates: twin.map(|t| t.estimates()),
             alarms,
             twin_windows: twin.map(|t| t.windows).unwrap_or(0),
+            live_prediction: twin.and_then(|t| t.live_stats()),
+            session_s: r.session_s,
+            realtime_factor: r.session_s / r.wall.as_secs_f64().max(1e-9),
             wall_s: r.wall.as_secs_f64(),
             decode_errors,
             missing_blocks: r.core.metrics().sum("rotortwin_ingest_missing_blocks_total", &[]) as u64,
@@ -229,6 +239,7 @@ mod tests {
             windows: 3,
             error: Some("truncated".into()),
             wall: Duration::from_millis(1500),
+            session_s: 30.0,
         };
         let alarms = log(&[event(
             "mill-1",
@@ -240,7 +251,7 @@ mod tests {
         let sm = ReplaySummary::new(Path::new("a/b.mcap"), &r, s.assets.len(), alarms);
         assert_eq!(
             serde_json::to_string(&sm).unwrap(),
-            r#"{"session":"a/b.mcap","messages":7,"windows":3,"conformance_pass_ratio":null,"estimates":null,"alarms":[{"asset":"mill-1","kind":"iso20816","severity":"danger","raised_ns":9,"cleared_ns":null}],"twin_windows":0,"wall_s":1.5,"decode_errors":{"json":2,"seq":1},"missing_blocks":0,"error":"truncated","synthetic":"true"}"#
+            r#"{"session":"a/b.mcap","messages":7,"windows":3,"conformance_pass_ratio":null,"estimates":null,"alarms":[{"asset":"mill-1","kind":"iso20816","severity":"danger","raised_ns":9,"cleared_ns":null}],"twin_windows":0,"live_prediction":null,"session_s":30.0,"realtime_factor":20.0,"wall_s":1.5,"decode_errors":{"json":2,"seq":1},"missing_blocks":0,"error":"truncated","synthetic":"true"}"#
         );
     }
 }

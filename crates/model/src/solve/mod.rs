@@ -187,6 +187,15 @@ impl Integrator {
     }
 }
 
+/// Where a time response ended (global DOFs, the model's order): the start
+/// of a continuation ([`Rotor::run_time_response_from`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EndState {
+    pub t_s: f64,
+    pub u: Vec<f64>,
+    pub v: Vec<f64>,
+}
+
 /// Recorded displacement and acceleration of one node.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ProbeSeries {
@@ -219,6 +228,22 @@ impl Rotor {
     /// constant speed with Newmark-beta, from the steady-load equilibrium or
     /// from rest, recording the chosen nodes.
     pub fn run_time_response(&self, o: &TimeOptions) -> Result<TimeResponse, SolveError> {
+        self.run_time_response_from(o, None).map(|(r, _)| r)
+    }
+
+    /// [`Rotor::run_time_response`] continued from where an earlier run
+    /// ended (`from`; None: from `o.start`), returning where this one ends.
+    /// The earlier run may have had another speed or other nonlinear
+    /// parameters: the state is carried over as it is, and its time goes on
+    /// (the gear's and the cage's phases stay continuous). This is how the
+    /// twin predicts window after window warm-started. The end state is None
+    /// after a fast run with truncated modes (`max_modes`), whose dropped
+    /// modes carry no state.
+    pub fn run_time_response_from(
+        &self,
+        o: &TimeOptions,
+        from: Option<&EndState>,
+    ) -> Result<(TimeResponse, Option<EndState>), SolveError> {
         use newmark::{Newmark, Start};
         let mats = self.assemble();
         let mut d = mats.c.clone();
@@ -226,10 +251,34 @@ impl Rotor {
         let load = self.gravity_load();
         let forces = o.rotor_forces(self);
         let n = self.dofs.n();
-        let u0 = match o.start {
-            Start::Equilibrium => self.run_static()?.u,
-            Start::Rest => vec![0.0; n],
+        // A continuation's forces are those of the step that reached its
+        // state (assumed of this run's dt); a fresh start's, of the instant.
+        let (t0, u0, v0) = match from {
+            Some(e) if e.u.len() == n && e.v.len() == n => (e.t_s, e.u.clone(), e.v.clone()),
+            Some(e) => {
+                return Err(SolveError::Numerical {
+                    what: "time response",
+                    detail: format!(
+                        "the state to continue from has {} DOFs, the rotor {n}: continue only a run of the same rotor",
+                        e.u.len()
+                    ),
+                })
+            }
+            None => match o.start {
+                Start::Equilibrium => (0.0, self.run_static()?.u, vec![0.0; n]),
+                Start::Rest => (0.0, vec![0.0; n], vec![0.0; n]),
+            },
         };
+        if let Some(p) = o.probes.iter().find(|p| p.index() >= self.dofs.node_count()) {
+            return Err(SolveError::Numerical {
+                what: "time response",
+                detail: format!(
+                    "node {} does not exist: the rotor has nodes 1 to {}",
+                    p.paper(),
+                    self.dofs.node_count()
+                ),
+            });
+        }
         let steps = (o.duration_s / o.newmark.dt_s).round() as usize;
         let every = o.output_every.max(1);
         let cap = steps / every + 1;
@@ -266,7 +315,13 @@ impl Rotor {
             })
             .collect();
         if let Integrator::Fast(fo) = o.integrator {
-            return self.run_fast(o, fo, &mats, d, load, u0, idx, probes, steps, every);
+            let start = EndState {
+                t_s: t0,
+                u: u0,
+                v: v0,
+            };
+            let t_prev = if from.is_some() { t0 - o.newmark.dt_s } else { t0 };
+            return self.run_fast(o, fo, &mats, d, load, (start, t_prev), idx, probes, steps, every);
         }
         let mut t_s = Vec::with_capacity(cap);
         let mut record = |s: &newmark::State, t_s: &mut Vec<f64>| {
@@ -281,7 +336,8 @@ impl Rotor {
             }
         };
         let mut nm = Newmark::new(&mats.m, d, &mats.k, forces, o.newmark)?;
-        let mut s = nm.initial_state(0.0, u0, vec![0.0; n], &load)?;
+        let t_prev = if from.is_some() { t0 - o.newmark.dt_s } else { t0 };
+        let mut s = nm.continued_state(t0, t_prev, u0, v0, &load)?;
         drive(
             &mut s,
             steps,
@@ -289,7 +345,12 @@ impl Rotor {
             |s| nm.step(s, &load),
             |s| record(s, &mut t_s),
         )?;
-        Ok(o.response(t_s, every, probes, nm.stats))
+        let end = EndState {
+            t_s: s.t,
+            u: s.u.clone(),
+            v: s.v.clone(),
+        };
+        Ok((o.response(t_s, every, probes, nm.stats), Some(end)))
     }
 }
 
@@ -302,17 +363,20 @@ impl Rotor {
         mats: &Matrices,
         d: crate::model::BandMatrix,
         load: Vec<f64>,
-        u0: Vec<f64>,
+        (start, t_prev): (EndState, f64),
         idx: Vec<(usize, usize)>,
         mut probes: Vec<ProbeSeries>,
         steps: usize,
         every: usize,
-    ) -> Result<TimeResponse, SolveError> {
+    ) -> Result<(TimeResponse, Option<EndState>), SolveError> {
         let forces = o.rotor_forces(self);
         let outs: Vec<usize> = idx.iter().flat_map(|&(ix, iy)| [ix, iy]).collect();
-        let mut nm = fast::FastNewmark::new(&mats.m, &d, &mats.k, &load, &u0, forces, o.newmark, fo, &outs)?;
-        let n = self.dofs.n();
-        let mut s = nm.initial_state(0.0, &u0, &vec![0.0; n])?;
+        // The start is the modal coordinates' reference: the static
+        // equilibrium, or the state a continued run ended in.
+        let u_ref = &start.u;
+        let mut nm =
+            fast::FastNewmark::new(&mats.m, &d, &mats.k, &load, u_ref, forces, o.newmark, fo, &outs)?;
+        let mut s = nm.continued_state(start.t_s, t_prev, &start.u, &start.v)?;
         let mut t_s = Vec::with_capacity(steps / every + 1);
         let mut record = |nm: &fast::FastNewmark<_>, s: &fast::FastState, t_s: &mut Vec<f64>| {
             t_s.push(s.t);
@@ -334,7 +398,11 @@ impl Rotor {
                 record(&nm, &s, &mut t_s);
             }
         }
-        Ok(o.response(t_s, every, probes, nm.stats))
+        let end = (!nm.truncated())
+            .then(|| nm.physical_state(&s))
+            .transpose()?
+            .map(|(u, v)| EndState { t_s: s.t, u, v });
+        Ok((o.response(t_s, every, probes, nm.stats), end))
     }
 }
 

@@ -422,3 +422,73 @@ fn the_fast_integrator_should_reproduce_the_reference() {
         );
     }
 }
+
+/// A run continued from where another ended is the same run: a run split
+/// after k steps and continued gives the rest of one uninterrupted run, for
+/// both integrators, at eleven split points (the gear's friction sign
+/// changes every 8.3 steps at dt = 1e-4 s, so some splits fall on a step
+/// with a change: the continuation must take the step-averaged force the run
+/// had, not the instant's). The reference agrees to its Newton tolerance
+/// (the restart recomputes the acceleration from the equation of motion);
+/// the fast integrator also re-bases its modal coordinates on the new start,
+/// so its one linearised Newton iteration is taken about another point, and
+/// the two differ by the integrator's own error (seen: up to 1.2e-4 of
+/// peak-to-peak; 1.5e-4 against the reference above): bound 3e-4, a third
+/// of its bound against the reference.
+#[test]
+fn a_continued_run_should_be_the_rest_of_one_uninterrupted_run() {
+    let r = szlh420(&[]);
+    let rest = 0.1;
+    for (integrator, bound) in [
+        (super::Integrator::Reference, 1e-7),
+        (super::Integrator::default(), 3e-4),
+    ] {
+        let mut worst_seen = 0.0f64;
+        for k in 0..11 {
+            let split = 0.05 + 1e-4 * (3 * k) as f64;
+            let (whole, _) = r
+                .run_time_response_from(&from_equilibrium(split + rest, integrator), None)
+                .unwrap();
+            let (first, end) = r
+                .run_time_response_from(&from_equilibrium(split, integrator), None)
+                .unwrap();
+            let end = end.expect("every mode kept: the run can be continued");
+            assert!((end.t_s - split).abs() < 1e-9 && end.t_s == *first.t_s.last().unwrap());
+            let (second, _) = r
+                .run_time_response_from(&from_equilibrium(rest, integrator), Some(&end))
+                .unwrap();
+            let n1 = first.t_s.len() - 1;
+            assert_eq!(second.t_s.len(), whole.t_s.len() - n1);
+            assert!((second.t_s[0] - whole.t_s[n1]).abs() < 1e-12);
+            for pi in 0..3 {
+                let (w, c) = (&whole.probes[pi], &second.probes[pi]);
+                for (a, b) in [(&w.x_m, &c.x_m), (&w.ay_m_per_s2, &c.ay_m_per_s2)] {
+                    let pp = crate::analysis::stats(&a[n1..]).peak_to_peak;
+                    let worst = a[n1..]
+                        .iter()
+                        .zip(b.iter())
+                        .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()))
+                        / pp;
+                    worst_seen = worst_seen.max(worst);
+                    assert!(
+                        worst < bound,
+                        "{} split {split} probe {pi}: {worst:e}",
+                        integrator.name()
+                    );
+                }
+            }
+        }
+        println!("{}: worst {worst_seen:.2e} of p-p", integrator.name());
+    }
+    // A state of another rotor, and a node the rotor lacks, are refused.
+    let bad = super::EndState {
+        t_s: 0.0,
+        u: vec![0.0; 3],
+        v: vec![0.0; 3],
+    };
+    let o = from_equilibrium(0.01, super::Integrator::default());
+    assert!(r.run_time_response_from(&o, Some(&bad)).is_err());
+    let mut o = o;
+    o.probes = vec![NodeIndex::from_paper(99).unwrap()];
+    assert!(r.run_time_response(&o).is_err());
+}

@@ -8,6 +8,7 @@ use super::bank::AlarmBank;
 use super::conformance::{conformance, Compared, Conformance};
 use super::estimator::{fit, FitConfig, Tracker};
 use super::features::{self, Features, Lines};
+use super::live::{LivePredictor, LiveStats};
 use super::map::SensitivityMap;
 use super::model::Params;
 use super::sensor::window_fault;
@@ -42,8 +43,31 @@ pub struct TwinStep {
     pub conformance: Option<Conformance>,
     pub estimates: Estimates,
     pub sensor_fault: Option<&'static str>,
+    /// Where conformance's prediction came from (None when not evaluated).
+    pub prediction: Option<PredictionReport>,
     pub events: Vec<AlarmEvent>,
 }
+
+/// The prediction a window was checked against.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PredictionReport {
+    /// "live" (the model run for the window) or "map" (interpolated).
+    pub source: &'static str,
+    /// The speed the prediction is for [r/min] (live: the measured speed
+    /// rounded to `live_speed_step_rpm`).
+    pub speed_rpm: f64,
+    /// Compute time of the live run [s] (0 for the map, and without a clock).
+    pub compute_s: f64,
+    /// The live run started from the static equilibrium (the first window,
+    /// or the first after a failure).
+    pub cold_start: bool,
+    /// Why a live prediction fell back to the map.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fallback: Option<String>,
+}
+
+/// A monotonic clock [ns], injected to time the live prediction.
+pub type Clock = Arc<dyn Fn() -> u64 + Send + Sync>;
 
 /// The longest shelve an operator may ask for [s]: 30 days.
 pub const MAX_SHELVE_S: f64 = 30.0 * 86_400.0;
@@ -112,6 +136,8 @@ pub struct AssetTwin {
     pub evaluated: u64,
     last_window_ns: Option<i64>,
     last_step: Option<TwinStep>,
+    live: Option<LivePredictor>,
+    clock: Option<Clock>,
 }
 
 impl AssetTwin {
@@ -140,7 +166,25 @@ impl AssetTwin {
             evaluated: 0,
             last_window_ns: None,
             last_step: None,
+            live: None,
+            clock: None,
         }
+    }
+
+    /// Predicts each window live with `live` (`prediction = "live"`).
+    pub fn with_live(mut self, live: LivePredictor) -> Self {
+        self.live = Some(live);
+        self
+    }
+
+    /// Times the live prediction with `clock` (without one it reads 0).
+    pub fn set_clock(&mut self, clock: Clock) {
+        self.clock = Some(clock);
+    }
+
+    /// What the live predictor has done (None: the twin predicts from the map).
+    pub fn live_stats(&self) -> Option<LiveStats> {
+        self.live.as_ref().map(|l| l.stats)
     }
 
     pub fn estimates(&self) -> Estimates {
@@ -187,13 +231,20 @@ impl AssetTwin {
         let mut events = self.alarms.evaluate(Kind::Sensor, flag(fault.is_some()), now);
         let faulty = fault.is_some() || self.alarms.condition(Kind::Sensor);
         events.extend(self.alarms.suppress_machine(faulty, now));
-        let conformance = (!faulty).then(|| self.evaluate(&w, now, &mut events));
+        let (conformance, prediction) = match faulty {
+            false => {
+                let (c, p) = self.evaluate(&w, now, &mut events);
+                (Some(c), Some(p))
+            }
+            true => (None, None),
+        };
         let step = TwinStep {
             asset: self.asset.clone(),
             t0_ns: w.t0_ns,
             conformance,
             estimates: self.estimates(),
             sensor_fault: fault,
+            prediction,
             events,
         };
         self.last_step = Some(step.clone());
@@ -202,14 +253,24 @@ impl AssetTwin {
 
     /// A sound window: fit and filter the estimates, check conformance at
     /// them, and evaluate the machine alarms.
-    fn evaluate(&mut self, w: &TwinWindow<'_>, now: i64, events: &mut Vec<AlarmEvent>) -> Conformance {
+    fn evaluate(
+        &mut self,
+        w: &TwinWindow<'_>,
+        now: i64,
+        events: &mut Vec<AlarmEvent>,
+    ) -> (Conformance, PredictionReport) {
         let speed_rpm = w.speed_rpm;
         let spectra = [w.x.spectrum, w.y.spectrum];
         let m = features::from_spectra(spectra, self.lines_at(speed_rpm));
         self.track(&m, speed_rpm);
         let est = self.tracker.params();
-        let predicted = self.map.predict(speed_rpm, est);
-        let cell = self.map.bracketing(speed_rpm, est);
+        let (predicted, report) = self.predict(w.t0_ns, speed_rpm, est);
+        // The support-mode check looks for the peak of the live run first,
+        // then of the map's cell (see `conformance`).
+        let mut cell = self.map.bracketing(speed_rpm, est);
+        if report.source == "live" {
+            cell.insert(0, &predicted);
+        }
         let compared = Compared {
             measured: &m,
             predicted: &predicted,
@@ -230,7 +291,49 @@ impl AssetTwin {
         ] {
             events.extend(self.alarms.evaluate(kind, value, now));
         }
-        c
+        (c, report)
+    }
+
+    /// The prediction at the window's speed and the estimates: the live run
+    /// when there is a live predictor and its run succeeds, else the map.
+    /// The live features take the map's window-to-window spread (one run
+    /// gives one window, not its variability).
+    fn predict(&mut self, t0_ns: i64, speed_rpm: f64, est: Params) -> (Features, PredictionReport) {
+        let from_map = self.map.predict(speed_rpm, est);
+        let mut report = PredictionReport {
+            source: "map",
+            speed_rpm,
+            compute_s: 0.0,
+            cold_start: false,
+            fallback: None,
+        };
+        let Some(model_rpm) = self.live.as_ref().map(|l| l.model_rpm(speed_rpm)) else {
+            return (from_map, report);
+        };
+        let lines = self.lines_at(model_rpm);
+        let now = |c: &Option<Clock>| c.as_ref().map_or(0, |c| c());
+        let started = now(&self.clock);
+        let Some(live) = self.live.as_mut() else {
+            return (from_map, report);
+        };
+        let run = live.predict(t0_ns, speed_rpm, est, |_| lines);
+        report.compute_s = now(&self.clock).saturating_sub(started) as f64 * 1e-9;
+        live.record_compute(report.compute_s);
+        match run {
+            Ok(l) => {
+                let mut f = l.features;
+                f.spread = from_map.spread;
+                report.source = "live";
+                report.speed_rpm = l.speed_rpm;
+                report.cold_start = l.cold;
+                (f, report)
+            }
+            Err(e) => {
+                tracing::warn!(asset = %self.asset, error = %e, "live prediction failed; this window is checked against the map");
+                report.fallback = Some(e.to_string());
+                (from_map, report)
+            }
+        }
     }
 
     /// The lines at a speed (they scale with it from the nominal's).

@@ -3,9 +3,13 @@
 //! drift estimation of bearing clearance and roller eccentricity, sensor
 //! health, and the alarms. Pure: windows and time come in as values.
 //!
-//! The model itself runs ahead of time: [`map::SensitivityMap`] holds its
-//! features over a grid of speed, clearance and eccentricity; per window the
-//! twin interpolates it at the measured speed and current estimates.
+//! The model runs twice over: ahead of time, [`map::SensitivityMap`] holds
+//! its features over a grid of speed, clearance and eccentricity, which the
+//! drift fit searches; and, with `prediction = "live"` (the default),
+//! [`live::LivePredictor`] runs it for each window at the measured speed
+//! and the current estimates, warm-started from the previous window, as the
+//! prediction conformance checks against (the map's interpolation is the
+//! fallback).
 //!
 //! Units: SI (m, m/s^2, Hz, s) inside; the operator's units (um, mm, mm/s)
 //! only at the edges: the settings, the alarms' limits and values, and the
@@ -17,14 +21,15 @@
 //! - [`conformance`]: the paper's checks of a window against the model;
 //! - [`sensor`]: the sensor-fault rules;
 //! - [`snapshot`]: what a restart keeps;
-//! - [`features`], [`map`], [`model`], [`estimator`]: the model's features,
-//!   their map, the model run and the drift estimator.
+//! - [`features`], [`map`], [`live`], [`model`], [`estimator`]: the model's
+//!   features, their map, the live run, the model run and the drift estimator.
 
 pub mod asset;
 pub mod bank;
 pub mod conformance;
 pub mod estimator;
 pub mod features;
+pub mod live;
 pub mod map;
 pub mod model;
 pub mod sensitivity;

@@ -10,7 +10,7 @@
 use rotortwin_model::machine::{MachineFile, SupportModel};
 use rotortwin_model::model::{NodeIndex, Rotor};
 use rotortwin_model::solve::newmark::{NewmarkOptions, Start};
-use rotortwin_model::solve::{SolveError, TimeOptions};
+use rotortwin_model::solve::{EndState, SolveError, TimeOptions};
 use std::f64::consts::PI;
 
 /// The parameters the twin estimates.
@@ -121,7 +121,8 @@ pub fn decimate_range(x: &[f64], h: &[f64], k: usize, first: usize, count: usize
         .collect()
 }
 
-/// Predicted sensor accelerations (x, y) [m/s^2] at `fs_hz`.
+/// Predicted sensor accelerations (x, y) [m/s^2] at `fs_hz`: `spec.samples`
+/// samples after `spec.settle_s` of settling from the static equilibrium.
 pub fn sensor_accel(
     f: &MachineFile,
     p: Params,
@@ -129,10 +130,64 @@ pub fn sensor_accel(
     probe: Probe,
     spec: &RunSpec,
 ) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
+    let k = spec.oversample.max(1);
+    let dt = spec.dt_s();
+    let filter_pad = 64;
+    let steps = ((spec.settle_s / dt).ceil() as usize) + (spec.samples + filter_pad) * k;
+    let run = raw_accel(f, p, speed_rpm, probe, spec, steps, None)?;
+    let h = anti_alias(k);
+    let take = |a: &[f64]| -> Vec<f64> {
+        let total = a.len().div_ceil(k);
+        let start = total.saturating_sub(spec.samples + filter_pad / 2);
+        decimate_range(a, &h, k, start, spec.samples)
+    };
+    Ok((take(&run.ax), take(&run.ay)))
+}
+
+impl RunSpec {
+    /// The model's time step: the sample interval over the oversampling [s].
+    pub fn dt_s(&self) -> f64 {
+        1.0 / (self.fs_hz * self.oversample.max(1) as f64)
+    }
+}
+
+/// The anti-alias filter for `k` x oversampling: cut-off at 0.45 fs with
+/// 64 k + 1 taps, flat (0.5 %) to 1 kHz at 2560 Hz, the ISO band, and past
+/// -70 dB well before 1.8 kHz (the third mesh harmonic, which would alias to
+/// 760 Hz).
+pub fn anti_alias(k: usize) -> Vec<f64> {
+    let k = k.max(1);
+    lowpass_fir(0.45 / k as f64, 64 * k + 1)
+}
+
+/// The static equilibrium under the steady loads at parameters `p` (global
+/// DOFs, the model's order).
+pub fn equilibrium(f: &MachineFile, p: Params) -> Result<Vec<f64>, SolveError> {
+    Rotor::from_machine(&with_params(f, p)).run_static().map(|s| s.u)
+}
+
+/// A model run's sensor accelerations at the model's rate (`oversample` x
+/// `fs_hz`), the state at its start included, and where it ended.
+pub struct RawRun {
+    pub ax: Vec<f64>,
+    pub ay: Vec<f64>,
+    pub end: Option<EndState>,
+}
+
+/// `steps` model steps at `speed_rpm` and parameters `p`, from `from` (None:
+/// the static equilibrium), recording the sensor's accelerations.
+pub fn raw_accel(
+    f: &MachineFile,
+    p: Params,
+    speed_rpm: f64,
+    probe: Probe,
+    spec: &RunSpec,
+    steps: usize,
+    from: Option<&EndState>,
+) -> Result<RawRun, SolveError> {
     let f = with_params(f, p);
     let rotor = Rotor::from_machine(&f);
-    let k = spec.oversample.max(1);
-    let dt = 1.0 / (spec.fs_hz * k as f64);
+    let dt = spec.dt_s();
     let pedestal = if probe.pedestal && f.bearings.support == SupportModel::HertzPedestal {
         rotor.bearings.iter().position(|b| b.node.paper() == probe.node)
     } else {
@@ -142,8 +197,6 @@ pub fn sensor_accel(
         what: "twin probe",
         detail: format!("node {} does not exist", probe.node),
     })?;
-    let filter_pad = 64;
-    let steps = ((spec.settle_s / dt).ceil() as usize) + (spec.samples + filter_pad) * k;
     let o = TimeOptions {
         speed_rpm,
         duration_s: steps as f64 * dt,
@@ -162,21 +215,16 @@ pub fn sensor_accel(
             rotortwin_model::solve::Integrator::Reference
         },
     };
-    let r = rotor.run_time_response(&o)?;
-    let s = r.probes.first().ok_or_else(|| SolveError::Numerical {
+    let (r, end) = rotor.run_time_response_from(&o, from)?;
+    let s = r.probes.into_iter().next().ok_or_else(|| SolveError::Numerical {
         what: "twin probe",
         detail: "the time response recorded no probe".into(),
     })?;
-    // Cut-off at 0.45 fs with 64 k + 1 taps: flat (0.5 %) to 1 kHz at
-    // 2560 Hz, the ISO band, and past -70 dB well before 1.8 kHz (the third
-    // mesh harmonic, which would alias to 760 Hz).
-    let h = lowpass_fir(0.45 / k as f64, 64 * k + 1);
-    let take = |a: &[f64]| -> Vec<f64> {
-        let total = a.len().div_ceil(k);
-        let start = total.saturating_sub(spec.samples + filter_pad / 2);
-        decimate_range(a, &h, k, start, spec.samples)
-    };
-    Ok((take(&s.ax_m_per_s2), take(&s.ay_m_per_s2)))
+    Ok(RawRun {
+        ax: s.ax_m_per_s2,
+        ay: s.ay_m_per_s2,
+        end,
+    })
 }
 
 #[cfg(test)]

@@ -46,6 +46,34 @@ pub struct TwinSettings {
     pub model_floor: f64,
     /// Latch alarms (stay active until acknowledged and reset).
     pub latch: bool,
+    /// What conformance compares a window with: the model run live for the
+    /// window (warm-started from the previous one) or the map's interpolation.
+    pub prediction: Prediction,
+    /// Live prediction: the model's speed is the measured one rounded to
+    /// this step [r/min], so that steady running reuses the cached modal
+    /// basis of its speed (a new speed costs an eigendecomposition, ~10 ms).
+    pub live_speed_step_rpm: f64,
+}
+
+/// The source of the twin's prediction for a window (`prediction` in
+/// `[asset.twin]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Prediction {
+    /// The model run for the window at its speed and the current estimates,
+    /// continued from the previous window; the map when a run fails.
+    Live,
+    /// The sensitivity map, interpolated.
+    Map,
+}
+
+impl Prediction {
+    pub fn name(self) -> &'static str {
+        match self {
+            Prediction::Live => "live",
+            Prediction::Map => "map",
+        }
+    }
 }
 
 impl Default for TwinSettings {
@@ -73,6 +101,8 @@ impl Default for TwinSettings {
             eccentricity_walk_mm: 0.1,
             model_floor: 0.05,
             latch: false,
+            prediction: Prediction::Live,
+            live_speed_step_rpm: 0.25,
         }
     }
 }

@@ -22,6 +22,7 @@ impl TwinSettings {
             ("sample_rate_hz", self.sample_rate_hz),
             ("clearance_rate_change_um", self.clearance_rate_change_um),
             ("eccentricity_walk_mm", self.eccentricity_walk_mm),
+            ("live_speed_step_rpm", self.live_speed_step_rpm),
         ] {
             issues.positive(key, v, "use a positive number");
         }

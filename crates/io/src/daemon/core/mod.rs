@@ -27,8 +27,12 @@ use rotortwin_codec::PayloadFormat;
 use rotortwin_model::model::{HertzContact, Rotor};
 use rotortwin_monitor::monitor::indicators::{IndicatorConfig, Indicators};
 use rotortwin_monitor::monitor::mounting::Direction;
+use rotortwin_monitor::monitor::mounting::Location;
 use rotortwin_monitor::monitor::pipeline::SensorPipeline;
+use rotortwin_monitor::twin::live::LivePredictor;
 use rotortwin_monitor::twin::map::SensitivityMap;
+use rotortwin_monitor::twin::model::{Probe, RunSpec};
+use rotortwin_monitor::twin::settings::Prediction;
 use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, Snapshot, TwinStep};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -257,14 +261,39 @@ impl Core {
             let node = a.sensors[si].node;
             let lines = rotortwin_monitor::twin::map::lines_at(&a.machine.file, node, map.spec.nominal_rpm());
             let b = rotortwin_monitor::monitor::iso::boundaries_mm_per_s(a.group, a.foundation);
-            core.assets[ai].twin = Some(AssetTwin::new(
+            let sensor = &a.sensors[si];
+            let live = (a.twin.prediction == Prediction::Live).then(|| {
+                let probe = Probe {
+                    node,
+                    pedestal: sensor.location == Location::Pedestal,
+                };
+                let run = RunSpec {
+                    fs_hz: map.spec.fs_hz,
+                    samples: map.spec.samples,
+                    settle_s: map.spec.settle_s,
+                    oversample: map.spec.oversample,
+                    fast_integrator: true,
+                };
+                LivePredictor::new(
+                    Arc::new(a.machine.file.clone()),
+                    probe,
+                    run,
+                    a.twin.live_speed_step_rpm,
+                )
+            });
+            let mut twin = AssetTwin::new(
                 &a.name,
                 a.twin.clone(),
                 map,
                 lines,
                 rotortwin_monitor::twin::model::nominal(&a.machine.file),
                 (b[1], b[2]),
-            ));
+            );
+            if let Some(live) = live {
+                twin = twin.with_live(live);
+            }
+            twin.set_clock(core.stopwatch.clock());
+            core.assets[ai].twin = Some(twin);
         }
         for ai in 0..core.assets.len() {
             core.twin_gauges(ai);
@@ -275,6 +304,9 @@ impl Core {
     /// Times the core's work with `stopwatch` instead (a fixed one makes
     /// the timing gauges deterministic).
     pub fn with_stopwatch(mut self, stopwatch: Stopwatch) -> Self {
+        for twin in self.assets.iter_mut().filter_map(|a| a.twin.as_mut()) {
+            twin.set_clock(stopwatch.clock());
+        }
         self.stopwatch = stopwatch;
         self
     }

@@ -19,6 +19,9 @@ pub struct ModalBasis {
     /// LU of the balanced eigenvector matrix, and the balancing D (V = D Vb).
     pub(super) vb_lu: nalgebra::LU<C64, nalgebra::Dyn, nalgebra::Dyn>,
     pub(super) scale: Vec<f64>,
+    /// The eigenvectors V (state-space, unbalanced): the way back from modal
+    /// coordinates to a physical state (`FastNewmark::physical_state`).
+    pub(super) v: DMatrix<C64>,
     pub(super) rho: Vec<C64>,
     /// V^-1 S E P^T: nn x np.
     pub(super) w: DMatrix<C64>,
@@ -112,6 +115,7 @@ impl ModalBasis {
             keff,
             vb_lu,
             scale,
+            v: DMatrix::zeros(0, 0),
             rho,
             w: DMatrix::zeros(nn, np),
             pair_rows: vec![],
@@ -152,6 +156,7 @@ impl ModalBasis {
             basis.output_rows.push(rows);
             basis.minv_rows.push(z);
         }
+        basis.v = v;
         Ok(basis)
     }
 

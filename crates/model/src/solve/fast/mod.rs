@@ -136,6 +136,10 @@ pub struct FastNewmark<F: PairForces> {
     u_ref: Vec<f64>,
     f_ref: [f64; MAX_PAIR_COORDS],
     kept: Vec<usize>,
+    /// Per kept mode: 2 for a conjugate pair carried once, 1 for a real mode.
+    kept_factor: Vec<f64>,
+    /// Whether modes were dropped (`max_modes`).
+    truncated: bool,
     pf: Vec<PairForce>,
     /// Run the mode pass with AVX2 and FMA (detected at construction).
     avx2: bool,
@@ -197,6 +201,8 @@ impl<F: PairForces> FastNewmark<F> {
         let zp_inv = setup::invert(&zp, np)?;
         let outs = sel.outputs(outputs, &pairs, &dofs, &resid, u_ref);
         let packed = sel.pack(&c_r, &c_i);
+        let truncated = !sel.dropped.is_empty();
+        let kept_factor = sel.factor;
         let kept = sel.kept;
         Ok(FastNewmark {
             pf: vec![PairForce::default(); pairs.len()],
@@ -214,6 +220,8 @@ impl<F: PairForces> FastNewmark<F> {
             u_ref: u_ref.to_vec(),
             f_ref,
             kept,
+            kept_factor,
+            truncated,
             avx2: has_avx2_fma(),
             stats: Stats::default(),
         })
@@ -226,6 +234,18 @@ impl<F: PairForces> FastNewmark<F> {
     /// The state at `t` from a global displacement and velocity (the static
     /// equilibrium, or rest). The pair forces are evaluated there.
     pub fn initial_state(&mut self, t: f64, u: &[f64], v: &[f64]) -> Result<FastState, SolveError> {
+        self.continued_state(t, t, u, v)
+    }
+
+    /// [`FastNewmark::initial_state`] for a state a run reached at `t` with
+    /// a step from `t_prev` (see `Newmark::continued_state`).
+    pub fn continued_state(
+        &mut self,
+        t: f64,
+        t_prev: f64,
+        u: &[f64],
+        v: &[f64],
+    ) -> Result<FastState, SolveError> {
         let n = u.len();
         let x = DVector::<C64>::from_fn(2 * n, |i, _| {
             C64::new(if i < n { u[i] - self.u_ref[i] } else { v[i - n] }, 0.0)
@@ -243,7 +263,8 @@ impl<F: PairForces> FastNewmark<F> {
             }
         }
         let np = self.np;
-        self.forces.eval_pairs(t, t, &p[..np], &pv[..np], &mut self.pf);
+        self.forces
+            .eval_pairs(t, t_prev, &p[..np], &pv[..np], &mut self.pf);
         let mut f = [0.0; MAX_PAIR_COORDS];
         for (kk, pf) in self.pf.iter().enumerate() {
             f[2 * kk] = pf.f[0];
@@ -287,6 +308,39 @@ impl<F: PairForces> FastNewmark<F> {
             }
         }
         Ok(s)
+    }
+
+    /// Whether modes were dropped (`max_modes`): such a run has no
+    /// [`FastNewmark::physical_state`].
+    pub fn truncated(&self) -> bool {
+        self.truncated
+    }
+
+    /// The global displacement and velocity of state `s`: the inverse of
+    /// [`FastNewmark::initial_state`], so a run can be continued by another
+    /// integrator (another speed, other nonlinear parameters). Exact when
+    /// every mode is kept; an error with truncated modes (their state is not
+    /// carried).
+    pub fn physical_state(&self, s: &FastState) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
+        if self.truncated {
+            return Err(err(
+                "the state of a run with truncated modes cannot be continued (keep every mode)",
+            ));
+        }
+        let n = self.basis.n;
+        let v = &self.basis.v;
+        let mut x = vec![0.0; 2 * n];
+        for (o, (&j, &fac)) in self.kept.iter().zip(&self.kept_factor).enumerate() {
+            let y = C64::new(s.yr[o], s.yi[o]) * fac;
+            for (i, xi) in x.iter_mut().enumerate() {
+                *xi += (v[(i, j)] * y).re;
+            }
+        }
+        let vel = x.split_off(n);
+        for (xi, r) in x.iter_mut().zip(&self.u_ref) {
+            *xi += r;
+        }
+        Ok((x, vel))
     }
 
     /// Advances `s` by one step.

@@ -76,8 +76,8 @@ pub(super) struct Selection<'a> {
     f_ref: Coords,
     np: usize,
     pub(super) kept: Vec<usize>,
-    factor: Vec<f64>,
-    dropped: Vec<(usize, f64)>,
+    pub(super) factor: Vec<f64>,
+    pub(super) dropped: Vec<(usize, f64)>,
 }
 
 impl<'a> Selection<'a> {

@@ -262,6 +262,22 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
 
     /// Consistent initial acceleration: M a = F - D v - K u + f_nl.
     pub fn initial_state(&self, t: f64, u: Vec<f64>, v: Vec<f64>, load: &[f64]) -> Result<State, SolveError> {
+        self.continued_state(t, t, u, v, load)
+    }
+
+    /// [`Newmark::initial_state`] for a state a run reached at `t` with a
+    /// step from `t_prev`: the forces that average over the step (the gear's
+    /// friction sign) are those the run had, not their value at the instant
+    /// `t` (a continuation that took the instant's value would kick the
+    /// rotor whenever it falls on a step with a friction-sign change).
+    pub fn continued_state(
+        &self,
+        t: f64,
+        t_prev: f64,
+        u: Vec<f64>,
+        v: Vec<f64>,
+        load: &[f64],
+    ) -> Result<State, SolveError> {
         let n = u.len();
         let mut r = load.to_vec();
         let mut tmp = vec![0.0; n];
@@ -274,7 +290,7 @@ impl<'a, F: NonlinearForces> Newmark<'a, F> {
         self.forces.eval(
             &ForceState {
                 t,
-                t_prev: t,
+                t_prev,
                 u: &u,
                 v: &v,
             },
