@@ -162,8 +162,14 @@ struct Shell {
     windows: Option<WindowSink>,
     busy_since_ns: Arc<AtomicI64>,
     snapshot: MetricsSnapshot,
+    /// Metrics changed since the last snapshot, and when that was taken.
+    dirty: bool,
+    snapshot_at: std::time::Instant,
     summary: RunSummary,
 }
+
+/// The longest the scrape's copy of the metrics lags a busy core.
+const SNAPSHOT_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
 
 impl Shell {
     fn on_work(&mut self, w: Work) {
@@ -200,7 +206,32 @@ impl Shell {
                 let _ = done.send(());
             }
         }
-        self.snapshot.publish(self.core.metrics());
+        self.dirty = true;
+    }
+
+    /// The analysis thread's loop: the work in order until the queue
+    /// closes, then the summary.
+    fn serve(mut self, mut work_rx: mpsc::Receiver<Work>) -> RunSummary {
+        while let Some(w) = work_rx.blocking_recv() {
+            self.on_work(w);
+            // The scrape's copy of the metrics: as soon as the queue is
+            // empty, and while it is not, at most every SNAPSHOT_EVERY (a
+            // copy of every series per message cost a whole core with 50
+            // assets, docs/performance.md "Fleet").
+            if work_rx.is_empty() || self.snapshot_at.elapsed() >= SNAPSHOT_EVERY {
+                self.publish_snapshot();
+            }
+        }
+        self.finish()
+    }
+
+    /// Publishes the scrape's copy of the metrics if they changed.
+    fn publish_snapshot(&mut self) {
+        if self.dirty {
+            self.snapshot.publish(self.core.metrics());
+            self.dirty = false;
+        }
+        self.snapshot_at = std::time::Instant::now();
     }
 
     /// The health interval: the twins' no-data checks and their alarm
@@ -271,6 +302,7 @@ impl Shell {
     }
 
     fn finish(mut self) -> RunSummary {
+        self.publish_snapshot();
         if let Some(w) = &mut self.windows {
             let _ = w.flush();
         }
@@ -432,7 +464,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let http = start_http(&s, &snapshot, &stop_rx).await?;
 
     let (src_tx, src_rx) = mpsc::channel::<SourceEvent>(s.queue_capacity);
-    let (work_tx, mut work_rx) = mpsc::channel::<Work>(64);
+    let (work_tx, work_rx) = mpsc::channel::<Work>(64);
     let will = Will {
         topic: format!("{}/_daemon/{}/online", s.topic_prefix, mqtt_settings.client_id),
         payload: b"false".to_vec(),
@@ -454,17 +486,14 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
         windows,
         busy_since_ns: busy.clone(),
         snapshot,
+        dirty: false,
+        snapshot_at: std::time::Instant::now(),
         summary: RunSummary::default(),
     };
     shell.carry_out(start);
     let analysis = std::thread::Builder::new()
         .name("rotortwin-core".into())
-        .spawn(move || {
-            while let Some(w) = work_rx.blocking_recv() {
-                shell.on_work(w);
-            }
-            shell.finish()
-        })
+        .spawn(move || shell.serve(work_rx))
         .map_err(DaemonError::Thread)?;
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
