@@ -128,18 +128,23 @@ impl GearMesh {
         // Not hypot: the centre distance is ~0.3 m, far from overflow, and
         // hypot's extra care costs ~1 % of a time step.
         let ap = (bx * bx + by * by).sqrt();
-        let arg = a0 * al0.cos() / ap;
+        let c0 = al0.cos();
+        let arg = a0 * c0 / ap;
         if arg >= 1.0 {
             // The centres moved closer than the base-circle distance: fully closed.
             return (0.0, [0.0, 0.0]);
         }
+        // alp = acos(arg), so sin(alp) and tan(alp) follow from arg without
+        // their own transcendental calls (a time step evaluates this once).
         let alp = arg.acos();
-        let b = self.backlash_m + a0 * al0.cos() * (involute(alp) - involute(al0));
+        let sin_alp = (1.0 - arg * arg).sqrt();
+        let tan_alp = sin_alp / arg;
+        let b = self.backlash_m + a0 * c0 * ((tan_alp - alp) - involute(al0));
         if b <= 0.0 {
             return (0.0, [0.0, 0.0]);
         }
         // db/da' = a0 cos(al0) tan^2(alp) dalp/da', dalp/da' = arg / (a' sin alp).
-        let db_dap = a0 * al0.cos() * alp.tan().powi(2) * arg / (ap * alp.sin());
+        let db_dap = a0 * c0 * tan_alp * tan_alp * arg / (ap * sin_alp);
         (b, [db_dap * bx / ap, db_dap * by / ap])
     }
 
@@ -148,10 +153,24 @@ impl GearMesh {
     pub fn friction_sign_average(psi0: f64, psi1: f64) -> f64 {
         // p - 2 pi floor(p / 2 pi) instead of rem_euclid: the same reduction
         // within rounding, without the software fmod (about 250 instructions,
-        // twice a force evaluation).
+        // twice a force evaluation); and the floor by truncation, since
+        // x86-64 without SSE4.1 has no floor instruction and `f64::floor`
+        // is a libm call (5 % of a fast-integrator run).
+        let floor = |x: f64| {
+            if x.abs() < 4.5e15 {
+                let t = x as i64 as f64;
+                if t > x {
+                    t - 1.0
+                } else {
+                    t
+                }
+            } else {
+                x.floor()
+            }
+        };
         let wrap = |p: f64| {
             let tau = 2.0 * std::f64::consts::PI;
-            (p - tau * (p / tau).floor()).clamp(0.0, tau)
+            (p - tau * floor(p / tau)).clamp(0.0, tau)
         };
         let tri = |p: f64| {
             let r = wrap(p);
@@ -277,6 +296,37 @@ mod tests {
         assert_eq!((b3, grad), (0.0, [0.0, 0.0]));
     }
 
+    /// The backlash against Eq 14 written with the angle's own tan (the
+    /// form before sin and tan were taken from the arccos' argument), and
+    /// its gradient against central differences (h = 1e-9 m: truncation
+    /// 1e-18 relative, rounding 1e-7 of the gradient).
+    #[test]
+    fn the_backlash_and_its_gradient_should_match_eq_14_and_finite_differences() {
+        let g = table3();
+        let (a0, al0) = (g.centre_distance_m, g.pressure_angle_rad);
+        for (x, y) in [(1e-4, 1e-4), (2e-5, -3e-5), (3e-4, 0.0)] {
+            let (b, grad) = g.backlash(x, y);
+            let (bx, by) = (
+                a0 * g.pinion_angle_rad.cos() + x,
+                a0 * g.pinion_angle_rad.sin() + y,
+            );
+            let alp = (a0 * al0.cos() / bx.hypot(by)).acos();
+            let eq14 = g.backlash_m + a0 * al0.cos() * (involute(alp) - involute(al0));
+            assert!((b - eq14).abs() < 1e-15, "{b} vs {eq14}");
+            let h = 1e-9;
+            let fd = [
+                (g.backlash(x + h, y).0 - g.backlash(x - h, y).0) / (2.0 * h),
+                (g.backlash(x, y + h).0 - g.backlash(x, y - h).0) / (2.0 * h),
+            ];
+            for k in 0..2 {
+                assert!(
+                    (grad[k] - fd[k]).abs() < 1e-6 * grad[0].hypot(grad[1]),
+                    "{grad:?} vs {fd:?}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn mesh_force_should_be_restoring_outside_the_backlash_and_zero_inside() {
         let g = table3();
@@ -337,5 +387,14 @@ mod tests {
         assert!((GearMesh::friction_sign_average(pi - 0.2, pi + 0.6) + 0.5).abs() < 1e-12);
         assert!(GearMesh::friction_sign_average(0.3, 0.3 + 2.0 * pi).abs() < 1e-12);
         assert!((GearMesh::friction_sign_average(7.0 * pi - 0.1, 7.0 * pi + 0.1)).abs() < 1e-9);
+        // Negative phases and exact multiples of 2 pi (the floor by truncation
+        // rounds toward minus infinity there too), and a phase of a week.
+        assert!((GearMesh::friction_sign_average(-0.5, -0.1) + 1.0).abs() < 1e-12);
+        assert!((GearMesh::friction_sign_average(-2.0 * pi + 0.1, -2.0 * pi + 0.5) - 1.0).abs() < 1e-12);
+        assert_eq!(GearMesh::friction_sign_average(-2.0 * pi, -2.0 * pi), 1.0);
+        assert_eq!(GearMesh::friction_sign_average(-1e-9, -1e-9), -1.0);
+        let week = 3770.0 * 604_800.0;
+        let r = GearMesh::friction_sign_average(week, week);
+        assert_eq!(r, if week.rem_euclid(2.0 * pi) < pi { 1.0 } else { -1.0 });
     }
 }
