@@ -55,6 +55,22 @@ impl Rotor {
         )
     }
 
+    /// [`Rotor::run_static`] by Newton from `u0`, an equilibrium of nearby
+    /// parameters (falls back to the full load stepping when that does not
+    /// converge): the same equilibrium to Newton's tolerance, in a few
+    /// iterations instead of the load steps.
+    pub fn run_static_from(&self, u0: &[f64]) -> Result<StaticSolution, SolveError> {
+        let mats = self.assemble();
+        statics::equilibrium_from(
+            self,
+            &mats.k,
+            &self.gravity_load(),
+            &self.initial_cage_angles(),
+            NewtonOptions::default(),
+            u0,
+        )
+    }
+
     /// True when the static state depends on the displacement (contacts, mesh, die).
     pub fn has_nonlinear_statics(&self) -> bool {
         self.has_pedestals() || self.gear.is_some() || self.die.is_some()

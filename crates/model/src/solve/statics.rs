@@ -150,6 +150,50 @@ pub fn equilibrium_with_loads(
     })
 }
 
+/// [`equilibrium_with_loads`] with the steady loads, by Newton at full load
+/// from `u0` (an equilibrium of nearby parameters: the twin's live model
+/// when its estimates move); without convergence from there, by the full
+/// load stepping from zero.
+pub fn equilibrium_from(
+    rotor: &Rotor,
+    k: &BandMatrix,
+    load: &[f64],
+    cage_angles: &[f64],
+    opts: NewtonOptions,
+    u0: &[f64],
+) -> Result<StaticSolution, SolveError> {
+    let n = rotor.dofs.n();
+    let steady = Loads::steady();
+    if u0.len() != n || !rotor.has_pedestals() {
+        return equilibrium_with_loads(rotor, k, load, cage_angles, opts, &steady);
+    }
+    let p = Problem {
+        rotor,
+        k,
+        load,
+        cage_angles,
+        opts,
+        tol_r: opts.rel_residual * largest_load(rotor, load, true),
+        mesh: true,
+    };
+    let mut u = u0.to_vec();
+    let (mut iterations, mut residual) = (0, f64::INFINITY);
+    if !p.newton_stage(&mut u, 0.0, 1.0, &mut iterations, &mut residual)? {
+        return equilibrium_with_loads(rotor, k, load, cage_angles, opts, &steady);
+    }
+    let mut f = vec![0.0; n];
+    let contacts = rotor.add_contact(&u, cage_angles, &mut f, None);
+    let reactions = reactions(rotor, &u, &contacts);
+    Ok(StaticSolution {
+        u,
+        reactions,
+        contacts,
+        iterations,
+        residual_n: residual,
+        nonlinear: true,
+    })
+}
+
 /// max |F| of the load and, with the steady loads, of their value at u = 0 (at least 1 N).
 fn largest_load(rotor: &Rotor, load: &[f64], mesh: bool) -> f64 {
     let n = rotor.dofs.n();

@@ -492,3 +492,33 @@ fn a_continued_run_should_be_the_rest_of_one_uninterrupted_run() {
     o.probes = vec![NodeIndex::from_paper(99).unwrap()];
     assert!(r.run_time_response(&o).is_err());
 }
+
+/// The equilibrium solved from a nearby one is the same equilibrium: from
+/// the 10 um one, the 11 um equilibrium (the die moves by about 2 um) agrees
+/// with the load-stepped solution to 1e-10 m (Newton stops at increments of
+/// 1e-13 m and residuals of 1e-10 of the load), in fewer iterations.
+#[test]
+fn an_equilibrium_from_a_nearby_one_should_be_the_load_stepped_one() {
+    let near = szlh420(&[]).run_static().unwrap();
+    let sets = ["bearings.1.clearance_um=11", "bearings.2.clearance_um=11"];
+    let r = szlh420(&sets);
+    let full = r.run_static().unwrap();
+    let warm = r.run_static_from(&near.u).unwrap();
+    let worst = full
+        .u
+        .iter()
+        .zip(&warm.u)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let moved = full
+        .u
+        .iter()
+        .zip(&near.u)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    println!(
+        "moved {moved:.2e} m; warm start off by {worst:.2e} m; iterations {} against {}",
+        warm.iterations, full.iterations
+    );
+    assert!(moved > 1e-7, "the change moves the equilibrium: {moved}");
+    assert!(worst < 1e-10, "{worst}");
+    assert!(warm.iterations < full.iterations);
+}

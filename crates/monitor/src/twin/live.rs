@@ -284,7 +284,7 @@ impl LivePredictor {
         let Some(mut s) = self.state.take() else {
             // Cold: the run starts from the equilibrium itself; it is kept
             // for the next change of the estimates.
-            self.eq = Some((p, equilibrium(&self.machine, p)?));
+            self.eq = Some((p, equilibrium(&self.machine, p, None)?));
             return Ok(None);
         };
         if speed_rpm != self.state_rpm && speed_rpm > 0.0 {
@@ -293,13 +293,13 @@ impl LivePredictor {
         match &self.eq {
             Some((q, _)) if *q == p => {}
             Some((_, old)) => {
-                let new = equilibrium(&self.machine, p)?;
+                let new = equilibrium(&self.machine, p, Some(old))?;
                 for ((u, o), n) in s.u.iter_mut().zip(old).zip(&new) {
                     *u += n - o;
                 }
                 self.eq = Some((p, new));
             }
-            None => self.eq = Some((p, equilibrium(&self.machine, p)?)),
+            None => self.eq = Some((p, equilibrium(&self.machine, p, None)?)),
         }
         Ok(Some(s))
     }

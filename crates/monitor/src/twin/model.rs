@@ -161,9 +161,15 @@ pub fn anti_alias(k: usize) -> Vec<f64> {
 }
 
 /// The static equilibrium under the steady loads at parameters `p` (global
-/// DOFs, the model's order).
-pub fn equilibrium(f: &MachineFile, p: Params) -> Result<Vec<f64>, SolveError> {
-    Rotor::from_machine(&with_params(f, p)).run_static().map(|s| s.u)
+/// DOFs, the model's order); from `near`, an equilibrium at nearby
+/// parameters, by Newton from there.
+pub fn equilibrium(f: &MachineFile, p: Params, near: Option<&[f64]>) -> Result<Vec<f64>, SolveError> {
+    let rotor = Rotor::from_machine(&with_params(f, p));
+    match near {
+        Some(u0) => rotor.run_static_from(u0),
+        None => rotor.run_static(),
+    }
+    .map(|s| s.u)
 }
 
 /// A model run's sensor accelerations at the model's rate (`oversample` x
