@@ -114,6 +114,14 @@ impl TwinWindow<'_> {
     }
 }
 
+/// Lines scaled by a ratio of speeds (they are proportional to the speed).
+fn scaled_lines(l: Lines, ratio: f64) -> Lines {
+    Lines {
+        mesh_hz: l.mesh_hz * ratio,
+        vc_hz: l.vc_hz * ratio,
+    }
+}
+
 /// 1 for a true condition, 0 for a false one: the value of a flag alarm.
 fn flag(on: bool) -> f64 {
     if on {
@@ -307,16 +315,16 @@ impl AssetTwin {
             cold_start: false,
             fallback: None,
         };
-        let Some(model_rpm) = self.live.as_ref().map(|l| l.model_rpm(speed_rpm)) else {
-            return (from_map, report);
-        };
-        let lines = self.lines_at(model_rpm);
+        // The lines at the speed the model runs at (which the predictor
+        // chooses: rounded, with hysteresis).
+        let (base, nominal_rpm) = (self.lines, self.map.spec.nominal_rpm());
+        let lines_at = move |rpm: f64| scaled_lines(base, rpm / nominal_rpm);
         let now = |c: &Option<Clock>| c.as_ref().map_or(0, |c| c());
         let started = now(&self.clock);
         let Some(live) = self.live.as_mut() else {
             return (from_map, report);
         };
-        let run = live.predict(t0_ns, speed_rpm, est, |_| lines);
+        let run = live.predict(t0_ns, speed_rpm, est, lines_at);
         report.compute_s = now(&self.clock).saturating_sub(started) as f64 * 1e-9;
         live.record_compute(report.compute_s);
         match run {
@@ -338,11 +346,7 @@ impl AssetTwin {
 
     /// The lines at a speed (they scale with it from the nominal's).
     fn lines_at(&self, speed_rpm: f64) -> Lines {
-        let nominal_rpm = self.map.spec.nominal_rpm();
-        Lines {
-            mesh_hz: self.lines.mesh_hz * speed_rpm / nominal_rpm,
-            vc_hz: self.lines.vc_hz * speed_rpm / nominal_rpm,
-        }
+        scaled_lines(self.lines, speed_rpm / self.map.spec.nominal_rpm())
     }
 
     /// Fits a window's features and updates the drift filters with the fit.

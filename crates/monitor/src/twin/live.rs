@@ -201,6 +201,13 @@ impl LivePredictor {
         p: Params,
         lines_at: impl Fn(f64) -> Lines,
     ) -> Result<Live, SolveError> {
+        if !(speed_rpm.is_finite() && speed_rpm > 0.0) {
+            self.stats.failures += 1;
+            return Err(SolveError::Numerical {
+                what: "live prediction",
+                detail: format!("the window's speed {speed_rpm} r/min is not a positive number"),
+            });
+        }
         // Hysteresis: the model keeps its speed while the measured one stays
         // within 0.75 steps of it, so a speed that hovers at a rounding
         // boundary does not flip the model between two speeds every window.
@@ -468,6 +475,12 @@ mod tests {
         let lines = |rpm: f64| lines_at(&f, 2, rpm);
         assert!(live.predict(0, 300.0, p, lines).is_err());
         assert!(live.predict(50_000_000, 300.0, p, lines).is_err());
+        // A speed that is not a positive number is refused before any run.
+        let mut ok = LivePredictor::new(Arc::new(f.clone()), HOUSING_1, run(256), 0.25);
+        for v in [f64::NAN, 0.0, -300.0, f64::INFINITY] {
+            assert!(ok.predict(0, v, p, lines).is_err(), "{v}");
+        }
+        assert_eq!((ok.stats.failures, ok.stats.cold_starts), (4, 0));
         assert_eq!(
             live.stats,
             LiveStats {
