@@ -267,8 +267,16 @@ impl Rotor {
         let load = self.gravity_load();
         let forces = o.rotor_forces(self);
         let n = self.dofs.n();
-        // A continuation's forces are those of the step that reached its
-        // state (assumed of this run's dt); a fresh start's, of the instant.
+        if let Some(p) = o.probes.iter().find(|p| p.index() >= self.dofs.node_count()) {
+            return Err(SolveError::Numerical {
+                what: "time response",
+                detail: format!(
+                    "node {} does not exist: the rotor has nodes 1 to {}",
+                    p.paper(),
+                    self.dofs.node_count()
+                ),
+            });
+        }
         let (t0, u0, v0) = match from {
             Some(e) if e.u.len() == n && e.v.len() == n => (e.t_s, e.u.clone(), e.v.clone()),
             Some(e) => {
@@ -285,16 +293,9 @@ impl Rotor {
                 Start::Rest => (0.0, vec![0.0; n], vec![0.0; n]),
             },
         };
-        if let Some(p) = o.probes.iter().find(|p| p.index() >= self.dofs.node_count()) {
-            return Err(SolveError::Numerical {
-                what: "time response",
-                detail: format!(
-                    "node {} does not exist: the rotor has nodes 1 to {}",
-                    p.paper(),
-                    self.dofs.node_count()
-                ),
-            });
-        }
+        // A continuation's forces are those of the step that reached its
+        // state (assumed of this run's dt); a fresh start's, of the instant.
+        let t_prev = if from.is_some() { t0 - o.newmark.dt_s } else { t0 };
         let steps = (o.duration_s / o.newmark.dt_s).round() as usize;
         let every = o.output_every.max(1);
         let cap = steps / every + 1;
@@ -336,7 +337,6 @@ impl Rotor {
                 u: u0,
                 v: v0,
             };
-            let t_prev = if from.is_some() { t0 - o.newmark.dt_s } else { t0 };
             return self.run_fast(o, fo, &mats, d, load, (start, t_prev), idx, probes, steps, every);
         }
         let mut t_s = Vec::with_capacity(cap);
@@ -352,7 +352,6 @@ impl Rotor {
             }
         };
         let mut nm = Newmark::new(&mats.m, d, &mats.k, forces, o.newmark)?;
-        let t_prev = if from.is_some() { t0 - o.newmark.dt_s } else { t0 };
         let mut s = nm.continued_state(t0, t_prev, u0, v0, &load)?;
         drive(
             &mut s,

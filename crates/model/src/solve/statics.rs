@@ -112,15 +112,7 @@ pub fn equilibrium_with_loads(
         return linear(rotor, k, load);
     }
     let n = rotor.dofs.n();
-    let p = Problem {
-        rotor,
-        k,
-        load,
-        cage_angles,
-        opts,
-        tol_r: opts.rel_residual * largest_load(rotor, load, mesh),
-        mesh,
-    };
+    let p = Problem::new(rotor, k, load, cage_angles, opts, mesh);
     let mut u = vec![0.0; n];
     let mut total_iter = 0;
     let mut last_res = f64::INFINITY;
@@ -137,17 +129,7 @@ pub fn equilibrium_with_loads(
             });
         }
     }
-    let mut f = vec![0.0; n];
-    let contacts = rotor.add_contact(&u, cage_angles, &mut f, None);
-    let reactions = reactions(rotor, &u, &contacts);
-    Ok(StaticSolution {
-        u,
-        reactions,
-        contacts,
-        iterations: total_iter,
-        residual_n: last_res,
-        nonlinear: true,
-    })
+    Ok(p.solution(u, total_iter, last_res))
 }
 
 /// [`equilibrium_with_loads`] with the steady loads, by Newton at full load
@@ -167,31 +149,13 @@ pub fn equilibrium_from(
     if u0.len() != n || !rotor.has_pedestals() {
         return equilibrium_with_loads(rotor, k, load, cage_angles, opts, &steady);
     }
-    let p = Problem {
-        rotor,
-        k,
-        load,
-        cage_angles,
-        opts,
-        tol_r: opts.rel_residual * largest_load(rotor, load, true),
-        mesh: true,
-    };
+    let p = Problem::new(rotor, k, load, cage_angles, opts, true);
     let mut u = u0.to_vec();
     let (mut iterations, mut residual) = (0, f64::INFINITY);
     if !p.newton_stage(&mut u, 0.0, 1.0, &mut iterations, &mut residual)? {
         return equilibrium_with_loads(rotor, k, load, cage_angles, opts, &steady);
     }
-    let mut f = vec![0.0; n];
-    let contacts = rotor.add_contact(&u, cage_angles, &mut f, None);
-    let reactions = reactions(rotor, &u, &contacts);
-    Ok(StaticSolution {
-        u,
-        reactions,
-        contacts,
-        iterations,
-        residual_n: residual,
-        nonlinear: true,
-    })
+    Ok(p.solution(u, iterations, residual))
 }
 
 /// max |F| of the load and, with the steady loads, of their value at u = 0 (at least 1 N).
@@ -234,7 +198,41 @@ struct Problem<'a> {
     mesh: bool,
 }
 
-impl Problem<'_> {
+impl<'a> Problem<'a> {
+    fn new(
+        rotor: &'a Rotor,
+        k: &'a BandMatrix,
+        load: &'a [f64],
+        cage_angles: &'a [f64],
+        opts: NewtonOptions,
+        mesh: bool,
+    ) -> Self {
+        Problem {
+            rotor,
+            k,
+            load,
+            cage_angles,
+            opts,
+            tol_r: opts.rel_residual * largest_load(rotor, load, mesh),
+            mesh,
+        }
+    }
+
+    /// The solution at a converged `u`: its contacts and bearing reactions.
+    fn solution(&self, u: Vec<f64>, iterations: usize, residual_n: f64) -> StaticSolution {
+        let mut f = vec![0.0; self.rotor.dofs.n()];
+        let contacts = self.rotor.add_contact(&u, self.cage_angles, &mut f, None);
+        let reactions = reactions(self.rotor, &u, &contacts);
+        StaticSolution {
+            u,
+            reactions,
+            contacts,
+            iterations,
+            residual_n,
+            nonlinear: true,
+        }
+    }
+
     /// Newton with a backtracking line search at one stage; true when it converged.
     fn newton_stage(
         &self,

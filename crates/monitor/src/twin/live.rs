@@ -261,8 +261,7 @@ impl LivePredictor {
         }
         self.state = run.end;
         self.state_rpm = speed;
-        let [x, y] = &self.stream.window;
-        let (x, y): (Vec<f64>, Vec<f64>) = (x.iter().copied().collect(), y.iter().copied().collect());
+        let (x, y) = self.window();
         Ok(Live {
             features: features(&x, &y, self.run.fs_hz, lines_at(speed)),
             speed_rpm: speed,

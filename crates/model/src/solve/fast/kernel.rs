@@ -93,13 +93,21 @@ unsafe fn advance_avx2<const N: usize>(
     }
     s.cz = [0.0; MAX_PAIR_COORDS];
     for c in 0..N {
-        let mut v = [0.0; L];
-        _mm256_storeu_pd(v.as_mut_ptr(), czr[c]);
-        s.cz[c] = (v[0] + v[1]) + (v[2] + v[3]);
+        s.cz[c] = lane_sum(czr[c]);
     }
     let mut v = [0.0; L];
     _mm256_storeu_pd(v.as_mut_ptr(), check);
     v.iter().all(|x| *x == 0.0)
+}
+
+/// The sum of a register's four lanes, in the portable paths' order
+/// `(l0 + l1) + (l2 + l3)`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn lane_sum(v: std::arch::x86_64::__m256d) -> f64 {
+    let mut l = [0.0; LANES];
+    std::arch::x86_64::_mm256_storeu_pd(l.as_mut_ptr(), v);
+    (l[0] + l[1]) + (l[2] + l[3])
 }
 
 /// Modes a block of the packed layout (the SIMD width the kernel is written for).
@@ -195,13 +203,7 @@ unsafe fn output_rows_avx2(packed: &[f64], yr: &[f64], yi: &[f64]) -> [f64; 3] {
             *acc = _mm256_fnmadd_pd(ld(2 * q + 1), bb, _mm256_fmadd_pd(ld(2 * q), a, *acc));
         }
     }
-    let mut out = [0.0; 3];
-    for (o, acc) in out.iter_mut().zip(acc) {
-        let mut v = [0.0; L];
-        _mm256_storeu_pd(v.as_mut_ptr(), acc);
-        *o = (v[0] + v[1]) + (v[2] + v[3]);
-    }
-    out
+    acc.map(|a| lane_sum(a))
 }
 
 #[inline(always)]
