@@ -90,6 +90,32 @@ fn linear_unbalance(c: &mut Criterion) {
             black_box(s.u[0])
         })
     });
+    // What `rotortwin simulate` runs for docs/validation/ross_timing.py: the
+    // gear as a rigid disk with its unbalance (`gear.model = "unbalance"`),
+    // the fast integrator, from rest, node 19 recorded at every step.
+    let ru = rotor(&[
+        "bearings.support=linear",
+        "gear.model=unbalance",
+        "die.process_load=none",
+    ]);
+    let o = TimeOptions {
+        speed_rpm: 300.0,
+        duration_s: 1.0,
+        newmark: NewmarkOptions {
+            dt_s: 1e-5,
+            ..Default::default()
+        },
+        start: Start::Rest,
+        ramp_s: 0.0,
+        output_every: 1,
+        probes: vec![NodeIndex::from_paper(19).unwrap()],
+        pedestals: vec![],
+        integrator: Integrator::default(),
+    };
+    g.bench_function(
+        "dt = 1e-5 s, fast, gear.model = unbalance, run_time_response",
+        |b| b.iter(|| black_box(ru.run_time_response(&o).unwrap())),
+    );
     g.finish();
 }
 

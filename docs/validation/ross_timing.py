@@ -11,13 +11,15 @@ The load is the gear's unbalance at node 6, M e omega^2 = 113 kg x 2 mm x
 omega^2 (223.1 N at 300 r/min), turning with the shaft. It is applied as
 `rotortwin simulate` applies it (crates/model/src/model/gear.rs, ccw):
     F_x = M e omega^2 sin(omega t),  F_y = -M e omega^2 cos(omega t)
-(the mass at the bottom at t = 0). `rotortwin simulate` has no unbalance with
-`gear.model = "rigid-disk"`, so the rotortwin run keeps `gear.model = "mesh"`
-and switches the mesh itself off: no stiffness variation, transmission error,
-mesh damping or tooth friction, and a 1 m backlash so the mesh deflection
-stays in the dead zone and the mesh force is exactly zero. What is left on
-the gear node is the unbalance alone, as a force on two "nonlinear" DOFs
-(a 2 x 2 condensed Newton a step, 2 iterations). benches/newmark.rs
+(the mass at the bottom at t = 0). The rotortwin run sets
+`gear.model = "unbalance"`: the gear as a rigid disk with its unbalance and
+no mesh, the unbalance a force of time on the gear node's two "nonlinear"
+DOFs (the fast integrator's condensed Newton on them has no tangent and
+stops after one iteration). Until the third session this script kept
+`gear.model = "mesh"` with the mesh switched off (zero stiffness variation,
+transmission error, damping and friction, a 1 m backlash): the same forces
+to the last bit (checked on the node-19 CSV), at twice the cost, since the
+mesh's backlash and phase were still evaluated at every step. benches/newmark.rs
 (`linear_unbalance`) applies the same magnitude at the same node through the
 library with the phase a quarter turn earlier (F_x = cos, F_y = sin) and the
 default Rayleigh damping; neither changes the cost of a step.
@@ -83,10 +85,8 @@ def rotortwin_cmd(binary, ip, rpm, duration, dt, out):
             "die.process_load=none", "gravity.acceleration_m_per_s2=0",
             "shaft.shear_coefficient=cowper",
             f"gear.polar_inertia_kg_m2={ip!r}", f"gear.diametral_inertia_kg_m2={ip / 2.0!r}",
-            # the unbalance without the mesh (see the module doc)
-            "gear.model=mesh", "gear.mesh_stiffness_amplitude_n_per_m=0",
-            "gear.transmission_error_amplitude_um=0", "gear.mesh_damping_ns_per_m=0",
-            "gear.friction_coefficient=0", "gear.backlash_um=1e6",
+            # the rigid disk with its unbalance, no mesh (see the module doc)
+            "gear.model=unbalance",
             f"gear.mass_kg={UNBALANCE_MASS_KG!r}", f"gear.eccentricity_mm={UNBALANCE_ECC_M * 1e3!r}"]
     cmd = [str(binary), "simulate", "--machine", str(MACHINE), "--speed-rpm", repr(rpm),
            "--duration-s", repr(duration), "--dt-s", repr(dt), "--start", "rest",

@@ -268,6 +268,9 @@ pub enum GearModel {
     Mesh,
     /// Rigid disk only (mass and inertia; no mesh, friction or unbalance).
     RigidDisk,
+    /// Rigid disk with its unbalance `M e omega^2` (Eq 17) and no mesh: a
+    /// linear rotor under unbalance, as rotordynamics codes (ROSS) model it.
+    Unbalance,
 }
 
 /// Process load on the ring die.

@@ -9,7 +9,7 @@
 //! a `match` per element (no virtual call, no allocation per evaluation).
 
 use super::die::DieTable;
-use super::{Bearing, Die, DofMap, GearMesh, Rotor, DOF_X, DOF_Y};
+use super::{Bearing, Die, DofMap, GearMesh, Rotor, Unbalance, DOF_X, DOF_Y};
 
 /// What the nonlinear force callback sees at one Newton iterate.
 pub struct ForceState<'a> {
@@ -188,6 +188,20 @@ impl NonlinearElement for GearMesh {
     }
 }
 
+/// The unbalance alone on its node's `[x, y]`: a force of time, no tangent.
+impl NonlinearElement for Unbalance {
+    fn force_dofs(&self, map: &DofMap, _: usize) -> Option<Vec<usize>> {
+        Some(vec![map.node(self.node, DOF_X), map.node(self.node, DOF_Y)])
+    }
+
+    #[inline]
+    fn add_force(&self, ctx: &ForceContext, out: &mut ForceBlock) {
+        let (fx, fy) = self.force(ctx.omega, ctx.t);
+        out.add_f(0, fx);
+        out.add_f(1, fy);
+    }
+}
+
 /// The die extrusion on the die node's `[x, y]`, its local resultant read
 /// from a table where it has one, times the load scale.
 #[derive(Debug, Clone)]
@@ -240,6 +254,7 @@ impl NonlinearElement for Extrusion<'_> {
 pub enum NonlinearPart<'a> {
     Contact(&'a Bearing),
     Mesh(&'a GearMesh),
+    Unbalance(&'a Unbalance),
     Extrusion(Extrusion<'a>),
 }
 
@@ -249,6 +264,7 @@ impl NonlinearPart<'_> {
         match self {
             NonlinearPart::Contact(b) => b.add_force(ctx, out),
             NonlinearPart::Mesh(g) => g.add_force(ctx, out),
+            NonlinearPart::Unbalance(u) => u.add_force(ctx, out),
             NonlinearPart::Extrusion(d) => d.add_force(ctx, out),
         }
     }
@@ -256,7 +272,8 @@ impl NonlinearPart<'_> {
 
 /// The rotor's nonlinear forces over its nonlinear DOFs: bearing contacts
 /// (with the cage turning), the full gear mesh (time-varying stiffness,
-/// transmission error, backlash, step-averaged friction, unbalance) and the
+/// transmission error, backlash, step-averaged friction, unbalance) or the
+/// unbalance alone (`gear.model = "unbalance"`), and the
 /// die extrusion force (times a load ramp), in that order.
 pub struct RotorForces<'a> {
     dofs: Vec<usize>,
@@ -282,6 +299,9 @@ impl<'a> RotorForces<'a> {
         }
         if let Some(g) = &rotor.gear {
             push(NonlinearPart::Mesh(g), g.force_dofs(&rotor.dofs, 0));
+        }
+        if let Some(u) = &rotor.unbalance {
+            push(NonlinearPart::Unbalance(u), u.force_dofs(&rotor.dofs, 0));
         }
         if let Some(d) = &rotor.die {
             let ex = Extrusion::tabulated(d);
@@ -403,6 +423,13 @@ impl PairForces for RotorForces<'_> {
                         f: [mf.fx, mf.fy],
                         k: mf.k,
                         c: mf.c,
+                    }
+                }
+                NonlinearPart::Unbalance(u) => {
+                    let (fx, fy) = u.force(omega, t);
+                    PairForce {
+                        f: [fx, fy],
+                        ..Default::default()
                     }
                 }
                 NonlinearPart::Extrusion(ex) => {

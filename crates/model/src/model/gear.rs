@@ -251,12 +251,54 @@ impl GearMesh {
         out.c[1][1] = -sign * cm;
         out.c[0][1] = -lambda * mu * cm;
         if unbalance {
-            let fe = self.mass_kg * self.eccentricity_m * omega * omega;
-            let (so, co) = (self.rotation.sign() * omega * t).sin_cos();
-            out.fx += fe * so;
-            out.fy -= fe * co;
+            let (ux, uy) = self.unbalance().force(omega, t);
+            out.fx += ux;
+            out.fy += uy;
         }
         out
+    }
+
+    /// The gear's unbalance alone (Eq 17's `M e omega^2` term).
+    pub fn unbalance(&self) -> Unbalance {
+        Unbalance {
+            node: self.node,
+            mass_kg: self.mass_kg,
+            eccentricity_m: self.eccentricity_m,
+            rotation: self.rotation,
+        }
+    }
+}
+
+/// A rotating unbalance `M e omega^2 (sin omega t, -cos omega t)` on a node
+/// (Eq 17; the mass at the bottom at t = 0, `omega t` becomes `-omega t` for
+/// a cw machine). A force of time alone: no tangent. It is the gear's
+/// unbalance in the mesh model, and the whole of the gear's force with
+/// `gear.model = "unbalance"` (the rigid disk with its unbalance, the
+/// linear-rotor benchmark and the ROSS comparison).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unbalance {
+    pub node: super::NodeIndex,
+    pub mass_kg: f64,
+    pub eccentricity_m: f64,
+    pub rotation: Rotation,
+}
+
+impl Unbalance {
+    /// The force (x, y) [N] at speed `omega` [rad/s] and time `t` [s].
+    ///
+    /// ```
+    /// use rotortwin_model::model::GearMesh;
+    /// let u = GearMesh::example().unbalance();
+    /// let w = 300.0 * std::f64::consts::PI / 30.0;
+    /// // 113 kg x 2 mm x w^2 = 223.1 N, on -y at t = 0.
+    /// let (fx, fy) = u.force(w, 0.0);
+    /// assert!(fx.abs() < 1e-12 && (fy + 113.0 * 2e-3 * w * w).abs() < 1e-9);
+    /// ```
+    #[inline]
+    pub fn force(&self, omega: f64, t: f64) -> (f64, f64) {
+        let fe = self.mass_kg * self.eccentricity_m * omega * omega;
+        let (so, co) = (self.rotation.sign() * omega * t).sin_cos();
+        (fe * so, -fe * co)
     }
 }
 

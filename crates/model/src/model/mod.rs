@@ -23,7 +23,7 @@ pub use forces::{
     ForceState, NoForces, NonlinearElement, NonlinearForces, NonlinearPart, PairDofs, PairForce, PairForces,
     RotorForces,
 };
-pub use gear::{GearMesh, MeshForce};
+pub use gear::{GearMesh, MeshForce, Unbalance};
 pub use shaft::ShaftElement;
 
 /// A node of the shaft, 0-based inside the code. Construct it from the
@@ -97,6 +97,9 @@ pub struct Rotor {
     pub dofs: DofMap,
     /// Gear mesh at the gear node (None: the gear is a plain disk).
     pub gear: Option<GearMesh>,
+    /// The gear's unbalance without a mesh (`gear.model = "unbalance"`); the
+    /// mesh model carries its own.
+    pub unbalance: Option<Unbalance>,
     /// Ring-die extrusion at the die node (None: no process load).
     pub die: Option<Die>,
     /// Sense of rotation; set it with [`Rotor::set_rotation`] so that every
@@ -142,8 +145,10 @@ impl Rotor {
             f.damping.resolved(),
             f.gravity.acceleration_m_per_s2,
         );
-        rotor.gear =
-            (f.gear.model == crate::machine::GearModel::Mesh).then(|| gear_mesh_from_machine(&f.gear));
+        use crate::machine::GearModel;
+        rotor.gear = (f.gear.model == GearModel::Mesh).then(|| gear_mesh_from_machine(&f.gear));
+        rotor.unbalance =
+            (f.gear.model == GearModel::Unbalance).then(|| gear_mesh_from_machine(&f.gear).unbalance());
         rotor.die =
             (f.die.process_load == crate::machine::ProcessLoad::Extrusion).then(|| die_from_machine(&f.die));
         rotor.set_rotation(f.rotation);
@@ -165,6 +170,9 @@ impl Rotor {
         }
         if let Some(g) = &mut self.gear {
             g.rotation = r;
+        }
+        if let Some(u) = &mut self.unbalance {
+            u.rotation = r;
         }
         if let Some(d) = &mut self.die {
             d.rotation = r;
@@ -211,6 +219,7 @@ impl Rotor {
                 n,
             },
             gear: None,
+            unbalance: None,
             die: None,
             rotation: Rotation::Ccw,
         }

@@ -258,3 +258,74 @@ fn small_solver_should_match_nalgebra_on_a_matrix_that_needs_pivoting() {
         assert!((x[i] - xr[i]).abs() < 1e-9 * xr.amax(), "{i}");
     }
 }
+
+/// `gear.model = "unbalance"` through `Rotor::run_time_response`, both
+/// integrators, from rest with the default Rayleigh damping: after 1.5 s at
+/// 3000 r/min the start's free vibration has decayed, and the 1X at node 19
+/// (least squares on cos, sin and a constant over the last 0.2 s, ten
+/// revolutions) must be the frequency-domain steady state under
+/// `M e w^2 (sin wt, -cos wt)`: amplitude within 0.5 % (the bound of the
+/// Newmark check above; Newmark's period error at 50 Hz and dt = 1e-4 s is
+/// 8e-5), phase within 0.5 deg. Gravity is off so the constant is zero.
+#[test]
+fn the_unbalance_gear_model_should_give_the_frequency_domain_unbalance_response() {
+    use crate::solve::{Integrator, TimeOptions};
+    let r = rotor(&[
+        "bearings.support=linear",
+        "gear.model=unbalance",
+        "die.process_load=none",
+        "gravity.acceleration_m_per_s2=0",
+    ]);
+    let mats = r.assemble();
+    let w = 3000.0 * std::f64::consts::PI / 30.0;
+    let n = r.dofs.n();
+    let (md, kd) = (mats.m.to_dense(), mats.k.to_dense());
+    let mut d = mats.c.clone();
+    d.axpy(w, &mats.g);
+    let dd = d.to_dense();
+    let a = nalgebra::DMatrix::from_fn(n, n, |i, j| {
+        Complex::new(kd[(i, j)] - w * w * md[(i, j)], w * dd[(i, j)])
+    });
+    let gear = NodeIndex::from_paper(6).unwrap();
+    let fu = 113.0 * 2e-3 * w * w;
+    let mut fhat = nalgebra::DVector::from_element(n, Complex::new(0.0, 0.0));
+    fhat[r.dofs.node(gear, DOF_X)] = Complex::new(0.0, -fu); // sin wt = Re(-i e^{iwt})
+    fhat[r.dofs.node(gear, DOF_Y)] = Complex::new(-fu, 0.0); // -cos wt
+    let u_hat = a.lu().solve(&fhat).unwrap();
+    let n19 = NodeIndex::from_paper(19).unwrap();
+    for integrator in [Integrator::Reference, Integrator::default()] {
+        let o = TimeOptions {
+            speed_rpm: 3000.0,
+            duration_s: 1.5,
+            newmark: NewmarkOptions {
+                dt_s: 1e-4,
+                ..Default::default()
+            },
+            start: Start::Rest,
+            ramp_s: 0.0,
+            output_every: 1,
+            probes: vec![n19],
+            pedestals: vec![],
+            integrator,
+        };
+        let res = r.run_time_response(&o).unwrap();
+        let p = &res.probes[0];
+        for (series, dof) in [(&p.x_m, DOF_X), (&p.y_m, DOF_Y)] {
+            // x(t) = c cos wt + s sin wt + k = Re(U e^{iwt}) with U = c - i s.
+            let m = nalgebra::DMatrix::from_fn(2000, 3, |i, j| {
+                let t = res.t_s[res.t_s.len() - 2000 + i];
+                [(w * t).cos(), (w * t).sin(), 1.0][j]
+            });
+            let y = nalgebra::DVector::from_fn(2000, |i, _| series[series.len() - 2000 + i]);
+            let c = (m.transpose() * &m).lu().solve(&(m.transpose() * y)).unwrap();
+            let got = Complex::new(c[0], -c[1]);
+            let exact = u_hat[r.dofs.node(n19, dof)];
+            let (amp, phase) = (got.norm() / exact.norm() - 1.0, (got / exact).arg().to_degrees());
+            println!(
+                "{integrator:?} dof {dof}: amplitude {:.4} %, phase {phase:.4} deg",
+                100.0 * amp
+            );
+            assert!(amp.abs() < 0.005 && phase.abs() < 0.5, "{amp} {phase}");
+        }
+    }
+}
