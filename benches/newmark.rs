@@ -24,6 +24,8 @@ fn full_model(c: &mut Criterion) {
         (1e-5, Integrator::Reference),
     ] {
         let o = TimeOptions {
+            gyroscopic_speed_rpm: None,
+            record: Default::default(),
             speed_rpm: 300.0,
             duration_s: 1.0,
             newmark: NewmarkOptions {
@@ -99,6 +101,8 @@ fn linear_unbalance(c: &mut Criterion) {
         "die.process_load=none",
     ]);
     let o = TimeOptions {
+        gyroscopic_speed_rpm: None,
+        record: Default::default(),
         speed_rpm: 300.0,
         duration_s: 1.0,
         newmark: NewmarkOptions {
@@ -133,6 +137,8 @@ fn sweep_20(c: &mut Criterion) {
         })
         .collect();
     let o = TimeOptions {
+        gyroscopic_speed_rpm: None,
+        record: Default::default(),
         speed_rpm: 300.0,
         duration_s: 1.0,
         newmark: NewmarkOptions {

@@ -174,6 +174,8 @@ fn time_options(a: &SimulateArgs, rotor: &Rotor, speed: f64) -> Result<TimeOptio
         pedestals.push(b - 1);
     }
     Ok(TimeOptions {
+        gyroscopic_speed_rpm: None,
+        record: Default::default(),
         speed_rpm: speed,
         duration_s: a.duration_s,
         newmark: NewmarkOptions {

@@ -166,6 +166,8 @@ fn run_point(
 ) -> Result<PointOut, CliError> {
     let rotor = Rotor::from_machine(&m.file);
     let opts = TimeOptions {
+        gyroscopic_speed_rpm: None,
+        record: Default::default(),
         speed_rpm: speed,
         duration_s: a.duration_s,
         newmark: NewmarkOptions {

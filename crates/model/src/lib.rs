@@ -11,7 +11,8 @@
 //!   Newmark-beta time integration and response summaries (it uses `analysis`,
 //!   never the other way round);
 //! - [`calibrate`]: model updating, the fit of machine-file parameters to
-//!   measured targets (it uses `solve`).
+//!   measured targets (it uses `solve`);
+//! - [`simd`]: a runtime-dispatched AVX2 dot product for the twin's filters.
 
 // Numerical kernels index small matrices by (row, column) on purpose.
 #![allow(clippy::needless_range_loop)]
@@ -24,11 +25,15 @@
 /// 3: the twin's map and the default time response use the fast
 /// integrator (discrete modal coordinates, linearised Newton; issue 12),
 /// and the die table is filled lazily (same values).
-pub const MODEL_REVISION: u32 = 3;
+/// 4: the fast integrator's Newton solves with a fixed-size elimination and
+/// the phase angles' sin/cos come from `model::trig` (differences at the
+/// rounding level; the map's summary is unchanged to its printed digits).
+pub const MODEL_REVISION: u32 = 4;
 
 pub mod analysis;
 pub mod calibrate;
 pub mod machine;
 pub mod model;
 pub mod progress;
+pub mod simd;
 pub mod solve;

@@ -43,6 +43,8 @@ const DISCARD_S: f64 = 2.0;
 fn run(sets: &[&str], integrator: Integrator) -> TimeResponse {
     let rotor = Rotor::from_machine(&bundled(sets).unwrap());
     let o = TimeOptions {
+        gyroscopic_speed_rpm: None,
+        record: Default::default(),
         speed_rpm: 300.0,
         duration_s: DURATION_S,
         newmark: NewmarkOptions {

@@ -209,6 +209,8 @@ impl Engine<'_> {
             })
             .collect();
         rotor.run_time_response(&TimeOptions {
+            gyroscopic_speed_rpm: None,
+            record: Default::default(),
             speed_rpm,
             duration_s: t.duration_s,
             newmark: NewmarkOptions {

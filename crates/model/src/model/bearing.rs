@@ -134,15 +134,30 @@ impl HertzContact {
     /// Contact force for the relative displacement (dx, dy) of the inner ring
     /// with respect to the outer ring, with the cage at angle `cage_angle` (Eq 5).
     pub fn force(&self, dx: f64, dy: f64, cage_angle: f64) -> ContactForce {
+        self.force_with_pitch(dx, dy, cage_angle, self.pitch_sin_cos())
+    }
+
+    /// (sin, cos) of the angle between neighbouring balls, `2 pi / Z`.
+    pub fn pitch_sin_cos(&self) -> (f64, f64) {
+        (2.0 * std::f64::consts::PI / self.ball_count as f64).sin_cos()
+    }
+
+    /// [`HertzContact::force`] with the ball pitch's (sin, cos) given
+    /// ([`HertzContact::pitch_sin_cos`], computed once by the caller; the
+    /// fast integrator saves a `sin_cos` a bearing and a step). A
+    /// branch-free loop over every ball in lanes of four (tabulated ball
+    /// angles) was tried: 12 % more instructions a step (callgrind), since
+    /// it takes the square root of every ball, loaded or not.
+    #[inline]
+    pub fn force_with_pitch(&self, dx: f64, dy: f64, cage_angle: f64, (ss, cs): (f64, f64)) -> ContactForce {
         let nb = self.ball_count as usize;
-        let step = 2.0 * std::f64::consts::PI / nb as f64;
         let n = self.exponent;
         let hertz = (n - 1.5).abs() < 1e-15;
         let mut out = ContactForce::default();
-        // Ball angles by rotation: (c, s) of ball j+1 = (c, s) of ball j turned by `step`.
-        // Two sin_cos a call instead of one a ball; the rounding over 25 balls is ~1e-15.
-        let (ss, cs) = step.sin_cos();
-        let (mut s, mut c) = cage_angle.sin_cos();
+        // Ball angles by rotation: (c, s) of ball j+1 = (c, s) of ball j
+        // turned by the pitch. One sin_cos a call instead of one a ball; the
+        // rounding over 25 balls is ~1e-15.
+        let (mut s, mut c) = super::trig::sin_cos(cage_angle);
         for _ in 0..nb {
             let delta = dx * c + dy * s - self.clearance_m;
             if delta > 0.0 {

@@ -371,14 +371,33 @@ impl Die {
     /// [`Die::force`] with the local resultant supplied by `local` (for
     /// example a [`DieTable`]).
     pub fn force_with(&self, ux: f64, uy: f64, local: impl Fn(f64) -> LocalForce) -> DieForce {
+        self.force_in(self.roller_angles_rad.iter().map(|a| a.sin_cos()), ux, uy, local)
+    }
+
+    /// (sin, cos) of each roller's direction, for [`Die::force_in`].
+    pub fn roller_directions(&self) -> Vec<(f64, f64)> {
+        self.roller_angles_rad.iter().map(|a| a.sin_cos()).collect()
+    }
+
+    /// [`Die::force_with`] with the rollers' directions given as (sin, cos)
+    /// ([`Die::roller_directions`], computed once by the caller: the fast
+    /// integrator saves a `sin_cos` a roller and a step).
+    #[inline]
+    pub fn force_in(
+        &self,
+        directions: impl IntoIterator<Item = (f64, f64)>,
+        ux: f64,
+        uy: f64,
+        local: impl Fn(f64) -> LocalForce,
+    ) -> DieForce {
         let mut out = DieForce::default();
-        for &phi in &self.roller_angles_rad {
+        for sc in directions {
             let (f, k) = match self.force_direction {
-                DieForceDirection::TowardNip => match self.roller_toward_nip(phi, ux, uy, &local) {
+                DieForceDirection::TowardNip => match self.roller_toward_nip(sc, ux, uy, &local) {
                     Some(fk) => fk,
                     None => continue,
                 },
-                DieForceDirection::Paper => self.roller_as_printed(phi, ux, uy, &local),
+                DieForceDirection::Paper => self.roller_as_printed(sc, ux, uy, &local),
             };
             out.fx += f[0];
             out.fy += f[1];
@@ -397,12 +416,11 @@ impl Die {
     #[inline]
     fn roller_toward_nip(
         &self,
-        phi: f64,
+        (sp, cp): (f64, f64),
         ux: f64,
         uy: f64,
         local: &impl Fn(f64) -> LocalForce,
     ) -> Option<([f64; 2], [[f64; 2]; 2])> {
-        let (sp, cp) = phi.sin_cos();
         let (rx, ry) = (self.eccentricity_m * cp, self.eccentricity_m * sp);
         let (dx, dy) = (rx - ux, ry - uy);
         // Not hypot: e is ~0.1 m, far from overflow.
@@ -437,12 +455,11 @@ impl Die {
     #[inline]
     fn roller_as_printed(
         &self,
-        phi: f64,
+        (s, c): (f64, f64),
         ux: f64,
         uy: f64,
         local: &impl Fn(f64) -> LocalForce,
     ) -> ([f64; 2], [[f64; 2]; 2]) {
-        let (c, s) = (phi.cos(), phi.sin());
         // Displacements in the roller frame.
         let xl = ux * c + uy * s;
         let yl = -ux * s + uy * c;

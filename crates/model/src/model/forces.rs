@@ -9,6 +9,7 @@
 //! a `match` per element (no virtual call, no allocation per evaluation).
 
 use super::die::DieTable;
+use super::gear::MeshGeometry;
 use super::{Bearing, Die, DofMap, GearMesh, Rotor, Unbalance, DOF_X, DOF_Y};
 
 /// What the nonlinear force callback sees at one Newton iterate.
@@ -208,6 +209,8 @@ impl NonlinearElement for Unbalance {
 pub struct Extrusion<'a> {
     pub die: &'a Die,
     pub table: Option<DieTable>,
+    /// The rollers' directions (sin, cos), computed once.
+    pub directions: Vec<(f64, f64)>,
 }
 
 impl<'a> Extrusion<'a> {
@@ -221,6 +224,7 @@ impl<'a> Extrusion<'a> {
         Extrusion {
             die,
             table: Some(table),
+            directions: die.roller_directions(),
         }
     }
 }
@@ -270,6 +274,15 @@ impl NonlinearPart<'_> {
     }
 }
 
+/// What a part's force needs that does not change during a run.
+#[derive(Debug, Clone, Copy)]
+struct PartConsts {
+    /// A bearing's ball pitch (sin, cos).
+    pitch: (f64, f64),
+    /// The gear mesh's fixed trigonometry.
+    mesh: Option<MeshGeometry>,
+}
+
 /// The rotor's nonlinear forces over its nonlinear DOFs: bearing contacts
 /// (with the cage turning), the full gear mesh (time-varying stiffness,
 /// transmission error, backlash, step-averaged friction, unbalance) or the
@@ -279,6 +292,9 @@ pub struct RotorForces<'a> {
     dofs: Vec<usize>,
     /// The elements with the offset of each one's block in `dofs`.
     parts: Vec<(usize, NonlinearPart<'a>)>,
+    /// Per part, computed once: a bearing's ball pitch, the gear mesh's
+    /// fixed trigonometry.
+    consts: Vec<PartConsts>,
     pub omega: f64,
     /// Die force ramp: full load after this time [s] (0 = no ramp).
     pub ramp_s: f64,
@@ -308,9 +324,27 @@ impl<'a> RotorForces<'a> {
             let dd = ex.force_dofs(&rotor.dofs, 0);
             push(NonlinearPart::Extrusion(ex), dd);
         }
+        let consts = parts
+            .iter()
+            .map(|(_, p)| match p {
+                NonlinearPart::Contact(b) => PartConsts {
+                    pitch: b.contact.pitch_sin_cos(),
+                    mesh: None,
+                },
+                NonlinearPart::Mesh(g) => PartConsts {
+                    pitch: (0.0, 1.0),
+                    mesh: Some(g.geometry()),
+                },
+                _ => PartConsts {
+                    pitch: (0.0, 1.0),
+                    mesh: None,
+                },
+            })
+            .collect();
         RotorForces {
             dofs,
             parts,
+            consts,
             omega,
             ramp_s,
         }
@@ -404,11 +438,18 @@ impl PairForces for RotorForces<'_> {
     #[inline]
     fn eval_pairs(&self, t: f64, t_prev: f64, p: &[f64], pv: &[f64], out: &mut [PairForce]) {
         let omega = self.omega;
-        for (k, ((_, part), o)) in self.parts.iter().zip(out.iter_mut()).enumerate() {
+        for (k, (((_, part), o), consts)) in self
+            .parts
+            .iter()
+            .zip(out.iter_mut())
+            .zip(&self.consts)
+            .enumerate()
+        {
             let (x, y) = (p[2 * k], p[2 * k + 1]);
             *o = match part {
                 NonlinearPart::Contact(b) => {
-                    let cf = b.contact.force(x, y, b.cage_angle(omega, t));
+                    let cage = b.cage_angle(omega, t);
+                    let cf = b.contact.force_with_pitch(x, y, cage, consts.pitch);
                     let kk = [[cf.kxx, cf.kxy], [cf.kxy, cf.kyy]];
                     PairForce {
                         f: [cf.fx, cf.fy],
@@ -418,7 +459,8 @@ impl PairForces for RotorForces<'_> {
                 }
                 NonlinearPart::Mesh(g) => {
                     let lambda = GearMesh::friction_sign_average(g.phase(omega, t_prev), g.phase(omega, t));
-                    let mf = g.force(x, y, pv[2 * k], pv[2 * k + 1], t, omega, lambda, true);
+                    let geo = consts.mesh.unwrap_or_else(|| g.geometry());
+                    let mf = g.force_in(&geo, [x, y, pv[2 * k], pv[2 * k + 1]], t, omega, lambda, true);
                     PairForce {
                         f: [mf.fx, mf.fy],
                         k: mf.k,
@@ -435,7 +477,7 @@ impl PairForces for RotorForces<'_> {
                 NonlinearPart::Extrusion(ex) => {
                     let d = ex.die;
                     let scale = self.ramp(t);
-                    let df = d.force_with(x, y, |e| {
+                    let df = d.force_in(ex.directions.iter().copied(), x, y, |e| {
                         ex.table
                             .as_ref()
                             .and_then(|tb| tb.get(e))

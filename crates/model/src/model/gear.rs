@@ -119,17 +119,33 @@ impl GearMesh {
         }
     }
 
+    /// The constants of Eq 14 (trigonometry of the fixed angles), for
+    /// [`GearMesh::backlash_in`] and [`GearMesh::force_in`].
+    pub fn geometry(&self) -> MeshGeometry {
+        let (sp, cp) = self.pinion_angle_rad.sin_cos();
+        let c0 = self.pressure_angle_rad.cos();
+        MeshGeometry {
+            pinion_x_m: self.centre_distance_m * cp,
+            pinion_y_m: self.centre_distance_m * sp,
+            base_m: self.centre_distance_m * c0,
+            involute_0: involute(self.pressure_angle_rad),
+        }
+    }
+
     /// Backlash b(x, y) of Eq 14 and its gradient.
     pub fn backlash(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
-        let (a0, al0) = (self.centre_distance_m, self.pressure_angle_rad);
-        let phi = self.pinion_angle_rad;
-        let (sp, cp) = phi.sin_cos();
-        let (bx, by) = (a0 * cp + x, a0 * sp + y);
+        self.backlash_in(&self.geometry(), x, y)
+    }
+
+    /// [`GearMesh::backlash`] with this gear's [`GearMesh::geometry`]
+    /// computed once by the caller (three transcendental calls a step fewer).
+    #[inline]
+    pub fn backlash_in(&self, geo: &MeshGeometry, x: f64, y: f64) -> (f64, [f64; 2]) {
+        let (bx, by) = (geo.pinion_x_m + x, geo.pinion_y_m + y);
         // Not hypot: the centre distance is ~0.3 m, far from overflow, and
         // hypot's extra care costs ~1 % of a time step.
         let ap = (bx * bx + by * by).sqrt();
-        let c0 = al0.cos();
-        let arg = a0 * c0 / ap;
+        let arg = geo.base_m / ap;
         if arg >= 1.0 {
             // The centres moved closer than the base-circle distance: fully closed.
             return (0.0, [0.0, 0.0]);
@@ -139,12 +155,12 @@ impl GearMesh {
         let alp = arg.acos();
         let sin_alp = (1.0 - arg * arg).sqrt();
         let tan_alp = sin_alp / arg;
-        let b = self.backlash_m + a0 * c0 * ((tan_alp - alp) - involute(al0));
+        let b = self.backlash_m + geo.base_m * ((tan_alp - alp) - geo.involute_0);
         if b <= 0.0 {
             return (0.0, [0.0, 0.0]);
         }
         // db/da' = a0 cos(al0) tan^2(alp) dalp/da', dalp/da' = arg / (a' sin alp).
-        let db_dap = a0 * c0 * tan_alp * tan_alp * arg / (ap * sin_alp);
+        let db_dap = geo.base_m * tan_alp * tan_alp * arg / (ap * sin_alp);
         (b, [db_dap * bx / ap, db_dap * by / ap])
     }
 
@@ -204,8 +220,23 @@ impl GearMesh {
         &self,
         x: f64,
         y: f64,
-        _vx: f64,
+        vx: f64,
         vy: f64,
+        t: f64,
+        omega: f64,
+        lambda: f64,
+        unbalance: bool,
+    ) -> MeshForce {
+        self.force_in(&self.geometry(), [x, y, vx, vy], t, omega, lambda, unbalance)
+    }
+
+    /// [`GearMesh::force`] at `[x, y, vx, vy]` with this gear's
+    /// [`GearMesh::geometry`] computed once by the caller.
+    #[inline]
+    pub fn force_in(
+        &self,
+        geo: &MeshGeometry,
+        [x, y, _vx, vy]: [f64; 4],
         t: f64,
         omega: f64,
         lambda: f64,
@@ -213,13 +244,13 @@ impl GearMesh {
     ) -> MeshForce {
         let wm = self.mesh_omega(omega);
         let psi = wm * t + self.mesh_phase_rad;
-        let (s, c) = psi.sin_cos();
+        let (s, c) = super::trig::sin_cos(psi);
         let k = self.mesh_stiffness_n_per_m + self.mesh_stiffness_amplitude_n_per_m * s;
         let e = self.transmission_error_amplitude_m * s;
         let edot = self.transmission_error_amplitude_m * wm * c;
         let big_x = y + e;
         let big_xd = vy + edot;
-        let (b, db) = self.backlash(x, y);
+        let (b, db) = self.backlash_in(geo, x, y);
         // f(X, b) and its gradient in (x, y).
         let (f, df) = if big_x > b {
             (big_x - b, [-db[0], 1.0 - db[1]])
@@ -269,6 +300,17 @@ impl GearMesh {
     }
 }
 
+/// The fixed trigonometry of Eq 14: the pinion centre seen from the gear
+/// centre `a_0 (cos phi, sin phi)`, the base-circle distance `a_0 cos
+/// alpha_0` and `inv alpha_0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeshGeometry {
+    pub pinion_x_m: f64,
+    pub pinion_y_m: f64,
+    pub base_m: f64,
+    pub involute_0: f64,
+}
+
 /// A rotating unbalance `M e omega^2 (sin omega t, -cos omega t)` on a node
 /// (Eq 17; the mass at the bottom at t = 0, `omega t` becomes `-omega t` for
 /// a cw machine). A force of time alone: no tangent. It is the gear's
@@ -297,7 +339,7 @@ impl Unbalance {
     #[inline]
     pub fn force(&self, omega: f64, t: f64) -> (f64, f64) {
         let fe = self.mass_kg * self.eccentricity_m * omega * omega;
-        let (so, co) = (self.rotation.sign() * omega * t).sin_cos();
+        let (so, co) = super::trig::sin_cos(self.rotation.sign() * omega * t);
         (fe * so, -fe * co)
     }
 }

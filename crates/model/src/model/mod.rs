@@ -12,6 +12,7 @@ pub mod element;
 pub mod forces;
 pub mod gear;
 pub mod shaft;
+pub mod trig;
 
 use crate::machine::{MachineFile, Rotation, ShearFormula, SupportModel};
 pub use banded::{BandError, BandLu, BandMatrix};
@@ -23,7 +24,7 @@ pub use forces::{
     ForceState, NoForces, NonlinearElement, NonlinearForces, NonlinearPart, PairDofs, PairForce, PairForces,
     RotorForces,
 };
-pub use gear::{GearMesh, MeshForce, Unbalance};
+pub use gear::{GearMesh, MeshForce, MeshGeometry, Unbalance};
 pub use shaft::ShaftElement;
 
 /// A node of the shaft, 0-based inside the code. Construct it from the

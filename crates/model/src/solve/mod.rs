@@ -165,6 +165,34 @@ pub struct TimeOptions {
     pub pedestals: Vec<usize>,
     /// Which integrator: the fast one (default) or the full band reference.
     pub integrator: Integrator,
+    /// Which steps and quantities are recorded (default: every quantity
+    /// from the start).
+    pub record: Recording,
+    /// The spin speed of the gyroscopic matrix, if not `speed_rpm` [r/min].
+    /// The forces (mesh, unbalance, cages, die) always turn at `speed_rpm`.
+    /// The twin's live prediction follows a wandering speed in 0.25 r/min
+    /// steps but assembles the gyroscopic term on a coarser grid, so the
+    /// modal basis (an eigendecomposition) is shared between nearby speeds;
+    /// the error is measured in docs/twin.md. None: `speed_rpm`, exact.
+    pub gyroscopic_speed_rpm: Option<f64>,
+}
+
+/// What a time response records, beyond `output_every`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Recording {
+    /// Record from this step on (0: the start state too); the steps before
+    /// are integrated, not recorded (a settling time nobody reads).
+    pub from_step: usize,
+    /// Record the accelerations only; the displacement and velocity series
+    /// stay empty. The fast integrator's output rows then cost a third.
+    pub accelerations_only: bool,
+}
+
+impl Recording {
+    /// Whether step `k` is recorded, with `every` = `output_every`.
+    fn records(&self, k: usize, every: usize) -> bool {
+        k >= self.from_step && k.is_multiple_of(every)
+    }
 }
 
 /// The time integrator of a time response.
@@ -263,7 +291,8 @@ impl Rotor {
         use newmark::{Newmark, Start};
         let mats = self.assemble();
         let mut d = mats.c.clone();
-        d.axpy(o.omega(), &mats.g);
+        let gyro_rpm = o.gyroscopic_speed_rpm.unwrap_or(o.speed_rpm);
+        d.axpy(gyro_rpm * std::f64::consts::PI / 30.0, &mats.g);
         let load = self.gravity_load();
         let forces = o.rotor_forces(self);
         let n = self.dofs.n();
@@ -298,7 +327,7 @@ impl Rotor {
         let t_prev = if from.is_some() { t0 - o.newmark.dt_s } else { t0 };
         let steps = (o.duration_s / o.newmark.dt_s).round() as usize;
         let every = o.output_every.max(1);
-        let cap = steps / every + 1;
+        let cap = steps.saturating_sub(o.record.from_step) / every + 1;
         let mut idx: Vec<(usize, usize)> = o
             .probes
             .iter()
@@ -318,15 +347,16 @@ impl Rotor {
             idx.push((px, py));
             labels.push((self.bearings[b].node.paper(), Some(self.bearings[b].number)));
         }
+        let cap_uv = if o.record.accelerations_only { 0 } else { cap };
         let mut probes: Vec<ProbeSeries> = labels
             .iter()
             .map(|&(node, pedestal)| ProbeSeries {
                 node,
                 pedestal,
-                x_m: Vec::with_capacity(cap),
-                y_m: Vec::with_capacity(cap),
-                vx_m_per_s: Vec::with_capacity(cap),
-                vy_m_per_s: Vec::with_capacity(cap),
+                x_m: Vec::with_capacity(cap_uv),
+                y_m: Vec::with_capacity(cap_uv),
+                vx_m_per_s: Vec::with_capacity(cap_uv),
+                vy_m_per_s: Vec::with_capacity(cap_uv),
                 ax_m_per_s2: Vec::with_capacity(cap),
                 ay_m_per_s2: Vec::with_capacity(cap),
             })
@@ -340,13 +370,16 @@ impl Rotor {
             return self.run_fast(o, fo, &mats, d, load, (start, t_prev), idx, probes, steps, every);
         }
         let mut t_s = Vec::with_capacity(cap);
+        let only_a = o.record.accelerations_only;
         let mut record = |s: &newmark::State, t_s: &mut Vec<f64>| {
             t_s.push(s.t);
             for (p, &(ix, iy)) in probes.iter_mut().zip(&idx) {
-                p.x_m.push(s.u[ix]);
-                p.y_m.push(s.u[iy]);
-                p.vx_m_per_s.push(s.v[ix]);
-                p.vy_m_per_s.push(s.v[iy]);
+                if !only_a {
+                    p.x_m.push(s.u[ix]);
+                    p.y_m.push(s.u[iy]);
+                    p.vx_m_per_s.push(s.v[ix]);
+                    p.vy_m_per_s.push(s.v[iy]);
+                }
                 p.ax_m_per_s2.push(s.a[ix]);
                 p.ay_m_per_s2.push(s.a[iy]);
             }
@@ -356,7 +389,7 @@ impl Rotor {
         drive(
             &mut s,
             steps,
-            every,
+            |k| o.record.records(k, every),
             |s| nm.step(s, &load),
             |s| record(s, &mut t_s),
         )?;
@@ -392,10 +425,17 @@ impl Rotor {
         let mut nm =
             fast::FastNewmark::new(&mats.m, &d, &mats.k, &load, u_ref, forces, o.newmark, fo, &outs)?;
         let mut s = nm.continued_state(start.t_s, t_prev, &start.u, &start.v)?;
-        let mut t_s = Vec::with_capacity(steps / every + 1);
+        let mut t_s = Vec::with_capacity(steps.saturating_sub(o.record.from_step) / every + 1);
+        let only_a = o.record.accelerations_only;
         let mut record = |nm: &fast::FastNewmark<_>, s: &fast::FastState, t_s: &mut Vec<f64>| {
             t_s.push(s.t);
             for (k, p) in probes.iter_mut().enumerate() {
+                if only_a {
+                    let [ax, ay] = nm.output_accelerations(k, s);
+                    p.ax_m_per_s2.push(ax);
+                    p.ay_m_per_s2.push(ay);
+                    continue;
+                }
                 let [x, vx, ax] = nm.output(2 * k, s);
                 let [y, vy, ay] = nm.output(2 * k + 1, s);
                 p.x_m.push(x);
@@ -406,10 +446,12 @@ impl Rotor {
                 p.ay_m_per_s2.push(ay);
             }
         };
-        record(&nm, &s, &mut t_s);
+        if o.record.records(0, every) {
+            record(&nm, &s, &mut t_s);
+        }
         for k in 1..=steps {
             nm.step(&mut s)?;
-            if k % every == 0 {
+            if o.record.records(k, every) {
                 record(&nm, &s, &mut t_s);
             }
         }
@@ -455,18 +497,21 @@ impl TimeOptions {
     }
 }
 
-/// Records the initial state, then advances `steps` steps, recording every `every`-th.
+/// Advances `steps` steps, recording the state after step `k` (0: the
+/// initial state) where `records(k)`.
 fn drive<S>(
     s: &mut S,
     steps: usize,
-    every: usize,
+    records: impl Fn(usize) -> bool,
     mut step: impl FnMut(&mut S) -> Result<(), SolveError>,
     mut record: impl FnMut(&S),
 ) -> Result<(), SolveError> {
-    record(s);
+    if records(0) {
+        record(s);
+    }
     for k in 1..=steps {
         step(s)?;
-        if k % every == 0 {
+        if records(k) {
             record(s);
         }
     }

@@ -313,6 +313,8 @@ fn static_x19(r: &crate::model::Rotor) -> f64 {
 pub(super) fn from_equilibrium(duration_s: f64, integrator: super::Integrator) -> super::TimeOptions {
     use super::newmark::{NewmarkOptions, Start};
     super::TimeOptions {
+        gyroscopic_speed_rpm: None,
+        record: Default::default(),
         speed_rpm: 300.0,
         duration_s,
         newmark: NewmarkOptions {
@@ -521,4 +523,47 @@ fn an_equilibrium_from_a_nearby_one_should_be_the_load_stepped_one() {
     assert!(moved > 1e-7, "the change moves the equilibrium: {moved}");
     assert!(worst < 1e-10, "{worst}");
     assert!(warm.iterations < full.iterations);
+}
+
+/// A recording from step 1000 on, accelerations only, is that tail of the
+/// full recording: the same times and accelerations (the fast integrator's
+/// one-pass x-and-y rows within 1e-11 of the peak acceleration: another
+/// summation order over 89 modal terms that largely cancel, seen 1.2e-12;
+/// the reference's bit for bit) for every probe,
+/// and empty displacement and velocity series; with `output_every` 3 the
+/// recorded steps are the multiples of 3 from 1000 on.
+#[test]
+fn a_recording_from_a_step_on_should_be_the_tail_of_the_full_recording() {
+    let r = szlh420(&[]);
+    for integrator in [super::Integrator::default(), super::Integrator::Reference] {
+        let mut o = from_equilibrium(0.2, integrator);
+        o.output_every = 3;
+        let full = r.run_time_response(&o).unwrap();
+        o.record = super::Recording {
+            from_step: 1000,
+            accelerations_only: true,
+        };
+        let tail = r.run_time_response(&o).unwrap();
+        let skip = 1000usize.div_ceil(3);
+        assert_eq!(tail.t_s, full.t_s[skip..]);
+        for (p, q) in tail.probes.iter().zip(&full.probes) {
+            assert!(
+                p.x_m.is_empty() && p.y_m.is_empty() && p.vx_m_per_s.is_empty() && p.vy_m_per_s.is_empty()
+            );
+            for (got, want) in [(&p.ax_m_per_s2, &q.ax_m_per_s2), (&p.ay_m_per_s2, &q.ay_m_per_s2)] {
+                let peak = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let worst = got
+                    .iter()
+                    .zip(&want[skip..])
+                    .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                assert_eq!(got.len(), want.len() - skip);
+                let bound = if integrator == super::Integrator::Reference {
+                    0.0
+                } else {
+                    1e-11 * peak
+                };
+                assert!(worst <= bound, "{integrator:?}: {worst:e} of {peak:e}");
+            }
+        }
+    }
 }

@@ -61,6 +61,8 @@ pub struct LiveStats {
 #[derive(Debug, Clone)]
 struct Stream {
     h: Vec<f64>,
+    /// The taps reversed: an output is their dot product with its samples.
+    h_rev: Vec<f64>,
     k: usize,
     /// Model-rate samples (x, y) not yet consumed, with the history the
     /// filter needs.
@@ -77,6 +79,7 @@ impl Stream {
         let h = anti_alias(k);
         Stream {
             next: (h.len() - 1) / 2,
+            h_rev: h.iter().rev().copied().collect(),
             h,
             k: k.max(1),
             raw: [Vec::new(), Vec::new()],
@@ -98,8 +101,7 @@ impl Stream {
             self.raw[c].extend_from_slice(new);
             let mut next = self.next;
             while next + d < self.raw[c].len() {
-                let r = &self.raw[c][next - d..=next + d];
-                let v: f64 = self.h.iter().zip(r.iter().rev()).map(|(h, x)| h * x).sum();
+                let v = rotortwin_model::simd::dot(&self.h_rev, &self.raw[c][next - d..=next + d]);
                 let w = &mut self.window[c];
                 w.push_back(v);
                 if w.len() > self.len {
@@ -141,6 +143,15 @@ pub struct LivePredictor {
     stream: Stream,
     pub stats: LiveStats,
 }
+
+/// The grid the gyroscopic term is assembled on [r/min]. The measured speed
+/// wanders (the bundled sessions visit 28 model speeds in 51 windows), and
+/// every new speed would cost a modal basis (an eigendecomposition, about a
+/// third of a window's prediction); the gyroscopic term changes the
+/// twin's features by about 0.1 % at most for half a step (test below;
+/// with no gyroscopic term at all the mesh line moves by 10 %), so the
+/// basis is shared over 2 r/min while the forces turn at the model speed.
+pub const GYROSCOPIC_STEP_RPM: f64 = 2.0;
 
 /// The rounding of the estimates the model runs at [m]: clearance 0.1 um,
 /// eccentricity 1 um.
@@ -234,10 +245,13 @@ impl LivePredictor {
             raw_accel(
                 &self.machine,
                 p,
-                speed,
+                (
+                    speed,
+                    Some((speed / GYROSCOPIC_STEP_RPM).round() * GYROSCOPIC_STEP_RPM),
+                ),
                 self.probe,
                 &self.run,
-                steps,
+                (0, steps),
                 from.as_ref(),
             )
         });
@@ -410,7 +424,7 @@ mod tests {
         let mut st = Stream::new(4, n);
         let settle = (spec.settle_s / spec.dt_s()).ceil() as usize;
         let steps = settle + n * 4 + 2 * st.half() + hop * 4;
-        let one = raw_accel(&f, p, 300.0, HOUSING_1, &spec, steps, None).unwrap();
+        let one = raw_accel(&f, p, (300.0, None), HOUSING_1, &spec, (0, steps), None).unwrap();
         st.push(&one.ax, &one.ay);
         let (x, y) = live.window();
         for (got, want) in [(&x, &st.window[0]), (&y, &st.window[1])] {
@@ -530,5 +544,52 @@ mod tests {
         for (a, b) in steady.iter().zip(&changing) {
             assert!((b / a - 1.0).abs() < 0.01, "{b} against {a}");
         }
+    }
+}
+
+#[cfg(test)]
+mod gyroscopic_tests {
+    use super::*;
+    use crate::twin::map::lines_at;
+    use crate::twin::model::{anti_alias, decimate, nominal};
+
+    /// The live prediction assembles the gyroscopic term at the speed rounded
+    /// to [`GYROSCOPIC_STEP_RPM`]; the forces turn at the model speed. The
+    /// worst case, half a step off (301 r/min, gyroscopic term at 300): the
+    /// twin's features of a 4096-sample window at the housing of bearing 1
+    /// within 0.5 % of the exact run (a tenth of the 5 % feature floor of
+    /// docs/twin.md), the support-mode peak in the same bin.
+    #[test]
+    fn the_coarse_gyroscopic_speed_should_leave_the_twins_features_unchanged() {
+        let f = rotortwin_model::machine::bundled(&[]).unwrap();
+        let spec = RunSpec {
+            fs_hz: 2560.0,
+            samples: 4096,
+            settle_s: 0.6,
+            oversample: 4,
+            fast_integrator: true,
+        };
+        let probe = Probe {
+            node: 2,
+            pedestal: true,
+        };
+        let steps = (0.6 * 10240.0) as usize + (4096 + 64) * 4;
+        let feats = |gyro: Option<f64>| {
+            let r = raw_accel(&f, nominal(&f), (301.0, gyro), probe, &spec, (0, steps), None).unwrap();
+            let h = anti_alias(4);
+            let tail = |a: &[f64]| {
+                let d = decimate(a, &h, 4);
+                d[d.len() - 4096 - 32..d.len() - 32].to_vec()
+            };
+            features(&tail(&r.ax), &tail(&r.ay), 2560.0, lines_at(&f, 2, 301.0))
+        };
+        let (exact, coarse) = (feats(None), feats(Some(301.0 - GYROSCOPIC_STEP_RPM / 2.0)));
+        for (i, name) in crate::twin::features::NAMES.iter().enumerate() {
+            let rel = coarse.values[i] / exact.values[i] - 1.0;
+            println!("{name}: {:.4} %", 100.0 * rel);
+            assert!(rel.abs() < 5e-3, "{name}: {rel}");
+        }
+        println!("mode peak {:?} vs {:?} Hz", coarse.mode_hz, exact.mode_hz);
+        assert_eq!(coarse.mode_hz, exact.mode_hz);
     }
 }

@@ -10,7 +10,7 @@
 use rotortwin_model::machine::{MachineFile, SupportModel};
 use rotortwin_model::model::{NodeIndex, Rotor};
 use rotortwin_model::solve::newmark::{NewmarkOptions, Start};
-use rotortwin_model::solve::{EndState, SolveError, TimeOptions};
+use rotortwin_model::solve::{EndState, Recording, SolveError, TimeOptions};
 use std::f64::consts::PI;
 
 /// The parameters the twin estimates.
@@ -106,9 +106,17 @@ pub fn decimate_range(x: &[f64], h: &[f64], k: usize, first: usize, count: usize
     let n = x.len();
     let total = n.div_ceil(k);
     let end = first.saturating_add(count).min(total);
+    // Reversed taps: output i is then a plain dot product with the samples
+    // i - d ..= i + d wherever they all exist (AVX2 where the CPU has it: the
+    // twin's map filters 2 x 4096 outputs of 257 taps a run), by the
+    // definition near the ends.
+    let hr: Vec<f64> = h.iter().rev().copied().collect();
     (first.min(end)..end)
         .map(|o| {
             let i = o * k;
+            if i >= d && i + d < n {
+                return rotortwin_model::simd::dot(&hr, &x[i - d..=i + d]);
+            }
             let mut acc = 0.0;
             for (j, hj) in h.iter().enumerate() {
                 let idx = i as isize + d as isize - j as isize;
@@ -133,8 +141,13 @@ pub fn sensor_accel(
     let k = spec.oversample.max(1);
     let dt = spec.dt_s();
     let filter_pad = 64;
-    let steps = ((spec.settle_s / dt).ceil() as usize) + (spec.samples + filter_pad) * k;
-    let run = raw_accel(f, p, speed_rpm, probe, spec, steps, None)?;
+    let settle = (spec.settle_s / dt).ceil() as usize;
+    let steps = settle + (spec.samples + filter_pad) * k;
+    // The settling is integrated, not recorded: recording starts a model
+    // sample before it ends, on the decimation's grid (a multiple of k), so
+    // the kept window and the filter's reach before it are the same samples.
+    let from = (settle / k).saturating_sub(1) * k;
+    let run = raw_accel(f, p, (speed_rpm, None), probe, spec, (from, steps), None)?;
     let h = anti_alias(k);
     let take = |a: &[f64]| -> Vec<f64> {
         let total = a.len().div_ceil(k);
@@ -180,15 +193,17 @@ pub struct RawRun {
     pub end: Option<EndState>,
 }
 
-/// `steps` model steps at `speed_rpm` and parameters `p`, from `from` (None:
-/// the static equilibrium), recording the sensor's accelerations.
+/// `steps` model steps at `speed_rpm` (the gyroscopic term at `gyro_rpm`
+/// if given, see `TimeOptions::gyroscopic_speed_rpm`) and parameters `p`, from `from` (None:
+/// the static equilibrium), recording the sensor's accelerations from step
+/// `record_from` on (0: the start state too).
 pub fn raw_accel(
     f: &MachineFile,
     p: Params,
-    speed_rpm: f64,
+    (speed_rpm, gyro_rpm): (f64, Option<f64>),
     probe: Probe,
     spec: &RunSpec,
-    steps: usize,
+    (record_from, steps): (usize, usize),
     from: Option<&EndState>,
 ) -> Result<RawRun, SolveError> {
     let f = with_params(f, p);
@@ -204,6 +219,7 @@ pub fn raw_accel(
         detail: format!("node {} does not exist", probe.node),
     })?;
     let o = TimeOptions {
+        gyroscopic_speed_rpm: gyro_rpm,
         speed_rpm,
         duration_s: steps as f64 * dt,
         newmark: NewmarkOptions {
@@ -219,6 +235,10 @@ pub fn raw_accel(
             rotortwin_model::solve::Integrator::default()
         } else {
             rotortwin_model::solve::Integrator::Reference
+        },
+        record: Recording {
+            from_step: record_from,
+            accelerations_only: true,
         },
     };
     let (r, end) = rotor.run_time_response_from(&o, from)?;
@@ -237,9 +257,25 @@ pub fn raw_accel(
 mod tests {
     use super::*;
 
+    /// The decimation is the convolution `y_o = sum_j h_j x[o k + d - j]`
+    /// (zero outside the record) kept every k-th sample: checked against
+    /// that sum written out, with an asymmetric filter so that a reversed
+    /// tap order would show, within 1e-13 of the signal's scale (rounding of
+    /// a 65-term sum in another order); and a range is that slice of it.
     #[test]
     fn a_decimated_range_should_equal_that_slice_of_the_whole_decimation() {
         let x: Vec<f64> = (0..1003).map(|i| ((i * 37 % 101) as f64 - 50.0) * 0.01).collect();
+        let skew: Vec<f64> = lowpass_fir(0.45 / 4.0, 65)
+            .iter()
+            .enumerate()
+            .map(|(j, v)| v * (1.0 + 0.01 * j as f64))
+            .collect();
+        for (o, got) in decimate(&x, &skew, 4).iter().enumerate() {
+            let want: f64 = (0..65)
+                .filter_map(|j| x.get((o * 4 + 32).checked_sub(j)?).map(|v| skew[j] * v))
+                .sum();
+            assert!((got - want).abs() < 1e-13, "output {o}: {got} vs {want}");
+        }
         let h = lowpass_fir(0.45 / 4.0, 65);
         let all = decimate(&x, &h, 4);
         assert_eq!(all.len(), 251);

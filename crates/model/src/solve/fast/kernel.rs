@@ -58,19 +58,32 @@ unsafe fn advance_avx2<const N: usize>(
     let mut czr: [__m256d; N] = [_mm256_setzero_pd(); N];
     let mut check = _mm256_setzero_pd();
     let zero = _mm256_setzero_pd();
+    // Raw pointers inside the bounds asserted above: slicing each of the
+    // 4 N + 8 loads and stores a block cost a third of the pass's
+    // instructions in index arithmetic and bounds checks (callgrind).
+    let (zr, zi, yr, yi) = (
+        s.zr.as_mut_ptr(),
+        s.zi.as_mut_ptr(),
+        s.yr.as_mut_ptr(),
+        s.yi.as_mut_ptr(),
+    );
     for b in 0..nblocks {
-        let m = &packed[b * blk..(b + 1) * blk];
-        let ld = |r: usize| _mm256_loadu_pd(m[r * L..r * L + L].as_ptr());
+        // SAFETY: b < nblocks = packed.len() / blk, so the block's blk
+        // values are inside `packed`.
+        let m = packed.as_ptr().add(b * blk);
+        // SAFETY: r < 4 N + 4, so r L + L <= blk.
+        let ld = |r: usize| _mm256_loadu_pd(m.add(r * L));
         let (mut qr, mut qi) = (zero, zero);
         for c in 0..N {
             qr = _mm256_fmadd_pd(ld(c), ftv[c], qr);
             qi = _mm256_fmadd_pd(ld(N + c), ftv[c], qi);
         }
         let o = b * L;
-        let a = _mm256_add_pd(_mm256_loadu_pd(s.zr[o..o + L].as_ptr()), qr);
-        let bb = _mm256_add_pd(_mm256_loadu_pd(s.zi[o..o + L].as_ptr()), qi);
-        _mm256_storeu_pd(s.yr[o..o + L].as_mut_ptr(), a);
-        _mm256_storeu_pd(s.yi[o..o + L].as_mut_ptr(), bb);
+        // SAFETY: o + L <= nblocks L <= the state vectors' lengths (asserted).
+        let a = _mm256_add_pd(_mm256_loadu_pd(zr.add(o)), qr);
+        let bb = _mm256_add_pd(_mm256_loadu_pd(zi.add(o)), qi);
+        _mm256_storeu_pd(yr.add(o), a);
+        _mm256_storeu_pd(yi.add(o), bb);
         let (rr, ri, gr, gi) = (ld(4 * N), ld(4 * N + 1), ld(4 * N + 2), ld(4 * N + 3));
         let nzr = _mm256_add_pd(
             _mm256_fnmadd_pd(ri, bb, _mm256_mul_pd(rr, a)),
@@ -80,8 +93,8 @@ unsafe fn advance_avx2<const N: usize>(
             _mm256_fmadd_pd(ri, a, _mm256_mul_pd(rr, bb)),
             _mm256_add_pd(qi, gi),
         );
-        _mm256_storeu_pd(s.zr[o..o + L].as_mut_ptr(), nzr);
-        _mm256_storeu_pd(s.zi[o..o + L].as_mut_ptr(), nzi);
+        _mm256_storeu_pd(zr.add(o), nzr);
+        _mm256_storeu_pd(zi.add(o), nzi);
         for c in 0..N {
             czr[c] = _mm256_fnmadd_pd(ld(3 * N + c), nzi, _mm256_fmadd_pd(ld(2 * N + c), nzr, czr[c]));
         }
@@ -164,40 +177,40 @@ fn advance_portable<const N: usize>(packed: &[f64], s: &mut FastState, ft: &[f64
 }
 
 /// Rows a block of an output's packed layout: Re and Im of u, v and a.
-pub(super) const OUTPUT_ROWS: usize = 6;
-
-/// `Re(r . y)` for an output's three packed rows (u, v, a) over the modes:
-/// `packed` holds, per block of [`LANES`] modes, the rows
-/// `Re r_u, Im r_u, Re r_v, Im r_v, Re r_a, Im r_a`, each `LANES` wide, so
-/// the state is read once for all three. AVX2/FMA when `simd` is true.
+/// `Re(r . y)` for an output's `Q` packed rows over the modes (`Q = 3`: u,
+/// v and a; `Q = 1`: a alone): `packed` holds, per block of [`LANES`]
+/// modes, the rows `Re r_1, Im r_1, .., Re r_Q, Im r_Q`, each `LANES` wide,
+/// so the state is read once for all of them. AVX2/FMA when `simd` is true.
 #[inline]
-pub(super) fn output_rows(packed: &[f64], yr: &[f64], yi: &[f64], simd: bool) -> [f64; 3] {
+pub(super) fn output_rows<const Q: usize>(packed: &[f64], yr: &[f64], yi: &[f64], simd: bool) -> [f64; Q] {
     #[cfg(target_arch = "x86_64")]
     if simd {
         // SAFETY: `simd` is true only when the running CPU reports AVX2 and
         // FMA (`has_avx2_fma`), which is all `output_rows_avx2` requires.
-        return unsafe { output_rows_avx2(packed, yr, yi) };
+        return unsafe { output_rows_avx2::<Q>(packed, yr, yi) };
     }
     let _ = simd;
-    output_rows_portable(packed, yr, yi)
+    output_rows_portable::<Q>(packed, yr, yi)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn output_rows_avx2(packed: &[f64], yr: &[f64], yi: &[f64]) -> [f64; 3] {
+unsafe fn output_rows_avx2<const Q: usize>(packed: &[f64], yr: &[f64], yi: &[f64]) -> [f64; Q] {
     use std::arch::x86_64::*;
     const L: usize = LANES;
-    let blk = OUTPUT_ROWS * L;
+    let blk = 2 * Q * L;
     let nblocks = packed.len() / blk;
     assert!(yr.len() >= nblocks * L && yi.len() >= nblocks * L);
-    let mut acc = [_mm256_setzero_pd(); 3];
+    let mut acc = [_mm256_setzero_pd(); Q];
     for b in 0..nblocks {
-        let m = &packed[b * blk..(b + 1) * blk];
-        let ld = |r: usize| _mm256_loadu_pd(m[r * L..r * L + L].as_ptr());
+        // SAFETY: as in `advance_avx2`: the block and the state lanes are
+        // inside the slices by the assertion above.
+        let m = packed.as_ptr().add(b * blk);
+        let ld = |r: usize| _mm256_loadu_pd(m.add(r * L));
         let o = b * L;
         let (a, bb) = (
-            _mm256_loadu_pd(yr[o..o + L].as_ptr()),
-            _mm256_loadu_pd(yi[o..o + L].as_ptr()),
+            _mm256_loadu_pd(yr.as_ptr().add(o)),
+            _mm256_loadu_pd(yi.as_ptr().add(o)),
         );
         for (q, acc) in acc.iter_mut().enumerate() {
             *acc = _mm256_fnmadd_pd(ld(2 * q + 1), bb, _mm256_fmadd_pd(ld(2 * q), a, *acc));
@@ -207,11 +220,11 @@ unsafe fn output_rows_avx2(packed: &[f64], yr: &[f64], yi: &[f64]) -> [f64; 3] {
 }
 
 #[inline(always)]
-fn output_rows_portable(packed: &[f64], yr: &[f64], yi: &[f64]) -> [f64; 3] {
+fn output_rows_portable<const Q: usize>(packed: &[f64], yr: &[f64], yi: &[f64]) -> [f64; Q] {
     const L: usize = LANES;
-    let mut acc = [[0.0; L]; 3];
+    let mut acc = [[0.0; L]; Q];
     let states = yr.chunks_exact(L).zip(yi.chunks_exact(L));
-    for (m, (a, b)) in packed.chunks_exact(OUTPUT_ROWS * L).zip(states) {
+    for (m, (a, b)) in packed.chunks_exact(2 * Q * L).zip(states) {
         for (q, acc) in acc.iter_mut().enumerate() {
             let (re, im) = (
                 &m[2 * q * L..(2 * q + 1) * L],
@@ -260,9 +273,15 @@ mod tests {
     }
 
     /// The packed output rows against a plain complex dot product, on both
-    /// paths (3 blocks of random rows and state): within 1e-12 of the scale.
+    /// paths (3 blocks of random rows and state), for three rows (u, v, a)
+    /// and for one (a alone): within 1e-12 of the scale.
     #[test]
     fn the_packed_output_rows_should_equal_the_real_part_of_the_row_times_the_state() {
+        check_output_rows::<3>();
+        check_output_rows::<1>();
+    }
+
+    fn check_output_rows<const Q: usize>() {
         let mut seed = 7u64;
         let mut rnd = || {
             seed = seed
@@ -271,19 +290,19 @@ mod tests {
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         let blocks = 3;
-        let packed: Vec<f64> = (0..blocks * OUTPUT_ROWS * LANES).map(|_| rnd()).collect();
+        let packed: Vec<f64> = (0..blocks * 2 * Q * LANES).map(|_| rnd()).collect();
         let yr: Vec<f64> = (0..blocks * LANES).map(|_| rnd()).collect();
         let yi: Vec<f64> = (0..blocks * LANES).map(|_| rnd()).collect();
-        let mut want = [0.0; 3];
+        let mut want = [0.0; Q];
         for (j, (a, b)) in yr.iter().zip(&yi).enumerate() {
-            let m = &packed[(j / LANES) * OUTPUT_ROWS * LANES..];
+            let m = &packed[(j / LANES) * 2 * Q * LANES..];
             for (q, w) in want.iter_mut().enumerate() {
                 *w += m[2 * q * LANES + j % LANES] * a - m[(2 * q + 1) * LANES + j % LANES] * b;
             }
         }
         for simd in [false, has_avx2_fma()] {
-            let got = output_rows(&packed, &yr, &yi, simd);
-            for q in 0..3 {
+            let got = output_rows::<Q>(&packed, &yr, &yi, simd);
+            for q in 0..Q {
                 assert!(
                     (got[q] - want[q]).abs() < 1e-12,
                     "simd {simd}, row {q}: {} vs {}",

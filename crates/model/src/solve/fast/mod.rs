@@ -85,6 +85,9 @@ pub(super) struct Output {
     /// conjugate factor included) for u, v and a, packed in blocks of
     /// [`LANES`] modes for `kernel::output_rows` (zero-padded).
     rows: Vec<f64>,
+    /// The acceleration row alone (real and imaginary parts over the kept
+    /// modes), for [`FastNewmark`]'s `accel_pairs`.
+    accel_row: (Vec<f64>, Vec<f64>),
     /// Direct terms: the truncated modes' static part and, for the
     /// acceleration, `M^-1 (F + E f)`: `value += d . f + d0`.
     direct: [([f64; MAX_PAIR_COORDS], f64); 3],
@@ -124,12 +127,14 @@ pub struct FastNewmark<F: PairForces> {
     /// The last block is padded with zero modes. One pass over this array is
     /// a step's linear part.
     packed: Vec<f64>,
-    /// p = p_w + Z_p f: Z_p includes the truncated modes' static compliance,
-    /// p_dc their static part under the constant load.
-    zp: [f64; MAX_PAIR_COORDS * MAX_PAIR_COORDS],
+    /// p = p_w + Z_p f (Z_p includes the truncated modes' static compliance,
+    /// p_dc their static part under the constant load): Z_p^-1 is kept.
     zp_inv: [f64; MAX_PAIR_COORDS * MAX_PAIR_COORDS],
     p_dc: [f64; MAX_PAIR_COORDS],
     outputs: Vec<Output>,
+    /// The acceleration rows of outputs 2k and 2k + 1 packed together (a
+    /// probe's x and y), so one pass over the state gives both.
+    accel_pairs: Vec<Vec<f64>>,
     /// The modal decomposition (shared through the cache), and the reference
     /// state and forces the modal coordinates are deviations from.
     basis: std::sync::Arc<ModalBasis>,
@@ -201,6 +206,10 @@ impl<F: PairForces> FastNewmark<F> {
         let zp_inv = setup::invert(&zp, np)?;
         let outs = sel.outputs(outputs, &pairs, &dofs, &resid, u_ref);
         let packed = sel.pack(&c_r, &c_i);
+        let accel_pairs = outs
+            .chunks(2)
+            .map(|o| setup::pack_output_rows(&o.iter().map(|o| o.accel_row.clone()).collect::<Vec<_>>()))
+            .collect();
         let truncated = !sel.dropped.is_empty();
         let kept_factor = sel.factor;
         let kept = sel.kept;
@@ -212,10 +221,10 @@ impl<F: PairForces> FastNewmark<F> {
             pairs,
             np,
             packed,
-            zp,
             zp_inv,
             p_dc,
             outputs: outs,
+            accel_pairs,
             basis: basis.clone(),
             u_ref: u_ref.to_vec(),
             f_ref,
@@ -393,9 +402,30 @@ impl<F: PairForces> FastNewmark<F> {
     pub fn output(&self, k: usize, s: &FastState) -> [f64; 3] {
         let o = &self.outputs[k];
         let np = self.np;
-        let mut out = kernel::output_rows(&o.rows, &s.yr, &s.yi, self.avx2);
+        let mut out = kernel::output_rows::<3>(&o.rows, &s.yr, &s.yi, self.avx2);
         for (v, (d, d0)) in out.iter_mut().zip(&o.direct) {
             *v += dot(&d[..np], &s.f[..np]) + d0;
+        }
+        out
+    }
+
+    /// The accelerations of outputs `2 k` and `2 k + 1` (a probe's x and y)
+    /// in state `s` alone: the third entries of [`FastNewmark::output`] for
+    /// both, in one pass over the state (a third of the cost of the two
+    /// calls). The last probe of an odd number of outputs gives its one
+    /// acceleration and 0.
+    pub fn output_accelerations(&self, k: usize, s: &FastState) -> [f64; 2] {
+        let np = self.np;
+        let packed = &self.accel_pairs[k];
+        let mut out = [0.0; 2];
+        let mut rows = [0.0; 2];
+        match self.outputs.len() - 2 * k {
+            1 => rows[0] = kernel::output_rows::<1>(packed, &s.yr, &s.yi, self.avx2)[0],
+            _ => rows = kernel::output_rows::<2>(packed, &s.yr, &s.yi, self.avx2),
+        }
+        for (q, o) in self.outputs[2 * k..].iter().take(2).enumerate() {
+            let (d, d0) = &o.direct[2];
+            out[q] = rows[q] + dot(&d[..np], &s.f[..np]) + d0;
         }
         out
     }
@@ -438,26 +468,27 @@ impl<F: PairForces> FastNewmark<F> {
                 f[2 * k] = pf.f[0];
                 f[2 * k + 1] = pf.f[1];
             }
-            // g = p - p_w - Z_p f; J = Z_p^-1 + S; rhs = Z_p^-1 g.
-            let mut g = [0.0; M];
+            // g = p - p_w - Z_p f; J = Z_p^-1 + S; rhs = Z_p^-1 g
+            // = Z_p^-1 (p - p_w) - f (one product with Z_p^-1, none with Z_p).
+            let mut dp = [0.0; N];
             for i in 0..np {
-                g[i] = p[i] - pw[i] - dot(&self.zp[i * np..(i + 1) * np], &f[..np]);
+                dp[i] = p[i] - pw[i];
             }
-            let mut jac = [0.0; M * M];
-            let mut rhs = [0.0; M];
+            let mut jac = [[0.0; N]; N];
+            let mut rhs = [0.0; N];
             for i in 0..np {
                 let zi = &self.zp_inv[i * np..(i + 1) * np];
-                rhs[i] = dot(zi, &g[..np]);
-                jac[i * np..(i + 1) * np].copy_from_slice(zi);
+                rhs[i] = dot(zi, &dp) - f[i];
+                jac[i].copy_from_slice(zi);
             }
             for (k, pf) in self.pf.iter().enumerate() {
                 for a in 0..2 {
                     for b in 0..2 {
-                        jac[(2 * k + a) * np + 2 * k + b] += pf.k[a][b] + a1 * pf.c[a][b];
+                        jac[2 * k + a][2 * k + b] += pf.k[a][b] + a1 * pf.c[a][b];
                     }
                 }
             }
-            if !super::newmark::solve_small(&mut jac[..np * np], &mut rhs[..np], np) {
+            if !super::newmark::solve_fixed::<N>(&mut jac, &mut rhs) {
                 return Err(err(format!("singular Newton matrix at t = {t_new:.6} s")));
             }
             let mut dn = 0.0f64;

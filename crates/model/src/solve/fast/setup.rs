@@ -224,6 +224,7 @@ impl<'a> Selection<'a> {
             }
             outs.push(Output {
                 rows: pack_output_rows(&[self.split(&ru), self.split(&rv), self.split(&ra)]),
+                accel_row: self.split(&ra),
                 direct,
             });
         }
@@ -266,10 +267,10 @@ impl<'a> Selection<'a> {
 
 /// An output's three rows (u, v, a; real and imaginary parts) in the block
 /// layout `kernel::output_rows` reads, zero-padded to whole blocks.
-fn pack_output_rows(rows: &[(Vec<f64>, Vec<f64>); 3]) -> Vec<f64> {
+pub(super) fn pack_output_rows(rows: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
     let n = rows[0].0.len();
     let blocks = n.div_ceil(LANES);
-    let mut packed = Vec::with_capacity(blocks * super::kernel::OUTPUT_ROWS * LANES);
+    let mut packed = Vec::with_capacity(blocks * 2 * rows.len() * LANES);
     for b in 0..blocks {
         for (re, im) in rows {
             for part in [re, im] {

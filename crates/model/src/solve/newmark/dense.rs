@@ -63,3 +63,51 @@ pub(crate) fn solve_small(a: &mut [f64], b: &mut [f64], n: usize) -> bool {
     }
     true
 }
+
+/// [`solve_small`] for a fixed size `N` (the fast integrator's condensed
+/// Newton, 2 to 16 unknowns): the same elimination with partial pivoting,
+/// arranged for the compiler to unroll and vectorise: every row update
+/// runs over the whole row (the eliminated entries are set to exact zeros,
+/// so the pivot row's left part is zero and contributes nothing), and each
+/// pivot costs one division (its reciprocal scales the column and the back
+/// substitution). False if singular.
+#[inline(always)]
+pub(crate) fn solve_fixed<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> bool {
+    let mut inv = [0.0; N];
+    for k in 0..N {
+        let mut p = k;
+        let mut best = a[k][k].abs();
+        for (r, row) in a.iter().enumerate().skip(k + 1) {
+            if row[k].abs() > best {
+                best = row[k].abs();
+                p = r;
+            }
+        }
+        if best == 0.0 || !best.is_finite() {
+            return false;
+        }
+        if p != k {
+            a.swap(k, p);
+            b.swap(k, p);
+        }
+        inv[k] = 1.0 / a[k][k];
+        let pivot_row = a[k];
+        let bk = b[k];
+        for r in k + 1..N {
+            let f = a[r][k] * inv[k];
+            for (x, y) in a[r].iter_mut().zip(&pivot_row) {
+                *x -= f * y;
+            }
+            a[r][k] = 0.0;
+            b[r] -= f * bk;
+        }
+    }
+    // Back substitution over whole rows: x is zero where not yet known.
+    let mut x = [0.0; N];
+    for k in (0..N).rev() {
+        let acc: f64 = a[k].iter().zip(&x).map(|(u, v)| u * v).sum();
+        x[k] = (b[k] - acc) * inv[k];
+    }
+    *b = x;
+    true
+}

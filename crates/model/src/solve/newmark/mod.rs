@@ -25,7 +25,7 @@ pub use crate::model::forces::{ForceState, NoForces, NonlinearForces, RotorForce
 use crate::model::{BandLu, BandMatrix};
 
 mod dense;
-pub(crate) use dense::{invert_small, solve_small};
+pub(crate) use dense::{invert_small, solve_fixed, solve_small};
 
 /// Where the integration starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

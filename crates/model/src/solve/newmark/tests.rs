@@ -252,11 +252,18 @@ fn small_solver_should_match_nalgebra_on_a_matrix_that_needs_pivoting() {
     let b: Vec<f64> = (0..n).map(|_| rnd()).collect();
     let (mut a2, mut x) = (a.clone(), b.clone());
     assert!(solve_small(&mut a2, &mut x, n));
+    let mut af: [[f64; 12]; 12] = std::array::from_fn(|r| std::array::from_fn(|c| a[r * n + c]));
+    let mut xf: [f64; 12] = std::array::from_fn(|i| b[i]);
+    assert!(dense::solve_fixed(&mut af, &mut xf));
     let am = nalgebra::DMatrix::from_row_slice(n, n, &a);
     let xr = am.lu().solve(&nalgebra::DVector::from_vec(b)).unwrap();
     for i in 0..n {
         assert!((x[i] - xr[i]).abs() < 1e-9 * xr.amax(), "{i}");
+        assert!((xf[i] - xr[i]).abs() < 1e-9 * xr.amax(), "fixed-size solve, {i}");
     }
+    // A singular matrix is reported, not divided by.
+    let mut zero = [[0.0; 3]; 3];
+    assert!(!dense::solve_fixed(&mut zero, &mut [1.0; 3]));
 }
 
 /// `gear.model = "unbalance"` through `Rotor::run_time_response`, both
@@ -295,6 +302,8 @@ fn the_unbalance_gear_model_should_give_the_frequency_domain_unbalance_response(
     let n19 = NodeIndex::from_paper(19).unwrap();
     for integrator in [Integrator::Reference, Integrator::default()] {
         let o = TimeOptions {
+            gyroscopic_speed_rpm: None,
+            record: Default::default(),
             speed_rpm: 3000.0,
             duration_s: 1.5,
             newmark: NewmarkOptions {
