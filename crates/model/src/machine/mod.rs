@@ -123,6 +123,23 @@ pub fn from_bytes(bytes: Vec<u8>, path: &Path, overrides: &[Override]) -> Result
     })
 }
 
+/// A validated machine file with `KEY=VALUE` overrides applied on top, as
+/// `--set` applies them to a file (the same keys, the same validation; `path`
+/// is used in messages only). `rotortwin synth`'s `[plant]` table uses it to
+/// make the data's machine differ from the twin's.
+pub fn with_overrides(
+    f: &MachineFile,
+    path: &Path,
+    overrides: &[Override],
+) -> Result<MachineFile, MachineError> {
+    let mut tree = Value::try_from(f).map_err(|e| MachineError::Syntax {
+        path: path.to_path_buf(),
+        message: format!("cannot write the machine file back as TOML: {e}"),
+    })?;
+    overrides::apply(&mut tree, overrides)?;
+    validated(tree, path)
+}
+
 /// Parses and validates machine-file text (`path` is used in messages only).
 pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<MachineFile, MachineError> {
     let mut tree: Value = toml::from_str::<toml::Table>(text)
@@ -132,6 +149,12 @@ pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<Mach
             message: e.to_string(),
         })?;
     overrides::apply(&mut tree, overrides)?;
+    validated(tree, path)
+}
+
+/// The machine file of a TOML tree: strictly deserialised and validated,
+/// every issue reported.
+fn validated(tree: Value, path: &Path) -> Result<MachineFile, MachineError> {
     let (file, mut issues) = deserialize_collecting(tree);
     if let Some(file) = &file {
         issues.extend(validate::validate(file));

@@ -13,10 +13,12 @@
 //! runs the fast integrator, which is the same recurrence in modal
 //! coordinates (within 2e-4 of the vibration, docs/model.md): the two no
 //! longer differ by an approximation, so these sessions test the twin on
-//! its own model. Data from a plant that is not the model is the
-//! commissioning issue's `[plant]` table.
+//! its own model. A scenario's `[plant]` table (`plant.rs`) makes the
+//! data's plant differ from the twin's: machine-file overrides, sensor
+//! gains and a mounting resonance, for the data only.
 
 use crate::twin::model::{sensor_accel, Params, Probe, RunSpec};
+pub use plant::{PlantSpec, Resonance};
 use rayon::prelude::*;
 use rotortwin_codec::sparkplug::encode_block;
 use rotortwin_codec::AccelBlock;
@@ -46,6 +48,9 @@ pub struct Scenario {
     pub fault: FaultSpec,
     #[serde(default)]
     pub expect: Expect,
+    /// A plant that is not the model (data only; `plant.rs`).
+    #[serde(default)]
+    pub plant: PlantSpec,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -351,6 +356,7 @@ pub fn parse(text: &str) -> Result<Scenario, ScenarioError> {
     if !["json-v1", "sparkplug-b"].contains(&s.sensor.format.as_str()) {
         errs.push("sensor.format: use json-v1 or sparkplug-b".into());
     }
+    errs.extend(s.plant.check(ss.fs_hz));
     if errs.is_empty() {
         Ok(s)
     } else {
@@ -442,10 +448,25 @@ fn simulate(
     progress: &(dyn Fn() + Sync),
 ) -> Result<Vec<Accelerations>, rotortwin_model::solve::SolveError> {
     let ss = &sc.session;
+    // The plant's machine (the twin's with `[plant].set`), and samples ahead
+    // of each capture for its mounting resonance to settle.
+    let machine = &sc
+        .plant
+        .machine(machine)
+        .map_err(|e| rotortwin_model::solve::SolveError::Numerical {
+            what: "scenario [plant]",
+            detail: e.to_string(),
+        })?;
+    // The lead comes out of the settling time, so the run, and the capture's
+    // stretch of it, are the model's own.
+    let lead = sc
+        .plant
+        .lead_samples(ss.fs_hz)
+        .min((ss.settle_s * ss.fs_hz) as usize);
     let run = RunSpec {
         fs_hz: ss.fs_hz,
-        samples: ss.capture_samples,
-        settle_s: ss.settle_s,
+        samples: ss.capture_samples + lead,
+        settle_s: ss.settle_s - lead as f64 / ss.fs_hz,
         oversample: 4,
         fast_integrator: false,
     };
@@ -461,7 +482,8 @@ fn simulate(
                 clearance_m: t.clearance_um * 1e-6,
                 eccentricity_m: t.eccentricity_m,
             };
-            let r = sensor_accel(machine, p, t.speed_rpm, probe, &run);
+            let r = sensor_accel(machine, p, t.speed_rpm, probe, &run)
+                .map(|(x, y)| sc.plant.sense(ss.fs_hz, lead, &x, &y));
             progress();
             r
         })
@@ -553,5 +575,6 @@ fn capture_blocks(
     }
 }
 
+mod plant;
 #[cfg(test)]
 mod tests;

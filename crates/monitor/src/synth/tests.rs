@@ -51,3 +51,78 @@ fn a_scenario_with_a_negative_speed_or_another_axis_should_be_refused_not_panic(
     let bad = text.replace("[session]", "[fault]\naxis = \"z\"\n\n[session]");
     assert!(parse(&bad).unwrap_err().to_string().contains("fault.axis"));
 }
+
+/// Three captures of one scenario, without noise, disturbances or losses,
+/// and their x and y samples (from the JSON payloads, 5 decimals).
+fn quiet_session(plant: &str) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../replay/scenarios/baseline.toml"
+    ))
+    .unwrap()
+    .replace("captures = 60", "captures = 3")
+    .replace("[session]", "[noise]\ndensity_ug_per_sqrt_hz = 0.0\n[disturbance]\nmotor_m_per_s2 = 0.0\nfeeder_m_per_s2 = 0.0\nbroadband_m_per_s2 = 0.0\n[loss]\npacket_loss = 0.0\n\n[session]")
+        + plant;
+    let sc = parse(&text).unwrap();
+    let f = rotortwin_model::machine::bundled(&[]).unwrap();
+    let (msgs, _) = generate(&f, &sc, &|| {}).unwrap();
+    let blocks: Vec<serde_json::Value> = msgs
+        .iter()
+        .filter(|m| m.topic == sc.sensor.topic)
+        .map(|m| serde_json::from_slice(&m.payload).unwrap())
+        .collect();
+    let axis = |b: &serde_json::Value, a: &str| -> Vec<f64> {
+        b[a].as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    blocks
+        .chunks(16)
+        .map(|c| {
+            (
+                c.iter().flat_map(|b| axis(b, "x")).collect(),
+                c.iter().flat_map(|b| axis(b, "y")).collect(),
+            )
+        })
+        .collect()
+}
+
+/// A `[plant]` reaches the data: the sensor gains scale the rotor's
+/// vibration exactly (to the payload's rounding to 5 decimals), and a
+/// 430 Hz, Q = 20 mounting resonance multiplies the +-5 Hz band there by
+/// about 18 (the transmissibility is 20.0 at 430 Hz and 18.0-18.4 at +-5 Hz;
+/// test in `plant.rs`; bound 15) and the band at 95-105 Hz by 1.04-1.06
+/// (bound 1.05 +- 0.02): the same stretch of the same run, filtered.
+#[test]
+fn a_plants_gains_and_mounting_resonance_should_reach_the_data_only() {
+    let own = quiet_session("");
+    let gained = quiet_session("\n[plant]\ngain_x = 1.05\ngain_y = 0.96\n");
+    for ((ox, oy), (gx, gy)) in own.iter().zip(&gained) {
+        for (o, g, k) in [(ox, gx, 1.05), (oy, gy, 0.96)] {
+            let worst = o.iter().zip(g).fold(0.0f64, |m, (a, b)| m.max((k * a - b).abs()));
+            // Each value is rounded to 5e-6 in the payload: k 5e-6 + 5e-6.
+            assert!(worst <= (k + 1.0) * 5e-6 + 1e-12, "{worst}");
+        }
+    }
+    let resonant = quiet_session("\n[plant.resonance]\nfrequency_hz = 430.0\nq = 20.0\n");
+    let band = |x: &[f64], f0: f64| {
+        use rotortwin_model::analysis::spectrum::{amplitude_spectrum, Window};
+        let s = amplitude_spectrum(x, 2560.0, Window::Hann).amplitude;
+        let bin = |f: f64| (f / (2560.0 / x.len() as f64)).round() as usize;
+        (bin(f0 - 5.0)..=bin(f0 + 5.0))
+            .map(|i| s[i] * s[i])
+            .sum::<f64>()
+            .sqrt()
+    };
+    for ((ox, _), (rx, _)) in own.iter().zip(&resonant) {
+        let (at, below) = (
+            band(rx, 430.0) / band(ox, 430.0),
+            band(rx, 100.0) / band(ox, 100.0),
+        );
+        println!("430 Hz band x {at:.1}, 100 Hz band x {below:.3}");
+        assert!(at > 15.0, "{at}");
+        assert!((below - 1.05).abs() < 0.02, "{below}");
+    }
+}
