@@ -256,6 +256,9 @@ mod tests {
             ],
             ..Default::default()
         };
+        // Written back to TOML and read again, the file is itself.
+        let same = with_overrides(&twin, Path::new("t"), &[]).unwrap();
+        assert_eq!(same, twin);
         let data = p.machine(&twin).unwrap();
         assert_eq!(data.gear.mesh_damping_ns_per_m, 234.0);
         assert_eq!(data.bearings.units["1"].stiffness_n_per_m, 5.95e8);

@@ -126,3 +126,22 @@ fn a_plants_gains_and_mounting_resonance_should_reach_the_data_only() {
         assert!((below - 1.05).abs() < 0.02, "{below}");
     }
 }
+
+/// Every scenario under replay/scenarios (the bundled sessions' and the
+/// foreign plants' recipes) parses and passes its checks.
+#[test]
+fn every_scenario_under_replay_should_parse() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../replay/scenarios");
+    let mut n = 0;
+    for dir in [root.to_string(), format!("{root}/foreign")] {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                let text = std::fs::read_to_string(&p).unwrap();
+                parse(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                n += 1;
+            }
+        }
+    }
+    assert!(n >= 7, "{n} scenarios");
+}

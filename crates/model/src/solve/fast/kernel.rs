@@ -1,5 +1,6 @@
-//! The fast integrator's inner kernels: the pass over the packed modes and a
-//! dot product (the condensed Newton's small solve is `newmark::solve_small`).
+//! The fast integrator's inner kernels: the pass over the packed modes, the
+//! output rows and a dot product (the condensed Newton's small solve is
+//! `newmark::dense::solve_fixed`).
 
 use super::{FastState, MAX_PAIR_COORDS};
 
