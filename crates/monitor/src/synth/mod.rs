@@ -17,13 +17,15 @@
 //! data's plant differ from the twin's: machine-file overrides, sensor
 //! gains and a mounting resonance, for the data only.
 
-use crate::twin::model::{sensor_accel, Params, Probe, RunSpec};
+use crate::twin::model::{sensor_accel_of, with_params, Params, Probe, RunSpec};
+pub use drift::{Course, DriftSpec};
 pub use plant::{PlantSpec, Resonance};
 use rayon::prelude::*;
 use rotortwin_codec::sparkplug::encode_block;
 use rotortwin_codec::AccelBlock;
 use rotortwin_model::machine::MachineFile;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -157,75 +159,6 @@ impl Default for LossSpec {
     }
 }
 
-/// A parameter's course over the session (fractions 0..1 of the captures).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Course {
-    /// "constant", "ramp" (linear from `start` to `end`) or "step" (at `start`).
-    pub kind: String,
-    pub from: f64,
-    #[serde(default)]
-    pub to: Option<f64>,
-    #[serde(default)]
-    pub start: f64,
-    #[serde(default = "one")]
-    pub end: f64,
-}
-
-fn one() -> f64 {
-    1.0
-}
-
-impl Course {
-    pub fn at(&self, frac: f64) -> f64 {
-        let to = self.to.unwrap_or(self.from);
-        match self.kind.as_str() {
-            "ramp" => {
-                let w = ((frac - self.start) / (self.end - self.start).max(1e-9)).clamp(0.0, 1.0);
-                self.from + w * (to - self.from)
-            }
-            "step" => {
-                if frac >= self.start {
-                    to
-                } else {
-                    self.from
-                }
-            }
-            _ => self.from,
-        }
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DriftSpec {
-    /// Clearance of both bearings [um].
-    pub clearance_um: Course,
-    /// Roller eccentricity [m].
-    pub eccentricity_m: Course,
-}
-
-impl Default for DriftSpec {
-    fn default() -> Self {
-        DriftSpec {
-            clearance_um: Course {
-                kind: "constant".into(),
-                from: 10.0,
-                to: None,
-                start: 0.0,
-                end: 1.0,
-            },
-            eccentricity_m: Course {
-                kind: "constant".into(),
-                from: 0.1,
-                to: None,
-                start: 0.0,
-                end: 1.0,
-            },
-        }
-    }
-}
-
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FaultSpec {
@@ -267,10 +200,16 @@ pub struct ExpectedAlarm {
 }
 
 /// The scripted truth at one capture.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Truth {
     pub t_ns: i64,
+    /// The clearance [um]: both bearings', or the largest of
+    /// `bearing_clearance_um` when the bearings differ.
     pub clearance_um: f64,
+    /// Each bearing's clearance by its number, when a scenario scripts one
+    /// apart (`drift.bearing_clearance_um`); empty otherwise.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub bearing_clearance_um: BTreeMap<String, f64>,
     pub eccentricity_m: f64,
     pub speed_rpm: f64,
     pub fault: bool,
@@ -335,10 +274,18 @@ pub fn parse(text: &str) -> Result<Scenario, ScenarioError> {
     if ss.capture_interval_s * ss.fs_hz <= ss.capture_samples as f64 || ss.capture_interval_s.is_nan() {
         errs.push("session.capture_interval_s: captures must not overlap".into());
     }
+    let per_bearing = s
+        .drift
+        .bearing_clearance_um
+        .iter()
+        .map(|(b, c)| (format!("drift.bearing_clearance_um.{b}"), c));
     for (k, c) in [
-        ("drift.clearance_um", &s.drift.clearance_um),
-        ("drift.eccentricity_m", &s.drift.eccentricity_m),
-    ] {
+        ("drift.clearance_um".to_string(), &s.drift.clearance_um),
+        ("drift.eccentricity_m".to_string(), &s.drift.eccentricity_m),
+    ]
+    .into_iter()
+    .chain(per_bearing)
+    {
         if !["constant", "ramp", "step"].contains(&c.kind.as_str()) {
             errs.push(format!("{k}.kind: use constant, ramp or step"));
         }
@@ -389,7 +336,22 @@ pub fn generate(
     sc: &Scenario,
     progress: &(dyn Fn() + Sync),
 ) -> Result<(Vec<Message>, Vec<Truth>), rotortwin_model::solve::SolveError> {
-    let truth = scripted_truth(sc);
+    let bearings: Vec<String> = machine.bearings.units.keys().cloned().collect();
+    if let Some(b) = sc
+        .drift
+        .bearing_clearance_um
+        .keys()
+        .find(|b| !bearings.contains(b))
+    {
+        return Err(rotortwin_model::solve::SolveError::Numerical {
+            what: "scenario drift.bearing_clearance_um",
+            detail: format!(
+                "bearing {b} is not in the machine file (it has {})",
+                bearings.join(", ")
+            ),
+        });
+    }
+    let truth = scripted_truth(sc, &bearings);
     let signals = simulate(machine, sc, &truth, progress)?;
     let mut msgs = Vec::new();
     let mut seq = 0u64;
@@ -413,10 +375,11 @@ pub fn generate(
     Ok((msgs, truth))
 }
 
-/// The scripted truth of every capture: its time, the drift courses, the
+/// The scripted truth of every capture: its time, the drift courses (every
+/// bearing's, of `bearings`, when the scenario scripts one apart), the
 /// speed's random walk (sequential from the seed) and whether the sensor
 /// is faulty.
-fn scripted_truth(sc: &Scenario) -> Vec<Truth> {
+fn scripted_truth(sc: &Scenario, bearings: &[String]) -> Vec<Truth> {
     let ss = &sc.session;
     let n = ss.captures;
     let mut rng = Rng::new(sc.seed);
@@ -426,9 +389,25 @@ fn scripted_truth(sc: &Scenario) -> Vec<Truth> {
         let frac = k as f64 / (n - 1) as f64;
         speed = (speed + sc.speed.wander_rpm * rng.normal()).clamp(0.97 * sc.speed.rpm, 1.03 * sc.speed.rpm);
         let fault = sc.fault.kind != "none" && frac >= sc.fault.start && frac <= sc.fault.end;
+        let common = sc.drift.clearance_um.at(frac);
+        let each: BTreeMap<String, f64> = if sc.drift.bearing_clearance_um.is_empty() {
+            BTreeMap::new()
+        } else {
+            let own = |b: &String| {
+                sc.drift
+                    .bearing_clearance_um
+                    .get(b)
+                    .map_or(common, |c| c.at(frac))
+            };
+            bearings.iter().map(|b| (b.clone(), own(b))).collect()
+        };
+        // The combined clearance is the largest bearing's, as the twin's
+        // `estimates.clearance_um` is.
+        let clearance_um = each.values().copied().reduce(f64::max).unwrap_or(common);
         truth.push(Truth {
             t_ns: ss.start_ns + (k as f64 * ss.capture_interval_s * 1e9) as i64,
-            clearance_um: sc.drift.clearance_um.at(frac),
+            clearance_um,
+            bearing_clearance_um: each,
             eccentricity_m: sc.drift.eccentricity_m.at(frac),
             speed_rpm: speed,
             fault,
@@ -477,17 +456,31 @@ fn simulate(
     truth
         .par_iter()
         .map(|t| {
-            let p = Params {
-                // The scenario's clearance is in um, the model's in m.
-                clearance_m: t.clearance_um * 1e-6,
-                eccentricity_m: t.eccentricity_m,
-            };
-            let r = sensor_accel(machine, p, t.speed_rpm, probe, &run)
+            let r = sensor_accel_of(&capture_machine(machine, t), t.speed_rpm, probe, &run)
                 .map(|(x, y)| sc.plant.sense(ss.fs_hz, lead, &x, &y));
             progress();
             r
         })
         .collect()
+}
+
+/// The data's machine at one capture: its eccentricity and every bearing's
+/// clearance (each its own when the scenario scripts them apart).
+fn capture_machine(machine: &MachineFile, t: &Truth) -> MachineFile {
+    let mut f = with_params(
+        machine,
+        Params {
+            // The scenario's clearance is in um, the model's in m.
+            clearance_m: t.clearance_um * 1e-6,
+            eccentricity_m: t.eccentricity_m,
+        },
+    );
+    for (b, c) in &t.bearing_clearance_um {
+        if let Some(u) = f.bearings.units.get_mut(b) {
+            u.clearance_um = *c;
+        }
+    }
+    f
 }
 
 /// What the accelerometer records of the model's accelerations: its white
@@ -575,6 +568,7 @@ fn capture_blocks(
     }
 }
 
+mod drift;
 mod plant;
 #[cfg(test)]
 mod tests;

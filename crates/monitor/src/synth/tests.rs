@@ -145,3 +145,49 @@ fn every_scenario_under_replay_should_parse() {
     }
     assert!(n >= 7, "{n} scenarios");
 }
+
+/// Wear at bearing 1 only: the truth carries each bearing's clearance and
+/// the largest as the combined value, and each capture's machine has each
+/// bearing's own; a bearing the machine lacks is refused by name; without
+/// a per-bearing course nothing changes (the field is not even written).
+#[test]
+fn a_bearings_own_clearance_course_should_reach_its_bearing_only() {
+    let base = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../replay/scenarios/baseline.toml"
+    ))
+    .unwrap();
+    let f = rotortwin_model::machine::bundled(&[]).unwrap();
+    let bearings: Vec<String> = f.bearings.units.keys().cloned().collect();
+    let one = parse(
+        &(base.clone() + "\n[drift.bearing_clearance_um.1]\nkind = \"ramp\"\nfrom = 10.0\nto = 70.0\n"),
+    )
+    .unwrap();
+    let truth = scripted_truth(&one, &bearings);
+    let last = truth.last().unwrap();
+    assert_eq!(last.bearing_clearance_um["1"], 70.0);
+    assert_eq!(last.bearing_clearance_um["2"], 10.0);
+    assert_eq!(last.clearance_um, 70.0);
+    let m = capture_machine(&f, last);
+    assert_eq!(
+        (
+            m.bearings.units["1"].clearance_um,
+            m.bearings.units["2"].clearance_um
+        ),
+        (70.0, 10.0)
+    );
+    let mid = &truth[truth.len() / 2];
+    assert!(mid.bearing_clearance_um["1"] > 10.0 && mid.bearing_clearance_um["1"] < 70.0);
+
+    let three =
+        parse(&(base.clone() + "\n[drift.bearing_clearance_um.3]\nkind = \"constant\"\nfrom = 30.0\n"))
+            .unwrap();
+    let e = generate(&f, &three, &|| {}).unwrap_err().to_string();
+    assert!(e.contains("bearing 3"), "{e}");
+
+    let plain = parse(&base).unwrap();
+    let t = &scripted_truth(&plain, &bearings)[0];
+    assert!(t.bearing_clearance_um.is_empty());
+    assert_eq!(capture_machine(&f, t).bearings.units["2"].clearance_um, 10.0);
+    assert!(!serde_json::to_string(t).unwrap().contains("bearing_clearance_um"));
+}

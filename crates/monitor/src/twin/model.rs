@@ -138,6 +138,17 @@ pub fn sensor_accel(
     probe: Probe,
     spec: &RunSpec,
 ) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
+    sensor_accel_of(&with_params(f, p), speed_rpm, probe, spec)
+}
+
+/// [`sensor_accel`] of a machine file as it is (its own clearances and
+/// eccentricity; `rotortwin synth` sets each bearing's own).
+pub fn sensor_accel_of(
+    f: &MachineFile,
+    speed_rpm: f64,
+    probe: Probe,
+    spec: &RunSpec,
+) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
     let k = spec.oversample.max(1);
     let dt = spec.dt_s();
     let filter_pad = 64;
@@ -147,7 +158,7 @@ pub fn sensor_accel(
     // sample before it ends, on the decimation's grid (a multiple of k), so
     // the kept window and the filter's reach before it are the same samples.
     let from = (settle / k).saturating_sub(1) * k;
-    let run = raw_accel(f, p, (speed_rpm, None), probe, spec, (from, steps), None)?;
+    let run = raw_accel_of(f, (speed_rpm, None), probe, spec, (from, steps), None)?;
     let h = anti_alias(k);
     let take = |a: &[f64]| -> Vec<f64> {
         let total = a.len().div_ceil(k);
@@ -200,14 +211,25 @@ pub struct RawRun {
 pub fn raw_accel(
     f: &MachineFile,
     p: Params,
+    speed: (f64, Option<f64>),
+    probe: Probe,
+    spec: &RunSpec,
+    steps: (usize, usize),
+    from: Option<&EndState>,
+) -> Result<RawRun, SolveError> {
+    raw_accel_of(&with_params(f, p), speed, probe, spec, steps, from)
+}
+
+/// [`raw_accel`] of a machine file as it is.
+pub fn raw_accel_of(
+    f: &MachineFile,
     (speed_rpm, gyro_rpm): (f64, Option<f64>),
     probe: Probe,
     spec: &RunSpec,
     (record_from, steps): (usize, usize),
     from: Option<&EndState>,
 ) -> Result<RawRun, SolveError> {
-    let f = with_params(f, p);
-    let rotor = Rotor::from_machine(&f);
+    let rotor = Rotor::from_machine(f);
     let dt = spec.dt_s();
     let pedestal = if probe.pedestal && f.bearings.support == SupportModel::HertzPedestal {
         rotor.bearings.iter().position(|b| b.node.paper() == probe.node)
