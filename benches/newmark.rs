@@ -24,23 +24,13 @@ fn full_model(c: &mut Criterion) {
         (1e-5, Integrator::Reference),
     ] {
         let o = TimeOptions {
-            gyroscopic_speed_rpm: None,
-            record: Default::default(),
-            speed_rpm: 300.0,
-            duration_s: 1.0,
-            newmark: NewmarkOptions {
-                dt_s: dt,
-                ..Default::default()
-            },
-            start: Start::Equilibrium,
-            ramp_s: 0.0,
             output_every: 10,
             probes: vec![
                 NodeIndex::from_paper(19).unwrap(),
                 NodeIndex::from_paper(2).unwrap(),
             ],
-            pedestals: vec![],
             integrator,
+            ..TimeOptions::new(300.0, 1.0, dt)
         };
         let label = match integrator {
             Integrator::Reference => format!("dt = {dt:e} s, reference (full band model)"),
@@ -101,20 +91,9 @@ fn linear_unbalance(c: &mut Criterion) {
         "die.process_load=none",
     ]);
     let o = TimeOptions {
-        gyroscopic_speed_rpm: None,
-        record: Default::default(),
-        speed_rpm: 300.0,
-        duration_s: 1.0,
-        newmark: NewmarkOptions {
-            dt_s: 1e-5,
-            ..Default::default()
-        },
         start: Start::Rest,
-        ramp_s: 0.0,
-        output_every: 1,
         probes: vec![NodeIndex::from_paper(19).unwrap()],
-        pedestals: vec![],
-        integrator: Integrator::default(),
+        ..TimeOptions::new(300.0, 1.0, 1e-5)
     };
     g.bench_function(
         "dt = 1e-5 s, fast, gear.model = unbalance, run_time_response",
@@ -137,20 +116,8 @@ fn sweep_20(c: &mut Criterion) {
         })
         .collect();
     let o = TimeOptions {
-        gyroscopic_speed_rpm: None,
-        record: Default::default(),
-        speed_rpm: 300.0,
-        duration_s: 1.0,
-        newmark: NewmarkOptions {
-            dt_s: 1e-4,
-            ..Default::default()
-        },
-        start: Start::Equilibrium,
-        ramp_s: 0.0,
-        output_every: 1,
         probes: vec![NodeIndex::from_paper(19).unwrap()],
-        pedestals: vec![],
-        integrator: Integrator::default(),
+        ..TimeOptions::new(300.0, 1.0, 1e-4)
     };
     let mut g = c.benchmark_group("sweep");
     g.sample_size(10);

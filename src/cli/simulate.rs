@@ -174,10 +174,6 @@ fn time_options(a: &SimulateArgs, rotor: &Rotor, speed: f64) -> Result<TimeOptio
         pedestals.push(b - 1);
     }
     Ok(TimeOptions {
-        gyroscopic_speed_rpm: None,
-        record: Default::default(),
-        speed_rpm: speed,
-        duration_s: a.duration_s,
         newmark: NewmarkOptions {
             dt_s: a.dt_s,
             gamma: a.gamma,
@@ -194,6 +190,7 @@ fn time_options(a: &SimulateArgs, rotor: &Rotor, speed: f64) -> Result<TimeOptio
         probes,
         pedestals,
         integrator: a.integration.integrator(),
+        ..TimeOptions::new(speed, a.duration_s, a.dt_s)
     })
 }
 

@@ -6,7 +6,6 @@ use super::{to_json, write_file, CliError, MachineArgs};
 use crate::analysis::Motion;
 use crate::machine::{Machine, Override};
 use crate::model::{NodeIndex, Rotor};
-use crate::solve::newmark::{NewmarkOptions, Start};
 use crate::solve::response::summarize;
 use crate::solve::TimeOptions;
 use clap::Args;
@@ -166,20 +165,9 @@ fn run_point(
 ) -> Result<PointOut, CliError> {
     let rotor = Rotor::from_machine(&m.file);
     let opts = TimeOptions {
-        gyroscopic_speed_rpm: None,
-        record: Default::default(),
-        speed_rpm: speed,
-        duration_s: a.duration_s,
-        newmark: NewmarkOptions {
-            dt_s: a.dt_s,
-            ..Default::default()
-        },
-        start: Start::Equilibrium,
-        ramp_s: 0.0,
-        output_every: 1,
         probes: vec![node],
-        pedestals: vec![],
         integrator: a.integration.integrator(),
+        ..TimeOptions::new(speed, a.duration_s, a.dt_s)
     };
     let resp = rotor.run_time_response(&opts)?;
     let s = summarize(&resp, a.discard_s, 3).remove(0);

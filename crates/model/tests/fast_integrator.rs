@@ -17,7 +17,6 @@
 use rotortwin_model::analysis::{amplitude_spectrum, Motion, Spectrum, Window};
 use rotortwin_model::machine::bundled;
 use rotortwin_model::model::{NodeIndex, Rotor};
-use rotortwin_model::solve::newmark::{NewmarkOptions, Start};
 use rotortwin_model::solve::response::{first_index, summarize};
 use rotortwin_model::solve::{Integrator, TimeOptions, TimeResponse};
 
@@ -43,20 +42,10 @@ const DISCARD_S: f64 = 2.0;
 fn run(sets: &[&str], integrator: Integrator) -> TimeResponse {
     let rotor = Rotor::from_machine(&bundled(sets).unwrap());
     let o = TimeOptions {
-        gyroscopic_speed_rpm: None,
-        record: Default::default(),
-        speed_rpm: 300.0,
-        duration_s: DURATION_S,
-        newmark: NewmarkOptions {
-            dt_s: 1e-4,
-            ..Default::default()
-        },
-        start: Start::Equilibrium,
-        ramp_s: 0.0,
-        output_every: 1,
         probes: vec![NodeIndex::from_paper(19).unwrap()],
         pedestals: vec![0],
         integrator,
+        ..TimeOptions::new(300.0, DURATION_S, 1e-4)
     };
     rotor.run_time_response(&o).unwrap()
 }

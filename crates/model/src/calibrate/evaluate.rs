@@ -14,7 +14,7 @@ use crate::analysis::{amplitude_spectrum, stats, Window};
 use crate::machine::{parse_str, Override};
 use crate::model::{Rotor, DOF_X, DOF_Y};
 use crate::solve::modal::{ModalOptions, Mode, Whirl};
-use crate::solve::newmark::{NewmarkOptions, Start};
+use crate::solve::newmark::Start;
 use crate::solve::{response::first_index, Integrator, TimeOptions, TimeResponse};
 use nalgebra::Complex;
 use rayon::prelude::*;
@@ -209,14 +209,6 @@ impl Engine<'_> {
             })
             .collect();
         rotor.run_time_response(&TimeOptions {
-            gyroscopic_speed_rpm: None,
-            record: Default::default(),
-            speed_rpm,
-            duration_s: t.duration_s,
-            newmark: NewmarkOptions {
-                dt_s: t.dt_s,
-                ..Default::default()
-            },
             start: match t.start {
                 StartSpec::Equilibrium => Start::Equilibrium,
                 StartSpec::Rest => Start::Rest,
@@ -239,6 +231,7 @@ impl Engine<'_> {
                 }),
                 IntegratorSpec::Reference => Integrator::Reference,
             },
+            ..TimeOptions::new(speed_rpm, t.duration_s, t.dt_s)
         })
     }
 }

@@ -464,6 +464,30 @@ impl Rotor {
 }
 
 impl TimeOptions {
+    /// `duration_s` at `speed_rpm` with Newmark's average-acceleration rule
+    /// at `dt_s`, from the static equilibrium, no load ramp, every step
+    /// recorded (every quantity), no probes, the default (fast) integrator,
+    /// the gyroscopic term at `speed_rpm`; set the rest by struct update,
+    /// `TimeOptions { probes, ..TimeOptions::new(300.0, 1.0, 1e-4) }`.
+    pub fn new(speed_rpm: f64, duration_s: f64, dt_s: f64) -> Self {
+        TimeOptions {
+            speed_rpm,
+            duration_s,
+            newmark: newmark::NewmarkOptions {
+                dt_s,
+                ..Default::default()
+            },
+            start: newmark::Start::Equilibrium,
+            ramp_s: 0.0,
+            output_every: 1,
+            probes: vec![],
+            pedestals: vec![],
+            integrator: Integrator::default(),
+            record: Recording::default(),
+            gyroscopic_speed_rpm: None,
+        }
+    }
+
     /// Spin speed [rad/s].
     fn omega(&self) -> f64 {
         self.speed_rpm * std::f64::consts::PI / 30.0

@@ -100,8 +100,6 @@ fn mirrored_cw_machine_should_have_the_same_modes_and_whirl_labels() {
 fn mirrored_cw_machine_should_have_the_mirrored_time_response() {
     let (ccw, cw) = pair(&[]);
     let o = TimeOptions {
-        gyroscopic_speed_rpm: None,
-        record: Default::default(),
         probes: vec![
             NodeIndex::from_paper(19).unwrap(),
             NodeIndex::from_paper(6).unwrap(),

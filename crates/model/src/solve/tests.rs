@@ -311,25 +311,14 @@ fn static_x19(r: &crate::model::Rotor) -> f64 {
 /// recording nodes 19 and 2 and the pedestal of bearing 1, with the given
 /// integrator.
 pub(super) fn from_equilibrium(duration_s: f64, integrator: super::Integrator) -> super::TimeOptions {
-    use super::newmark::{NewmarkOptions, Start};
     super::TimeOptions {
-        gyroscopic_speed_rpm: None,
-        record: Default::default(),
-        speed_rpm: 300.0,
-        duration_s,
-        newmark: NewmarkOptions {
-            dt_s: 1e-4,
-            ..Default::default()
-        },
-        start: Start::Equilibrium,
-        ramp_s: 0.0,
-        output_every: 1,
         probes: vec![
             NodeIndex::from_paper(19).unwrap(),
             NodeIndex::from_paper(2).unwrap(),
         ],
         pedestals: vec![0],
         integrator,
+        ..super::TimeOptions::new(300.0, duration_s, 1e-4)
     }
 }
 

@@ -9,7 +9,6 @@
 
 use rotortwin_model::machine::{MachineFile, SupportModel};
 use rotortwin_model::model::{NodeIndex, Rotor};
-use rotortwin_model::solve::newmark::{NewmarkOptions, Start};
 use rotortwin_model::solve::{EndState, Recording, SolveError, TimeOptions};
 use std::f64::consts::PI;
 
@@ -242,15 +241,6 @@ pub fn raw_accel_of(
     })?;
     let o = TimeOptions {
         gyroscopic_speed_rpm: gyro_rpm,
-        speed_rpm,
-        duration_s: steps as f64 * dt,
-        newmark: NewmarkOptions {
-            dt_s: dt,
-            ..Default::default()
-        },
-        start: Start::Equilibrium,
-        ramp_s: 0.0,
-        output_every: 1,
         probes: if pedestal.is_some() { vec![] } else { vec![node] },
         pedestals: pedestal.into_iter().collect(),
         integrator: if spec.fast_integrator {
@@ -262,6 +252,7 @@ pub fn raw_accel_of(
             from_step: record_from,
             accelerations_only: true,
         },
+        ..TimeOptions::new(speed_rpm, steps as f64 * dt, dt)
     };
     let (r, end) = rotor.run_time_response_from(&o, from)?;
     let s = r.probes.into_iter().next().ok_or_else(|| SolveError::Numerical {

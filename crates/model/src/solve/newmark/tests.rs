@@ -302,20 +302,10 @@ fn the_unbalance_gear_model_should_give_the_frequency_domain_unbalance_response(
     let n19 = NodeIndex::from_paper(19).unwrap();
     for integrator in [Integrator::Reference, Integrator::default()] {
         let o = TimeOptions {
-            gyroscopic_speed_rpm: None,
-            record: Default::default(),
-            speed_rpm: 3000.0,
-            duration_s: 1.5,
-            newmark: NewmarkOptions {
-                dt_s: 1e-4,
-                ..Default::default()
-            },
             start: Start::Rest,
-            ramp_s: 0.0,
-            output_every: 1,
             probes: vec![n19],
-            pedestals: vec![],
             integrator,
+            ..TimeOptions::new(3000.0, 1.5, 1e-4)
         };
         let res = r.run_time_response(&o).unwrap();
         let p = &res.probes[0];
