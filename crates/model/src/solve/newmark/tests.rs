@@ -15,6 +15,26 @@ const LINEAR_IDLE: [&str; 3] = [
     "die.process_load=none",
 ];
 
+/// The frequency-domain steady state under harmonic forces Re(F_j e^{iwt})
+/// at DOFs j: U solves (K - w^2 M + i w D) U = F (dense, complex).
+fn steady_state(
+    mats: &crate::model::Matrices,
+    d: &BandMatrix,
+    w: f64,
+    forces: &[(usize, Complex<f64>)],
+) -> nalgebra::DVector<Complex<f64>> {
+    let n = mats.m.n();
+    let (md, kd, dd) = (mats.m.to_dense(), mats.k.to_dense(), d.to_dense());
+    let a = nalgebra::DMatrix::from_fn(n, n, |i, j| {
+        Complex::new(kd[(i, j)] - w * w * md[(i, j)], w * dd[(i, j)])
+    });
+    let mut fhat = nalgebra::DVector::from_element(n, Complex::new(0.0, 0.0));
+    for &(j, f) in forces {
+        fhat[j] = f;
+    }
+    a.lu().solve(&fhat).expect("a nonsingular dynamic stiffness")
+}
+
 /// Unbalance at the gear node, F = m e w^2 (cos wt, sin wt): the exact steady
 /// state solves (K - w^2 M + i w D) U = F_hat, x = Re(U e^{iwt}). Starting from
 /// the exact steady state, Newmark must stay on it: amplitude within 0.5 % (issue).
@@ -30,15 +50,13 @@ fn unbalance_response_should_match_the_frequency_domain_steady_state() {
     let gear = r.disks[0].node;
     let (gx, gy) = (r.dofs.node(gear, DOF_X), r.dofs.node(gear, DOF_Y));
     let fu = 113.0 * 2e-3 * w * w;
-    // Frequency-domain solve (dense, complex).
-    let (md, kd, dd) = (mats.m.to_dense(), mats.k.to_dense(), d.to_dense());
-    let a = nalgebra::DMatrix::from_fn(n, n, |i, j| {
-        Complex::new(kd[(i, j)] - w * w * md[(i, j)], w * dd[(i, j)])
-    });
-    let mut fhat = nalgebra::DVector::from_element(n, Complex::new(0.0, 0.0));
-    fhat[gx] = Complex::new(fu, 0.0);
-    fhat[gy] = Complex::new(0.0, -fu); // sin wt = Re(-i e^{iwt})
-    let u_hat = a.lu().solve(&fhat).unwrap();
+    // cos wt = Re(e^{iwt}), sin wt = Re(-i e^{iwt}).
+    let u_hat = steady_state(
+        &mats,
+        &d,
+        w,
+        &[(gx, Complex::new(fu, 0.0)), (gy, Complex::new(0.0, -fu))],
+    );
     let at = |t: f64| -> (Vec<f64>, Vec<f64>) {
         let e = Complex::new(0.0, w * t).exp();
         let u = (0..n).map(|i| (u_hat[i] * e).re).collect();
@@ -285,20 +303,16 @@ fn the_unbalance_gear_model_should_give_the_frequency_domain_unbalance_response(
     ]);
     let mats = r.assemble();
     let w = 3000.0 * std::f64::consts::PI / 30.0;
-    let n = r.dofs.n();
-    let (md, kd) = (mats.m.to_dense(), mats.k.to_dense());
     let mut d = mats.c.clone();
     d.axpy(w, &mats.g);
-    let dd = d.to_dense();
-    let a = nalgebra::DMatrix::from_fn(n, n, |i, j| {
-        Complex::new(kd[(i, j)] - w * w * md[(i, j)], w * dd[(i, j)])
-    });
     let gear = NodeIndex::from_paper(6).unwrap();
     let fu = 113.0 * 2e-3 * w * w;
-    let mut fhat = nalgebra::DVector::from_element(n, Complex::new(0.0, 0.0));
-    fhat[r.dofs.node(gear, DOF_X)] = Complex::new(0.0, -fu); // sin wt = Re(-i e^{iwt})
-    fhat[r.dofs.node(gear, DOF_Y)] = Complex::new(-fu, 0.0); // -cos wt
-    let u_hat = a.lu().solve(&fhat).unwrap();
+    // sin wt = Re(-i e^{iwt}), -cos wt = Re(-e^{iwt}).
+    let forces = [
+        (r.dofs.node(gear, DOF_X), Complex::new(0.0, -fu)),
+        (r.dofs.node(gear, DOF_Y), Complex::new(-fu, 0.0)),
+    ];
+    let u_hat = steady_state(&mats, &d, w, &forces);
     let n19 = NodeIndex::from_paper(19).unwrap();
     for integrator in [Integrator::Reference, Integrator::default()] {
         let o = TimeOptions {
