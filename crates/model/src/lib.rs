@@ -35,5 +35,6 @@ pub mod calibrate;
 pub mod machine;
 pub mod model;
 pub mod progress;
+mod rng;
 pub mod simd;
 pub mod solve;

@@ -123,10 +123,7 @@ pub fn zero_one_k(phi_in: &[f64]) -> f64 {
     let mut ks = Vec::with_capacity(100);
     let (mut p, mut q) = (vec![0.0; n], vec![0.0; n]);
     for _ in 0..100 {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+        let u = crate::rng::uniform(&mut seed);
         let c = std::f64::consts::PI * (0.2 + 0.6 * u);
         let (mut sp, mut sq) = (0.0, 0.0);
         for j in 0..n {

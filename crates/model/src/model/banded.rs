@@ -287,10 +287,7 @@ mod tests {
     use super::*;
 
     fn pseudo_random(seed: &mut u64) -> f64 {
-        *seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        crate::rng::uniform(seed) - 0.5
     }
 
     #[test]

@@ -201,12 +201,7 @@ mod tests {
     #[test]
     fn the_rotated_ball_angles_should_give_the_sum_over_every_ball() {
         let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = || crate::rng::uniform(&mut seed);
         for balls in [19, 25] {
             let h = table2(balls);
             for _ in 0..1000 {

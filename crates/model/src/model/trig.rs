@@ -67,12 +67,7 @@ mod tests {
     #[test]
     fn sin_cos_should_match_the_standard_library_within_an_ulp() {
         let mut seed = 11u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = || crate::rng::uniform(&mut seed);
         let mut worst: f64 = 0.0;
         let mut check = |x: f64| {
             let (s, c) = sin_cos(x);

@@ -284,12 +284,7 @@ mod tests {
 
     fn check_output_rows<const Q: usize>() {
         let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = || crate::rng::uniform(&mut seed) - 0.5;
         let blocks = 3;
         let packed: Vec<f64> = (0..blocks * 2 * Q * LANES).map(|_| rnd()).collect();
         let yr: Vec<f64> = (0..blocks * LANES).map(|_| rnd()).collect();
@@ -324,12 +319,7 @@ mod tests {
             return;
         }
         let mut seed = 99u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = || crate::rng::uniform(&mut seed) - 0.5;
         const N: usize = 8;
         let blocks = 3;
         let packed: Vec<f64> = (0..blocks * (4 * N + 4) * LANES).map(|_| rnd()).collect();

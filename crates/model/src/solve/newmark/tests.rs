@@ -258,12 +258,7 @@ fn condensed_newton_should_match_an_assembled_linear_spring() {
 fn small_solver_should_match_nalgebra_on_a_matrix_that_needs_pivoting() {
     let n = 12;
     let mut st = 11u64;
-    let mut rnd = || {
-        st = st
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
+    let mut rnd = || crate::rng::uniform(&mut st) - 0.5;
     let a: Vec<f64> = (0..n * n)
         .map(|k| if k % (n + 1) == 0 { 1e-6 * rnd() } else { rnd() })
         .collect();
