@@ -85,9 +85,6 @@ pub(super) struct Output {
     /// conjugate factor included) for u, v and a, packed in blocks of
     /// [`LANES`] modes for `kernel::output_rows` (zero-padded).
     rows: Vec<f64>,
-    /// The acceleration row alone (real and imaginary parts over the kept
-    /// modes), for [`FastNewmark`]'s `accel_pairs`.
-    accel_row: (Vec<f64>, Vec<f64>),
     /// Direct terms: the truncated modes' static part and, for the
     /// acceleration, `M^-1 (F + E f)`: `value += d . f + d0`.
     direct: [([f64; MAX_PAIR_COORDS], f64); 3],
@@ -206,10 +203,7 @@ impl<F: PairForces> FastNewmark<F> {
         let zp_inv = setup::invert(&zp, np)?;
         let outs = sel.outputs(outputs, &pairs, &dofs, &resid, u_ref);
         let packed = sel.pack(&c_r, &c_i);
-        let accel_pairs = outs
-            .chunks(2)
-            .map(|o| setup::pack_output_rows(&o.iter().map(|o| o.accel_row.clone()).collect::<Vec<_>>()))
-            .collect();
+        let accel_pairs = sel.accel_pairs(outputs.len());
         let truncated = !sel.dropped.is_empty();
         let kept_factor = sel.factor;
         let kept = sel.kept;

@@ -224,11 +224,23 @@ impl<'a> Selection<'a> {
             }
             outs.push(Output {
                 rows: pack_output_rows(&[self.split(&ru), self.split(&rv), self.split(&ra)]),
-                accel_row: self.split(&ra),
                 direct,
             });
         }
         outs
+    }
+
+    /// The acceleration rows of outputs 2 k and 2 k + 1 (a probe's x and y)
+    /// packed together, for `FastNewmark::output_accelerations`.
+    pub(super) fn accel_pairs(&self, outputs: usize) -> Vec<Vec<f64>> {
+        let accel = |q: usize| {
+            let ra = &self.b.output_rows[q][2];
+            self.split(&|j: usize| ra[j])
+        };
+        (0..outputs)
+            .step_by(2)
+            .map(|q| pack_output_rows(&(q..(q + 2).min(outputs)).map(accel).collect::<Vec<_>>()))
+            .collect()
     }
 
     /// The kernel's packed blocks (see `FastNewmark::packed`).
@@ -267,7 +279,7 @@ impl<'a> Selection<'a> {
 
 /// An output's three rows (u, v, a; real and imaginary parts) in the block
 /// layout `kernel::output_rows` reads, zero-padded to whole blocks.
-pub(super) fn pack_output_rows(rows: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
+fn pack_output_rows(rows: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
     let n = rows[0].0.len();
     let blocks = n.div_ceil(LANES);
     let mut packed = Vec::with_capacity(blocks * 2 * rows.len() * LANES);
