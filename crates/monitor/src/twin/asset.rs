@@ -5,12 +5,15 @@
 //! alarms ([`Kind::alarm_unit_per_si`]) and [`Estimates`].
 
 use super::bank::AlarmBank;
+use super::commission::BaselineWindow;
+use super::commissioned::Correction;
 use super::conformance::{conformance, Compared, Conformance};
 use super::estimator::{fit, FitConfig, Tracker};
 use super::features::{self, Features, Lines};
 use super::live::{LivePredictor, LiveStats};
 use super::map::SensitivityMap;
 use super::model::Params;
+use super::reference::{self, Reference};
 use super::sensor::window_fault;
 use super::settings::TwinSettings;
 use super::snapshot::Snapshot;
@@ -46,6 +49,10 @@ pub struct TwinStep {
     /// Where conformance's prediction came from (None when not evaluated).
     pub prediction: Option<PredictionReport>,
     pub events: Vec<AlarmEvent>,
+    /// What the window measured, for a commissioning's baseline (not
+    /// published).
+    #[serde(skip)]
+    pub measured: BaselineWindow,
 }
 
 /// The prediction a window was checked against.
@@ -122,6 +129,11 @@ fn scaled_lines(l: Lines, ratio: f64) -> Lines {
     }
 }
 
+/// The uncommissioned twin's learning windows (at least one).
+fn cfg_learning(cfg: &TwinSettings) -> usize {
+    cfg.uncommissioned_learning_windows.max(1) as usize
+}
+
 /// 1 for a true condition, 0 for a false one: the value of a flag alarm.
 fn flag(on: bool) -> f64 {
     if on {
@@ -142,10 +154,17 @@ pub struct AssetTwin {
     pub windows: u64,
     pub passes: u64,
     pub evaluated: u64,
+    /// Sound windows spent learning the provisional reference (not fitted,
+    /// not counted in `evaluated`).
+    pub learning_windows: u64,
     last_window_ns: Option<i64>,
     last_step: Option<TwinStep>,
     live: Option<LivePredictor>,
     clock: Option<Clock>,
+    /// The B/C and C/D boundaries of the asset's ISO group [mm/s].
+    iso_limits_mm_s: (f64, f64),
+    /// What the predictions are relative to (docs/twin.md, "Commissioning").
+    reference: Reference,
 }
 
 impl AssetTwin {
@@ -161,6 +180,7 @@ impl AssetTwin {
         let alarms = AlarmBank::new(asset, cfg.alarms(iso_limits_mm_s));
         let q = [cfg.clearance_rate_change_m(), cfg.eccentricity_walk_m()];
         let tracker = Tracker::new(nominal, PRIOR_SIGMA_M, q, map.range().0 .1);
+        let needed = cfg_learning(&cfg);
         AssetTwin {
             asset: asset.to_string(),
             cfg,
@@ -172,11 +192,86 @@ impl AssetTwin {
             windows: 0,
             passes: 0,
             evaluated: 0,
+            learning_windows: 0,
             last_window_ns: None,
             last_step: None,
             live: None,
             clock: None,
+            iso_limits_mm_s,
+            reference: Reference::Learning {
+                residuals: Vec::new(),
+                needed,
+            },
         }
+    }
+
+    /// The twin as commissioned: its reference is the healthy baseline
+    /// (the correction's offsets), its filters start at the state at
+    /// installation, and the ISO alert is the baseline's. Its map and live
+    /// model must be the calibrated machine's.
+    pub fn commissioned(mut self, c: Correction) -> Self {
+        let alert = c.iso_alert_mm_s.min(self.iso_limits_mm_s.1);
+        self.alarms = AlarmBank::new(&self.asset, self.cfg.alarms((alert, self.iso_limits_mm_s.1)));
+        let q = [self.cfg.clearance_rate_change_m(), self.cfg.eccentricity_walk_m()];
+        self.tracker = Tracker::new(c.state, PRIOR_SIGMA_M, q, self.map.range().0 .1);
+        self.nominal = c.state;
+        self.reference = Reference::Commissioned(c);
+        self
+    }
+
+    /// What the twin predicts relative to.
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// The commissioning in use (None: uncommissioned).
+    pub fn commissioning(&self) -> Option<&Correction> {
+        match &self.reference {
+            Reference::Commissioned(c) => Some(c),
+            _ => None,
+        }
+    }
+
+    /// The fit's feature errors and corrections: the reference's spread
+    /// and the uncertainty of its offset (at least the model floor), and
+    /// its offsets; none while learning.
+    fn fit_config(&self, speed_rpm: f64) -> FitConfig {
+        match self.reference.correction() {
+            Some(c) => FitConfig {
+                floor: c.floor_at(speed_rpm, self.cfg.model_floor),
+                offset: c.offset_at(speed_rpm),
+            },
+            None => FitConfig::uniform(self.cfg.model_floor),
+        }
+    }
+
+    /// How many sigmas past its limit a drift estimate must be.
+    fn alarm_sigmas(&self) -> f64 {
+        match self.reference.is_commissioned() {
+            true => self.cfg.drift_alarm_sigmas,
+            false => self.cfg.uncommissioned_alarm_sigmas,
+        }
+    }
+
+    /// Uncommissioned and still learning: adds the window's residuals
+    /// against the model at the nominal state, and when enough are in,
+    /// makes them the provisional reference. True while learning (this
+    /// window included): the window is not fitted and raises no alarm.
+    fn learn(&mut self, m: &Features, speed_rpm: f64) -> bool {
+        let Reference::Learning { residuals, needed } = &mut self.reference else {
+            return false;
+        };
+        let r = reference::residuals(m, &self.map.predict(speed_rpm, self.nominal));
+        residuals.push((speed_rpm, r));
+        self.learning_windows += 1;
+        if residuals.len() >= *needed {
+            let (alert, _) = self.iso_limits_mm_s;
+            let c = reference::correction_from(residuals, self.nominal, alert, "provisional".into());
+            tracing::info!(asset = %self.asset, windows = residuals.len(), offsets = ?c.offset,
+                "uncommissioned: the first windows are the provisional reference (commission the asset for alarms relative to a checked baseline)");
+            self.reference = Reference::Provisional(c);
+        }
+        true
     }
 
     /// Predicts each window live with `live` (`prediction = "live"`).
@@ -239,9 +334,18 @@ impl AssetTwin {
         let mut events = self.alarms.evaluate(Kind::Sensor, flag(fault.is_some()), now);
         let faulty = fault.is_some() || self.alarms.condition(Kind::Sensor);
         events.extend(self.alarms.suppress_machine(faulty, now));
+        let mut measured = BaselineWindow {
+            speed_rpm: w.speed_rpm,
+            features: Features::default(),
+            velocity_rms_m_per_s: w.velocity_rms_m_per_s,
+            sensor_fault: fault
+                .or(faulty.then_some("sensor alarm active"))
+                .map(String::from),
+        };
         let (conformance, prediction) = match faulty {
             false => {
-                let (c, p) = self.evaluate(&w, now, &mut events);
+                let (c, p, m) = self.evaluate(&w, now, &mut events);
+                measured.features = m;
                 (Some(c), Some(p))
             }
             true => (None, None),
@@ -254,6 +358,7 @@ impl AssetTwin {
             sensor_fault: fault,
             prediction,
             events,
+            measured,
         };
         self.last_step = Some(step.clone());
         step
@@ -266,11 +371,14 @@ impl AssetTwin {
         w: &TwinWindow<'_>,
         now: i64,
         events: &mut Vec<AlarmEvent>,
-    ) -> (Conformance, PredictionReport) {
+    ) -> (Conformance, PredictionReport, Features) {
         let speed_rpm = w.speed_rpm;
         let spectra = [w.x.spectrum, w.y.spectrum];
         let m = features::from_spectra(spectra, self.lines_at(speed_rpm));
-        self.track(&m, speed_rpm);
+        let learning = self.learn(&m, speed_rpm);
+        if !learning {
+            self.track(&m, speed_rpm);
+        }
         let est = self.tracker.params();
         let (predicted, report) = self.predict(w.t0_ns, speed_rpm, est);
         // The support-mode check looks for the peak of the live run first,
@@ -279,27 +387,44 @@ impl AssetTwin {
         if report.source == "live" {
             cell.insert(0, &predicted);
         }
+        let mut uncertainty = [0.0; features::N];
+        if let Some(c) = self.reference.correction() {
+            let extra = c.extrapolation_at(speed_rpm);
+            for (u, corrected) in uncertainty.iter_mut().zip(c.corrected) {
+                *u = if corrected { extra } else { 0.0 };
+            }
+        }
         let compared = Compared {
             measured: &m,
             predicted: &predicted,
             cell: &cell,
             spectra,
+            uncertainty,
         };
         let c = conformance(&self.cfg, &compared);
-        self.evaluated += 1;
-        if c.pass {
-            self.passes += 1;
+        // While learning, conformance is neither counted nor alarmed and
+        // the drift alarms see nothing: the reference is not there yet.
+        if !learning {
+            self.evaluated += 1;
+            if c.pass {
+                self.passes += 1;
+            }
         }
+        // The drift alarms see the estimates less k sigmas (k = 0 when
+        // commissioned, 3 uncommissioned by default): past a limit only
+        // when the estimate is that sure of it.
+        let (k, sigma) = (self.alarm_sigmas(), self.tracker.sigma());
         let de = (est.eccentricity_m - self.nominal.eccentricity_m).abs();
+        let on = flag(!learning);
         for (kind, value) in [
-            (Kind::Conformance, flag(!c.pass)),
-            (Kind::Clearance, est.clearance_m),
-            (Kind::Eccentricity, de),
+            (Kind::Conformance, on * flag(!c.pass)),
+            (Kind::Clearance, on * (est.clearance_m - k * sigma[0]).max(0.0)),
+            (Kind::Eccentricity, on * (de - k * sigma[1]).max(0.0)),
             (Kind::Iso20816, w.velocity_rms_m_per_s),
         ] {
             events.extend(self.alarms.evaluate(kind, value, now));
         }
-        (c, report)
+        (c, report, m)
     }
 
     /// The prediction at the window's speed and the estimates: the live run
@@ -307,7 +432,14 @@ impl AssetTwin {
     /// The live features take the map's window-to-window spread (one run
     /// gives one window, not its variability).
     fn predict(&mut self, t0_ns: i64, speed_rpm: f64, est: Params) -> (Features, PredictionReport) {
-        let from_map = self.map.predict(speed_rpm, est);
+        let mut from_map = self.map.predict(speed_rpm, est);
+        let offset = self.fit_config(speed_rpm).offset;
+        let correct = |f: &mut Features| {
+            for (v, o) in f.values.iter_mut().zip(offset) {
+                *v *= o.exp();
+            }
+        };
+        correct(&mut from_map);
         let mut report = PredictionReport {
             source: "map",
             speed_rpm,
@@ -330,6 +462,7 @@ impl AssetTwin {
         match run {
             Ok(l) => {
                 let mut f = l.features;
+                correct(&mut f);
                 f.spread = from_map.spread;
                 report.source = "live";
                 report.speed_rpm = l.speed_rpm;
@@ -351,9 +484,7 @@ impl AssetTwin {
 
     /// Fits a window's features and updates the drift filters with the fit.
     fn track(&mut self, m: &Features, speed_rpm: f64) {
-        let cfg = FitConfig {
-            model_floor: self.cfg.model_floor,
-        };
+        let cfg = self.fit_config(speed_rpm);
         tracing::trace!(values = ?m.values, noise = ?m.noise, speed_rpm, "twin features");
         if let Some(f) = fit(&self.map, m, speed_rpm, &cfg, Some(self.tracker.e_belief())) {
             tracing::trace!(fit = ?f, "twin fit");
@@ -410,6 +541,7 @@ impl AssetTwin {
             windows: self.windows,
             passes: self.passes,
             evaluated: self.evaluated,
+            reference: (!self.reference.is_commissioned()).then(|| self.reference.clone()),
         }
     }
 
@@ -423,6 +555,11 @@ impl AssetTwin {
                 asset = %self.asset,
                 "the saved drift-filter state is of another version or malformed; the filters start afresh (alarms are restored)"
             ),
+        }
+        // A commissioned twin keeps its commissioning; an uncommissioned one
+        // its provisional reference, so that wear since is not learned away.
+        if let (false, Some(r)) = (self.reference.is_commissioned(), s.reference) {
+            self.reference = r;
         }
         self.alarms.restore(s.alarms);
         self.windows = s.windows;

@@ -36,6 +36,12 @@ pub struct Compared<'a> {
     pub cell: &'a [&'a Features],
     /// The window's Hann amplitude spectra, x and y.
     pub spectra: [&'a Spectrum; 2],
+    /// The reference's own uncertainty of each feature's prediction at the
+    /// window's speed (log units): 0 within a commissioning's speeds, and
+    /// its extrapolation's error outside them
+    /// ([`Correction::extrapolation_at`](super::commissioned::Correction::extrapolation_at)).
+    /// It widens the amplitude tolerances in quadrature.
+    pub uncertainty: [f64; crate::twin::features::N],
 }
 
 /// The checks' names for output, per direction (x, y).
@@ -140,7 +146,10 @@ fn amplitude_checks(cfg: &TwinSettings, w: &Compared<'_>, d: usize, out: &mut Ve
     // Where the model itself varies from window to window (a non-periodic
     // response), a single window can only be expected within two of its
     // spreads.
-    let tol = |base: f64, f: Feature| base.max(2.0 * (p.spread_of(f).exp() - 1.0));
+    let tol = |base: f64, f: Feature| {
+        let stated = base.hypot(w.uncertainty[f.index()].exp_m1());
+        stated.max(2.0 * (p.spread_of(f).exp() - 1.0))
+    };
     for f in [Feature::mesh(d), Feature::vc(d)] {
         if snr(m, f) >= cfg.amplitude_check_snr {
             out.push(check(
@@ -192,6 +201,7 @@ mod tests {
             predicted: &m,
             cell: &[],
             spectra: [&s, &s],
+            uncertainty: [0.0; crate::twin::features::N],
         };
         let c = conformance(&TwinSettings::default(), &w);
         let names: Vec<_> = c.checks.iter().map(|c| c.name).collect();

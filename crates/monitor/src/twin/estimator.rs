@@ -4,8 +4,10 @@
 //! likelihood is far from Gaussian), a Kalman filter for eccentricity.
 //!
 //! Residual of feature i, in log: `(ln m_i - ln p_i) / sigma_i` with
-//! `sigma_i^2 = model_floor^2 + (n_i / m_i)^2` (n_i: the noise under the
-//! feature, m_i corrected for it: sqrt(m^2 - n^2)). A feature that is not
+//! `sigma_i^2 = floor_i^2 + (n_i / m_i)^2 + spread_i^2` (n_i: the noise under the
+//! feature, m_i corrected for it: sqrt(m^2 - n^2); spread_i the model's
+//! window-to-window spread; p_i the prediction times the commissioning's
+//! correction exp(offset_i)). A feature that is not
 //! above 3 n_i carries only an upper bound: the residual is zero while the
 //! prediction stays below that bound too (a censored observation). The fit
 //! is the posterior over a grid of the map's range (see [`fit`]).
@@ -21,13 +23,26 @@ pub const DETECT_SNR: f64 = 3.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FitConfig {
-    /// Relative model-form error of every feature (log units).
-    pub model_floor: f64,
+    /// Relative model-form error of each feature (log units).
+    pub floor: [f64; N],
+    /// Log correction added to each predicted feature: the residual a
+    /// commissioning could not explain (0 uncommissioned).
+    pub offset: [f64; N],
+}
+
+impl FitConfig {
+    /// The same model-form error for every feature, no correction.
+    pub fn uniform(model_floor: f64) -> Self {
+        FitConfig {
+            floor: [model_floor; N],
+            offset: [0.0; N],
+        }
+    }
 }
 
 impl Default for FitConfig {
     fn default() -> Self {
-        FitConfig { model_floor: 0.05 }
+        FitConfig::uniform(0.05)
     }
 }
 
@@ -51,11 +66,12 @@ fn chi2(map: &SensitivityMap, m: &Features, speed: f64, p: Params, cfg: &FitConf
     let pred = map.predict(speed, p);
     let mut c = 0.0;
     for i in 0..N {
-        let (mv, n, pv) = (m.values[i], m.noise[i].max(1e-9), pred.values[i].max(1e-12));
+        let (mv, n) = (m.values[i], m.noise[i].max(1e-9));
+        let pv = pred.values[i].max(1e-12) * cfg.offset[i].exp();
         let bound = DETECT_SNR * n;
         let r = if mv > bound {
             let mc = (mv * mv - n * n).max(0.25 * mv * mv).sqrt();
-            let s = (cfg.model_floor.powi(2) + (n / mv).powi(2) + pred.spread[i].powi(2)).sqrt();
+            let s = (cfg.floor[i].powi(2) + (n / mv).powi(2) + pred.spread[i].powi(2)).sqrt();
             (mc.ln() - pv.ln()) / s
         } else if pv > bound {
             (pv.ln() - bound.ln()) / 0.3

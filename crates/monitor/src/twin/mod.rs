@@ -21,17 +21,21 @@
 //! - [`conformance`]: the paper's checks of a window against the model;
 //! - [`sensor`]: the sensor-fault rules;
 //! - [`snapshot`]: what a restart keeps;
+//! - [`commissioned`], [`reference`]: what the twin predicts relative to;
 //! - [`features`], [`map`], [`live`], [`model`], [`estimator`]: the model's
 //!   features, their map, the live run, the model run and the drift estimator.
 
 pub mod asset;
 pub mod bank;
+pub mod commission;
+pub mod commissioned;
 pub mod conformance;
 pub mod estimator;
 pub mod features;
 pub mod live;
 pub mod map;
 pub mod model;
+pub mod reference;
 pub mod sensitivity;
 pub mod sensor;
 pub mod settings;

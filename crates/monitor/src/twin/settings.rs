@@ -44,6 +44,15 @@ pub struct TwinSettings {
     pub eccentricity_walk_mm: f64,
     /// Relative model-form error of each feature in the fit.
     pub model_floor: f64,
+    /// Uncommissioned (no commissioning of this asset, docs/twin.md): the
+    /// twin's first sound windows are its provisional reference, taken as
+    /// the machine file's nominal state,
+    pub uncommissioned_learning_windows: u32,
+    /// and a drift alarm needs the estimate this many sigmas past its limit.
+    pub uncommissioned_alarm_sigmas: f64,
+    /// Commissioned: sigmas past its limit a drift estimate needs to count
+    /// as past it (0: the estimate itself).
+    pub drift_alarm_sigmas: f64,
     /// Latch alarms (stay active until acknowledged and reset).
     pub latch: bool,
     /// What conformance compares a window with: the model run live for the
@@ -100,6 +109,9 @@ impl Default for TwinSettings {
             clearance_rate_change_um: 0.3,
             eccentricity_walk_mm: 0.1,
             model_floor: 0.05,
+            uncommissioned_learning_windows: 5,
+            uncommissioned_alarm_sigmas: 1.5,
+            drift_alarm_sigmas: 0.0,
             latch: false,
             prediction: Prediction::Live,
             live_speed_step_rpm: 0.25,

@@ -1,6 +1,7 @@
 //! What a restart must keep of a twin: its filters, alarms and counts.
 
 use super::estimator::Tracker;
+use super::reference::Reference;
 use super::vocabulary::{Kind, Severity};
 use crate::alarm::Alarm;
 use serde::{Deserialize, Serialize};
@@ -16,6 +17,18 @@ pub struct Snapshot {
     pub windows: u64,
     pub passes: u64,
     pub evaluated: u64,
+    /// The uncommissioned twin's provisional reference (or its learning so
+    /// far): a restart must not learn a new one from a machine that has
+    /// worn since. None in older files, or when malformed.
+    #[serde(default, deserialize_with = "lenient_reference")]
+    pub reference: Option<Reference>,
+}
+
+fn lenient_reference<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Reference>, D::Error> {
+    let v = serde_json::Value::deserialize(d)?;
+    Ok(serde_json::from_value::<Reference>(v)
+        .ok()
+        .filter(Reference::is_valid))
 }
 
 fn lenient_tracker<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Tracker>, D::Error> {

@@ -26,6 +26,18 @@ impl TwinSettings {
         ] {
             issues.positive(key, v, "use a positive number");
         }
+        for (key, v) in [
+            ("uncommissioned_alarm_sigmas", self.uncommissioned_alarm_sigmas),
+            ("drift_alarm_sigmas", self.drift_alarm_sigmas),
+        ] {
+            if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+                issues.push(
+                    key,
+                    format!("{v} is not between 0 and 10"),
+                    "use the default (1.5 and 0)",
+                );
+            }
+        }
         if self.clearance_danger_um <= self.clearance_alert_um {
             issues.push(
                 "clearance_danger_um",
@@ -38,6 +50,13 @@ impl TwinSettings {
                 "eccentricity_danger_mm",
                 "danger must be above alert",
                 "e.g. eccentricity_alert_mm = 0.5, eccentricity_danger_mm = 1.5",
+            );
+        }
+        if self.uncommissioned_learning_windows == 0 {
+            issues.push(
+                "uncommissioned_learning_windows",
+                "the provisional reference needs at least one window",
+                "use 5",
             );
         }
         if self.persistence == 0 || self.conformance_persistence == 0 {

@@ -1,0 +1,146 @@
+//! What a commissioning gives the twin of an asset (the commissioning
+//! itself, from a healthy baseline, is [`crate::twin::commission`]): the
+//! residual the calibrated model cannot explain, per feature, as a
+//! correction with its uncertainty; the machine's known state at
+//! installation; and the ISO velocity alert from the baseline.
+//!
+//! A commissioned twin predicts `model x exp(offset)` for each feature, so
+//! that the healthy baseline is its reference and drift is read from the
+//! features relative to it, through the calibrated model's sensitivities.
+//! Its fit takes each feature's error as `hypot(model_floor, spread)`: the
+//! baseline's own window-to-window spread, never less than the floor.
+
+use super::features::N;
+use super::model::Params;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Correction {
+    /// ln(measured / calibrated model) of each feature at the commissioned
+    /// state, as a polynomial in the relative speed `ds = speed / ref - 1`:
+    /// `offset + slope[0] ds + slope[1] ds^2`, fitted over the baseline's
+    /// windows (each at its own speed). A plant's mounting resonance or
+    /// supports move its lines' ratio to the model with speed (15-30 %
+    /// over +-3 % of speed on the test plants), so a constant would leave
+    /// that as drift.
+    pub offset: [f64; N],
+    pub slope: [[f64; 2]; N],
+    /// The speed `ds` is relative to, and the range of the baseline's
+    /// speeds [r/min]: outside it the correction is held at its end and the
+    /// feature's error grows ([`Correction::floor_at`]).
+    pub speed_ref_rpm: f64,
+    pub speed_range_rpm: [f64; 2],
+    /// Whether each feature was detected in enough baseline windows to be
+    /// corrected; one that was not is fitted with the wide floor.
+    pub corrected: [bool; N],
+    /// The standard error of each offset.
+    pub offset_sigma: [f64; N],
+    /// The healthy baseline's window-to-window spread of that log ratio
+    /// about the polynomial.
+    pub spread: [f64; N],
+    /// The machine's state at installation (the baseline's).
+    pub state: Params,
+    /// The ISO 20816-3 velocity alert from the baseline [mm/s]: baseline +
+    /// 0.25 x the zone-B limit, at most 1.25 x it.
+    pub iso_alert_mm_s: f64,
+    /// Which commissioning this is (the SHA-256 of its file's content
+    /// without this field), for the summary, the health JSON and the logs.
+    pub id: String,
+}
+
+/// A feature's error grows by this (log units) per % of speed outside the
+/// reference's speed range.
+pub const FLOOR_PER_PCT_OUTSIDE: f64 = 0.02;
+/// The error of a feature the reference has no correction for.
+pub const UNCORRECTED_FLOOR: f64 = 0.25;
+
+impl Correction {
+    /// The log correction of each feature at a speed: the polynomial
+    /// within the baseline's speeds, continued along its tangent outside
+    /// them (a mounting resonance or a support mode moves a line's ratio to
+    /// the model smoothly with speed; a quadratic extrapolated would not be
+    /// trusted, a constant is wrong by the trend).
+    pub fn offset_at(&self, speed_rpm: f64) -> [f64; N] {
+        let [lo, hi] = self.speed_range_rpm;
+        let r = self.speed_ref_rpm;
+        let edge = speed_rpm.clamp(lo, hi.max(lo));
+        let (de, dx) = (edge / r - 1.0, (speed_rpm - edge) / r);
+        let mut o = [0.0; N];
+        for i in 0..N {
+            if self.corrected[i] {
+                let [b, c] = self.slope[i];
+                o[i] = self.offset[i] + b * de + c * de * de + (b + 2.0 * c * de) * dx;
+            }
+        }
+        o
+    }
+
+    /// The error the correction adds outside the baseline's speeds (log
+    /// units): [`FLOOR_PER_PCT_OUTSIDE`] per % of speed beyond them.
+    pub fn extrapolation_at(&self, speed_rpm: f64) -> f64 {
+        let [lo, hi] = self.speed_range_rpm;
+        let outside = (lo - speed_rpm).max(0.0) + (speed_rpm - hi).max(0.0);
+        FLOOR_PER_PCT_OUTSIDE * 100.0 * outside / self.speed_ref_rpm
+    }
+
+    /// The model-form error of each feature at a speed: the baseline's
+    /// spread, the offset's standard error and `model_floor` in
+    /// quadrature, plus [`FLOOR_PER_PCT_OUTSIDE`] per % outside the
+    /// baseline's speeds; [`UNCORRECTED_FLOOR`] for a feature without a
+    /// correction.
+    pub fn floor_at(&self, speed_rpm: f64, model_floor: f64) -> [f64; N] {
+        let outside = self.extrapolation_at(speed_rpm);
+        let mut f = [UNCORRECTED_FLOOR.max(model_floor); N];
+        for i in 0..N {
+            if self.corrected[i] {
+                f[i] = model_floor.hypot(self.spread[i]).hypot(self.offset_sigma[i]) + outside;
+            }
+        }
+        f
+    }
+
+    /// Finite numbers and non-negative spreads (a restored or loaded
+    /// correction is checked before use).
+    pub fn is_valid(&self) -> bool {
+        self.offset
+            .iter()
+            .chain(&self.offset_sigma)
+            .all(|v| v.is_finite())
+            && self
+                .slope
+                .iter()
+                .flatten()
+                .all(|v| v.is_finite() && v.abs() < 1e4)
+            && self.speed_ref_rpm.is_finite()
+            && self.speed_ref_rpm > 0.0
+            && self.speed_range_rpm.iter().all(|v| v.is_finite())
+            && self.speed_range_rpm[0] <= self.speed_range_rpm[1]
+            && self.spread.iter().all(|v| v.is_finite() && *v >= 0.0)
+            && self.offset.iter().all(|v| v.abs() < 10.0)
+            && self.state.clearance_m.is_finite()
+            && self.state.eccentricity_m.is_finite()
+            && self.iso_alert_mm_s.is_finite()
+            && self.iso_alert_mm_s > 0.0
+    }
+}
+
+/// The ISO 10816-3 / 20816-3 practice for a velocity warning: the
+/// baseline plus a quarter of the zone-B upper limit, capped at 1.25 x that
+/// limit [mm/s].
+pub fn iso_alert_mm_s(baseline_mm_s: f64, zone_b_limit_mm_s: f64) -> f64 {
+    (baseline_mm_s + 0.25 * zone_b_limit_mm_s).min(1.25 * zone_b_limit_mm_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_iso_alert_should_be_baseline_plus_a_quarter_of_zone_b_capped_at_one_and_a_quarter() {
+        // Group 2 rigid: zone B ends at 2.8 mm/s.
+        assert!((iso_alert_mm_s(1.0, 2.8) - 1.7).abs() < 1e-12);
+        // A rough baseline: the cap.
+        assert!((iso_alert_mm_s(3.0, 2.8) - 3.5).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,260 @@
+//! What the twin's predictions are relative to.
+//!
+//! A plant differs from its model by 10-25 % in its line amplitudes before
+//! anyone has fitted the model to it (sensor mounting, transmission error,
+//! pedestals), and such a difference is constant in time: it is not noise,
+//! and averaging windows does not shrink it. Taken at face value it reads as
+//! drift (a 15 % stronger mesh line reads as +0.7 mm of eccentricity). So the
+//! twin always predicts relative to a reference, a per-feature log
+//! correction ([`Correction`]):
+//! - **commissioned**: from `rotortwin commission` on a recorded healthy
+//!   baseline at a stated state, with the model calibrated to it;
+//! - **uncommissioned**: the twin learns a provisional reference from its
+//!   first `uncommissioned_learning_windows` sound windows, taken as the
+//!   machine file's nominal state (it raises no drift alarm while it
+//!   learns), and then requires `uncommissioned_alarm_sigmas` (3) before a
+//!   drift alarm. It alarms on change since it started; a machine already
+//!   worn when the twin first saw it reads as nominal until commissioned
+//!   (docs/twin.md, "Uncommissioned").
+
+use super::commissioned::Correction;
+use super::estimator::DETECT_SNR;
+use super::features::{Features, N};
+use super::model::Params;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Reference {
+    /// From a commissioning on a healthy baseline.
+    Commissioned(Correction),
+    /// Uncommissioned, learning the provisional reference: each sound
+    /// window's log residuals against the model at the nominal state.
+    Learning {
+        residuals: Vec<Residuals>,
+        needed: usize,
+    },
+    /// Uncommissioned: the first windows, taken as the nominal state.
+    Provisional(Correction),
+}
+
+impl Reference {
+    /// The correction in use (None while learning).
+    pub fn correction(&self) -> Option<&Correction> {
+        match self {
+            Reference::Commissioned(c) | Reference::Provisional(c) => Some(c),
+            Reference::Learning { .. } => None,
+        }
+    }
+
+    pub fn is_commissioned(&self) -> bool {
+        matches!(self, Reference::Commissioned(_))
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Reference::Commissioned(_) => "commissioned",
+            Reference::Learning { .. } => "learning",
+            Reference::Provisional(_) => "provisional",
+        }
+    }
+
+    /// Whether a restored reference can be used: finite numbers, and a
+    /// learning count within reason.
+    pub fn is_valid(&self) -> bool {
+        match self {
+            Reference::Commissioned(c) | Reference::Provisional(c) => c.is_valid(),
+            Reference::Learning { residuals, needed } => {
+                *needed <= 10_000
+                    && residuals.len() <= *needed
+                    && residuals
+                        .iter()
+                        .all(|(s, r)| s.is_finite() && r.iter().flatten().all(|v| v.is_finite()))
+            }
+        }
+    }
+}
+
+/// A window's log residual of each feature against a prediction,
+/// `ln(m_c / p)`, with `m_c` the value corrected for its noise as the fit
+/// corrects it; None where the feature is not detected (not above
+/// [`DETECT_SNR`] noise levels).
+pub fn residuals(m: &Features, predicted: &Features) -> [Option<f64>; N] {
+    let mut out = [None; N];
+    for (i, r) in out.iter_mut().enumerate() {
+        let (mv, n, pv) = (m.values[i], m.noise[i].max(1e-9), predicted.values[i]);
+        if mv > DETECT_SNR * n && pv > 0.0 {
+            let mc = (mv * mv - n * n).max(0.25 * mv * mv).sqrt();
+            *r = Some((mc / pv).ln());
+        }
+    }
+    out
+}
+
+/// One baseline window's speed [r/min] and log residuals.
+pub type Residuals = (f64, [Option<f64>; N]);
+
+/// The polynomial degree in speed a set of windows supports: 0 over less
+/// than 1 % of speed, 1 under 3 %, else 2; and never more than a quarter
+/// of the windows allow (4 windows per coefficient).
+fn degree(speeds: &[f64], reference: f64) -> usize {
+    let (lo, hi) = speeds
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &s| (a.min(s), b.max(s)));
+    let span = (hi - lo) / reference;
+    let by_span = if span < 0.01 {
+        0
+    } else if span < 0.03 {
+        1
+    } else {
+        2
+    };
+    by_span.min((speeds.len() / 4).saturating_sub(1))
+}
+
+/// Least squares of `y` on `1, ds, ds^2` (the first `deg + 1`): the
+/// coefficients and the residual spread (None when singular).
+fn polyfit(ds: &[f64], y: &[f64], deg: usize) -> Option<([f64; 3], f64)> {
+    let k = deg + 1;
+    let a = nalgebra::DMatrix::from_fn(ds.len(), k, |r, c| ds[r].powi(c as i32));
+    let b = nalgebra::DVector::from_column_slice(y);
+    let svd = a.clone().svd(true, true);
+    let x = svd.solve(&b, 1e-12).ok()?;
+    let fitted = &a * &x;
+    let ssr: f64 = (0..y.len()).map(|i| (y[i] - fitted[i]).powi(2)).sum();
+    let dof = (y.len() - k).max(1) as f64;
+    let mut c = [0.0; 3];
+    c[..k].copy_from_slice(x.as_slice());
+    c.iter()
+        .all(|v: &f64| v.is_finite())
+        .then_some((c, (ssr / dof).sqrt()))
+}
+
+/// The correction of a set of windows' residuals: per feature, a
+/// polynomial in relative speed about the median speed (degree from
+/// [`degree`]), its residual spread and the standard error of its value,
+/// over the windows where the feature was detected. A feature detected in
+/// fewer than half the windows (or two) gets no correction.
+pub fn correction_from(windows: &[Residuals], state: Params, iso_alert_mm_s: f64, id: String) -> Correction {
+    let mut speeds: Vec<f64> = windows.iter().map(|w| w.0).collect();
+    speeds.sort_by(f64::total_cmp);
+    let speed_ref = speeds.get(speeds.len() / 2).copied().unwrap_or(1.0).max(1e-9);
+    let range = [
+        speeds.first().copied().unwrap_or(speed_ref),
+        speeds.last().copied().unwrap_or(speed_ref),
+    ];
+    let mut c = Correction {
+        offset: [0.0; N],
+        slope: [[0.0; 2]; N],
+        speed_ref_rpm: speed_ref,
+        speed_range_rpm: range,
+        corrected: [false; N],
+        offset_sigma: [0.0; N],
+        spread: [0.0; N],
+        state,
+        iso_alert_mm_s,
+        id,
+    };
+    for i in 0..N {
+        let (ds, y): (Vec<f64>, Vec<f64>) = windows
+            .iter()
+            .filter_map(|(s, r)| r[i].map(|v| (s / speed_ref - 1.0, v)))
+            .unzip();
+        if y.len() < 2 || 2 * y.len() < windows.len() {
+            continue;
+        }
+        let sp: Vec<f64> = ds.iter().map(|d| (d + 1.0) * speed_ref).collect();
+        let Some((coef, spread)) = polyfit(&ds, &y, degree(&sp, speed_ref)) else {
+            continue;
+        };
+        c.offset[i] = coef[0];
+        c.slope[i] = [coef[1], coef[2]];
+        c.spread[i] = spread;
+        c.offset_sigma[i] = spread / (y.len() as f64).sqrt();
+        c.corrected[i] = true;
+    }
+    c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn features(values: [f64; N], noise: f64) -> Features {
+        Features {
+            values,
+            noise: [noise; N],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_correction_should_be_the_mean_log_ratio_with_its_spread_and_standard_error() {
+        // Feature 0 reads 10 % and 30 % above the model in two windows
+        // (ln 1.1, ln 1.3); feature 1 is below its noise in both.
+        let p = features([1.0; N], 1e-6);
+        let w1 = features([1.1, 1e-7, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0], 1e-6);
+        let w2 = features([1.3, 1e-7, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0], 1e-6);
+        let r = [(300.0, residuals(&w1, &p)), (300.0, residuals(&w2, &p))];
+        assert_eq!(r[0].1[1], None);
+        let state = Params {
+            clearance_m: 10e-6,
+            eccentricity_m: 0.1,
+        };
+        let c = correction_from(&r, state, 2.0, "t".into());
+        let (a, b) = (1.1f64.ln(), 1.3f64.ln());
+        let mean = (a + b) / 2.0;
+        let sd = ((a - mean).powi(2) + (b - mean).powi(2)).sqrt();
+        assert!((c.offset[0] - mean).abs() < 1e-9, "{:?}", c.offset);
+        assert!((c.spread[0] - sd).abs() < 1e-9);
+        assert!((c.offset_sigma[0] - sd / 2f64.sqrt()).abs() < 1e-9);
+        assert_eq!((c.offset[1], c.spread[1], c.corrected[1]), (0.0, 0.0, false));
+        assert!(c.offset[2].abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_correction_should_follow_a_ratio_that_changes_with_speed() {
+        // A line whose ratio to the model falls linearly by 0.03 per r/min
+        // about 300 r/min over 294-306 (4 %: a quadratic is fitted, and
+        // finds no curvature); the baseline's spread about it is zero.
+        let p = features([1.0; N], 1e-6);
+        let w: Vec<Residuals> = (0..24)
+            .map(|k| {
+                let s = 294.0 + 0.5 * k as f64;
+                let mut v = [1.0; N];
+                v[0] = (0.4 - 0.03 * (s - 300.0)).exp();
+                (s, residuals(&features(v, 1e-6), &p))
+            })
+            .collect();
+        let state = Params {
+            clearance_m: 10e-6,
+            eccentricity_m: 0.1,
+        };
+        let c = correction_from(&w, state, 2.0, "t".into());
+        for s in [294.0, 297.3, 300.0, 305.9] {
+            let want = 0.4 - 0.03 * (s - 300.0);
+            assert!(
+                (c.offset_at(s)[0] - want).abs() < 1e-6,
+                "{s}: {:?}",
+                c.offset_at(s)[0]
+            );
+        }
+        assert!(c.spread[0] < 1e-6, "{}", c.spread[0]);
+        // Continued along its tangent outside the baseline's speeds (here
+        // the line itself), with a wider error.
+        assert!((c.offset_at(320.0)[0] - (0.4 - 0.03 * 20.0)).abs() < 1e-6);
+        let grown = c.floor_at(320.0, 0.05)[0] - c.floor_at(300.0, 0.05)[0];
+        let want =
+            crate::twin::commissioned::FLOOR_PER_PCT_OUTSIDE * 100.0 * (320.0 - 305.5) / c.speed_ref_rpm;
+        assert!((grown - want).abs() < 1e-9 && want > 0.09, "{grown} {want}");
+    }
+
+    #[test]
+    fn a_feature_at_its_noise_should_be_corrected_for_it_as_the_fit_does() {
+        // m = 5 n: m_c = sqrt(25 - 1) n.
+        let p = features([1.0; N], 0.2);
+        let m = features([1.0; N], 0.2);
+        let r = residuals(&m, &p);
+        assert!((r[0].unwrap() - (24f64.sqrt() / 5.0).ln()).abs() < 1e-12);
+    }
+}
