@@ -78,8 +78,32 @@ fn check_config(path: &std::path::Path) -> Result<(), CliError> {
                 axes.join(" ")
             );
         }
+        println!("    twin           {}", commissioning_line(a));
     }
     Ok(())
+}
+
+/// What the asset's twin runs on: its commissioning, or why none.
+fn commissioning_line(a: &crate::daemon::config::Asset) -> String {
+    use crate::daemon::config::Commissioning;
+    match &a.commissioning {
+        Commissioning::None => {
+            "uncommissioned (no commissioning file; `rotortwin commission` makes one)".to_string()
+        }
+        Commissioning::Unusable { file, reason } => {
+            format!("uncommissioned: {} is not used: {reason}", file.display())
+        }
+        Commissioning::Active(c) => format!(
+            "commissioned by {} (id {:.16}), state {:.1} um / {:.5} m, ISO alert {:.2} mm/s",
+            c.file
+                .as_ref()
+                .map_or("this process".into(), |f| f.display().to_string()),
+            c.correction.id,
+            c.correction.state.clearance_m * 1e6,
+            c.correction.state.eccentricity_m,
+            c.correction.iso_alert_mm_s
+        ),
+    }
 }
 
 pub fn run(a: &CheckArgs) -> Result<(), CliError> {

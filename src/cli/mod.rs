@@ -1,12 +1,14 @@
 //! The `rotortwin` command line: one file per subcommand, over the library.
 //!
 //! Exit codes: 0 success, 1 an analysis failed, 2 the input (machine file,
-//! `--set`, arguments) is invalid.
+//! `--set`, arguments) is invalid, 3 a commissioning was refused (its
+//! message names the reason and what to record instead).
 
 mod ack;
 mod calibrate;
 mod campbell;
 mod check;
+mod commission;
 mod modes;
 mod record;
 mod replay;
@@ -56,6 +58,7 @@ pub enum Command {
     Synth(synth::SynthArgs),
     Ack(ack::AckArgs),
     TwinMap(twinmap::TwinMapArgs),
+    Commission(commission::CommissionArgs),
 }
 
 /// The time integrator, shared by `simulate`, `sweep` and `calibrate`.
@@ -134,6 +137,8 @@ pub enum CliError {
     Daemon(#[from] crate::daemon::DaemonError),
     #[error(transparent)]
     Calibrate(#[from] crate::calibrate::CalibrateError),
+    #[error(transparent)]
+    Commission(#[from] crate::daemon::commission::CommissionError),
     #[error("cannot read {path}: {source} (check the path and permissions)")]
     Read {
         path: PathBuf,
@@ -155,7 +160,12 @@ impl CliError {
             | CliError::Argument { .. }
             | CliError::Config(_)
             | CliError::Read { .. }
-            | CliError::Calibrate(crate::calibrate::CalibrateError::Spec { .. }) => 2,
+            | CliError::Calibrate(crate::calibrate::CalibrateError::Spec { .. })
+            | CliError::Commission(
+                crate::daemon::commission::CommissionError::NoAsset(_)
+                | crate::daemon::commission::CommissionError::NoTwin(_),
+            ) => 2,
+            CliError::Commission(crate::daemon::commission::CommissionError::Refused { .. }) => 3,
             _ => 1,
         }
     }
@@ -295,6 +305,7 @@ pub fn main() -> ExitCode {
         Command::Synth(a) => synth::run(a),
         Command::Ack(a) => ack::run(a),
         Command::TwinMap(a) => twinmap::run(a),
+        Command::Commission(a) => commission::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -39,9 +39,19 @@ pub struct ReplayArgs {
     /// Write each window's report as a JSON line to this file.
     #[arg(long, value_name = "FILE.jsonl")]
     pub windows_out: Option<PathBuf>,
+    /// Write each twin step (conformance checks, estimates, prediction,
+    /// events, and the window's speed and features) as a JSON line.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub twin_out: Option<PathBuf>,
     /// Leave the twin out (windows and indicators only).
     #[arg(long)]
     pub no_twin: bool,
+    /// Commission every asset's twin on this healthy baseline first (in
+    /// memory; nothing is written), as `rotortwin commission` would.
+    #[arg(long, value_name = "BASELINE.mcap")]
+    pub commission_from: Option<PathBuf>,
+    #[command(flatten)]
+    pub state: super::commission::StateArgs,
 }
 
 pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
@@ -53,7 +63,10 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
             });
         }
     }
-    let s = crate::daemon::load(&a.config)?;
+    let mut s = crate::daemon::load(&a.config)?;
+    if let Some(baseline) = &a.commission_from {
+        commission_all(&mut s, baseline, a.state.check()?)?;
+    }
     let opts = ReplaySettings {
         session: ReplayOptions {
             topics: (!a.topics.is_empty()).then(|| a.topics.clone()),
@@ -64,6 +77,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
         pace: a.pace,
     };
     let mut sink = a.windows_out.as_deref().map(WindowSink::create).transpose()?;
+    let mut twin_sink = a.twin_out.as_deref().map(WindowSink::create).transpose()?;
     let maps = if a.no_twin {
         s.assets.iter().map(|_| None).collect()
     } else {
@@ -86,8 +100,24 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
             }
         }
         Action::AlarmTransition { event, .. } => on_events(std::slice::from_ref(event)),
-        Action::Twin(_) | Action::Publish { .. } | Action::PersistState(_) => {}
+        Action::Twin(step) => {
+            if let Some(sink) = &mut twin_sink {
+                let m = &step.measured;
+                let line = serde_json::json!({"step": step, "speed_rpm": m.speed_rpm,
+                    "features": m.features.values, "noise": m.features.noise});
+                if let Err(e) = sink.write_json(&line) {
+                    tracing::error!(error = %e, "cannot write the twin step");
+                }
+            }
+        }
+        Action::Publish { .. } | Action::PersistState(_) => {}
     })?;
+    if let Some(sink) = &mut twin_sink {
+        sink.flush().map_err(|source| CliError::Write {
+            path: a.twin_out.clone().unwrap_or_default(),
+            source,
+        })?;
+    }
     if let Some(sink) = &mut sink {
         sink.flush().map_err(|source| CliError::Write {
             path: a.windows_out.clone().unwrap_or_default(),
@@ -103,6 +133,30 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
     } else {
         print_summary(&summary);
         print_last_windows(&r.core);
+    }
+    Ok(())
+}
+
+/// Commissions every asset with a twin on `baseline` (in memory).
+fn commission_all(
+    s: &mut crate::daemon::Settings,
+    baseline: &std::path::Path,
+    state: (Option<f64>, Option<f64>),
+) -> Result<(), CliError> {
+    use crate::daemon::commission::commission;
+    use crate::daemon::config::Commissioning;
+    for ai in 0..s.assets.len() {
+        if crate::daemon::twin::spec_for(s, ai).is_none() {
+            continue;
+        }
+        let name = s.assets[ai].name.clone();
+        let c = commission(s, &name, baseline, state, &super::Bar::at_most("steps"))?;
+        eprintln!(
+            "commissioned {name} on {} (id {:.16})",
+            baseline.display(),
+            c.active.correction.id
+        );
+        s.assets[ai].commissioning = Commissioning::Active(Box::new(c.active));
     }
     Ok(())
 }
@@ -134,6 +188,19 @@ fn print_summary(summary: &ReplaySummary) {
             "estimates        clearance {:.1} +- {:.1} um, eccentricity {:.5} +- {:.5} m",
             e.clearance_um.value, e.clearance_um.sigma, e.eccentricity_m.value, e.eccentricity_m.sigma
         );
+    }
+    if let Some(c) = &summary.commissioning {
+        match &c.id {
+            Some(id) => println!(
+                "commissioning    {} ({:.16})",
+                c.file.as_deref().unwrap_or("made for this replay"),
+                id
+            ),
+            None => println!("commissioning    none: {} reference", c.reference),
+        }
+        if let Some(u) = &c.unusable {
+            println!("                 not used: {u}");
+        }
     }
     if let Some(p) = summary.conformance_pass_ratio {
         println!(

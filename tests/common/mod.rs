@@ -9,6 +9,8 @@
 //! and CI (which has it) runs them.
 #![allow(dead_code)]
 
+pub mod sessions;
+
 use std::f64::consts::PI;
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};

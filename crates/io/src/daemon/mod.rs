@@ -2,6 +2,7 @@
 //! indicators, metrics), and the thin async shuttle around it (MQTT source,
 //! MCAP recorder, Prometheus endpoint, health publisher, sd_notify).
 
+pub mod commission;
 pub mod config;
 pub mod core;
 pub mod error;

@@ -135,6 +135,10 @@ impl WindowSink {
         Ok(WindowSink(std::io::BufWriter::new(f)))
     }
     pub fn write(&mut self, r: &WindowReport) -> std::io::Result<()> {
+        self.write_json(r)
+    }
+    /// Any report as one JSON line.
+    pub fn write_json<T: serde::Serialize>(&mut self, r: &T) -> std::io::Result<()> {
         serde_json::to_writer(&mut self.0, r)?;
         self.0.write_all(b"\n")
     }

@@ -2,6 +2,7 @@
 //! line): counts, the twin's verdict and estimates, and the alarms, each
 //! raise paired with the clear that ended it.
 
+use super::core::health::CommissioningReport;
 use super::replay::Replay;
 use rotortwin_monitor::alarm::Transition;
 use rotortwin_monitor::twin::live::LiveStats;
@@ -74,6 +75,9 @@ pub struct ReplaySummary {
     /// (null without a twin).
     pub conformance_pass_ratio: Option<f64>,
     pub estimates: Option<Estimates>,
+    /// What the twin was relative to: its commissioning (id and file) or
+    /// none (null without a twin).
+    pub commissioning: Option<CommissioningReport>,
     pub alarms: Vec<AlarmRecord>,
     pub twin_windows: u64,
     /// The twin's live prediction (null without a twin or with
@@ -103,13 +107,15 @@ impl ReplaySummary {
             .into_iter()
             .map(|(k, v)| (k, v as u64))
             .collect();
-        let twin = (0..assets).find_map(|i| r.core.twin(i));
+        let first = (0..assets).find(|&i| r.core.twin(i).is_some());
+        let twin = first.and_then(|i| r.core.twin(i));
         ReplaySummary {
             session: session.display().to_string(),
             messages: r.messages,
             windows: r.windows,
             conformance_pass_ratio: twin.map(|t| t.pass_ratio()).filter(|v| v.is_finite()),
             estimates: twin.map(|t| t.estimates()),
+            commissioning: first.and_then(|i| r.core.commissioning_report(i)),
             alarms,
             twin_windows: twin.map(|t| t.windows).unwrap_or(0),
             live_prediction: twin.and_then(|t| t.live_stats()),
@@ -251,7 +257,7 @@ mod tests {
         let sm = ReplaySummary::new(Path::new("a/b.mcap"), &r, s.assets.len(), alarms);
         assert_eq!(
             serde_json::to_string(&sm).unwrap(),
-            r#"{"session":"a/b.mcap","messages":7,"windows":3,"conformance_pass_ratio":null,"estimates":null,"alarms":[{"asset":"mill-1","kind":"iso20816","severity":"danger","raised_ns":9,"cleared_ns":null}],"twin_windows":0,"live_prediction":null,"session_s":30.0,"realtime_factor":20.0,"wall_s":1.5,"decode_errors":{"json":2,"seq":1},"missing_blocks":0,"error":"truncated","synthetic":"true"}"#
+            r#"{"session":"a/b.mcap","messages":7,"windows":3,"conformance_pass_ratio":null,"estimates":null,"commissioning":null,"alarms":[{"asset":"mill-1","kind":"iso20816","severity":"danger","raised_ns":9,"cleared_ns":null}],"twin_windows":0,"live_prediction":null,"session_s":30.0,"realtime_factor":20.0,"wall_s":1.5,"decode_errors":{"json":2,"seq":1},"missing_blocks":0,"error":"truncated","synthetic":"true"}"#
         );
     }
 }

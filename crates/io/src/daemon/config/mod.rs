@@ -28,10 +28,12 @@ use crate::ingest::mqtt::MqttSettings;
 use crate::ingest::recording_config::{RecordSection, RecordSettings};
 use crate::ingest::DecodeLimits;
 use rotortwin_codec::PayloadFormat;
-use rotortwin_model::machine::{self, Issue, Machine};
+use rotortwin_model::machine::{self, Issue, Machine, MachineFile};
 use rotortwin_monitor::monitor::config::AnalysisSection;
 use rotortwin_monitor::monitor::mounting::{AxisMap, Location};
 use rotortwin_monitor::monitor::{Foundation, MachineGroup, PipelineConfig};
+use rotortwin_monitor::twin::commission::CommissioningSpec;
+use rotortwin_monitor::twin::commissioned::Correction;
 use rotortwin_monitor::twin::TwinSettings;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -132,6 +134,9 @@ pub struct AssetSection {
     pub analysis: AnalysisSection,
     #[serde(default)]
     pub twin: TwinSettings,
+    /// `[asset.commissioning]`: what `rotortwin commission` fits.
+    #[serde(default)]
+    pub commissioning: CommissioningSpec,
     #[serde(default)]
     pub sensor: Vec<SensorSection>,
 }
@@ -205,6 +210,49 @@ pub struct Asset {
     pub twin: TwinSettings,
     /// The sensor (0-based) the twin follows: the first with x and y mapped.
     pub twin_sensor: Option<usize>,
+    pub commissioning_spec: CommissioningSpec,
+    /// The asset's commissioning, as found in the state directory
+    /// (`crate::daemon::commission::attach`).
+    pub commissioning: Commissioning,
+}
+
+/// Whether an asset's twin runs commissioned.
+#[derive(Debug, Clone, Default)]
+pub enum Commissioning {
+    /// No commissioning file: the twin runs uncommissioned.
+    #[default]
+    None,
+    /// A file that cannot be used (another machine file, unreadable): the
+    /// twin runs uncommissioned, and health and `check` say why.
+    Unusable {
+        file: PathBuf,
+        reason: String,
+    },
+    Active(Box<ActiveCommissioning>),
+}
+
+/// A commissioning in use.
+#[derive(Debug, Clone)]
+pub struct ActiveCommissioning {
+    /// Its file (None: made in this process, `replay --commission-from`).
+    pub file: Option<PathBuf>,
+    pub correction: Correction,
+    /// The calibrated machine file the twin's map and live model run.
+    pub machine: MachineFile,
+    /// Its identity for the map's cache: the source's SHA-256 and the
+    /// calibration's overrides, hashed.
+    pub machine_key: String,
+}
+
+impl Asset {
+    /// The machine file the twin runs and its cache identity: the
+    /// calibrated one when commissioned.
+    pub fn twin_machine(&self) -> (&MachineFile, &str) {
+        match &self.commissioning {
+            Commissioning::Active(a) => (&a.machine, &a.machine_key),
+            _ => (&self.machine.file, &self.machine.source_sha256),
+        }
+    }
 }
 
 /// Runtime settings built from a valid file.
@@ -282,7 +330,11 @@ pub fn load(path: &Path) -> Result<Settings, ConfigError> {
         path: path.to_path_buf(),
         source,
     })?;
-    from_text(&text, path)
+    let mut s = from_text(&text, path)?;
+    // Each asset's commissioning in the state directory (a file that cannot
+    // be used is reported, and the twin runs uncommissioned).
+    crate::daemon::commission::attach(&mut s);
+    Ok(s)
 }
 
 /// Parses, validates and resolves config text (`path` locates relative

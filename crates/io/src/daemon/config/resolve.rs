@@ -150,6 +150,8 @@ fn asset(ai: usize, a: &AssetSection, base: &Path, found: &mut Found) -> Option<
         }),
         sensors,
         twin: a.twin.clone(),
+        commissioning_spec: a.commissioning.clone(),
+        commissioning: Default::default(),
     })
 }
 

@@ -132,6 +132,11 @@ fn validate_asset(
     found.at(step(AssetStep::Sections), &format!("{at}.twin"), |c| {
         a.twin.validate(c)
     });
+    found.at(step(AssetStep::Sections), &format!("{at}.commissioning"), |c| {
+        for (key, message, fix) in a.commissioning.check() {
+            c.push(&key, message, fix);
+        }
+    });
     if let Some(rpm) = a.speed.fixed_rpm {
         found.at(step(AssetStep::FixedRpm), &format!("{at}.speed"), |c| {
             check_rpm(c, rpm)

@@ -3,7 +3,9 @@
 //! serialised only at the edge.
 
 use super::{Core, WindowReport};
+use crate::daemon::config::{Asset, Commissioning};
 use rotortwin_monitor::alarm::{Acknowledgement, State};
+use rotortwin_monitor::twin::AssetTwin;
 use rotortwin_monitor::twin::{Estimates, Kind, Severity};
 use serde::Serialize;
 
@@ -43,11 +45,44 @@ pub struct SensorHealth {
 pub struct AlarmState {
     pub alarms: Vec<AlarmEntry>,
     pub asset: String,
+    /// Whether the twin runs on a commissioning (docs/twin.md).
+    pub commissioned: bool,
+    pub commissioning: CommissioningReport,
     /// None before the first conformance check.
     pub conformance_pass_ratio: Option<f64>,
     pub estimates: Estimates,
     pub time_ns: i64,
     pub windows: u64,
+}
+
+/// What an asset's twin is relative to.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CommissioningReport {
+    /// The commissioning's id (None: uncommissioned).
+    pub id: Option<String>,
+    /// Its file (None: uncommissioned, or made in the process).
+    pub file: Option<String>,
+    /// "commissioned", "learning" (uncommissioned, learning its
+    /// provisional reference) or "provisional".
+    pub reference: &'static str,
+    /// Why a commissioning file in the state directory is not used.
+    pub unusable: Option<String>,
+}
+
+impl CommissioningReport {
+    pub fn of(asset: &Asset, twin: &AssetTwin) -> Self {
+        let (file, unusable) = match &asset.commissioning {
+            Commissioning::None => (None, None),
+            Commissioning::Unusable { file, reason } => (None, Some(format!("{}: {reason}", file.display()))),
+            Commissioning::Active(a) => (a.file.as_ref().map(|f| f.display().to_string()), None),
+        };
+        CommissioningReport {
+            id: twin.commissioning().map(|c| c.id.clone()),
+            file,
+            reference: twin.reference().name(),
+            unusable,
+        }
+    }
 }
 
 /// One alarm of an asset, as operators see it (fields alphabetical, as
@@ -92,6 +127,8 @@ impl Core {
             .collect();
         Some(AlarmState {
             asset: t.asset.clone(),
+            commissioned: t.reference().is_commissioned(),
+            commissioning: CommissioningReport::of(&self.assets[ai].cfg, t),
             time_ns: now_ns,
             estimates: t.estimates(),
             conformance_pass_ratio: Some(t.pass_ratio()).filter(|v| v.is_finite()),

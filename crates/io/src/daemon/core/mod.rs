@@ -17,7 +17,7 @@ mod sensor;
 #[cfg(test)]
 pub(crate) mod tests;
 
-use super::config::{Asset, Sensor, Settings};
+use super::config::{Asset, Commissioning, Sensor, Settings};
 use super::events::{AlarmTransitioned, InternalEvent, PayloadKind, PayloadRejected, Started, TwinGauges};
 use super::metrics::Metrics;
 use crate::clock::Stopwatch;
@@ -259,7 +259,8 @@ impl Core {
                 continue;
             }
             let node = a.sensors[si].node;
-            let lines = rotortwin_monitor::twin::map::lines_at(&a.machine.file, node, map.spec.nominal_rpm());
+            let (machine, _) = a.twin_machine();
+            let lines = rotortwin_monitor::twin::map::lines_at(machine, node, map.spec.nominal_rpm());
             let b = rotortwin_monitor::monitor::iso::boundaries_mm_per_s(a.group, a.foundation);
             let sensor = &a.sensors[si];
             let live = (a.twin.prediction == Prediction::Live).then(|| {
@@ -274,12 +275,7 @@ impl Core {
                     oversample: map.spec.oversample,
                     fast_integrator: true,
                 };
-                LivePredictor::new(
-                    Arc::new(a.machine.file.clone()),
-                    probe,
-                    run,
-                    a.twin.live_speed_step_rpm,
-                )
+                LivePredictor::new(Arc::new(machine.clone()), probe, run, a.twin.live_speed_step_rpm)
             });
             let mut twin = AssetTwin::new(
                 &a.name,
@@ -289,6 +285,9 @@ impl Core {
                 rotortwin_monitor::twin::model::nominal(&a.machine.file),
                 (b[1], b[2]),
             );
+            if let Commissioning::Active(c) = &a.commissioning {
+                twin = twin.commissioned(c.correction.clone());
+            }
             if let Some(live) = live {
                 twin = twin.with_live(live);
             }
@@ -323,6 +322,12 @@ impl Core {
 
     pub fn twin(&self, asset: usize) -> Option<&AssetTwin> {
         self.assets.get(asset).and_then(|a| a.twin.as_ref())
+    }
+
+    /// What an asset's twin is relative to (None: no twin).
+    pub fn commissioning_report(&self, asset: usize) -> Option<health::CommissioningReport> {
+        let a = self.assets.get(asset)?;
+        Some(health::CommissioningReport::of(&a.cfg, a.twin.as_ref()?))
     }
 
     fn asset_index(&self, name: &str) -> Option<usize> {

@@ -1,0 +1,373 @@
+//! Commissioning an asset's twin from a recorded healthy baseline, and
+//! loading it: `rotortwin commission`, `replay --commission-from`, and the
+//! start-up of `run` and `replay` (docs/twin.md, "Commissioning").
+//!
+//! The method is the core's (`rotortwin_monitor::twin::commission`); this
+//! module replays the baseline through the daemon's own pipeline, computes
+//! the calibrated model's map (cached like any map), and writes
+//! `<state_dir>/commissioning/<asset>.json` (versioned, with the SHA-256 of
+//! the session and of the machine file). A file whose machine-file hash no
+//! longer matches is not used: the twin runs uncommissioned, and health and
+//! `check` say why.
+
+use super::config::{ActiveCommissioning, Commissioning, Settings};
+use super::core::{Action, Core};
+use super::replay::{replay_with, ReplaySettings};
+use super::twin::{map_of, maps, spec_for};
+use rotortwin_model::machine::{with_overrides, MachineFile, Override};
+use rotortwin_model::progress::Progress;
+use rotortwin_monitor::monitor::iso::boundaries_mm_per_s;
+use rotortwin_monitor::monitor::mounting::Location;
+use rotortwin_monitor::twin::commission::{
+    self, calibrate::targets, calibrate::Setup, Baseline, BaselineWindow, Calibration, Refusal,
+};
+use rotortwin_monitor::twin::commissioned::{iso_alert_mm_s, Correction};
+use rotortwin_monitor::twin::map::{MapSpec, SensitivityMap};
+use rotortwin_monitor::twin::model::{Params, Probe, RunSpec};
+use rotortwin_monitor::twin::reference::{correction_from, residuals};
+use serde_json::{json, Value};
+use sha2::Digest;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The file format's name and version.
+pub const FORMAT: &str = "rotortwin-commissioning";
+pub const VERSION: u64 = 1;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CommissionError {
+    #[error("commissioning of {asset} refused, nothing written: {refusal}")]
+    Refused { asset: String, refusal: Refusal },
+    #[error("no asset `{0}` in the config (the names are its [[asset]] name keys)")]
+    NoAsset(String),
+    #[error("asset {0} has no twin (its [asset.twin] is disabled or no sensor has x and y mapped)")]
+    NoTwin(String),
+    #[error("cannot read the baseline session: {0}")]
+    Session(#[from] crate::ingest::recording::SessionError),
+    #[error(transparent)]
+    Daemon(#[from] super::DaemonError),
+    #[error("cannot write {}: {source} (check that the state directory is writable)", path.display())]
+    Write { path: PathBuf, source: std::io::Error },
+}
+
+/// A commissioning made: its file's content, and what the twin needs.
+pub struct Commissioned {
+    pub json: Value,
+    pub active: ActiveCommissioning,
+    pub baseline: Baseline,
+    pub calibration: Calibration,
+}
+
+/// Where an asset's commissioning lives.
+pub fn path_of(s: &Settings, asset: &str) -> PathBuf {
+    s.state_dir.join("commissioning").join(format!("{asset}.json"))
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The cache identity of a calibrated machine file.
+fn machine_key(source_sha256: &str, overrides: &[String]) -> String {
+    sha256_hex(format!("{source_sha256}\n{}", overrides.join("\n")).as_bytes())
+}
+
+/// The calibrated machine file of a base one and its overrides.
+fn calibrated(base: &MachineFile, overrides: &[String]) -> Result<MachineFile, String> {
+    let o: Vec<Override> = overrides
+        .iter()
+        .map(|s| Override::parse(s).map_err(|e| e.to_string()))
+        .collect::<Result<_, _>>()?;
+    with_overrides(base, Path::new("machine file"), &o).map_err(|e| e.to_string())
+}
+
+/// The baseline's windows of the asset's twin sensor, replayed through the
+/// daemon's pipeline (uncommissioned; the features do not depend on it).
+fn baseline_windows(
+    s: &Settings,
+    ai: usize,
+    session: &Path,
+    progress: &dyn Progress,
+) -> Result<Vec<BaselineWindow>, CommissionError> {
+    let mut s = s.clone();
+    s.assets[ai].commissioning = Commissioning::None;
+    let maps = maps(&s, progress)?;
+    let mut out = Vec::new();
+    replay_with(
+        Core::with_twins(&s, maps),
+        session,
+        &ReplaySettings::default(),
+        |a, _| {
+            if let Action::Twin(step) = a {
+                if step.asset == s.assets[ai].name {
+                    out.push(step.measured.clone());
+                }
+            }
+        },
+    )?;
+    Ok(out)
+}
+
+/// The value of a free parameter in the machine file (1 for a gain).
+fn nominal_of(file: &MachineFile, key: &str) -> Option<f64> {
+    if commission::spec::gain_axis(key).is_some() {
+        return Some(1.0);
+    }
+    let tree = toml::Value::try_from(file).ok()?;
+    let v = rotortwin_model::calibrate::check::lookup(&tree, key).ok()?;
+    v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
+}
+
+/// Commissions asset `asset` on `session` at the stated state (None: the
+/// machine file's), or says why not. Writes nothing.
+pub fn commission(
+    s: &Settings,
+    asset: &str,
+    session: &Path,
+    state: (Option<f64>, Option<f64>),
+    progress: &dyn Progress,
+) -> Result<Commissioned, CommissionError> {
+    let ai = s
+        .assets
+        .iter()
+        .position(|a| a.name == asset)
+        .ok_or_else(|| CommissionError::NoAsset(asset.into()))?;
+    let a = &s.assets[ai];
+    let (Some(spec), Some(si)) = (spec_for(s, ai), a.twin_sensor) else {
+        return Err(CommissionError::NoTwin(asset.into()));
+    };
+    let refused = |refusal| CommissionError::Refused {
+        asset: asset.into(),
+        refusal,
+    };
+    let nominal = rotortwin_monitor::twin::model::nominal(&a.machine.file);
+    let state = Params {
+        clearance_m: state.0.map_or(nominal.clearance_m, |c| c * 1e-6),
+        eccentricity_m: state.1.unwrap_or(nominal.eccentricity_m),
+    };
+    let windows = baseline_windows(s, ai, session, progress)?;
+    let iso = boundaries_mm_per_s(a.group, a.foundation);
+    let cs = &a.commissioning_spec;
+    let rpm = (spec.speed_rpm[0], spec.speed_rpm[spec.speed_rpm.len() - 1]);
+    let baseline = Baseline::of(&windows, cs, rpm, (iso[1], iso[2])).map_err(refused)?;
+    check_state(&spec, state).map_err(refused)?;
+    let free = free_set(s, ai, si);
+    let setup = setup(s, ai, si, &spec, state, &free);
+    let good: Vec<&BaselineWindow> = baseline.good.iter().map(|&i| &windows[i]).collect();
+    let calibration = commission::calibrate(&setup, &targets(&good), cs, progress).map_err(refused)?;
+    let overrides = calibration.overrides();
+    let machine = calibrated(&a.machine.file, &overrides).map_err(|e| refused(Refusal::Model(e)))?;
+    let key = machine_key(&a.machine.source_sha256, &overrides);
+    let map = map_of(s, ai, &machine, &key, spec, progress)?;
+    let alert = iso_alert_mm_s(baseline.velocity_mm_s[0], iso[1]);
+    let correction = correct(&map, &good, state, alert);
+    commission::baseline::check_correction(&correction, good.len(), cs).map_err(refused)?;
+    let (json, correction) = document(s, ai, session, &baseline, &calibration, &overrides, correction);
+    Ok(Commissioned {
+        json,
+        active: ActiveCommissioning {
+            file: None,
+            correction,
+            machine,
+            machine_key: key,
+        },
+        baseline,
+        calibration,
+    })
+}
+
+/// The free parameters of asset `ai`: the declared ones, else the default
+/// set for the bearing under the twin's sensor `si`.
+fn free_set(s: &Settings, ai: usize, si: usize) -> Vec<commission::FreeParameter> {
+    let a = &s.assets[ai];
+    let node = a.sensors[si].node;
+    let bearing = a
+        .machine
+        .file
+        .bearings
+        .ordered()
+        .into_iter()
+        .find(|(_, b)| b.node == node)
+        .map_or(1, |(n, _)| n);
+    a.commissioning_spec
+        .free_or_default(bearing, &|k| nominal_of(&a.machine.file, k))
+}
+
+/// The calibration's model runs: the map's, at the stated state.
+fn setup<'a>(
+    s: &'a Settings,
+    ai: usize,
+    si: usize,
+    spec: &MapSpec,
+    state: Params,
+    free: &'a [commission::FreeParameter],
+) -> Setup<'a> {
+    let a = &s.assets[ai];
+    let sensor = &a.sensors[si];
+    Setup {
+        machine: &a.machine.file,
+        state,
+        probe: Probe {
+            node: sensor.node,
+            pedestal: sensor.location == Location::Pedestal,
+        },
+        run: RunSpec {
+            fs_hz: spec.fs_hz,
+            samples: spec.samples,
+            settle_s: spec.settle_s,
+            oversample: spec.oversample,
+            fast_integrator: true,
+        },
+        nominal: free
+            .iter()
+            .map(|p| nominal_of(&a.machine.file, &p.key).unwrap_or(f64::NAN))
+            .collect(),
+        free,
+    }
+}
+
+fn check_state(spec: &MapSpec, p: Params) -> Result<(), Refusal> {
+    let (c, e) = (&spec.clearance_um, &spec.eccentricity_m);
+    let cu = p.clearance_m * 1e6;
+    let inside =
+        cu >= c[0] && cu <= c[c.len() - 1] && p.eccentricity_m >= e[0] && p.eccentricity_m <= e[e.len() - 1];
+    match inside {
+        true => Ok(()),
+        false => Err(Refusal::StateOutsideMap {
+            what: format!("clearance {cu:.1} um, eccentricity {:.5} m", p.eccentricity_m),
+            range: format!(
+                "clearance {}-{} um, eccentricity {}-{} m",
+                c[0],
+                c[c.len() - 1],
+                e[0],
+                e[e.len() - 1]
+            ),
+        }),
+    }
+}
+
+/// The correction of the good windows against the calibrated map at the
+/// stated state, each window at its own speed.
+fn correct(map: &Arc<SensitivityMap>, good: &[&BaselineWindow], state: Params, alert: f64) -> Correction {
+    let r: Vec<_> = good
+        .iter()
+        .map(|w| {
+            (
+                w.speed_rpm,
+                residuals(&w.features, &map.predict(w.speed_rpm, state)),
+            )
+        })
+        .collect();
+    correction_from(&r, state, alert, String::new())
+}
+
+/// The file's content, and the correction with its id (the SHA-256 of the
+/// content without the id).
+fn document(
+    s: &Settings,
+    ai: usize,
+    session: &Path,
+    baseline: &Baseline,
+    calibration: &Calibration,
+    overrides: &[String],
+    mut correction: Correction,
+) -> (Value, Correction) {
+    let a = &s.assets[ai];
+    let session_sha = std::fs::read(session).map(|b| sha256_hex(&b)).unwrap_or_default();
+    let mut doc = json!({
+        "format": FORMAT,
+        "version": VERSION,
+        "asset": a.name,
+        "rotortwin": env!("CARGO_PKG_VERSION"),
+        "model_revision": rotortwin_model::MODEL_REVISION,
+        "session": {"path": session.display().to_string(), "sha256": session_sha},
+        "machine": {"path": a.machine.path.display().to_string(), "sha256": a.machine.source_sha256},
+        "state": {"clearance_um": correction.state.clearance_m * 1e6, "eccentricity_m": correction.state.eccentricity_m},
+        "baseline": baseline,
+        "calibration": calibration,
+        "overrides": overrides,
+        "correction": correction,
+    });
+    let id = sha256_hex(doc.to_string().as_bytes());
+    correction.id = id.clone();
+    doc["correction"]["id"] = Value::String(id);
+    (doc, correction)
+}
+
+/// Writes a commissioning to its place in the state directory.
+pub fn write(s: &Settings, asset: &str, doc: &Value) -> Result<PathBuf, CommissionError> {
+    let path = path_of(s, asset);
+    let bytes = serde_json::to_vec_pretty(doc).map_err(|e| CommissionError::Write {
+        path: path.clone(),
+        source: std::io::Error::other(e),
+    })?;
+    std::fs::create_dir_all(path.parent().unwrap_or(Path::new(".")))
+        .and_then(|_| super::state::write_atomic(&path, &bytes))
+        .map_err(|source| CommissionError::Write {
+            path: path.clone(),
+            source,
+        })?;
+    Ok(path)
+}
+
+/// Reads a commissioning file for asset `ai`: the active commissioning, or
+/// why it cannot be used.
+pub fn read(s: &Settings, ai: usize, path: &Path) -> Result<ActiveCommissioning, String> {
+    let a = &s.assets[ai];
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read it: {e}"))?;
+    let doc: Value = serde_json::from_slice(&bytes).map_err(|e| format!("not JSON: {e}"))?;
+    if doc["format"] != FORMAT || doc["version"] != VERSION {
+        return Err(format!(
+            "not a {FORMAT} file of version {VERSION} (format {}, version {}): commission the asset again",
+            doc["format"], doc["version"]
+        ));
+    }
+    if doc["asset"] != a.name.as_str() {
+        return Err(format!("made for asset {}, not {}", doc["asset"], a.name));
+    }
+    let sha = doc["machine"]["sha256"].as_str().unwrap_or_default();
+    if sha != a.machine.source_sha256 {
+        return Err(format!(
+            "made for another machine file (SHA-256 {sha:.12}..., this one {:.12}...): the machine file changed since; commission the asset again",
+            a.machine.source_sha256
+        ));
+    }
+    let overrides: Vec<String> =
+        serde_json::from_value(doc["overrides"].clone()).map_err(|e| format!("bad `overrides`: {e}"))?;
+    let correction: Correction =
+        serde_json::from_value(doc["correction"].clone()).map_err(|e| format!("bad `correction`: {e}"))?;
+    if !correction.is_valid() {
+        return Err("its correction holds numbers out of range".into());
+    }
+    let machine =
+        calibrated(&a.machine.file, &overrides).map_err(|e| format!("its overrides do not apply: {e}"))?;
+    Ok(ActiveCommissioning {
+        file: Some(path.to_path_buf()),
+        correction,
+        machine,
+        machine_key: machine_key(&a.machine.source_sha256, &overrides),
+    })
+}
+
+/// Attaches each asset's commissioning from the state directory, if any.
+pub fn attach(s: &mut Settings) {
+    for ai in 0..s.assets.len() {
+        let path = path_of(s, &s.assets[ai].name);
+        if !path.exists() {
+            continue;
+        }
+        s.assets[ai].commissioning = match read(s, ai, &path) {
+            Ok(a) => {
+                tracing::info!(asset = %s.assets[ai].name, file = %path.display(), id = %a.correction.id, "twin commissioned");
+                Commissioning::Active(Box::new(a))
+            }
+            Err(reason) => {
+                tracing::warn!(asset = %s.assets[ai].name, file = %path.display(), %reason, "commissioning not used; the twin runs uncommissioned");
+                Commissioning::Unusable { file: path, reason }
+            }
+        };
+    }
+}

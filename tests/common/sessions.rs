@@ -1,0 +1,46 @@
+//! Synthetic sessions for the twin's end-to-end tests: a scenario generated
+//! by `rotortwin synth`'s library and recorded to MCAP with its truth and
+//! scenario in the session metadata, as the bundled sessions are.
+
+use rotortwin::ingest::{ChannelKind, Recorder, RecorderOptions, SessionHeader};
+use rotortwin::synth::{self, Scenario};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A bundled scenario of `replay/scenarios/`, edited.
+pub fn scenario(base: &str, edit: impl FnOnce(&mut Scenario)) -> Scenario {
+    let text = std::fs::read_to_string(root().join(format!("replay/scenarios/{base}.toml"))).unwrap();
+    let mut sc = synth::parse(&text).unwrap();
+    edit(&mut sc);
+    sc
+}
+
+/// Generates `sc` from the bundled machine file and records it in `dir`.
+pub fn generate(sc: &Scenario, dir: &Path) -> PathBuf {
+    let m = rotortwin::files::load_machine(&root().join("configs/szlh420.toml"), &[]).unwrap();
+    let (msgs, truth) = synth::generate(&m.file, sc, &|| {}).unwrap();
+    let out = dir.join(format!("{}.mcap", sc.name));
+    let md = BTreeMap::from([
+        ("synthetic".to_string(), "true".to_string()),
+        ("truth".to_string(), serde_json::to_string(&truth).unwrap()),
+        ("scenario".to_string(), toml::to_string(sc).unwrap()),
+    ]);
+    let header = SessionHeader {
+        metadata: BTreeMap::from([("rotortwin.session".to_string(), md)]),
+        attachments: vec![],
+    };
+    let kinds = HashMap::from([
+        (sc.sensor.topic.clone(), ChannelKind::AccelJsonV1),
+        ("plant/mill-1/speed".to_string(), ChannelKind::SpeedJsonV1),
+    ]);
+    let mut r = Recorder::create(&out, RecorderOptions::default(), header, kinds).unwrap();
+    for msg in msgs {
+        r.write(&msg.topic, msg.log_time_ns, &msg.payload).unwrap();
+    }
+    r.finish().unwrap();
+    out
+}

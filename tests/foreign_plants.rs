@@ -1,0 +1,308 @@
+//! The twin on foreign plants: sessions whose physics and sensor differ from
+//! the machine file the twin runs (docs/twin.md, "Foreign plants"), with
+//! plants, perturbations and seeds that are not in replay/. Each plant's
+//! healthy baseline commissions the twin (`rotortwin commission`'s library
+//! path); its other sessions are then replayed through the daemon's core.
+//!
+//! Every plant carries effects outside the commissioning's free set (the
+//! default: the sensor's two gains, the transmission-error amplitude and the
+//! pedestal stiffness under the sensor): a mounting resonance, the mesh and
+//! process damping, and plant C's other pedestal and pressure law, plant D's
+//! point-mass gear and heavier pedestal. The fit cannot recover those by
+//! construction.
+
+mod common;
+
+use common::sessions::{generate, root, scenario};
+use rotortwin::alarm::Transition;
+use rotortwin::daemon::commission::commission;
+use rotortwin::daemon::config::{self, Commissioning};
+use rotortwin::daemon::replay::{replay_with, ReplaySettings};
+use rotortwin::daemon::twin::{maps, Quiet};
+use rotortwin::daemon::{Action, Core, Settings};
+use rotortwin::synth::{PlantSpec, Resonance};
+use rotortwin::synth::{Scenario, Truth};
+
+// The uncommissioned twin on the same plants' healthy sessions: below.
+use std::path::Path;
+
+fn settings() -> Settings {
+    let text = std::fs::read_to_string(root().join("configs/rotortwin.toml")).unwrap();
+    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let text = text.replacen(
+        "[daemon]",
+        &format!(
+            "[daemon]\nstate_dir = \"{}\"\ncache_dir = \"{}\"",
+            tmp.join("foreign-state").display(),
+            tmp.join("twin-cache").display()
+        ),
+        1,
+    );
+    config::from_text(&text, &root().join("configs/rotortwin.toml")).unwrap()
+}
+
+struct Plant {
+    name: &'static str,
+    set: &'static [&'static str],
+    gain: (f64, f64),
+    resonance: (f64, f64),
+    seed: u64,
+}
+
+const PLANTS: [Plant; 2] = [
+    Plant {
+        name: "c",
+        set: &[
+            "gear.transmission_error_amplitude_um=26.4",
+            "gear.mesh_damping_ns_per_m=234",
+            "bearings.2.stiffness_n_per_m=7.65e8",
+            "die.process_damping_ns_per_m=3e3",
+            "die.plateau_pressure_mpa=40",
+        ],
+        gain: (0.96, 1.05),
+        resonance: (470.0, 25.0),
+        seed: 5100,
+    },
+    Plant {
+        name: "d",
+        set: &[
+            "gear.transmission_error_amplitude_um=17.6",
+            "bearings.1.stiffness_n_per_m=5.95e8",
+            "bearings.1.pedestal_mass_kg=14",
+            "gear.polar_inertia_kg_m2=0",
+            "gear.diametral_inertia_kg_m2=0",
+            "die.process_damping_ns_per_m=3e3",
+        ],
+        gain: (1.05, 0.96),
+        resonance: (430.0, 20.0),
+        seed: 6200,
+    },
+];
+
+/// A session of a plant: its healthy baseline, a healthy session, wear to
+/// 85 um, or a 1 mm eccentricity step.
+fn session(p: &Plant, kind: &str, k: u64) -> Scenario {
+    let base = match kind {
+        "wear" => "clearance-wear",
+        "ecc" => "eccentricity-drift",
+        _ => "baseline",
+    };
+    scenario(base, |s| {
+        s.name = format!("plant-{}-{kind}", p.name);
+        s.seed = p.seed + k;
+        s.plant = PlantSpec {
+            set: p.set.iter().map(|v| v.to_string()).collect(),
+            gain_x: p.gain.0,
+            gain_y: p.gain.1,
+            resonance: Some(Resonance {
+                frequency_hz: p.resonance.0,
+                q: p.resonance.1,
+            }),
+        };
+        if kind == "wear" {
+            s.drift.clearance_um.to = Some(85.0);
+        }
+    })
+}
+
+#[derive(Debug, Default)]
+struct Outcome {
+    raised: Vec<(String, String, i64)>,
+    clearance_um: (f64, f64),
+    eccentricity_m: (f64, f64),
+    pass_ratio: f64,
+    reference: &'static str,
+    truth: Vec<Truth>,
+}
+
+fn replay(s: &Settings, path: &Path) -> Outcome {
+    let core = Core::with_twins(s, maps(s, &Quiet).unwrap());
+    let mut o = Outcome::default();
+    let r = replay_with(core, path, &ReplaySettings::default(), |a, _| {
+        if let Action::AlarmTransition { event: e, .. } = a {
+            if e.transition == Transition::Raised {
+                o.raised
+                    .push((e.kind.label().into(), e.severity.label().into(), e.time_ns));
+            }
+        }
+    })
+    .unwrap();
+    let t = r.core.twin(0).unwrap();
+    let e = t.estimates();
+    o.clearance_um = (e.clearance_um.value, e.clearance_um.sigma);
+    o.eccentricity_m = (e.eccentricity_m.value, e.eccentricity_m.sigma);
+    o.pass_ratio = t.pass_ratio();
+    o.reference = t.reference().name();
+    o.truth = serde_json::from_str(&r.header.metadata["rotortwin.session"]["truth"]).unwrap();
+    o
+}
+
+fn machine_alarms(o: &Outcome) -> Vec<(String, String)> {
+    let mut v: Vec<(String, String)> = o
+        .raised
+        .iter()
+        .filter(|(k, _, _)| k != "conformance")
+        .map(|(k, s, _)| (k.clone(), s.clone()))
+        .collect();
+    v.sort();
+    v.dedup();
+    v
+}
+
+/// Captures from the truth crossing `limit` to the alarm.
+fn latency(truth: &[Truth], f: impl Fn(&Truth) -> f64, limit: f64, raised_ns: i64, interval_s: f64) -> f64 {
+    let cross = truth
+        .iter()
+        .find(|t| f(t) >= limit)
+        .expect("the truth crosses")
+        .t_ns;
+    (raised_ns - cross) as f64 / (interval_s * 1e9)
+}
+
+#[test]
+fn commissioning_on_a_foreign_plant_should_make_its_alarms_mean_something() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = settings();
+    let tw = base.assets[0].twin.clone();
+    for p in &PLANTS {
+        let baseline = generate(&session(p, "baseline", 0), dir.path());
+        let c = commission(&base, "mill-1", &baseline, (None, None), &Quiet).unwrap();
+        let k = &c.calibration;
+        println!(
+            "plant {}: calibrated {:?}, singular values {:?}",
+            p.name,
+            k.parameters
+                .iter()
+                .map(|f| (f.key.as_str(), f.value))
+                .collect::<Vec<_>>(),
+            k.singular_relative
+        );
+        let mut s = base.clone();
+        s.assets[0].commissioning = Commissioning::Active(Box::new(c.active));
+        for (i, kind) in ["healthy", "wear", "ecc"].into_iter().enumerate() {
+            let sc = session(p, kind, 1 + i as u64);
+            let path = generate(&sc, dir.path());
+            let o = replay(&s, &path);
+            let truth = &o.truth;
+            let last = truth.last().unwrap();
+            println!(
+                "plant {} {kind}: raised {:?}; clearance {:.1} +- {:.1} um (truth {:.1}), eccentricity {:.5} +- {:.5} m (truth {:.5}), conformance {:.1} %",
+                p.name,
+                o.raised,
+                o.clearance_um.0,
+                o.clearance_um.1,
+                last.clearance_um,
+                o.eccentricity_m.0,
+                o.eccentricity_m.1,
+                last.eccentricity_m,
+                100.0 * o.pass_ratio
+            );
+            assert_eq!(o.reference, "commissioned");
+            let want: Vec<(String, String)> = sc
+                .expect
+                .alarm
+                .iter()
+                .map(|a| (a.kind.clone(), a.severity.clone()))
+                .collect();
+            assert_eq!(
+                machine_alarms(&o),
+                want,
+                "plant {} {kind}: the expected machine alarms",
+                p.name
+            );
+            // No conformance alert, but in plant C's eccentricity session
+            // (a known deviation: the step, at speeds beyond its baseline's).
+            let conformance = o.raised.iter().any(|r| r.0 == "conformance");
+            assert_eq!(
+                conformance,
+                (p.name, kind) == ("c", "ecc"),
+                "plant {} {kind}: conformance alert",
+                p.name
+            );
+            for (kind_, sev, t) in o.raised.iter().filter(|r| r.0 != "conformance") {
+                let lat = match (kind_.as_str(), sev.as_str()) {
+                    ("clearance", "alert") => {
+                        latency(truth, |t| t.clearance_um, tw.clearance_alert_um, *t, 10.0)
+                    }
+                    ("clearance", "danger") => {
+                        latency(truth, |t| t.clearance_um, tw.clearance_danger_um, *t, 10.0)
+                    }
+                    _ => latency(
+                        truth,
+                        |t| (t.eccentricity_m - 0.1).abs() * 1e3,
+                        tw.eccentricity_alert_mm,
+                        *t,
+                        10.0,
+                    ),
+                };
+                println!(
+                    "plant {} {kind}: {kind_} {sev} {lat:.1} captures after the truth crossed",
+                    p.name
+                );
+                // Within 8 captures of the crossing, either side: an estimate
+                // that reads a few um high raises a danger on a ramp early.
+                assert!(
+                    lat.abs() <= 8.0,
+                    "plant {} {kind}: {kind_} {sev} latency {lat}",
+                    p.name
+                );
+            }
+            let e_err = (o.eccentricity_m.0 - last.eccentricity_m).abs();
+            assert!(
+                e_err <= 0.2e-3,
+                "plant {} {kind}: eccentricity off by {e_err} m",
+                p.name
+            );
+            let c_err = (o.clearance_um.0 - last.clearance_um).abs();
+            let bound = clearance_bound(p.name, kind, last.clearance_um);
+            assert!(
+                c_err <= bound,
+                "plant {} {kind}: clearance off by {c_err:.1} um (bound {bound:.1})",
+                p.name
+            );
+            if kind == "healthy" {
+                assert!(
+                    o.pass_ratio >= 0.9,
+                    "plant {} healthy: conformance {}",
+                    p.name,
+                    o.pass_ratio
+                );
+            }
+        }
+    }
+}
+
+/// The final clearance's allowed error [um]: the acceptance's max(10 %,
+/// 3 um), except for the known deviations (docs/twin.md, "Known
+/// deviations"), kept at their measured size so that they cannot grow
+/// unnoticed: plant C's sessions run at 300-309 r/min, beyond its
+/// baseline's 292-300 r/min, where the correction is extrapolated (its
+/// healthy session reads 1.2 um and its eccentricity session 17.2 um for a
+/// true 10 um), and plant D's eccentricity step leaks 8 um into clearance.
+fn clearance_bound(plant: &str, kind: &str, truth_um: f64) -> f64 {
+    match (plant, kind) {
+        ("c", "healthy") | ("c", "ecc") | ("d", "ecc") => 10.0,
+        _ => (0.1 * truth_um).max(3.0),
+    }
+}
+
+#[test]
+fn an_uncommissioned_twin_on_a_healthy_foreign_plant_should_raise_no_drift_alarm() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = settings();
+    for p in &PLANTS {
+        let path = generate(&session(p, "healthy", 1), dir.path());
+        let o = replay(&s, &path);
+        println!(
+            "plant {} healthy, uncommissioned: raised {:?}; clearance {:.1} +- {:.1} um, eccentricity {:.5} m, conformance {:.1} %",
+            p.name,
+            o.raised,
+            o.clearance_um.0,
+            o.clearance_um.1,
+            o.eccentricity_m.0,
+            100.0 * o.pass_ratio
+        );
+        assert_eq!(o.reference, "provisional");
+        assert!(machine_alarms(&o).is_empty(), "plant {}: {:?}", p.name, o.raised);
+    }
+}
