@@ -355,6 +355,11 @@ impl InternalEvent for TwinGauges<'_> {
             m.set(Gauge::Estimate, l.clone(), v);
             m.set(Gauge::EstimateSigma, l, sg);
         }
+        let current = t.reference().name();
+        for r in ["commissioned", "learning", "provisional"] {
+            let l = labels!["asset" => asset, "reference" => r];
+            m.set(Gauge::TwinReference, l, f64::from(u8::from(r == current)));
+        }
         for (k, sv, a) in t.alarms() {
             let l = labels!["asset" => asset, "kind" => k.label(), "severity" => sv.label()];
             m.set(Gauge::AlarmActive, l.clone(), f64::from(u8::from(a.active())));

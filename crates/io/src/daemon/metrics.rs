@@ -157,6 +157,7 @@ families!(
     (EstimateSigma, "rotortwin_estimate_sigma", "One standard deviation of the estimate, base units."),
     (AlarmActive, "rotortwin_alarm_active", "1 while an alarm is active (unacknowledged or acknowledged), else 0."),
     (AlarmUnacknowledged, "rotortwin_alarm_unacknowledged", "1 while an alarm waits for acknowledgement, else 0."),
+    (TwinReference, "rotortwin_twin_reference", "1 for the reference the twin predicts relative to (reference = commissioned, learning or provisional), 0 for the others."),
     (TwinLagSeconds, "rotortwin_twin_lag_seconds", "The twin's compute time for the last window, on the analysis thread (its lag behind the window's indicators)."),
     (TwinPredictionSeconds, "rotortwin_twin_prediction_seconds", "Compute time of the last window's live model run (0 when the map predicted it)."),
 );
@@ -226,6 +227,7 @@ pub const FAMILIES: &[Family] = &[
     Family::Gauge(Gauge::AlarmUnacknowledged),
     Family::Counter(Counter::AlarmTransitionsTotal),
     Family::Gauge(Gauge::TwinLagSeconds),
+    Family::Gauge(Gauge::TwinReference),
     Family::Gauge(Gauge::TwinPredictionSeconds),
     Family::Counter(Counter::TwinPredictionsTotal),
 ];

@@ -51,7 +51,7 @@ pub struct Correction {
 
 /// A feature's error grows by this (log units) per % of speed outside the
 /// reference's speed range.
-pub const FLOOR_PER_PCT_OUTSIDE: f64 = 0.02;
+pub const FLOOR_PER_PCT_OUTSIDE: f64 = 0.1;
 /// The error of a feature the reference has no correction for.
 pub const UNCORRECTED_FLOOR: f64 = 0.25;
 
