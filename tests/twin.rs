@@ -231,7 +231,7 @@ fn check(o: &Outcome, name: &str) {
 ///   sigma. 30 % is the largest sigma the twin reports there.
 /// - **unseen-wear** (true 85 um at 294 r/min, commissioned on
 ///   replay/baseline.mcap): a known deviation, kept with its measured value
-///   so that it cannot grow unnoticed. It reads 103.9 +- 6.7 um (+22 %,
+///   so that it cannot grow unnoticed. It reads 104.0 +- 6.8 um (+22 %,
 ///   2.8 sigma; 98.3 +- 5.8 um before commissioning existed): 85 um lies on
 ///   the falling side of the support resonance (the features peak near
 ///   70 um at e = 0.100 m and are not monotonic up to 120 um), and the

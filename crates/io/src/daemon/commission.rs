@@ -155,6 +155,7 @@ pub fn commission(
     let baseline = Baseline::of(&windows, cs, rpm, (iso[1], iso[2])).map_err(refused)?;
     check_state(&spec, state).map_err(refused)?;
     let free = free_set(s, ai, si);
+    check_keys(&a.machine.file, &free).map_err(refused)?;
     let setup = setup(s, ai, si, &spec, state, &free);
     let good: Vec<&BaselineWindow> = baseline.good.iter().map(|&i| &windows[i]).collect();
     let calibration = commission::calibrate(&setup, &targets(&good), cs, progress).map_err(refused)?;
@@ -194,6 +195,23 @@ fn free_set(s: &Settings, ai: usize, si: usize) -> Vec<commission::FreeParameter
         .map_or(1, |(n, _)| n);
     a.commissioning_spec
         .free_or_default(bearing, &|k| nominal_of(&a.machine.file, k))
+}
+
+/// Every free key is a numeric machine-file key or a sensor gain.
+fn check_keys(file: &MachineFile, free: &[commission::FreeParameter]) -> Result<(), Refusal> {
+    for p in free {
+        if nominal_of(file, &p.key).is_none() {
+            let why = toml::Value::try_from(file)
+                .ok()
+                .and_then(|t| rotortwin_model::calibrate::check::lookup(&t, &p.key).err())
+                .unwrap_or_else(|| "not a number".into());
+            return Err(Refusal::Model(format!(
+                "[asset.commissioning] free: `{}` is not a numeric machine-file key or a sensor gain ({why})",
+                p.key
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// The calibration's model runs: the map's, at the stated state.

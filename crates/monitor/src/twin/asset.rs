@@ -238,10 +238,18 @@ impl AssetTwin {
     fn fit_config(&self, speed_rpm: f64) -> FitConfig {
         match self.reference.correction() {
             Some(c) => FitConfig {
-                floor: c.floor_at(speed_rpm, self.cfg.model_floor),
+                floor: c.floor_at(speed_rpm, self.cfg.model_floor, self.speed_floor_per_pct()),
                 offset: c.offset_at(speed_rpm),
             },
             None => FitConfig::uniform(self.cfg.model_floor),
+        }
+    }
+
+    /// How fast a feature's error grows outside the reference's speeds.
+    fn speed_floor_per_pct(&self) -> f64 {
+        match self.reference.is_commissioned() {
+            true => self.cfg.speed_floor_per_pct,
+            false => self.cfg.uncommissioned_speed_floor_per_pct,
         }
     }
 
@@ -389,7 +397,7 @@ impl AssetTwin {
         }
         let mut uncertainty = [0.0; features::N];
         if let Some(c) = self.reference.correction() {
-            let extra = c.extrapolation_at(speed_rpm);
+            let extra = c.extrapolation_at(speed_rpm, self.speed_floor_per_pct());
             for (u, corrected) in uncertainty.iter_mut().zip(c.corrected) {
                 *u = if corrected { extra } else { 0.0 };
             }

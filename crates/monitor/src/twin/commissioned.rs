@@ -49,9 +49,6 @@ pub struct Correction {
     pub id: String,
 }
 
-/// A feature's error grows by this (log units) per % of speed outside the
-/// reference's speed range.
-pub const FLOOR_PER_PCT_OUTSIDE: f64 = 0.1;
 /// The error of a feature the reference has no correction for.
 pub const UNCORRECTED_FLOOR: f64 = 0.25;
 
@@ -77,20 +74,20 @@ impl Correction {
     }
 
     /// The error the correction adds outside the baseline's speeds (log
-    /// units): [`FLOOR_PER_PCT_OUTSIDE`] per % of speed beyond them.
-    pub fn extrapolation_at(&self, speed_rpm: f64) -> f64 {
+    /// units): `per_pct` per % of speed beyond them (the settings'
+    /// `speed_floor_per_pct`, or `uncommissioned_speed_floor_per_pct`).
+    pub fn extrapolation_at(&self, speed_rpm: f64, per_pct: f64) -> f64 {
         let [lo, hi] = self.speed_range_rpm;
         let outside = (lo - speed_rpm).max(0.0) + (speed_rpm - hi).max(0.0);
-        FLOOR_PER_PCT_OUTSIDE * 100.0 * outside / self.speed_ref_rpm
+        per_pct * 100.0 * outside / self.speed_ref_rpm
     }
 
     /// The model-form error of each feature at a speed: the baseline's
     /// spread, the offset's standard error and `model_floor` in
-    /// quadrature, plus [`FLOOR_PER_PCT_OUTSIDE`] per % outside the
-    /// baseline's speeds; [`UNCORRECTED_FLOOR`] for a feature without a
-    /// correction.
-    pub fn floor_at(&self, speed_rpm: f64, model_floor: f64) -> [f64; N] {
-        let outside = self.extrapolation_at(speed_rpm);
+    /// quadrature, plus `per_pct` per % outside the baseline's speeds;
+    /// [`UNCORRECTED_FLOOR`] for a feature without a correction.
+    pub fn floor_at(&self, speed_rpm: f64, model_floor: f64, per_pct: f64) -> [f64; N] {
+        let outside = self.extrapolation_at(speed_rpm, per_pct);
         let mut f = [UNCORRECTED_FLOOR.max(model_floor); N];
         for i in 0..N {
             if self.corrected[i] {

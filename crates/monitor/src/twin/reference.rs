@@ -243,9 +243,8 @@ mod tests {
         // Continued along its tangent outside the baseline's speeds (here
         // the line itself), with a wider error.
         assert!((c.offset_at(320.0)[0] - (0.4 - 0.03 * 20.0)).abs() < 1e-6);
-        let grown = c.floor_at(320.0, 0.05)[0] - c.floor_at(300.0, 0.05)[0];
-        let want =
-            crate::twin::commissioned::FLOOR_PER_PCT_OUTSIDE * 100.0 * (320.0 - 305.5) / c.speed_ref_rpm;
+        let grown = c.floor_at(320.0, 0.05, 0.1)[0] - c.floor_at(300.0, 0.05, 0.1)[0];
+        let want = 0.1 * 100.0 * (320.0 - 305.5) / c.speed_ref_rpm;
         assert!((grown - want).abs() < 1e-9 && want > 0.09, "{grown} {want}");
     }
 

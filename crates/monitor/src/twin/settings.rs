@@ -53,6 +53,12 @@ pub struct TwinSettings {
     /// Commissioned: sigmas past its limit a drift estimate needs to count
     /// as past it (0: the estimate itself).
     pub drift_alarm_sigmas: f64,
+    /// Outside the speeds of the reference's windows, each feature's error
+    /// grows by this (log units) per % of speed (docs/twin.md, "Outside the
+    /// baseline's speeds"): commissioned,
+    pub speed_floor_per_pct: f64,
+    /// and uncommissioned (where the 1.5 sigma gate also holds the alarms).
+    pub uncommissioned_speed_floor_per_pct: f64,
     /// Latch alarms (stay active until acknowledged and reset).
     pub latch: bool,
     /// What conformance compares a window with: the model run live for the
@@ -112,6 +118,8 @@ impl Default for TwinSettings {
             uncommissioned_learning_windows: 5,
             uncommissioned_alarm_sigmas: 1.5,
             drift_alarm_sigmas: 0.0,
+            speed_floor_per_pct: 0.1,
+            uncommissioned_speed_floor_per_pct: 0.02,
             latch: false,
             prediction: Prediction::Live,
             live_speed_step_rpm: 0.25,

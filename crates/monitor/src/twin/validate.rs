@@ -29,12 +29,17 @@ impl TwinSettings {
         for (key, v) in [
             ("uncommissioned_alarm_sigmas", self.uncommissioned_alarm_sigmas),
             ("drift_alarm_sigmas", self.drift_alarm_sigmas),
+            ("speed_floor_per_pct", self.speed_floor_per_pct),
+            (
+                "uncommissioned_speed_floor_per_pct",
+                self.uncommissioned_speed_floor_per_pct,
+            ),
         ] {
             if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
                 issues.push(
                     key,
                     format!("{v} is not between 0 and 10"),
-                    "use the default (1.5 and 0)",
+                    "use the default (1.5, 0, 0.1, 0.02)",
                 );
             }
         }
