@@ -71,6 +71,8 @@ struct Outcome {
     truth: Vec<Truth>,
     scenario: Option<Scenario>,
     commissioned: bool,
+    /// The unexplained lines at the end: (axis, frequency [Hz], growth).
+    unexplained: Vec<(&'static str, f64, f64)>,
 }
 
 fn replay_session(path: &Path) -> Outcome {
@@ -110,6 +112,15 @@ fn replay_as(path: &Path, commissioned: bool) -> Outcome {
     o.eccentricity_m = (est.eccentricity_m.value, est.eccentricity_m.sigma);
     o.pass_ratio = t.pass_ratio();
     o.twin_windows = t.windows;
+    o.unexplained = t
+        .last_step()
+        .map(|s| {
+            s.unexplained_lines
+                .iter()
+                .map(|l| (l.axis, l.frequency_hz, l.growth))
+                .collect()
+        })
+        .unwrap_or_default();
     // The bundled config predicts live: every evaluated window was checked
     // against a live run, none fell back to the map, and only the first
     // started cold.
@@ -252,6 +263,18 @@ fn the_bundled_sessions_should_raise_exactly_their_expected_alarms() {
             check(&o, name);
             if name == "baseline" {
                 assert!(o.pass_ratio > 0.9, "baseline conformance {}", o.pass_ratio);
+                // The synthesiser adds a drive-motor line at 24.75 Hz (0.01
+                // m/s^2) that the model has no part for: it is reported on
+                // both axes as unexplained, steady, and raises nothing.
+                println!("baseline: unexplained lines {:?}", o.unexplained);
+                for axis in ["x", "y"] {
+                    let motor = o
+                        .unexplained
+                        .iter()
+                        .find(|l| l.0 == axis && (l.1 - 24.75).abs() < 0.7)
+                        .unwrap_or_else(|| panic!("the motor line on {axis}: {:?}", o.unexplained));
+                    assert!((motor.2 - 1.0).abs() < 0.3, "steady: {motor:?}");
+                }
             }
         }
     }

@@ -355,6 +355,12 @@ impl InternalEvent for TwinGauges<'_> {
             m.set(Gauge::Estimate, l.clone(), v);
             m.set(Gauge::EstimateSigma, l, sg);
         }
+        let unexplained = t.last_step().map_or(0, |s| s.unexplained_lines.len());
+        m.set(
+            Gauge::TwinUnexplainedLines,
+            labels!["asset" => asset],
+            unexplained as f64,
+        );
         let current = t.reference().name();
         for r in ["commissioned", "learning", "provisional"] {
             let l = labels!["asset" => asset, "reference" => r];

@@ -157,6 +157,7 @@ families!(
     (EstimateSigma, "rotortwin_estimate_sigma", "One standard deviation of the estimate, base units."),
     (AlarmActive, "rotortwin_alarm_active", "1 while an alarm is active (unacknowledged or acknowledged), else 0."),
     (AlarmUnacknowledged, "rotortwin_alarm_unacknowledged", "1 while an alarm waits for acknowledgement, else 0."),
+    (TwinUnexplainedLines, "rotortwin_twin_unexplained_lines", "Measured lines the model does not predict, persisting in the latest window (reported, never alarmed)."),
     (TwinReference, "rotortwin_twin_reference", "1 for the reference the twin predicts relative to (reference = commissioned, learning or provisional), 0 for the others."),
     (TwinLagSeconds, "rotortwin_twin_lag_seconds", "The twin's compute time for the last window, on the analysis thread (its lag behind the window's indicators)."),
     (TwinPredictionSeconds, "rotortwin_twin_prediction_seconds", "Compute time of the last window's live model run (0 when the map predicted it)."),
@@ -228,6 +229,7 @@ pub const FAMILIES: &[Family] = &[
     Family::Counter(Counter::AlarmTransitionsTotal),
     Family::Gauge(Gauge::TwinLagSeconds),
     Family::Gauge(Gauge::TwinReference),
+    Family::Gauge(Gauge::TwinUnexplainedLines),
     Family::Gauge(Gauge::TwinPredictionSeconds),
     Family::Counter(Counter::TwinPredictionsTotal),
 ];

@@ -5,6 +5,7 @@
 use super::core::health::CommissioningReport;
 use super::replay::Replay;
 use rotortwin_monitor::alarm::Transition;
+use rotortwin_monitor::twin::lines::UnexplainedLine;
 use rotortwin_monitor::twin::live::LiveStats;
 use rotortwin_monitor::twin::{AlarmEvent, Estimates, Kind, Severity};
 use serde::Serialize;
@@ -78,6 +79,8 @@ pub struct ReplaySummary {
     /// What the twin was relative to: its commissioning (id and file) or
     /// none (null without a twin).
     pub commissioning: Option<CommissioningReport>,
+    /// The twin's unexplained lines at the end (docs/twin.md).
+    pub unexplained_lines: Vec<UnexplainedLine>,
     pub alarms: Vec<AlarmRecord>,
     pub twin_windows: u64,
     /// The twin's live prediction (null without a twin or with
@@ -116,6 +119,10 @@ impl ReplaySummary {
             conformance_pass_ratio: twin.map(|t| t.pass_ratio()).filter(|v| v.is_finite()),
             estimates: twin.map(|t| t.estimates()),
             commissioning: first.and_then(|i| r.core.commissioning_report(i)),
+            unexplained_lines: twin
+                .and_then(|t| t.last_step())
+                .map(|s| s.unexplained_lines.clone())
+                .unwrap_or_default(),
             alarms,
             twin_windows: twin.map(|t| t.windows).unwrap_or(0),
             live_prediction: twin.and_then(|t| t.live_stats()),
@@ -257,7 +264,7 @@ mod tests {
         let sm = ReplaySummary::new(Path::new("a/b.mcap"), &r, s.assets.len(), alarms);
         assert_eq!(
             serde_json::to_string(&sm).unwrap(),
-            r#"{"session":"a/b.mcap","messages":7,"windows":3,"conformance_pass_ratio":null,"estimates":null,"commissioning":null,"alarms":[{"asset":"mill-1","kind":"iso20816","severity":"danger","raised_ns":9,"cleared_ns":null}],"twin_windows":0,"live_prediction":null,"session_s":30.0,"realtime_factor":20.0,"wall_s":1.5,"decode_errors":{"json":2,"seq":1},"missing_blocks":0,"error":"truncated","synthetic":"true"}"#
+            r#"{"session":"a/b.mcap","messages":7,"windows":3,"conformance_pass_ratio":null,"estimates":null,"commissioning":null,"unexplained_lines":[],"alarms":[{"asset":"mill-1","kind":"iso20816","severity":"danger","raised_ns":9,"cleared_ns":null}],"twin_windows":0,"live_prediction":null,"session_s":30.0,"realtime_factor":20.0,"wall_s":1.5,"decode_errors":{"json":2,"seq":1},"missing_blocks":0,"error":"truncated","synthetic":"true"}"#
         );
     }
 }

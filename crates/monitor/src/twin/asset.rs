@@ -10,6 +10,7 @@ use super::commissioned::Correction;
 use super::conformance::{conformance, Compared, Conformance};
 use super::estimator::{fit, FitConfig, Tracker};
 use super::features::{self, Features, Lines};
+use super::lines::{self, LineTracker, UnexplainedLine};
 use super::live::{LivePredictor, LiveStats};
 use super::map::SensitivityMap;
 use super::model::Params;
@@ -49,6 +50,9 @@ pub struct TwinStep {
     /// Where conformance's prediction came from (None when not evaluated).
     pub prediction: Option<PredictionReport>,
     pub events: Vec<AlarmEvent>,
+    /// Measured lines the model does not predict, persisting (reported,
+    /// never alarmed: `lines`).
+    pub unexplained_lines: Vec<UnexplainedLine>,
     /// What the window measured, for a commissioning's baseline (not
     /// published).
     #[serde(skip)]
@@ -165,6 +169,7 @@ pub struct AssetTwin {
     iso_limits_mm_s: (f64, f64),
     /// What the predictions are relative to (docs/twin.md, "Commissioning").
     reference: Reference,
+    unexplained: LineTracker,
 }
 
 impl AssetTwin {
@@ -202,6 +207,7 @@ impl AssetTwin {
                 residuals: Vec::new(),
                 needed,
             },
+            unexplained: LineTracker::default(),
         }
     }
 
@@ -366,6 +372,7 @@ impl AssetTwin {
             sensor_fault: fault,
             prediction,
             events,
+            unexplained_lines: self.unexplained.report(),
             measured,
         };
         self.last_step = Some(step.clone());
@@ -389,6 +396,9 @@ impl AssetTwin {
         }
         let est = self.tracker.params();
         let (predicted, report) = self.predict(w.t0_ns, speed_rpm, est);
+        if report.source == "live" {
+            self.track_lines(w);
+        }
         // The support-mode check looks for the peak of the live run first,
         // then of the map's cell (see `conformance`).
         let mut cell = self.map.bracketing(speed_rpm, est);
@@ -482,6 +492,23 @@ impl AssetTwin {
                 report.fallback = Some(e.to_string());
                 (from_map, report)
             }
+        }
+    }
+
+    /// The window's measured lines that the live prediction lacks.
+    fn track_lines(&mut self, w: &TwinWindow<'_>) {
+        let Some(live) = self.live.as_ref() else {
+            return;
+        };
+        let (px, py) = live.window();
+        for (d, (axis, p)) in [(&w.x, px), (&w.y, py)].into_iter().enumerate() {
+            let ps = rotortwin_model::analysis::amplitude_spectrum(
+                &p,
+                w.fs_hz,
+                rotortwin_model::analysis::Window::Hann,
+            );
+            let found = lines::unexplained(axis.spectrum, &ps);
+            self.unexplained.update(d, &found, axis.spectrum.resolution_hz);
         }
     }
 

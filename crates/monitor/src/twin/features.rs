@@ -168,7 +168,7 @@ fn band_rms(s: &Spectrum, lo: f64, hi: f64) -> (f64, f64, usize) {
 
 /// The median amplitude of the bins 6 to 40 bins away from `f` (the local
 /// noise floor under a line).
-fn floor_near(s: &Spectrum, f: f64) -> f64 {
+pub(crate) fn floor_near(s: &Spectrum, f: f64) -> f64 {
     if s.resolution_hz <= 0.0 || s.amplitude.is_empty() {
         return 0.0;
     }

@@ -22,6 +22,7 @@
 //! - [`sensor`]: the sensor-fault rules;
 //! - [`snapshot`]: what a restart keeps;
 //! - [`commissioned`], [`reference`]: what the twin predicts relative to;
+//! - [`lines`]: measured lines the model does not predict;
 //! - [`features`], [`map`], [`live`], [`model`], [`estimator`]: the model's
 //!   features, their map, the live run, the model run and the drift estimator.
 
@@ -32,6 +33,7 @@ pub mod commissioned;
 pub mod conformance;
 pub mod estimator;
 pub mod features;
+pub mod lines;
 pub mod live;
 pub mod map;
 pub mod model;

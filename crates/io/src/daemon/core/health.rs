@@ -5,6 +5,7 @@
 use super::{Core, WindowReport};
 use crate::daemon::config::{Asset, Commissioning};
 use rotortwin_monitor::alarm::{Acknowledgement, State};
+use rotortwin_monitor::twin::lines::UnexplainedLine;
 use rotortwin_monitor::twin::AssetTwin;
 use rotortwin_monitor::twin::{Estimates, Kind, Severity};
 use serde::Serialize;
@@ -52,6 +53,8 @@ pub struct AlarmState {
     pub conformance_pass_ratio: Option<f64>,
     pub estimates: Estimates,
     pub time_ns: i64,
+    /// Measured lines the model does not predict (docs/twin.md).
+    pub unexplained_lines: Vec<UnexplainedLine>,
     pub windows: u64,
 }
 
@@ -133,6 +136,10 @@ impl Core {
             estimates: t.estimates(),
             conformance_pass_ratio: Some(t.pass_ratio()).filter(|v| v.is_finite()),
             windows: t.windows,
+            unexplained_lines: t
+                .last_step()
+                .map(|s| s.unexplained_lines.clone())
+                .unwrap_or_default(),
             alarms,
         })
     }
