@@ -8,13 +8,13 @@ use super::bank::AlarmBank;
 use super::commission::BaselineWindow;
 use super::commissioned::Correction;
 use super::conformance::{conformance, Compared, Conformance};
-use super::estimator::{fit, FitConfig, Tracker};
+use super::estimator::{fit, Tracker};
 use super::features::{self, Features, Lines};
-use super::lines::{self, LineTracker, UnexplainedLine};
+use super::lines::{LineTracker, UnexplainedLine};
 use super::live::{LivePredictor, LiveStats};
 use super::map::SensitivityMap;
 use super::model::Params;
-use super::reference::{self, Reference};
+use super::reference::Reference;
 use super::sensor::window_fault;
 use super::settings::TwinSettings;
 use super::snapshot::Snapshot;
@@ -238,56 +238,6 @@ impl AssetTwin {
         }
     }
 
-    /// The fit's feature errors and corrections: the reference's spread
-    /// and the uncertainty of its offset (at least the model floor), and
-    /// its offsets; none while learning.
-    fn fit_config(&self, speed_rpm: f64) -> FitConfig {
-        match self.reference.correction() {
-            Some(c) => FitConfig {
-                floor: c.floor_at(speed_rpm, self.cfg.model_floor, self.speed_floor_per_pct()),
-                offset: c.offset_at(speed_rpm),
-            },
-            None => FitConfig::uniform(self.cfg.model_floor),
-        }
-    }
-
-    /// How fast a feature's error grows outside the reference's speeds.
-    fn speed_floor_per_pct(&self) -> f64 {
-        match self.reference.is_commissioned() {
-            true => self.cfg.speed_floor_per_pct,
-            false => self.cfg.uncommissioned_speed_floor_per_pct,
-        }
-    }
-
-    /// How many sigmas past its limit a drift estimate must be.
-    fn alarm_sigmas(&self) -> f64 {
-        match self.reference.is_commissioned() {
-            true => self.cfg.drift_alarm_sigmas,
-            false => self.cfg.uncommissioned_alarm_sigmas,
-        }
-    }
-
-    /// Uncommissioned and still learning: adds the window's residuals
-    /// against the model at the nominal state, and when enough are in,
-    /// makes them the provisional reference. True while learning (this
-    /// window included): the window is not fitted and raises no alarm.
-    fn learn(&mut self, m: &Features, speed_rpm: f64) -> bool {
-        let Reference::Learning { residuals, needed } = &mut self.reference else {
-            return false;
-        };
-        let r = reference::residuals(m, &self.map.predict(speed_rpm, self.nominal));
-        residuals.push((speed_rpm, r));
-        self.learning_windows += 1;
-        if residuals.len() >= *needed {
-            let (alert, _) = self.iso_limits_mm_s;
-            let c = reference::correction_from(residuals, self.nominal, alert, "provisional".into());
-            tracing::info!(asset = %self.asset, windows = residuals.len(), offsets = ?c.offset,
-                "uncommissioned: the first windows are the provisional reference (commission the asset for alarms relative to a checked baseline)");
-            self.reference = Reference::Provisional(c);
-        }
-        true
-    }
-
     /// Predicts each window live with `live` (`prediction = "live"`).
     pub fn with_live(mut self, live: LivePredictor) -> Self {
         self.live = Some(live);
@@ -495,23 +445,6 @@ impl AssetTwin {
         }
     }
 
-    /// The window's measured lines that the live prediction lacks.
-    fn track_lines(&mut self, w: &TwinWindow<'_>) {
-        let Some(live) = self.live.as_ref() else {
-            return;
-        };
-        let (px, py) = live.window();
-        for (d, (axis, p)) in [(&w.x, px), (&w.y, py)].into_iter().enumerate() {
-            let ps = rotortwin_model::analysis::amplitude_spectrum(
-                &p,
-                w.fs_hz,
-                rotortwin_model::analysis::Window::Hann,
-            );
-            let found = lines::unexplained(axis.spectrum, &ps);
-            self.unexplained.update(d, &found, axis.spectrum.resolution_hz);
-        }
-    }
-
     /// The lines at a speed (they scale with it from the nominal's).
     fn lines_at(&self, speed_rpm: f64) -> Lines {
         scaled_lines(self.lines, speed_rpm / self.map.spec.nominal_rpm())
@@ -602,6 +535,8 @@ impl AssetTwin {
         self.evaluated = s.evaluated;
     }
 }
+
+mod referencing;
 
 #[cfg(test)]
 mod tests {
