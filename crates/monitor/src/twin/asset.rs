@@ -510,14 +510,35 @@ impl AssetTwin {
             passes: self.passes,
             evaluated: self.evaluated,
             reference: (!self.reference.is_commissioned()).then(|| self.reference.clone()),
+            reference_id: Some(self.reference_id()),
         }
+    }
+
+    /// Which reference the filters' state is relative to: the
+    /// commissioning's id, or "uncommissioned".
+    fn reference_id(&self) -> String {
+        self.commissioning()
+            .map_or_else(|| "uncommissioned".to_string(), |c| c.id.clone())
     }
 
     /// Restores a snapshot taken with the same alarm set; alarms whose kind
     /// and severity are not in it keep their fresh state.
     pub fn restore(&mut self, s: Snapshot) {
+        // The filters' state is relative to the reference it was made with:
+        // after a new commissioning (or one no longer used) it starts afresh
+        // at the reference's state; the alarms are restored either way.
+        // (A file without the id predates commissioning: uncommissioned.)
+        let made_with = s.reference_id.clone().unwrap_or_else(|| "uncommissioned".into());
+        let tracker = match made_with == self.reference_id() {
+            true => s.tracker,
+            false => {
+                tracing::warn!(asset = %self.asset, saved = %made_with, now = %self.reference_id(),
+                    "the saved drift-filter state was made with another reference (a new commissioning); the filters start afresh at its state (alarms are restored)");
+                Some(self.tracker.clone())
+            }
+        };
         // Snapshot's reader has checked it (`lenient_tracker`).
-        match s.tracker {
+        match tracker {
             Some(t) => self.tracker = t,
             None => tracing::warn!(
                 asset = %self.asset,
@@ -526,7 +547,9 @@ impl AssetTwin {
         }
         // A commissioned twin keeps its commissioning; an uncommissioned one
         // its provisional reference, so that wear since is not learned away.
-        if let (false, Some(r)) = (self.reference.is_commissioned(), s.reference) {
+        if let (false, "uncommissioned", Some(r)) =
+            (self.reference.is_commissioned(), made_with.as_str(), s.reference)
+        {
             self.reference = r;
         }
         self.alarms.restore(s.alarms);
@@ -539,16 +562,4 @@ impl AssetTwin {
 mod referencing;
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_shelve_should_be_positive_and_at_most_thirty_days() {
-        let now = 1_000;
-        assert_eq!(AssetTwin::shelve_until(now, 60.0), Some(now + 60_000_000_000));
-        for d in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e30, MAX_SHELVE_S + 1.0] {
-            assert_eq!(AssetTwin::shelve_until(now, d), None, "{d}");
-        }
-        assert!(AssetTwin::shelve_until(i64::MAX - 10, MAX_SHELVE_S).is_some());
-    }
-}
+mod tests;

@@ -283,7 +283,7 @@ impl SensitivityMap {
     }
 
     /// A map from its grid and points (which must match).
-    fn assemble(key: String, spec: MapSpec, points: Vec<Features>) -> Self {
+    pub(crate) fn assemble(key: String, spec: MapSpec, points: Vec<Features>) -> Self {
         SensitivityMap {
             roughness: roughness(&spec, &points),
             key,

@@ -22,6 +22,10 @@ pub struct Snapshot {
     /// worn since. None in older files, or when malformed.
     #[serde(default, deserialize_with = "lenient_reference")]
     pub reference: Option<Reference>,
+    /// The reference the filters' state is relative to: a commissioning's
+    /// id or "uncommissioned" (None in files older than commissioning).
+    #[serde(default)]
+    pub reference_id: Option<String>,
 }
 
 fn lenient_reference<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Reference>, D::Error> {

@@ -1,0 +1,76 @@
+use super::*;
+use crate::twin::map::MapSpec;
+
+/// A twin over a flat map (the features do not matter here).
+fn twin() -> AssetTwin {
+    let mut spec = MapSpec::default_for(300.0, 2, true);
+    spec.speed_rpm = vec![300.0];
+    spec.clearance_um = vec![0.0, 60.0, 120.0];
+    spec.eccentricity_m = vec![0.0995, 0.1015];
+    let f = Features {
+        values: [1e-3; features::N],
+        ..Default::default()
+    };
+    let map = SensitivityMap::assemble("k".into(), spec, vec![f; 6]);
+    let lines = Lines {
+        mesh_hz: 600.0,
+        vc_hz: 40.0,
+    };
+    let nominal = Params {
+        clearance_m: 10e-6,
+        eccentricity_m: 0.1,
+    };
+    AssetTwin::new(
+        "m",
+        TwinSettings::default(),
+        Arc::new(map),
+        lines,
+        nominal,
+        (2.8, 7.1),
+    )
+}
+
+#[test]
+fn a_saved_filter_state_should_not_outlive_the_reference_it_was_made_with() {
+    // Filters that have moved to 60 um while uncommissioned.
+    let mut snap = twin().snapshot();
+    let q = [0.3e-6, 0.1e-3];
+    let moved = Params {
+        clearance_m: 60e-6,
+        eccentricity_m: 0.1,
+    };
+    snap.tracker = Some(Tracker::new(moved, PRIOR_SIGMA_M, q, 120e-6));
+    let state = Params {
+        clearance_m: 20e-6,
+        eccentricity_m: 0.1,
+    };
+    let c = crate::twin::reference::correction_from(&[], state, 2.0, "abc".into());
+    let fresh = twin().commissioned(c.clone()).estimates().clearance_um.value;
+    // Into a newly commissioned twin: the filters start at its state.
+    let mut b = twin().commissioned(c.clone());
+    b.restore(snap.clone());
+    assert_eq!(b.reference().name(), "commissioned");
+    assert_eq!(b.estimates().clearance_um.value, fresh);
+    // Into an uncommissioned twin, as before: restored.
+    let mut u = twin();
+    u.restore(snap.clone());
+    assert!((u.estimates().clearance_um.value - 60.0).abs() < 1.0);
+    // A commissioned twin's state into the same commissioning: restored.
+    let mut b2 = twin().commissioned(c.clone());
+    b2.restore(snap);
+    let mut again = b2.snapshot();
+    again.tracker = Some(Tracker::new(moved, PRIOR_SIGMA_M, q, 120e-6));
+    let mut b3 = twin().commissioned(c);
+    b3.restore(again);
+    assert!((b3.estimates().clearance_um.value - 60.0).abs() < 1.0);
+}
+
+#[test]
+fn a_shelve_should_be_positive_and_at_most_thirty_days() {
+    let now = 1_000;
+    assert_eq!(AssetTwin::shelve_until(now, 60.0), Some(now + 60_000_000_000));
+    for d in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e30, MAX_SHELVE_S + 1.0] {
+        assert_eq!(AssetTwin::shelve_until(now, d), None, "{d}");
+    }
+    assert!(AssetTwin::shelve_until(i64::MAX - 10, MAX_SHELVE_S).is_some());
+}
