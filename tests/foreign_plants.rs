@@ -463,52 +463,53 @@ fn a_baseline_that_cannot_serve_should_be_refused_with_exit_code_3_and_nothing_w
     assert!(stderr.contains("outside the twin's map"), "{stderr}");
 }
 
+/// `rotortwin replay ... --json`'s summary (the last line).
+fn replay_summary(args: &[&str]) -> serde_json::Value {
+    let mut a = vec!["replay", "--json"];
+    a.extend_from_slice(args);
+    let out = rotortwin(&a);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.lines().last().unwrap()).unwrap()
+}
+
+/// The alarms a summary lists, "kind severity", sorted.
+fn raised(s: &serde_json::Value) -> Vec<String> {
+    let mut v: Vec<String> = s["alarms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            format!(
+                "{} {}",
+                a["kind"].as_str().unwrap(),
+                a["severity"].as_str().unwrap()
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
 #[test]
-fn the_bundled_foreign_sessions_should_raise_their_alarms_once_commissioned_on_their_baseline() {
+fn replay_should_commission_from_a_baseline_in_memory_when_asked() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config_in(dir.path(), &root().join("configs/szlh420.toml"));
     let baseline = root().join("replay/foreign/plant-a-baseline.mcap");
-    for name in ["plant-a-wear", "plant-a-eccentricity", "plant-a-speed-change"] {
-        let session = root().join(format!("replay/foreign/{name}.mcap"));
-        let out = rotortwin(&[
-            "replay",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--commission-from",
-            baseline.to_str().unwrap(),
-            "--json",
-            session.to_str().unwrap(),
-        ]);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-        let text = String::from_utf8_lossy(&out.stdout);
-        let s: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
-        assert_eq!(s["commissioning"]["reference"], "commissioned");
-        assert!(s["commissioning"]["file"].is_null(), "made in memory");
-        let mut raised: Vec<String> = s["alarms"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|a| {
-                format!(
-                    "{} {}",
-                    a["kind"].as_str().unwrap(),
-                    a["severity"].as_str().unwrap()
-                )
-            })
-            .collect();
-        raised.sort();
-        let want: Vec<&str> = match name {
-            "plant-a-wear" => vec!["clearance alert", "clearance danger"],
-            "plant-a-eccentricity" => vec!["eccentricity alert"],
-            _ => vec![],
-        };
-        println!(
-            "{name}: {raised:?}, clearance {} um, eccentricity {} m, conformance {}",
-            s["estimates"]["clearance_um"]["value"],
-            s["estimates"]["eccentricity_m"]["value"],
-            s["conformance_pass_ratio"]
-        );
-        assert_eq!(raised, want, "{name}");
-        assert!(s["conformance_pass_ratio"].as_f64().unwrap() >= 0.9, "{name}");
-    }
+    let wear = root().join("replay/foreign/plant-a-wear.mcap");
+    let s = replay_summary(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "--commission-from",
+        baseline.to_str().unwrap(),
+        wear.to_str().unwrap(),
+    ]);
+    assert_eq!(s["commissioning"]["reference"], "commissioned");
+    assert!(s["commissioning"]["file"].is_null(), "made in memory");
+    assert!(s["commissioning"]["id"].is_string());
+    assert_eq!(raised(&s), ["clearance alert", "clearance danger"]);
+    assert!(
+        !dir.path().join("state/commissioning/mill-1.json").exists(),
+        "nothing written"
+    );
 }

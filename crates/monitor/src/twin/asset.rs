@@ -36,6 +36,10 @@ pub struct Estimate {
 pub struct Estimates {
     pub clearance_um: Estimate,
     pub eccentricity_m: Estimate,
+    /// What the clearance is of: one sensor's fit gives one value for both
+    /// bearings ("combined"; per-bearing clearance from a sensor at each
+    /// bearing is not built).
+    pub clearance_of: &'static str,
 }
 
 /// What one window did.
@@ -266,6 +270,7 @@ impl AssetTwin {
                 value: p.eccentricity_m,
                 sigma: s[1],
             },
+            clearance_of: "both bearings combined (one sensor)",
         }
     }
 
