@@ -13,7 +13,7 @@
 use super::config::{ActiveCommissioning, Commissioning, Settings};
 use super::core::{Action, Core};
 use super::replay::{replay_with, ReplaySettings};
-use super::twin::{map_of, maps, spec_for};
+use super::twin::{map_of, spec_for};
 use rotortwin_model::machine::{with_overrides, MachineFile, Override};
 use rotortwin_model::progress::Progress;
 use rotortwin_monitor::monitor::iso::boundaries_mm_per_s;
@@ -94,7 +94,20 @@ fn baseline_windows(
 ) -> Result<Vec<BaselineWindow>, CommissionError> {
     let mut s = s.clone();
     s.assets[ai].commissioning = Commissioning::None;
-    let maps = maps(&s, progress)?;
+    // Only this asset's twin (the machine file's map); the others' windows
+    // are not needed.
+    let mut maps = vec![None; s.assets.len()];
+    if let Some(spec) = spec_for(&s, ai) {
+        let a = &s.assets[ai];
+        maps[ai] = Some(map_of(
+            &s,
+            ai,
+            &a.machine.file,
+            &a.machine.source_sha256,
+            spec,
+            progress,
+        )?);
+    }
     let mut out = Vec::new();
     replay_with(
         Core::with_twins(&s, maps),
