@@ -196,7 +196,10 @@ fn print_summary(summary: &ReplaySummary) {
                 c.file.as_deref().unwrap_or("made for this replay"),
                 id
             ),
-            None => println!("commissioning    none: {} reference", c.reference),
+            None => println!(
+                "commissioning    none: the twin ran uncommissioned ({} reference, docs/twin.md)",
+                c.reference
+            ),
         }
         if let Some(u) = &c.unusable {
             println!("                 not used: {u}");
