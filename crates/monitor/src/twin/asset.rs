@@ -383,9 +383,9 @@ impl AssetTwin {
                 self.passes += 1;
             }
         }
-        // The drift alarms see the estimates less k sigmas (k = 0 when
-        // commissioned, 3 uncommissioned by default): past a limit only
-        // when the estimate is that sure of it.
+        // The drift alarms see the estimates less k sigmas (by default
+        // k = 0 commissioned, 1.5 uncommissioned): past a limit only when
+        // the estimate is that sure of it.
         let (k, sigma) = (self.alarm_sigmas(), self.tracker.sigma());
         let de = (est.eccentricity_m - self.nominal.eccentricity_m).abs();
         let on = flag(!learning);
