@@ -12,7 +12,7 @@
 //! - **uncommissioned**: the twin learns a provisional reference from its
 //!   first `uncommissioned_learning_windows` sound windows, taken as the
 //!   machine file's nominal state (it raises no drift alarm while it
-//!   learns), and then requires `uncommissioned_alarm_sigmas` (3) before a
+//!   learns), and then requires `uncommissioned_alarm_sigmas` (1.5) before a
 //!   drift alarm. It alarms on change since it started; a machine already
 //!   worn when the twin first saw it reads as nominal until commissioned
 //!   (docs/twin.md, "Uncommissioned").
