@@ -14,7 +14,7 @@ use super::config::{ActiveCommissioning, Commissioning, Settings};
 use super::core::{Action, Core};
 use super::replay::{replay_with, ReplaySettings};
 use super::twin::{map_of, spec_for};
-use rotortwin_model::machine::{with_overrides, MachineFile, Override};
+use rotortwin_model::machine::{with_sets, MachineFile};
 use rotortwin_model::progress::Progress;
 use rotortwin_monitor::monitor::iso::boundaries_mm_per_s;
 use rotortwin_monitor::monitor::mounting::Location;
@@ -77,11 +77,7 @@ fn machine_key(source_sha256: &str, overrides: &[String]) -> String {
 
 /// The calibrated machine file of a base one and its overrides.
 fn calibrated(base: &MachineFile, overrides: &[String]) -> Result<MachineFile, String> {
-    let o: Vec<Override> = overrides
-        .iter()
-        .map(|s| Override::parse(s).map_err(|e| e.to_string()))
-        .collect::<Result<_, _>>()?;
-    with_overrides(base, Path::new("machine file"), &o).map_err(|e| e.to_string())
+    with_sets(base, Path::new("machine file"), overrides).map_err(|e| e.to_string())
 }
 
 /// The baseline's windows of the asset's twin sensor, replayed through the

@@ -140,6 +140,20 @@ pub fn with_overrides(
     validated(tree, path)
 }
 
+/// [`with_overrides`] of `KEY=VALUE` strings, as `--set` takes them (a
+/// string that is not one is an error naming it).
+pub fn with_sets<S: AsRef<str>>(
+    f: &MachineFile,
+    path: &Path,
+    sets: &[S],
+) -> Result<MachineFile, MachineError> {
+    let o = sets
+        .iter()
+        .map(|s| Override::parse(s.as_ref()))
+        .collect::<Result<Vec<_>, _>>()?;
+    with_overrides(f, path, &o)
+}
+
 /// Parses and validates machine-file text (`path` is used in messages only).
 pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<MachineFile, MachineError> {
     let mut tree: Value = toml::from_str::<toml::Table>(text)

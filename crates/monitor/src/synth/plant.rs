@@ -21,7 +21,7 @@
 //!   the SDOF's response at `f0 tan(pi f / fs) / tan(pi f0 / fs)` elsewhere
 //!   (600 Hz reads as 668 Hz at 2560 Hz: a steeper fall above f0).
 
-use rotortwin_model::machine::{with_overrides, MachineError, MachineFile, Override};
+use rotortwin_model::machine::{with_sets, MachineError, MachineFile, Override};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::path::Path;
@@ -95,12 +95,7 @@ impl PlantSpec {
         if self.set.is_empty() {
             return Ok(twin.clone());
         }
-        let o = self
-            .set
-            .iter()
-            .map(|s| Override::parse(s))
-            .collect::<Result<Vec<_>, _>>()?;
-        with_overrides(twin, Path::new("[plant].set"), &o)
+        with_sets(twin, Path::new("[plant].set"), &self.set)
     }
 
     /// The sensor's view of one capture's accelerations, in place: the
@@ -257,7 +252,7 @@ mod tests {
             ..Default::default()
         };
         // Written back to TOML and read again, the file is itself.
-        let same = with_overrides(&twin, Path::new("t"), &[]).unwrap();
+        let same = rotortwin_model::machine::with_overrides(&twin, Path::new("t"), &[]).unwrap();
         assert_eq!(same, twin);
         let data = p.machine(&twin).unwrap();
         assert_eq!(data.gear.mesh_damping_ns_per_m, 234.0);

@@ -32,7 +32,7 @@ use rotortwin_model::calibrate::spec::Difference;
 use rotortwin_model::calibrate::stats::{statistics, ParameterState, Statistics};
 use rotortwin_model::calibrate::transform::Transform;
 use rotortwin_model::calibrate::CalibrateError;
-use rotortwin_model::machine::{with_overrides, MachineFile, Override};
+use rotortwin_model::machine::{with_sets, MachineFile};
 use rotortwin_model::progress::Progress;
 use serde::Serialize;
 use std::path::Path;
@@ -156,18 +156,15 @@ impl Fit<'_> {
 
     /// The machine file at parameter values `x` (gains left out).
     fn machine(&self, x: &[f64]) -> Result<MachineFile, CalibrateError> {
-        let mut o = Vec::new();
-        for (p, v) in self.s.free.iter().zip(x) {
-            if gain_axis(&p.key).is_none() {
-                o.push(Override::parse(&format!("{}={v}", p.key)).map_err(|source| {
-                    CalibrateError::Machine {
-                        run: "commissioning".into(),
-                        source,
-                    }
-                })?);
-            }
-        }
-        with_overrides(self.s.machine, Path::new("machine file"), &o).map_err(|source| {
+        let sets: Vec<String> = self
+            .s
+            .free
+            .iter()
+            .zip(x)
+            .filter(|(p, _)| gain_axis(&p.key).is_none())
+            .map(|(p, v)| format!("{}={v}", p.key))
+            .collect();
+        with_sets(self.s.machine, Path::new("machine file"), &sets).map_err(|source| {
             CalibrateError::Machine {
                 run: "commissioning".into(),
                 source,
