@@ -62,6 +62,14 @@ pub struct Fit {
     pub dc_m: f64,
 }
 
+/// A feature's value corrected for the noise `n` under it,
+/// `sqrt(m^2 - n^2)` (at least half of `m`), when it is detected (above
+/// [`DETECT_SNR`] noise levels); None when it is not. The fit, the
+/// references and the commissioning's baseline all read features so.
+pub fn detected(m: f64, n: f64) -> Option<f64> {
+    (m > DETECT_SNR * n).then(|| (m * m - n * n).max(0.25 * m * m).sqrt())
+}
+
 fn chi2(map: &SensitivityMap, m: &Features, speed: f64, p: Params, cfg: &FitConfig) -> f64 {
     let pred = map.predict(speed, p);
     let mut c = 0.0;
@@ -69,14 +77,13 @@ fn chi2(map: &SensitivityMap, m: &Features, speed: f64, p: Params, cfg: &FitConf
         let (mv, n) = (m.values[i], m.noise[i].max(1e-9));
         let pv = pred.values[i].max(1e-12) * cfg.offset[i].exp();
         let bound = DETECT_SNR * n;
-        let r = if mv > bound {
-            let mc = (mv * mv - n * n).max(0.25 * mv * mv).sqrt();
-            let s = (cfg.floor[i].powi(2) + (n / mv).powi(2) + pred.spread[i].powi(2)).sqrt();
-            (mc.ln() - pv.ln()) / s
-        } else if pv > bound {
-            (pv.ln() - bound.ln()) / 0.3
-        } else {
-            0.0
+        let r = match detected(mv, n) {
+            Some(mc) => {
+                let s = (cfg.floor[i].powi(2) + (n / mv).powi(2) + pred.spread[i].powi(2)).sqrt();
+                (mc.ln() - pv.ln()) / s
+            }
+            None if pv > bound => (pv.ln() - bound.ln()) / 0.3,
+            None => 0.0,
         };
         c += r * r;
     }

@@ -18,7 +18,7 @@
 //!   (docs/twin.md, "Uncommissioned").
 
 use super::commissioned::Correction;
-use super::estimator::DETECT_SNR;
+use super::estimator::detected;
 use super::features::{Features, N};
 use super::model::Params;
 use serde::{Deserialize, Serialize};
@@ -77,15 +77,13 @@ impl Reference {
 
 /// A window's log residual of each feature against a prediction,
 /// `ln(m_c / p)`, with `m_c` the value corrected for its noise as the fit
-/// corrects it; None where the feature is not detected (not above
-/// [`DETECT_SNR`] noise levels).
+/// corrects it; None where the feature is not detected ([`detected`]).
 pub fn residuals(m: &Features, predicted: &Features) -> [Option<f64>; N] {
     let mut out = [None; N];
     for (i, r) in out.iter_mut().enumerate() {
         let (mv, n, pv) = (m.values[i], m.noise[i].max(1e-9), predicted.values[i]);
-        if mv > DETECT_SNR * n && pv > 0.0 {
-            let mc = (mv * mv - n * n).max(0.25 * mv * mv).sqrt();
-            *r = Some((mc / pv).ln());
+        if pv > 0.0 {
+            *r = detected(mv, n).map(|mc| (mc / pv).ln());
         }
     }
     out

@@ -4,7 +4,7 @@
 use super::spec::CommissioningSpec;
 use super::Refusal;
 use crate::twin::commissioned::Correction;
-use crate::twin::estimator::DETECT_SNR;
+use crate::twin::estimator::detected;
 use crate::twin::features::{Features, N, NAMES};
 use serde::Serialize;
 
@@ -25,10 +25,7 @@ impl BaselineWindow {
         let f = &self.features;
         let mut out = [None; N];
         for (i, o) in out.iter_mut().enumerate() {
-            let (m, n) = (f.values[i], f.noise[i].max(1e-12));
-            if m > DETECT_SNR * n {
-                *o = Some((m * m - n * n).max(0.25 * m * m).sqrt().ln());
-            }
+            *o = detected(f.values[i], f.noise[i].max(1e-12)).map(f64::ln);
         }
         out
     }
