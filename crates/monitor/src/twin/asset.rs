@@ -8,7 +8,7 @@ use super::bank::AlarmBank;
 use super::commission::BaselineWindow;
 use super::commissioned::Correction;
 use super::conformance::{conformance, Compared, Conformance};
-use super::estimator::{fit, Tracker};
+use super::estimator::{fit, FitConfig, Tracker};
 use super::features::{self, Features, Lines};
 use super::lines::{LineTracker, UnexplainedLine};
 use super::live::{LivePredictor, LiveStats};
@@ -346,11 +346,13 @@ impl AssetTwin {
         let spectra = [w.x.spectrum, w.y.spectrum];
         let m = features::from_spectra(spectra, self.lines_at(speed_rpm));
         let learning = self.learn(&m, speed_rpm);
+        // The reference as it stands after this window's learning, at its speed.
+        let cfg = self.fit_config(speed_rpm);
         if !learning {
-            self.track(&m, speed_rpm);
+            self.track(&m, speed_rpm, &cfg);
         }
         let est = self.tracker.params();
-        let (predicted, report) = self.predict(w.t0_ns, speed_rpm, est);
+        let (predicted, report) = self.predict(w.t0_ns, speed_rpm, est, &cfg.offset);
         if report.source == "live" {
             self.track_lines(w);
         }
@@ -404,9 +406,14 @@ impl AssetTwin {
     /// when there is a live predictor and its run succeeds, else the map.
     /// The live features take the map's window-to-window spread (one run
     /// gives one window, not its variability).
-    fn predict(&mut self, t0_ns: i64, speed_rpm: f64, est: Params) -> (Features, PredictionReport) {
+    fn predict(
+        &mut self,
+        t0_ns: i64,
+        speed_rpm: f64,
+        est: Params,
+        offset: &[f64; features::N],
+    ) -> (Features, PredictionReport) {
         let mut from_map = self.map.predict(speed_rpm, est);
-        let offset = self.fit_config(speed_rpm).offset;
         let correct = |f: &mut Features| {
             for (v, o) in f.values.iter_mut().zip(offset) {
                 *v *= o.exp();
@@ -456,10 +463,9 @@ impl AssetTwin {
     }
 
     /// Fits a window's features and updates the drift filters with the fit.
-    fn track(&mut self, m: &Features, speed_rpm: f64) {
-        let cfg = self.fit_config(speed_rpm);
+    fn track(&mut self, m: &Features, speed_rpm: f64, cfg: &FitConfig) {
         tracing::trace!(values = ?m.values, noise = ?m.noise, speed_rpm, "twin features");
-        if let Some(f) = fit(&self.map, m, speed_rpm, &cfg, Some(self.tracker.e_belief())) {
+        if let Some(f) = fit(&self.map, m, speed_rpm, cfg, Some(self.tracker.e_belief())) {
             tracing::trace!(fit = ?f, "twin fit");
             self.tracker.update(&f);
         }
