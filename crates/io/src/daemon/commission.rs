@@ -120,14 +120,21 @@ fn baseline_windows(
     Ok(out)
 }
 
-/// The value of a free parameter in the machine file (1 for a gain).
-fn nominal_of(file: &MachineFile, key: &str) -> Option<f64> {
+/// The value of a free parameter in the machine file (1 for a gain), or
+/// why there is none.
+fn nominal_in(tree: &toml::Value, key: &str) -> Result<f64, String> {
     if commission::spec::gain_axis(key).is_some() {
-        return Some(1.0);
+        return Ok(1.0);
     }
-    let tree = toml::Value::try_from(file).ok()?;
-    let v = rotortwin_model::calibrate::check::lookup(&tree, key).ok()?;
-    v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
+    let v = rotortwin_model::calibrate::check::lookup(tree, key)?;
+    v.as_float()
+        .or_else(|| v.as_integer().map(|i| i as f64))
+        .ok_or_else(|| "not a number".into())
+}
+
+/// The machine file as a TOML tree, for [`nominal_in`].
+fn tree_of(file: &MachineFile) -> toml::Value {
+    toml::Value::try_from(file).unwrap_or(toml::Value::Table(Default::default()))
 }
 
 /// Commissions asset `asset` on `session` at the stated state (None: the
@@ -164,8 +171,8 @@ pub fn commission(
     let baseline = Baseline::of(&windows, cs, rpm, (iso[1], iso[2])).map_err(refused)?;
     check_state(&spec, state).map_err(refused)?;
     let free = free_set(s, ai, si);
-    check_keys(&a.machine.file, &free).map_err(refused)?;
-    let setup = setup(s, ai, si, &spec, state, &free);
+    let nominal = nominals(&a.machine.file, &free).map_err(refused)?;
+    let setup = setup(s, ai, si, &spec, state, &free, nominal);
     let good: Vec<&BaselineWindow> = baseline.good.iter().map(|&i| &windows[i]).collect();
     let calibration = commission::calibrate(&setup, &targets(&good), cs, progress).map_err(refused)?;
     let overrides = calibration.overrides();
@@ -202,25 +209,25 @@ fn free_set(s: &Settings, ai: usize, si: usize) -> Vec<commission::FreeParameter
         .into_iter()
         .find(|(_, b)| b.node == node)
         .map_or(1, |(n, _)| n);
+    let tree = tree_of(&a.machine.file);
     a.commissioning_spec
-        .free_or_default(bearing, &|k| nominal_of(&a.machine.file, k))
+        .free_or_default(bearing, &|k| nominal_in(&tree, k).ok())
 }
 
-/// Every free key is a numeric machine-file key or a sensor gain.
-fn check_keys(file: &MachineFile, free: &[commission::FreeParameter]) -> Result<(), Refusal> {
-    for p in free {
-        if nominal_of(file, &p.key).is_none() {
-            let why = toml::Value::try_from(file)
-                .ok()
-                .and_then(|t| rotortwin_model::calibrate::check::lookup(&t, &p.key).err())
-                .unwrap_or_else(|| "not a number".into());
-            return Err(Refusal::Model(format!(
-                "[asset.commissioning] free: `{}` is not a numeric machine-file key or a sensor gain ({why})",
-                p.key
-            )));
-        }
-    }
-    Ok(())
+/// Each free parameter's value in the machine file; a refusal naming a key
+/// that is not a numeric machine-file key or a sensor gain.
+fn nominals(file: &MachineFile, free: &[commission::FreeParameter]) -> Result<Vec<f64>, Refusal> {
+    let tree = tree_of(file);
+    free.iter()
+        .map(|p| {
+            nominal_in(&tree, &p.key).map_err(|why| {
+                Refusal::Model(format!(
+                    "[asset.commissioning] free: `{}` is not a numeric machine-file key or a sensor gain ({why})",
+                    p.key
+                ))
+            })
+        })
+        .collect()
 }
 
 /// The calibration's model runs: the map's, at the stated state.
@@ -231,6 +238,7 @@ fn setup<'a>(
     spec: &MapSpec,
     state: Params,
     free: &'a [commission::FreeParameter],
+    nominal: Vec<f64>,
 ) -> Setup<'a> {
     let a = &s.assets[ai];
     let sensor = &a.sensors[si];
@@ -248,10 +256,7 @@ fn setup<'a>(
             oversample: spec.oversample,
             fast_integrator: true,
         },
-        nominal: free
-            .iter()
-            .map(|p| nominal_of(&a.machine.file, &p.key).unwrap_or(f64::NAN))
-            .collect(),
+        nominal,
         free,
     }
 }
