@@ -13,7 +13,7 @@
 
 mod common;
 
-use common::sessions::{generate, root, scenario};
+use common::sessions::{config_text, crossing, generate, root, scenario};
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::commission::commission;
 use rotortwin::daemon::config::{self, Commissioning};
@@ -27,17 +27,7 @@ use rotortwin::synth::{Scenario, Truth};
 use std::path::Path;
 
 fn settings() -> Settings {
-    let text = std::fs::read_to_string(root().join("configs/rotortwin.toml")).unwrap();
-    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
-    let text = text.replacen(
-        "[daemon]",
-        &format!(
-            "[daemon]\nstate_dir = \"{}\"\ncache_dir = \"{}\"",
-            tmp.join("foreign-state").display(),
-            tmp.join("twin-cache").display()
-        ),
-        1,
-    );
+    let text = config_text(&Path::new(env!("CARGO_TARGET_TMPDIR")).join("foreign-state"));
     config::from_text(&text, &root().join("configs/rotortwin.toml")).unwrap()
 }
 
@@ -158,11 +148,7 @@ fn machine_alarms(o: &Outcome) -> Vec<(String, String)> {
 /// window raised the alarm (an alarm's time is its window's end, 4096
 /// samples at 2560 Hz after the capture's start).
 fn latency(truth: &[Truth], f: impl Fn(&Truth) -> f64, limit: f64, raised_ns: i64, interval_s: f64) -> f64 {
-    let cross = truth
-        .iter()
-        .find(|t| f(t) >= limit)
-        .expect("the truth crosses")
-        .t_ns;
+    let cross = crossing(truth, f, limit).expect("the truth crosses");
     let window_ns = (4096.0 / 2560.0 * 1e9) as i64;
     (raised_ns - window_ns - cross) as f64 / (interval_s * 1e9)
 }
@@ -319,24 +305,11 @@ fn an_uncommissioned_twin_on_a_healthy_foreign_plant_should_raise_no_drift_alarm
 /// A copy of the bundled config in `dir` whose state is there, machine file
 /// `machine`, and maps in the tests' shared cache.
 fn config_in(dir: &Path, machine: &Path) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(root().join("configs/rotortwin.toml")).unwrap();
-    let text = text
-        .replacen(
-            "[daemon]",
-            &format!(
-                "[daemon]\nstate_dir = \"{}\"\ncache_dir = \"{}\"",
-                dir.join("state").display(),
-                Path::new(env!("CARGO_TARGET_TMPDIR"))
-                    .join("twin-cache")
-                    .display()
-            ),
-            1,
-        )
-        .replacen(
-            "machine = \"szlh420.toml\"",
-            &format!("machine = \"{}\"", machine.display()),
-            1,
-        );
+    let text = config_text(&dir.join("state")).replacen(
+        "machine = \"szlh420.toml\"",
+        &format!("machine = \"{}\"", machine.display()),
+        1,
+    );
     let path = dir.join("rotortwin.toml");
     std::fs::write(&path, text).unwrap();
     path

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::sessions::{generate, scenario};
+use common::sessions::{config_text, crossing, generate, scenario};
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
 use rotortwin::daemon::{config, Action, Core, Settings};
@@ -20,19 +20,7 @@ use std::sync::{Arc, OnceLock};
 use common::sessions::root;
 
 fn settings() -> Settings {
-    let text = std::fs::read_to_string(root().join("configs/rotortwin.toml")).unwrap();
-    let state = Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-state");
-    let text = text.replacen(
-        "[daemon]",
-        &format!(
-            "[daemon]\nstate_dir = \"{}\"\ncache_dir = \"{}\"",
-            state.display(),
-            Path::new(env!("CARGO_TARGET_TMPDIR"))
-                .join("twin-cache")
-                .display()
-        ),
-        1,
-    );
+    let text = config_text(&Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-state"));
     config::from_text(&text, &root().join("configs/rotortwin.toml")).unwrap()
 }
 
@@ -146,11 +134,6 @@ fn replay_as(path: &Path, commissioned: bool) -> Outcome {
 /// (`uncommissioned_alarm_sigmas`): 12 captures (the bundled wear session's
 /// clearance alert comes 11.2 captures after the truth crossed 40 um).
 const MAX_LATENCY_CAPTURES: [f64; 2] = [12.0, 8.0];
-
-/// The first capture time at which the truth crosses `limit` (by `f`).
-fn crossing(truth: &[Truth], f: impl Fn(&Truth) -> f64, limit: f64) -> Option<i64> {
-    truth.iter().find(|t| f(t) >= limit).map(|t| t.t_ns)
-}
 
 fn check(o: &Outcome, name: &str) {
     let sc = o.scenario.as_ref().unwrap();

@@ -3,12 +3,34 @@
 //! scenario in the session metadata, as the bundled sessions are.
 
 use rotortwin::ingest::{ChannelKind, Recorder, RecorderOptions, SessionHeader};
-use rotortwin::synth::{self, Scenario};
+use rotortwin::synth::{self, Scenario, Truth};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The bundled config's text with its state in `state_dir` and the twin's
+/// maps in the tests' shared cache (each map is computed once per build).
+pub fn config_text(state_dir: &Path) -> String {
+    let text = std::fs::read_to_string(root().join("configs/rotortwin.toml")).unwrap();
+    text.replacen(
+        "[daemon]",
+        &format!(
+            "[daemon]\nstate_dir = \"{}\"\ncache_dir = \"{}\"",
+            state_dir.display(),
+            Path::new(env!("CARGO_TARGET_TMPDIR"))
+                .join("twin-cache")
+                .display()
+        ),
+        1,
+    )
+}
+
+/// The first capture time at which the truth crosses `limit` (by `f`).
+pub fn crossing(truth: &[Truth], f: impl Fn(&Truth) -> f64, limit: f64) -> Option<i64> {
+    truth.iter().find(|t| f(t) >= limit).map(|t| t.t_ns)
 }
 
 /// A bundled scenario of `replay/scenarios/`, edited.
