@@ -95,11 +95,11 @@ pub type Residuals = (f64, [Option<f64>; N]);
 /// The polynomial degree in speed a set of windows supports: 0 over less
 /// than 1 % of speed, 1 under 3 %, else 2; and never more than a quarter
 /// of the windows allow (4 windows per coefficient).
-fn degree(speeds: &[f64], reference: f64) -> usize {
-    let (lo, hi) = speeds
+fn degree(ds: &[f64]) -> usize {
+    let (lo, hi) = ds
         .iter()
         .fold((f64::MAX, f64::MIN), |(a, b), &s| (a.min(s), b.max(s)));
-    let span = (hi - lo) / reference;
+    let span = hi - lo;
     let by_span = if span < 0.01 {
         0
     } else if span < 0.03 {
@@ -107,7 +107,7 @@ fn degree(speeds: &[f64], reference: f64) -> usize {
     } else {
         2
     };
-    by_span.min((speeds.len() / 4).saturating_sub(1))
+    by_span.min((ds.len() / 4).saturating_sub(1))
 }
 
 /// Least squares of `y` on `1, ds, ds^2` (the first `deg + 1`): the
@@ -161,8 +161,7 @@ pub fn correction_from(windows: &[Residuals], state: Params, iso_alert_mm_s: f64
         if y.len() < 2 || 2 * y.len() < windows.len() {
             continue;
         }
-        let sp: Vec<f64> = ds.iter().map(|d| (d + 1.0) * speed_ref).collect();
-        let Some((coef, spread)) = polyfit(&ds, &y, degree(&sp, speed_ref)) else {
+        let Some((coef, spread)) = polyfit(&ds, &y, degree(&ds)) else {
             continue;
         };
         c.offset[i] = coef[0];

@@ -20,7 +20,7 @@
 //!   Jacobian over the targets' rows, identifiability, standard errors)
 //!   are the engine's too ([`rotortwin_model::calibrate::stats`]).
 
-use super::baseline::BaselineWindow;
+use super::baseline::{mean_sd, BaselineWindow};
 use super::spec::{gain_axis, of_axis, CommissioningSpec, FreeParameter};
 use super::Refusal;
 use crate::twin::features::{features, N, NAMES};
@@ -118,10 +118,8 @@ pub fn targets(windows: &[&BaselineWindow]) -> Vec<Target> {
                 if (v.len() as f64) < TARGET_DETECTED * chunk.len() as f64 || v.len() < 2 {
                     continue;
                 }
-                let n = v.len() as f64;
-                let m = v.iter().sum::<f64>() / n;
-                let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
-                *f = Some((m, (sd / n.sqrt()).hypot(FIT_FLOOR)));
+                let (m, sd) = mean_sd(&v);
+                *f = Some((m, (sd / (v.len() as f64).sqrt()).hypot(FIT_FLOOR)));
             }
             Target {
                 speed_rpm: speed,
