@@ -181,14 +181,6 @@ pub fn roughness(spec: &MapSpec, points: &[Features]) -> Vec<[f64; N]> {
     let idx = |a: usize, b: usize, c: usize| a * nc * ne + b * ne + c;
     let lv = |i: usize, k: usize| points[i].values[k].max(1e-12).ln();
     // Squared leave-one-out residual at each node, summed over the two axes.
-    let loo = |g: &[f64], at: usize, f: &dyn Fn(usize) -> f64| -> f64 {
-        if at == 0 || at + 1 >= g.len() {
-            return 0.0;
-        }
-        let (x0, x1, x2) = (g[at - 1], g[at], g[at + 1]);
-        let interp = (f(at - 1) * (x2 - x1) + f(at + 1) * (x1 - x0)) / (x2 - x0);
-        (f(at) - interp).powi(2)
-    };
     let mut r2 = vec![[0.0; N]; points.len()];
     for a in 0..ns {
         for b in 0..nc {
@@ -222,6 +214,45 @@ pub fn roughness(spec: &MapSpec, points: &[Features]) -> Vec<[f64; N]> {
         }
     }
     out
+}
+
+/// Bracketing indices and weight of `v` on an ascending grid (clamped).
+pub(crate) fn bracket(g: &[f64], v: f64) -> (usize, usize, f64) {
+    if g.len() == 1 || v <= g[0] {
+        return (0, 0, 0.0);
+    }
+    let last = g.len() - 1;
+    if v >= g[last] {
+        return (last, last, 0.0);
+    }
+    let i = g.partition_point(|x| *x <= v).saturating_sub(1).min(last - 1);
+    (i, i + 1, (v - g[i]) / (g[i + 1] - g[i]))
+}
+
+/// The squared leave-one-out residual of node `at` of grid `g` (values
+/// `f(i)`, log) against its neighbours' linear interpolation (0 at an end).
+pub(crate) fn loo(g: &[f64], at: usize, f: &dyn Fn(usize) -> f64) -> f64 {
+    if at == 0 || at + 1 >= g.len() {
+        return 0.0;
+    }
+    let (x0, x1, x2) = (g[at - 1], g[at], g[at + 1]);
+    let interp = (f(at - 1) * (x2 - x1) + f(at + 1) * (x1 - x0)) / (x2 - x0);
+    (f(at) - interp).powi(2)
+}
+
+/// The features of a run of two consecutive windows (`n` samples each):
+/// the mean of their logs, and their difference as the model's own
+/// window-to-window spread.
+pub(crate) fn two_windows(x: &[f64], y: &[f64], n: usize, fs_hz: f64, lines: Lines) -> Features {
+    let a = features(&x[..n], &y[..n], fs_hz, lines);
+    let b = features(&x[n..2 * n], &y[n..2 * n], fs_hz, lines);
+    let mut m = a;
+    for k in 0..N {
+        let (la, lb) = (a.values[k].max(1e-12).ln(), b.values[k].max(1e-12).ln());
+        m.values[k] = ((la + lb) / 2.0).exp();
+        m.spread[k] = (la - lb).abs() / std::f64::consts::SQRT_2;
+    }
+    m
 }
 
 /// The cache key of a map.
@@ -267,16 +298,7 @@ impl SensitivityMap {
                 let (x, y) = sensor_accel(f, p, speed, probe, &run)?;
                 progress();
                 let lines = lines_at(f, spec.node, speed);
-                let n = spec.samples;
-                let a = features(&x[..n], &y[..n], spec.fs_hz, lines);
-                let b = features(&x[n..2 * n], &y[n..2 * n], spec.fs_hz, lines);
-                let mut m = a;
-                for k in 0..N {
-                    let (la, lb) = (a.values[k].max(1e-12).ln(), b.values[k].max(1e-12).ln());
-                    m.values[k] = ((la + lb) / 2.0).exp();
-                    m.spread[k] = (la - lb).abs() / std::f64::consts::SQRT_2;
-                }
-                Ok(m)
+                Ok(two_windows(&x, &y, spec.samples, spec.fs_hz, lines))
             })
             .collect::<Result<Vec<_>, SolveError>>()?;
         Ok(SensitivityMap::assemble(key(machine_sha256, &spec), spec, points))
@@ -290,20 +312,6 @@ impl SensitivityMap {
             spec,
             points,
         }
-    }
-
-    /// Bracketing index and weight of `v` on an ascending grid (clamped).
-    fn bracket(g: &[f64], v: f64) -> (usize, usize, f64) {
-        if g.len() == 1 || v <= g[0] {
-            return (0, 0, 0.0);
-        }
-        let last = g.len() - 1;
-        if v >= g[last] {
-            return (last, last, 0.0);
-        }
-        let i = g.partition_point(|x| *x <= v).saturating_sub(1).min(last - 1);
-        let w = (v - g[i]) / (g[i + 1] - g[i]);
-        (i, i + 1, w)
     }
 
     /// The grid's parameter range: ((c_min, c_max) [m], (e_min, e_max) [m]).
@@ -321,13 +329,13 @@ impl SensitivityMap {
     /// weight > 0), one at a node.
     fn corners(&self, speed_rpm: f64, p: Params) -> ([(usize, f64); 8], usize) {
         let s = &self.spec;
-        let (s0, s1, ws) = Self::bracket(&s.speed_rpm, speed_rpm);
+        let (s0, s1, ws) = bracket(&s.speed_rpm, speed_rpm);
         // The grid stays in the spec's um and the parameter is converted to
         // it, not the reverse: the fit's nodes fall on the map's, and
         // whether a neighbour gets a (tiny) weight, and with it its
         // roughness in `predict`, depends on the conversion's last bit.
-        let (c0, c1, wc) = Self::bracket(&s.clearance_um, p.clearance_m * 1e6);
-        let (e0, e1, we) = Self::bracket(&s.eccentricity_m, p.eccentricity_m);
+        let (c0, c1, wc) = bracket(&s.clearance_um, p.clearance_m * 1e6);
+        let (e0, e1, we) = bracket(&s.eccentricity_m, p.eccentricity_m);
         let (nc, ne) = (s.clearance_um.len(), s.eccentricity_m.len());
         let mut out = [(0, 0.0); 8];
         let mut n = 0;

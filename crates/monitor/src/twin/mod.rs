@@ -42,6 +42,7 @@ pub mod sensitivity;
 pub mod sensor;
 pub mod settings;
 pub mod snapshot;
+pub mod split;
 mod validate;
 pub mod vocabulary;
 

@@ -148,6 +148,21 @@ pub fn sensor_accel_of(
     probe: Probe,
     spec: &RunSpec,
 ) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
+    let mut all = sensor_accels_of(f, speed_rpm, &[probe], spec)?;
+    all.pop().ok_or_else(|| SolveError::Numerical {
+        what: "twin probe",
+        detail: "the time response recorded no probe".into(),
+    })
+}
+
+/// [`sensor_accel_of`] of several sensors from one run, in the order of
+/// `probes`.
+pub fn sensor_accels_of(
+    f: &MachineFile,
+    speed_rpm: f64,
+    probes: &[Probe],
+    spec: &RunSpec,
+) -> Result<Vec<Accelerations>, SolveError> {
     let k = spec.oversample.max(1);
     let dt = spec.dt_s();
     let filter_pad = 64;
@@ -157,14 +172,14 @@ pub fn sensor_accel_of(
     // sample before it ends, on the decimation's grid (a multiple of k), so
     // the kept window and the filter's reach before it are the same samples.
     let from = (settle / k).saturating_sub(1) * k;
-    let run = raw_accel_of(f, (speed_rpm, None), probe, spec, (from, steps), None)?;
+    let (runs, _) = raw_accels_of(f, (speed_rpm, None), probes, spec, (from, steps), None)?;
     let h = anti_alias(k);
     let take = |a: &[f64]| -> Vec<f64> {
         let total = a.len().div_ceil(k);
         let start = total.saturating_sub(spec.samples + filter_pad / 2);
         decimate_range(a, &h, k, start, spec.samples)
     };
-    Ok((take(&run.ax), take(&run.ay)))
+    Ok(runs.iter().map(|(ax, ay)| (take(ax), take(ay))).collect())
 }
 
 impl RunSpec {
@@ -222,27 +237,63 @@ pub fn raw_accel(
 /// [`raw_accel`] of a machine file as it is.
 pub fn raw_accel_of(
     f: &MachineFile,
-    (speed_rpm, gyro_rpm): (f64, Option<f64>),
+    speed: (f64, Option<f64>),
     probe: Probe,
+    spec: &RunSpec,
+    steps: (usize, usize),
+    from: Option<&EndState>,
+) -> Result<RawRun, SolveError> {
+    let (mut runs, end) = raw_accels_of(f, speed, &[probe], spec, steps, from)?;
+    let (ax, ay) = runs.pop().ok_or_else(|| SolveError::Numerical {
+        what: "twin probe",
+        detail: "the time response recorded no probe".into(),
+    })?;
+    Ok(RawRun { ax, ay, end })
+}
+
+/// One model run recording several sensors: each probe's accelerations
+/// (x, y) at the model's rate, in the order of `probes`, and where the run
+/// ended. Two housing sensors see the same run, as on the machine.
+pub fn raw_accels_of(
+    f: &MachineFile,
+    (speed_rpm, gyro_rpm): (f64, Option<f64>),
+    probes: &[Probe],
     spec: &RunSpec,
     (record_from, steps): (usize, usize),
     from: Option<&EndState>,
-) -> Result<RawRun, SolveError> {
+) -> Result<(Vec<Accelerations>, Option<EndState>), SolveError> {
     let rotor = Rotor::from_machine(f);
     let dt = spec.dt_s();
-    let pedestal = if probe.pedestal && f.bearings.support == SupportModel::HertzPedestal {
-        rotor.bearings.iter().position(|b| b.node.paper() == probe.node)
-    } else {
-        None
-    };
-    let node = NodeIndex::from_paper(probe.node).ok_or_else(|| SolveError::Numerical {
-        what: "twin probe",
-        detail: format!("node {} does not exist", probe.node),
-    })?;
+    // Each probe is recorded at its bearing's pedestal when it sits on one,
+    // else at its shaft node; the solver lists node probes first, then
+    // pedestals, so `slot` maps each probe to its recording.
+    let (mut nodes, mut pedestals, mut slot) = (Vec::new(), Vec::new(), Vec::new());
+    for probe in probes {
+        let pedestal = if probe.pedestal && f.bearings.support == SupportModel::HertzPedestal {
+            rotor.bearings.iter().position(|b| b.node.paper() == probe.node)
+        } else {
+            None
+        };
+        match pedestal {
+            Some(b) => {
+                slot.push((true, pedestals.len()));
+                pedestals.push(b);
+            }
+            None => {
+                let node = NodeIndex::from_paper(probe.node).ok_or_else(|| SolveError::Numerical {
+                    what: "twin probe",
+                    detail: format!("node {} does not exist", probe.node),
+                })?;
+                slot.push((false, nodes.len()));
+                nodes.push(node);
+            }
+        }
+    }
+    let first_pedestal = nodes.len();
     let o = TimeOptions {
         gyroscopic_speed_rpm: gyro_rpm,
-        probes: if pedestal.is_some() { vec![] } else { vec![node] },
-        pedestals: pedestal.into_iter().collect(),
+        probes: nodes,
+        pedestals,
         integrator: if spec.fast_integrator {
             rotortwin_model::solve::Integrator::default()
         } else {
@@ -255,20 +306,69 @@ pub fn raw_accel_of(
         ..TimeOptions::new(speed_rpm, steps as f64 * dt, dt)
     };
     let (r, end) = rotor.run_time_response_from(&o, from)?;
-    let s = r.probes.into_iter().next().ok_or_else(|| SolveError::Numerical {
-        what: "twin probe",
-        detail: "the time response recorded no probe".into(),
-    })?;
-    Ok(RawRun {
-        ax: s.ax_m_per_s2,
-        ay: s.ay_m_per_s2,
-        end,
-    })
+    let mut recorded: Vec<Option<Accelerations>> = r
+        .probes
+        .into_iter()
+        .map(|s| Some((s.ax_m_per_s2, s.ay_m_per_s2)))
+        .collect();
+    let runs = slot
+        .into_iter()
+        .map(|(pedestal, i)| {
+            let at = if pedestal { first_pedestal + i } else { i };
+            recorded
+                .get_mut(at)
+                .and_then(Option::take)
+                .ok_or_else(|| SolveError::Numerical {
+                    what: "twin probe",
+                    detail: "the time response recorded fewer probes than asked".into(),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((runs, end))
 }
+
+/// A sensor's accelerations (x, y) [m/s^2].
+pub type Accelerations = (Vec<f64>, Vec<f64>);
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One run recording several probes gives each probe exactly what a run
+    /// of its own gives (the same integration; only the recording differs),
+    /// in the order asked: pedestals and a shaft node mixed, so that the
+    /// solver's order (nodes first, then pedestals) is mapped back.
+    #[test]
+    fn a_run_of_several_probes_should_give_each_what_its_own_run_gives() {
+        let f = rotortwin_model::machine::bundled(&[]).unwrap();
+        let spec = RunSpec {
+            fs_hz: 2560.0,
+            samples: 256,
+            settle_s: 0.05,
+            oversample: 4,
+            fast_integrator: true,
+        };
+        let probes = [
+            Probe {
+                node: 9,
+                pedestal: true,
+            },
+            Probe {
+                node: 5,
+                pedestal: false,
+            },
+            Probe {
+                node: 2,
+                pedestal: true,
+            },
+        ];
+        let all = sensor_accels_of(&f, 300.0, &probes, &spec).unwrap();
+        for (p, got) in probes.iter().zip(&all) {
+            let alone = sensor_accel_of(&f, 300.0, *p, &spec).unwrap();
+            assert_eq!(&alone, got, "{p:?}");
+        }
+        assert_ne!(all[0], all[2]);
+    }
 
     /// The decimation is the convolution `y_o = sum_j h_j x[o k + d - j]`
     /// (zero outside the record) kept every k-th sample: checked against

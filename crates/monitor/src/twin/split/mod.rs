@@ -1,0 +1,396 @@
+//! Clearance per bearing, from a housing sensor at each bearing.
+//!
+//! One sensor cannot tell the bearings apart: its fit takes one clearance
+//! for both. But they act differently on the machine. On the SZLH420's
+//! model (300 r/min, e = 0.100 m, `split::tests`), bearing 1's clearance
+//! from 10 to 70 um lowers the x mesh line by 46 % at node 2 and by 48 % at
+//! node 9, while bearing 2's to 70 um raises it by 53 % at both; the
+//! varying-compliance line of each bearing rises out of the noise at its
+//! own sensor only. With both sensors (16 features) the two clearances and
+//! the eccentricity are fitted together through a map over all three
+//! ([`map::SplitMap`]).
+//!
+//! The state machine: each sensor's windows come in as they complete, in
+//! any order. A pair (both sensors' windows within one window length of
+//! each other) is fitted together; a window whose partner does not come
+//! before that sensor's next one is fitted alone. Each bearing has its own
+//! clearance filter (the one-sensor twin's [`ClearanceGrid`], wear rate and
+//! all), fed with its marginal likelihood given the other's belief; the
+//! eccentricity has a Kalman filter as in the one-sensor [`Tracker`].
+//!
+//! Each sensor has its own reference ([`Reference`]): commissioned (its
+//! correction from the commissioning's baseline) or learnt from its first
+//! sound windows, as the one-sensor twin's.
+//!
+//! [`Tracker`]: crate::twin::estimator::Tracker
+
+pub mod fit;
+pub mod map;
+
+use super::commissioned::Correction;
+use super::estimator::{ClearanceGrid, FitConfig};
+use super::features::{self, Features, Lines};
+use super::model::Params;
+use super::reference::{self, Reference};
+use super::settings::TwinSettings;
+use fit::{fit, Beliefs, SplitFit};
+use map::{SplitMap, SplitParams};
+use rotortwin_model::analysis::Spectrum;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// The filters' prior standard deviations (each clearance, eccentricity) [m].
+const PRIOR_SIGMA_M: [f64; 2] = [30e-6, 1e-3];
+/// The clearance filters' grid, as the one-sensor twin's.
+const GRID_DC_M: f64 = 0.5e-6;
+const GRID_RATE: (f64, f64, f64) = (-1e-6, 6e-6, 0.25e-6);
+
+/// One sensor's window as the split keeps it until its partner comes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pending {
+    pub t0_ns: i64,
+    pub speed_rpm: f64,
+    pub features: Features,
+}
+
+/// The per-bearing estimate as users read it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BearingClearance {
+    /// The machine file's bearing number.
+    pub bearing: usize,
+    pub clearance_um: super::asset::Estimate,
+}
+
+/// The two-bearing state: the references, the filters and the windows
+/// waiting for their partners.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SplitState {
+    pub references: [Reference; 2],
+    pub grids: [ClearanceGrid; 2],
+    /// Eccentricity [m] and its variance.
+    pub e: f64,
+    pub pe: f64,
+    /// Window pairs (or lone windows) fitted.
+    pub fitted: u64,
+}
+
+/// What a split is set up with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SplitSetup {
+    /// The machine file's numbers of the two bearings.
+    pub numbers: [usize; 2],
+    /// The nominal state (the references are learnt at it).
+    pub nominal: SplitParams,
+    /// Each sensor's lines at the map's nominal speed.
+    pub lines: [Lines; 2],
+    /// The length of a window [s]: a pair's two windows start within it of
+    /// each other.
+    pub window_s: f64,
+    /// The asset's velocity alert (the learnt references record it).
+    pub iso_alert_mm_s: f64,
+}
+
+pub struct BearingSplit {
+    map: Arc<SplitMap>,
+    nominal: SplitParams,
+    /// The machine file's numbers of the two bearings.
+    numbers: [usize; 2],
+    /// Each sensor's lines at the map's nominal speed.
+    lines: [Lines; 2],
+    cfg: TwinSettings,
+    /// How long a window waits for its partner (one window) [ns].
+    pair_ns: i64,
+    /// The ISO alert the learnt references record (the asset's).
+    iso_alert_mm_s: f64,
+    pending: [Option<Pending>; 2],
+    pub state: SplitState,
+}
+
+impl BearingSplit {
+    pub fn new(map: Arc<SplitMap>, setup: SplitSetup, cfg: TwinSettings) -> Self {
+        let needed = cfg.uncommissioned_learning_windows.max(1) as usize;
+        let learning = || Reference::Learning {
+            residuals: Vec::new(),
+            needed,
+        };
+        let nominal = setup.nominal;
+        let state = SplitState {
+            references: [learning(), learning()],
+            grids: Self::grids(&map, nominal),
+            e: nominal.eccentricity_m,
+            pe: PRIOR_SIGMA_M[1].powi(2),
+            fitted: 0,
+        };
+        BearingSplit {
+            map,
+            nominal,
+            numbers: setup.numbers,
+            lines: setup.lines,
+            cfg,
+            pair_ns: (setup.window_s * 1e9) as i64,
+            iso_alert_mm_s: setup.iso_alert_mm_s,
+            pending: [None, None],
+            state,
+        }
+    }
+
+    /// The features of sensor `s`'s window from its spectra (x, y) at a
+    /// speed (its lines scale with the speed from the map's nominal).
+    pub fn features(&self, s: usize, spectra: [&Spectrum; 2], speed_rpm: f64) -> Features {
+        let l = self.lines[s.min(1)];
+        let r = speed_rpm / self.map.spec.nominal_rpm();
+        features::from_spectra(
+            spectra,
+            Lines {
+                mesh_hz: l.mesh_hz * r,
+                vc_hz: l.vc_hz * r,
+            },
+        )
+    }
+
+    fn grids(map: &SplitMap, start: SplitParams) -> [ClearanceGrid; 2] {
+        let c_max = map.range().0 .1;
+        [0, 1].map(|k| {
+            ClearanceGrid::new(
+                c_max,
+                GRID_DC_M,
+                GRID_RATE,
+                (start.clearance_m[k], PRIOR_SIGMA_M[0]),
+                PRIOR_SIGMA_M[0] / 10.0,
+            )
+        })
+    }
+
+    /// Commissioned: each sensor's correction from the baseline, the
+    /// filters started at the state at installation.
+    pub fn commissioned(mut self, corrections: [Correction; 2], state: SplitParams) -> Self {
+        self.nominal = state;
+        self.state = SplitState {
+            references: corrections.map(Reference::Commissioned),
+            grids: Self::grids(&self.map, state),
+            e: state.eccentricity_m,
+            pe: PRIOR_SIGMA_M[1].powi(2),
+            fitted: 0,
+        };
+        self
+    }
+
+    pub fn map(&self) -> &SplitMap {
+        &self.map
+    }
+
+    pub fn is_commissioned(&self) -> bool {
+        self.state.references.iter().all(Reference::is_commissioned)
+    }
+
+    /// A window has been fitted: the estimates mean something. (A sensor
+    /// that never sends leaves its reference learning; the other's windows
+    /// are fitted alone.)
+    pub fn is_ready(&self) -> bool {
+        self.state.fitted > 0
+    }
+
+    /// The nominal state the references are taken at.
+    pub fn nominal(&self) -> SplitParams {
+        self.nominal
+    }
+
+    /// A sound window of sensor `s` (0: bearing 1's). Fits the pair when it
+    /// completes one, or the sensor's previous window alone when that never
+    /// found its partner. True when the filters moved.
+    pub fn on_window(&mut self, s: usize, w: Pending) -> bool {
+        let s = s.min(1);
+        let o = 1 - s;
+        if self.learn(s, &w) {
+            return false;
+        }
+        let mut moved = false;
+        // This sensor's previous window never found its partner.
+        if let Some(old) = self.pending[s].take() {
+            moved |= self.step([(s, Some(old)), (o, None)]);
+        }
+        match self.pending[o].take() {
+            Some(p) if (p.t0_ns - w.t0_ns).abs() <= self.pair_ns => {
+                moved |= self.step([(s, Some(w)), (o, Some(p))]);
+            }
+            Some(stale) => {
+                moved |= self.step([(o, Some(stale)), (s, None)]);
+                self.pending[s] = Some(w);
+            }
+            None => self.pending[s] = Some(w),
+        }
+        moved
+    }
+
+    /// Uncommissioned and still learning this sensor's reference: adds the
+    /// window. True while learning (this window included).
+    fn learn(&mut self, s: usize, w: &Pending) -> bool {
+        let nominal = self.nominal;
+        let Reference::Learning { residuals, needed } = &mut self.state.references[s] else {
+            return false;
+        };
+        let p = self.map.predict(w.speed_rpm, nominal)[s];
+        residuals.push((w.speed_rpm, reference::residuals(&w.features, &p)));
+        if residuals.len() >= *needed {
+            let state = Params {
+                clearance_m: nominal.clearance_m[0].max(nominal.clearance_m[1]),
+                eccentricity_m: nominal.eccentricity_m,
+            };
+            let c = reference::correction_from(residuals, state, self.iso_alert_mm_s, "provisional".into());
+            self.state.references[s] = Reference::Provisional(c);
+        }
+        true
+    }
+
+    /// The fit's errors and corrections of sensor `s` at a speed.
+    fn fit_config(&self, s: usize, speed_rpm: f64) -> FitConfig {
+        let per_pct = match self.state.references[s].is_commissioned() {
+            true => self.cfg.speed_floor_per_pct,
+            false => self.cfg.uncommissioned_speed_floor_per_pct,
+        };
+        match self.state.references[s].correction() {
+            Some(c) => FitConfig {
+                floor: c.floor_at(speed_rpm, self.cfg.model_floor, per_pct),
+                offset: c.offset_at(speed_rpm),
+            },
+            None => FitConfig::uniform(self.cfg.model_floor),
+        }
+    }
+
+    /// The correction of sensor `s` (None while it learns).
+    pub fn correction(&self, s: usize) -> Option<&Correction> {
+        self.state.references[s.min(1)].correction()
+    }
+
+    /// Fits windows (sensor, window) and moves the filters. A window whose
+    /// sensor's reference is still learning is left out (false when that
+    /// leaves none).
+    fn step(&mut self, windows: [(usize, Option<Pending>); 2]) -> bool {
+        let mut m: [Option<Features>; 2] = [None, None];
+        let mut speed = None;
+        for (s, w) in windows {
+            if let Some(w) = w.filter(|_| self.state.references[s].correction().is_some()) {
+                m[s] = Some(w.features);
+                speed.get_or_insert(w.speed_rpm);
+            }
+        }
+        let Some(speed) = speed else { return false };
+        let cfg = [self.fit_config(0, speed), self.fit_config(1, speed)];
+        let q = [self.cfg.clearance_rate_change_m(), self.cfg.eccentricity_walk_m()];
+        for g in self.state.grids.iter_mut() {
+            g.predict(q[0]);
+        }
+        let beliefs = self.beliefs();
+        let slice = self.map.slice(speed);
+        let Some(f) = fit(
+            &slice,
+            [m[0].as_ref(), m[1].as_ref()],
+            [&cfg[0], &cfg[1]],
+            beliefs,
+        ) else {
+            return false;
+        };
+        tracing::trace!(chi2 = f.chi2, used = f.used, "two-bearing fit");
+        self.update(&f, q[1]);
+        true
+    }
+
+    fn beliefs(&self) -> Beliefs {
+        let c = [0, 1].map(|k| {
+            let (m, v, _) = self.state.grids[k].moments();
+            (m, v.sqrt().max(fit::FIT_DC_M))
+        });
+        let q = self.cfg.eccentricity_walk_m();
+        Beliefs {
+            clearance: c,
+            eccentricity: (self.state.e, (self.state.pe + q * q).sqrt()),
+        }
+    }
+
+    fn update(&mut self, f: &SplitFit, q_e: f64) {
+        for k in 0..2 {
+            self.state.grids[k].update(&f.clearance_loglik[k], f.c0_m, f.dc_m);
+        }
+        // Eccentricity: a random walk, a fit over 5 sigma down-weighted (as
+        // the one-sensor Tracker).
+        let pe = self.state.pe + q_e * q_e;
+        let (z, mut r) = f.eccentricity;
+        let y = z - self.state.e;
+        if y * y > 25.0 * (pe + r) {
+            r *= y * y / (25.0 * (pe + r));
+        }
+        let k = pe / (pe + r);
+        self.state.e += k * y;
+        self.state.pe = (1.0 - k) * pe;
+        self.state.fitted += 1;
+    }
+
+    /// The estimates: each bearing's clearance and the eccentricity.
+    pub fn params(&self) -> SplitParams {
+        SplitParams {
+            clearance_m: [0, 1].map(|k| self.state.grids[k].moments().0),
+            eccentricity_m: self.state.e,
+        }
+    }
+
+    /// Standard deviations: (each bearing's clearance, eccentricity) [m].
+    pub fn sigma(&self) -> ([f64; 2], f64) {
+        (
+            [0, 1].map(|k| self.state.grids[k].moments().1.sqrt()),
+            self.state.pe.max(0.0).sqrt(),
+        )
+    }
+
+    /// Each bearing's clearance as users read it.
+    pub fn bearings(&self) -> Vec<BearingClearance> {
+        let (p, (s, _)) = (self.params(), self.sigma());
+        (0..2)
+            .map(|k| BearingClearance {
+                bearing: self.numbers[k],
+                clearance_um: super::asset::Estimate {
+                    value: p.clearance_m[k] * 1e6,
+                    sigma: s[k] * 1e6,
+                },
+            })
+            .collect()
+    }
+
+    /// The bearing (0 or 1) whose clearance is the larger.
+    pub fn largest(&self) -> usize {
+        let p = self.params();
+        usize::from(p.clearance_m[1] > p.clearance_m[0])
+    }
+
+    /// Restores a saved state when it is usable: grids of this version and
+    /// references of the same kind (a commissioned split keeps its
+    /// commissioning's references).
+    pub fn restore(&mut self, s: SplitState) {
+        let fresh = &self.state;
+        let same_grid = |a: &ClearanceGrid, b: &ClearanceGrid| {
+            a.nc == b.nc
+                && a.nr == b.nr
+                && a.p.len() == b.p.len()
+                && a.p.iter().all(|v| v.is_finite() && *v >= 0.0)
+        };
+        let usable = s.grids.iter().zip(&fresh.grids).all(|(a, b)| same_grid(a, b))
+            && s.e.is_finite()
+            && s.pe.is_finite()
+            && s.references.iter().all(Reference::is_valid);
+        if !usable {
+            tracing::warn!(
+                "the saved two-bearing state is of another version or malformed; it starts afresh"
+            );
+            return;
+        }
+        let commissioned = self.is_commissioned();
+        let references = if commissioned {
+            self.state.references.clone()
+        } else {
+            s.references
+        };
+        self.state = SplitState { references, ..s };
+    }
+}
+
+#[cfg(test)]
+mod tests;
