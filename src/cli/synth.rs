@@ -125,18 +125,18 @@ fn session_header(m: &Machine, sc: &Scenario, text: String, truth: &[Truth]) -> 
     }
 }
 
-/// The recorder's channel per topic: the accelerometer's format and the
-/// speed topic, if any.
+/// The recorder's channel per topic: every accelerometer's (in the
+/// scenario's format) and the speed topic, if any.
 fn channel_kinds(sc: &Scenario) -> HashMap<String, ChannelKind> {
     let mut kinds = HashMap::new();
-    kinds.insert(
-        sc.sensor.topic.clone(),
-        if sc.sensor.format == "sparkplug-b" {
-            ChannelKind::SparkplugB
-        } else {
-            ChannelKind::AccelJsonV1
-        },
-    );
+    let accel = if sc.sensor.format == "sparkplug-b" {
+        ChannelKind::SparkplugB
+    } else {
+        ChannelKind::AccelJsonV1
+    };
+    for (_, topic, _) in sc.sensors() {
+        kinds.insert(topic.to_string(), accel);
+    }
     if let Some(t) = &sc.sensor.speed_topic {
         kinds.insert(t.clone(), ChannelKind::SpeedJsonV1);
     }

@@ -17,12 +17,11 @@
 //! data's plant differ from the twin's: machine-file overrides, sensor
 //! gains and a mounting resonance, for the data only.
 
-use crate::twin::model::{sensor_accel_of, with_params, Params, Probe, RunSpec};
+use crate::twin::model::{sensor_accels_of, with_params, Accelerations, Params, Probe, RunSpec};
+use blocks::{capture_blocks, BlockOut};
 pub use drift::{Course, DriftSpec};
 pub use plant::{PlantSpec, Resonance};
 use rayon::prelude::*;
-use rotortwin_codec::sparkplug::encode_block;
-use rotortwin_codec::AccelBlock;
 use rotortwin_model::machine::MachineFile;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -36,6 +35,10 @@ pub struct Scenario {
     pub seed: u64,
     pub session: SessionSpec,
     pub sensor: SensorSpec,
+    /// More housing sensors on the same run (`[[other_sensor]]`): each
+    /// with its own node, noise and block numbering, in the first's format.
+    #[serde(default)]
+    pub other_sensor: Vec<OtherSensor>,
     #[serde(default)]
     pub speed: SpeedSpec,
     #[serde(default)]
@@ -83,6 +86,29 @@ pub struct SensorSpec {
     #[serde(default = "default_fmt")]
     pub format: String,
     pub speed_topic: Option<String>,
+}
+
+/// A further sensor of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OtherSensor {
+    pub id: String,
+    pub topic: String,
+    pub node: usize,
+}
+
+impl Scenario {
+    /// Every sensor as (id, topic, node): `[sensor]` first.
+    pub fn sensors(&self) -> Vec<(&str, &str, usize)> {
+        let s = &self.sensor;
+        std::iter::once((s.id.as_str(), s.topic.as_str(), s.node))
+            .chain(
+                self.other_sensor
+                    .iter()
+                    .map(|o| (o.id.as_str(), o.topic.as_str(), o.node)),
+            )
+            .collect()
+    }
 }
 
 fn default_fmt() -> String {
@@ -303,30 +329,21 @@ pub fn parse(text: &str) -> Result<Scenario, ScenarioError> {
     if !["json-v1", "sparkplug-b"].contains(&s.sensor.format.as_str()) {
         errs.push("sensor.format: use json-v1 or sparkplug-b".into());
     }
+    let all = s.sensors();
+    for (i, (id, topic, _)) in all.iter().enumerate().skip(1) {
+        if all[..i].iter().any(|(a, b, _)| a == id || b == topic) {
+            errs.push(format!(
+                "other_sensor[{}]: id {id:?} or topic {topic:?} is already used; give every sensor its own",
+                i - 1
+            ));
+        }
+    }
     errs.extend(s.plant.check(ss.fs_hz));
     if errs.is_empty() {
         Ok(s)
     } else {
         Err(ScenarioError::Invalid(errs))
     }
-}
-
-fn block_json(sensor: &str, seq: u64, t0_ns: i64, fs: f64, x: &[f64], y: &[f64]) -> Vec<u8> {
-    use std::fmt::Write;
-    let mut s = String::with_capacity(32 + 18 * x.len());
-    let _ = write!(
-        s,
-        r#"{{"sensor":"{sensor}","seq":{seq},"t0_ns":{t0_ns},"fs_hz":{fs},"unit":"m/s2","x":["#
-    );
-    for (i, v) in x.iter().enumerate() {
-        let _ = write!(s, "{}{:.5}", if i > 0 { "," } else { "" }, v);
-    }
-    s.push_str(r#"],"y":["#);
-    for (i, v) in y.iter().enumerate() {
-        let _ = write!(s, "{}{:.5}", if i > 0 { "," } else { "" }, v);
-    }
-    s.push_str("]}");
-    s.into_bytes()
 }
 
 /// Generates the session: (messages in arrival order, the truth per capture).
@@ -353,16 +370,10 @@ pub fn generate(
     }
     let truth = scripted_truth(sc, &bearings);
     let signals = simulate(machine, sc, &truth, progress)?;
+    let sensors = sc.sensors();
     let mut msgs = Vec::new();
-    let mut seq = 0u64;
-    for (k, ((x, y), t)) in signals.into_iter().zip(&truth).enumerate() {
-        // Each capture's own generator: noise, disturbance phases, losses.
-        let mut crng = Rng::new(sc.seed.wrapping_mul(1_000_003).wrapping_add(k as u64));
-        let (mut ax, mut ay) = measured(sc, &x, &y, &mut crng);
-        if t.fault {
-            let target = if sc.fault.axis == "x" { &mut ax } else { &mut ay };
-            apply_fault(&sc.fault.kind, target);
-        }
+    let mut seq = vec![0u64; sensors.len()];
+    for (k, (runs, t)) in signals.into_iter().zip(&truth).enumerate() {
         if let Some(st) = &sc.sensor.speed_topic {
             msgs.push(Message {
                 topic: st.clone(),
@@ -370,8 +381,27 @@ pub fn generate(
                 payload: format!(r#"{{"t_ns":{},"speed_rpm":{:.3}}}"#, t.t_ns, t.speed_rpm).into_bytes(),
             });
         }
-        capture_blocks(sc, t, [&ax, &ay], &mut seq, &mut crng, &mut msgs);
+        for (si, (x, y)) in runs.into_iter().enumerate() {
+            // Each capture's and sensor's own generator: noise, disturbance
+            // phases, losses (the first sensor's as with one sensor).
+            let stream = (k as u64).wrapping_add((si as u64) << 32);
+            let mut crng = Rng::new(sc.seed.wrapping_mul(1_000_003).wrapping_add(stream));
+            let (mut ax, mut ay) = measured(sc, &x, &y, &mut crng);
+            if t.fault && si == 0 {
+                let target = if sc.fault.axis == "x" { &mut ax } else { &mut ay };
+                apply_fault(&sc.fault.kind, target);
+            }
+            let (id, topic, _) = sensors[si];
+            let out = BlockOut {
+                id,
+                topic,
+                fault: t.fault && si == 0,
+            };
+            capture_blocks(sc, t, &out, [&ax, &ay], &mut seq[si], &mut crng, &mut msgs);
+        }
     }
+    // Arrival order across sensors.
+    msgs.sort_by_key(|m| m.log_time_ns);
     Ok((msgs, truth))
 }
 
@@ -416,16 +446,14 @@ fn scripted_truth(sc: &Scenario, bearings: &[String]) -> Vec<Truth> {
     truth
 }
 
-/// A capture's sensor accelerations, x and y [m/s^2].
-type Accelerations = (Vec<f64>, Vec<f64>);
-
-/// The model's sensor accelerations (x, y) of every capture, in parallel.
+/// The model's accelerations (x, y) of every sensor of every capture, in
+/// parallel (one run a capture).
 fn simulate(
     machine: &MachineFile,
     sc: &Scenario,
     truth: &[Truth],
     progress: &(dyn Fn() + Sync),
-) -> Result<Vec<Accelerations>, rotortwin_model::solve::SolveError> {
+) -> Result<Vec<Vec<Accelerations>>, rotortwin_model::solve::SolveError> {
     let ss = &sc.session;
     // The plant's machine (the twin's with `[plant].set`), and samples ahead
     // of each capture for its mounting resonance to settle.
@@ -449,15 +477,19 @@ fn simulate(
         oversample: 4,
         fast_integrator: false,
     };
-    let probe = Probe {
-        node: sc.sensor.node,
-        pedestal: true,
-    };
+    let probes: Vec<Probe> = sc
+        .sensors()
+        .iter()
+        .map(|&(_, _, node)| Probe { node, pedestal: true })
+        .collect();
     truth
         .par_iter()
         .map(|t| {
-            let r = sensor_accel_of(&capture_machine(machine, t), t.speed_rpm, probe, &run)
-                .map(|(x, y)| sc.plant.sense(ss.fs_hz, lead, &x, &y));
+            let r = sensor_accels_of(&capture_machine(machine, t), t.speed_rpm, &probes, &run).map(|runs| {
+                runs.iter()
+                    .map(|(x, y)| sc.plant.sense(ss.fs_hz, lead, x, y))
+                    .collect()
+            });
             progress();
             r
         })
@@ -526,48 +558,7 @@ fn apply_fault(kind: &str, target: &mut [f64]) {
     }
 }
 
-/// A capture's blocks as messages, each numbered (lost ones too) and
-/// arriving after its end; some lost on the radio link, all of a dropout.
-fn capture_blocks(
-    sc: &Scenario,
-    t: &Truth,
-    [ax, ay]: [&[f64]; 2],
-    seq: &mut u64,
-    crng: &mut Rng,
-    msgs: &mut Vec<Message>,
-) {
-    let ss = &sc.session;
-    let b = ss.block_samples;
-    for j in 0..ss.capture_samples / b {
-        let s = *seq;
-        *seq += 1;
-        if (t.fault && sc.fault.kind == "dropout") || crng.uniform() < sc.loss.packet_loss {
-            continue;
-        }
-        let t0 = t.t_ns + ((j * b) as f64 * 1e9 / ss.fs_hz).round() as i64;
-        let (xb, yb) = (&ax[j * b..(j + 1) * b], &ay[j * b..(j + 1) * b]);
-        let payload = if sc.sensor.format == "sparkplug-b" {
-            let blk = AccelBlock {
-                sensor: sc.sensor.id.clone(),
-                seq: s,
-                t0_ns: t0,
-                fs_hz: ss.fs_hz,
-                axes: [Some(xb.to_vec()), Some(yb.to_vec()), None],
-            };
-            encode_block(&blk, (t0 / 1_000_000) as u64, true)
-        } else {
-            block_json(&sc.sensor.id, s, t0, ss.fs_hz, xb, yb)
-        };
-        // Arrival: at the end of the block plus a radio/gateway delay.
-        let arrival = t0 + ((b as f64 / ss.fs_hz) * 1e9) as i64 + 20_000_000;
-        msgs.push(Message {
-            topic: sc.sensor.topic.clone(),
-            log_time_ns: arrival as u64,
-            payload,
-        });
-    }
-}
-
+mod blocks;
 mod drift;
 mod plant;
 #[cfg(test)]

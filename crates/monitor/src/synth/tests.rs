@@ -191,3 +191,43 @@ fn a_bearings_own_clearance_course_should_reach_its_bearing_only() {
     assert_eq!(capture_machine(&f, t).bearings.units["2"].clearance_um, 10.0);
     assert!(!serde_json::to_string(t).unwrap().contains("bearing_clearance_um"));
 }
+
+/// A second sensor (`[[other_sensor]]`) rides on the same model run: its
+/// blocks come on its own topic, numbered from 0 on their own, with its own
+/// noise; the first sensor's blocks are those it has alone (the same
+/// generator streams), and node 9's vibration is not node 2's.
+#[test]
+fn an_other_sensor_should_get_its_own_blocks_from_the_same_run() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../replay/scenarios/baseline.toml"
+    ))
+    .unwrap()
+    .replace("captures = 60", "captures = 2");
+    let one = parse(&text).unwrap();
+    let two = parse(&format!(
+        "{text}\n[[other_sensor]]\nid = \"A302-0018\"\ntopic = \"bs951/gw-01/A302-0018/accel\"\nnode = 9\n"
+    ))
+    .unwrap();
+    let f = rotortwin_model::machine::bundled(&[]).unwrap();
+    let (a, _) = generate(&f, &one, &|| {}).unwrap();
+    let (b, _) = generate(&f, &two, &|| {}).unwrap();
+    let on = |msgs: &[Message], topic: &str| -> Vec<serde_json::Value> {
+        msgs.iter()
+            .filter(|m| m.topic == topic)
+            .map(|m| serde_json::from_slice(&m.payload).unwrap())
+            .collect()
+    };
+    let (first_alone, first) = (on(&a, &one.sensor.topic), on(&b, &one.sensor.topic));
+    assert_eq!(first_alone, first, "the first sensor's data do not change");
+    let other = on(&b, "bs951/gw-01/A302-0018/accel");
+    assert!(!other.is_empty());
+    assert_eq!(other[0]["seq"], 0);
+    assert!(other.iter().all(|m| m["sensor"] == "A302-0018"));
+    assert_ne!(other[0]["x"], first[0]["x"]);
+    // Arrival order over both sensors.
+    assert!(b.windows(2).all(|w| w[0].log_time_ns <= w[1].log_time_ns));
+    let dup = format!("{text}\n[[other_sensor]]\nid = \"A302-0017\"\ntopic = \"x\"\nnode = 9\n");
+    let e = parse(&dup).unwrap_err().to_string();
+    assert!(e.contains("other_sensor[0]") && e.contains("already used"), "{e}");
+}
