@@ -18,6 +18,7 @@ use super::reference::Reference;
 use super::sensor::window_fault;
 use super::settings::TwinSettings;
 use super::snapshot::Snapshot;
+use super::split::BearingClearance;
 use super::vocabulary::{AlarmEvent, Kind, Severity};
 use crate::alarm::Alarm;
 use rotortwin_model::analysis::Spectrum;
@@ -32,14 +33,17 @@ pub struct Estimate {
 
 /// The drift estimates as users read them: clearance in um, eccentricity
 /// in m.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Estimates {
     pub clearance_um: Estimate,
     pub eccentricity_m: Estimate,
     /// What the clearance is of: one sensor's fit gives one value for both
-    /// bearings ("combined"; per-bearing clearance from a sensor at each
-    /// bearing is not built).
+    /// bearings ([`bearings::COMBINED`]); with a sensor at each bearing it
+    /// is the larger bearing's ([`bearings::LARGEST`]).
     pub clearance_of: &'static str,
+    /// Each bearing's clearance, with a sensor at each bearing (empty with
+    /// one sensor).
+    pub bearings: Vec<BearingClearance>,
 }
 
 /// What one window did.
@@ -79,6 +83,19 @@ pub struct PredictionReport {
     /// Why a live prediction fell back to the map.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fallback: Option<String>,
+}
+
+impl PredictionReport {
+    /// A prediction interpolated in a map.
+    pub fn map(speed_rpm: f64) -> Self {
+        PredictionReport {
+            source: "map",
+            speed_rpm,
+            compute_s: 0.0,
+            cold_start: false,
+            fallback: None,
+        }
+    }
 }
 
 /// A monotonic clock [ns], injected to time the live prediction.
@@ -174,6 +191,8 @@ pub struct AssetTwin {
     /// What the predictions are relative to (docs/twin.md, "Commissioning").
     reference: Reference,
     unexplained: LineTracker,
+    /// Clearance per bearing, with a sensor at each bearing.
+    split: Option<bearings::SplitLink>,
 }
 
 impl AssetTwin {
@@ -212,6 +231,7 @@ impl AssetTwin {
                 needed,
             },
             unexplained: LineTracker::default(),
+            split: None,
         }
     }
 
@@ -256,22 +276,6 @@ impl AssetTwin {
     /// What the live predictor has done (None: the twin predicts from the map).
     pub fn live_stats(&self) -> Option<LiveStats> {
         self.live.as_ref().map(|l| l.stats)
-    }
-
-    pub fn estimates(&self) -> Estimates {
-        let s = self.tracker.sigma();
-        let p = self.tracker.params();
-        Estimates {
-            clearance_um: Estimate {
-                value: p.clearance_m * 1e6,
-                sigma: s[0] * 1e6,
-            },
-            eccentricity_m: Estimate {
-                value: p.eccentricity_m,
-                sigma: s[1],
-            },
-            clearance_of: "both bearings combined (one sensor)",
-        }
     }
 
     pub fn alarms(&self) -> &[(Kind, Severity, Alarm)] {
@@ -351,32 +355,25 @@ impl AssetTwin {
         if !learning {
             self.track(&m, speed_rpm, &cfg);
         }
+        self.split_window(w.t0_ns, speed_rpm, &m);
         let est = self.tracker.params();
-        let (predicted, report) = self.predict(w.t0_ns, speed_rpm, est, &cfg.offset);
-        if report.source == "live" {
-            self.track_lines(w);
-        }
-        // The support-mode check looks for the peak of the live run first,
-        // then of the map's cell (see `conformance`).
-        let mut cell = self.map.bracketing(speed_rpm, est);
-        if report.source == "live" {
-            cell.insert(0, &predicted);
-        }
-        let mut uncertainty = [0.0; features::N];
-        if let Some(c) = self.reference.correction() {
-            let extra = c.extrapolation_at(speed_rpm, self.speed_floor_per_pct());
-            for (u, corrected) in uncertainty.iter_mut().zip(c.corrected) {
-                *u = if corrected { extra } else { 0.0 };
+        let (c, report) = match self.split_prediction(speed_rpm) {
+            // Two sensors: the two-bearing map at the split's estimates.
+            Some(sp) => {
+                let compared = Compared {
+                    measured: &m,
+                    predicted: &sp.features,
+                    cell: &sp.cell,
+                    spectra,
+                    uncertainty: sp.uncertainty,
+                };
+                (
+                    conformance(&self.cfg, &compared),
+                    PredictionReport::map(speed_rpm),
+                )
             }
-        }
-        let compared = Compared {
-            measured: &m,
-            predicted: &predicted,
-            cell: &cell,
-            spectra,
-            uncertainty,
+            None => self.conform(w, &m, est, &cfg.offset),
         };
-        let c = conformance(&self.cfg, &compared);
         // While learning, conformance is neither counted nor alarmed and
         // the drift alarms see nothing: the reference is not there yet.
         if !learning {
@@ -387,10 +384,12 @@ impl AssetTwin {
         }
         // The drift alarms see the estimates less k sigmas (by default
         // k = 0 commissioned, 1.5 uncommissioned): past a limit only when
-        // the estimate is that sure of it.
-        let (k, sigma) = (self.alarm_sigmas(), self.tracker.sigma());
+        // the estimate is that sure of it. A split not yet ready raises none.
+        let drift = self.drift();
+        let (est, sigma) = drift.unwrap_or((est, [0.0; 2]));
+        let k = self.alarm_sigmas();
         let de = (est.eccentricity_m - self.nominal.eccentricity_m).abs();
-        let on = flag(!learning);
+        let on = flag(!learning && drift.is_some());
         for (kind, value) in [
             (Kind::Conformance, on * flag(!c.pass)),
             (Kind::Clearance, on * (est.clearance_m - k * sigma[0]).max(0.0)),
@@ -400,61 +399,6 @@ impl AssetTwin {
             events.extend(self.alarms.evaluate(kind, value, now));
         }
         (c, report, m)
-    }
-
-    /// The prediction at the window's speed and the estimates: the live run
-    /// when there is a live predictor and its run succeeds, else the map.
-    /// The live features take the map's window-to-window spread (one run
-    /// gives one window, not its variability).
-    fn predict(
-        &mut self,
-        t0_ns: i64,
-        speed_rpm: f64,
-        est: Params,
-        offset: &[f64; features::N],
-    ) -> (Features, PredictionReport) {
-        let mut from_map = self.map.predict(speed_rpm, est);
-        let correct = |f: &mut Features| {
-            for (v, o) in f.values.iter_mut().zip(offset) {
-                *v *= o.exp();
-            }
-        };
-        correct(&mut from_map);
-        let mut report = PredictionReport {
-            source: "map",
-            speed_rpm,
-            compute_s: 0.0,
-            cold_start: false,
-            fallback: None,
-        };
-        // The lines at the speed the model runs at (which the predictor
-        // chooses: rounded, with hysteresis).
-        let (base, nominal_rpm) = (self.lines, self.map.spec.nominal_rpm());
-        let lines_at = move |rpm: f64| scaled_lines(base, rpm / nominal_rpm);
-        let now = |c: &Option<Clock>| c.as_ref().map_or(0, |c| c());
-        let started = now(&self.clock);
-        let Some(live) = self.live.as_mut() else {
-            return (from_map, report);
-        };
-        let run = live.predict(t0_ns, speed_rpm, est, lines_at);
-        report.compute_s = now(&self.clock).saturating_sub(started) as f64 * 1e-9;
-        live.record_compute(report.compute_s);
-        match run {
-            Ok(l) => {
-                let mut f = l.features;
-                correct(&mut f);
-                f.spread = from_map.spread;
-                report.source = "live";
-                report.speed_rpm = l.speed_rpm;
-                report.cold_start = l.cold;
-                (f, report)
-            }
-            Err(e) => {
-                tracing::warn!(asset = %self.asset, error = %e, "live prediction failed; this window is checked against the map");
-                report.fallback = Some(e.to_string());
-                (from_map, report)
-            }
-        }
     }
 
     /// The lines at a speed (they scale with it from the nominal's).
@@ -522,6 +466,7 @@ impl AssetTwin {
             evaluated: self.evaluated,
             reference: (!self.reference.is_commissioned()).then(|| self.reference.clone()),
             reference_id: Some(self.reference_id()),
+            split: self.split.as_ref().map(|l| l.split.state.clone()),
         }
     }
 
@@ -540,7 +485,11 @@ impl AssetTwin {
         // at the reference's state; the alarms are restored either way.
         // (A file without the id predates commissioning: uncommissioned.)
         let made_with = s.reference_id.clone().unwrap_or_else(|| "uncommissioned".into());
-        let tracker = match made_with == self.reference_id() {
+        let same = made_with == self.reference_id();
+        if let (true, Some(link), Some(state)) = (same, self.split.as_mut(), s.split) {
+            link.split.restore(state);
+        }
+        let tracker = match same {
             true => s.tracker,
             false => {
                 tracing::warn!(asset = %self.asset, saved = %made_with, now = %self.reference_id(),
@@ -570,7 +519,11 @@ impl AssetTwin {
     }
 }
 
+mod bearings;
+mod predicting;
 mod referencing;
+
+pub use bearings::{COMBINED, LARGEST};
 
 #[cfg(test)]
 mod tests;

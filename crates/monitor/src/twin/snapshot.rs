@@ -2,6 +2,7 @@
 
 use super::estimator::Tracker;
 use super::reference::Reference;
+use super::split::SplitState;
 use super::vocabulary::{Kind, Severity};
 use crate::alarm::Alarm;
 use serde::{Deserialize, Serialize};
@@ -26,6 +27,19 @@ pub struct Snapshot {
     /// id or "uncommissioned" (None in files older than commissioning).
     #[serde(default)]
     pub reference_id: Option<String>,
+    /// The two-bearing filters and references, with a sensor at each
+    /// bearing (None in older files, with one sensor, or when malformed).
+    #[serde(
+        default,
+        deserialize_with = "lenient_split",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub split: Option<SplitState>,
+}
+
+fn lenient_split<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<SplitState>, D::Error> {
+    let v = serde_json::Value::deserialize(d)?;
+    Ok(serde_json::from_value::<SplitState>(v).ok())
 }
 
 fn lenient_reference<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Reference>, D::Error> {

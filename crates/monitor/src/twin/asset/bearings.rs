@@ -1,0 +1,160 @@
+//! The twin with a housing sensor at each bearing: the two-bearing fit
+//! ([`BearingSplit`]) takes over the drift estimates and their alarms, and
+//! conformance checks the twin's sensor against the two-bearing map. The
+//! one-sensor fit still runs (its state is kept for when the other sensor
+//! is unmapped again), but its estimates are not reported.
+
+use super::{AssetTwin, Estimate, Estimates, TwinWindow};
+use crate::twin::features::{Features, N};
+use crate::twin::model::Params;
+use crate::twin::sensor::window_fault;
+use crate::twin::split::{BearingSplit, Pending};
+
+/// A split and which of its sensors is the twin's own (0: bearing 1's).
+pub(super) struct SplitLink {
+    pub split: BearingSplit,
+    pub own: usize,
+}
+
+/// What `clearance_of` says with one sensor, and with one at each bearing.
+pub const COMBINED: &str = "both bearings combined (one sensor)";
+pub const LARGEST: &str = "the larger of the bearings' (a sensor at each)";
+
+/// The two-bearing prediction of the twin's sensor: its features, the
+/// map's cell around them and the reference's extrapolation error.
+pub(super) struct SplitPrediction<'a> {
+    pub features: Features,
+    pub cell: Vec<&'a Features>,
+    pub uncertainty: [f64; N],
+}
+
+impl AssetTwin {
+    /// Estimates clearance per bearing with `split`, whose sensor `own`
+    /// (0: bearing 1's) is this twin's; the other's windows come through
+    /// [`AssetTwin::on_partner_window`].
+    pub fn with_split(mut self, split: BearingSplit, own: usize) -> Self {
+        self.split = Some(SplitLink {
+            split,
+            own: own.min(1),
+        });
+        self
+    }
+
+    pub fn split(&self) -> Option<&BearingSplit> {
+        self.split.as_ref().map(|l| &l.split)
+    }
+
+    /// A window of the sensor at the other bearing. A faulty one is not
+    /// used (its fault is returned); the pair is then fitted with this
+    /// twin's sensor alone.
+    pub fn on_partner_window(&mut self, w: TwinWindow<'_>) -> Option<&'static str> {
+        let fault = window_fault(&self.cfg, &w);
+        let link = self.split.as_mut()?;
+        if fault.is_some() {
+            return fault;
+        }
+        let other = 1 - link.own;
+        let features = link
+            .split
+            .features(other, [w.x.spectrum, w.y.spectrum], w.speed_rpm);
+        link.split.on_window(
+            other,
+            Pending {
+                t0_ns: w.t0_ns,
+                speed_rpm: w.speed_rpm,
+                features,
+            },
+        );
+        None
+    }
+
+    /// This twin's own sound window, to the split.
+    pub(super) fn split_window(&mut self, t0_ns: i64, speed_rpm: f64, m: &Features) {
+        if let Some(link) = self.split.as_mut() {
+            link.split.on_window(
+                link.own,
+                Pending {
+                    t0_ns,
+                    speed_rpm,
+                    features: *m,
+                },
+            );
+        }
+    }
+
+    /// The drift estimates the alarms see: (the larger bearing's clearance
+    /// and the eccentricity, their sigmas) from the split when there is one
+    /// (None while it is not ready), else the one-sensor filters'.
+    pub(super) fn drift(&self) -> Option<(Params, [f64; 2])> {
+        let Some(link) = &self.split else {
+            return Some((self.tracker.params(), self.tracker.sigma()));
+        };
+        let s = &link.split;
+        if !s.is_ready() {
+            return None;
+        }
+        let (p, (sc, se)) = (s.params(), s.sigma());
+        let k = s.largest();
+        Some((
+            Params {
+                clearance_m: p.clearance_m[k],
+                eccentricity_m: p.eccentricity_m,
+            },
+            [sc[k], se],
+        ))
+    }
+
+    /// The two-bearing map's prediction of this twin's sensor at the
+    /// split's estimates, with its reference's correction (None without a
+    /// ready split).
+    pub(super) fn split_prediction(&self, speed_rpm: f64) -> Option<SplitPrediction<'_>> {
+        let link = self.split.as_ref()?;
+        let s = &link.split;
+        let c = s.correction(link.own).filter(|_| s.is_ready())?;
+        let p = s.params();
+        let mut features = s.map().predict(speed_rpm, p)[link.own];
+        let offset = c.offset_at(speed_rpm);
+        for (v, o) in features.values.iter_mut().zip(offset) {
+            *v *= o.exp();
+        }
+        let per_pct = match s.is_commissioned() {
+            true => self.cfg.speed_floor_per_pct,
+            false => self.cfg.uncommissioned_speed_floor_per_pct,
+        };
+        let extra = c.extrapolation_at(speed_rpm, per_pct);
+        let uncertainty = std::array::from_fn(|k| if c.corrected[k] { extra } else { 0.0 });
+        Some(SplitPrediction {
+            features,
+            cell: s.map().bracketing(speed_rpm, p, link.own),
+            uncertainty,
+        })
+    }
+
+    pub fn estimates(&self) -> Estimates {
+        let (p, s) = (self.tracker.params(), self.tracker.sigma());
+        let mut e = Estimates {
+            clearance_um: Estimate {
+                value: p.clearance_m * 1e6,
+                sigma: s[0] * 1e6,
+            },
+            eccentricity_m: Estimate {
+                value: p.eccentricity_m,
+                sigma: s[1],
+            },
+            clearance_of: COMBINED,
+            bearings: Vec::new(),
+        };
+        if let Some(link) = &self.split {
+            let sp = &link.split;
+            e.bearings = sp.bearings();
+            e.clearance_of = LARGEST;
+            e.clearance_um = e.bearings[sp.largest()].clearance_um;
+            let (sigma_e, p) = (sp.sigma().1, sp.params());
+            e.eccentricity_m = Estimate {
+                value: p.eccentricity_m,
+                sigma: sigma_e,
+            };
+        }
+        e
+    }
+}
