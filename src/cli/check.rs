@@ -79,8 +79,31 @@ fn check_config(path: &std::path::Path) -> Result<(), CliError> {
             );
         }
         println!("    twin           {}", commissioning_line(a));
+        println!("    clearance      {}", clearance_line(a));
     }
     Ok(())
+}
+
+/// Whether the twin estimates clearance per bearing (a sensor at each) or
+/// one combined value.
+fn clearance_line(a: &crate::daemon::config::Asset) -> String {
+    use crate::daemon::config::Commissioning;
+    match a.split_sensors {
+        None => "one value for both bearings (no x/y pedestal sensor at each bearing)".into(),
+        Some([s1, s2]) => {
+            let refs = match &a.commissioning {
+                Commissioning::Active(c) if c.split.is_some() => "commissioned references",
+                Commissioning::Active(_) => {
+                    "references learnt from the first windows (the commissioning was made with one sensor)"
+                }
+                _ => "references learnt from the first windows",
+            };
+            format!(
+                "per bearing, from {} (node {}) and {} (node {}); {refs}",
+                a.sensors[s1].id, a.sensors[s1].node, a.sensors[s2].id, a.sensors[s2].node
+            )
+        }
+    }
 }
 
 /// What the asset's twin runs on: its commissioning, or why none.

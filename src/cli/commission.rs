@@ -123,6 +123,17 @@ fn report(c: &Commissioned) {
             }
         );
     }
+    if let Some(sp) = &c.active.split {
+        println!("per bearing      each sensor's offset against the two-sensor map (log %), bearing 1's / bearing 2's");
+        for (i, name) in NAMES.iter().enumerate() {
+            let [a, b] = [0, 1].map(|k| &sp.corrections[k]);
+            let cell = |c: &crate::twin::commissioned::Correction| match c.corrected[i] {
+                true => format!("{:+7.1} %", 100.0 * c.offset[i]),
+                false => "      -  ".to_string(),
+            };
+            println!("  {name:<8} {} / {}", cell(a), cell(b));
+        }
+    }
     println!(
         "ISO alert        {:.2} mm/s (baseline + 0.25 x zone B)",
         r.iso_alert_mm_s

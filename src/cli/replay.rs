@@ -78,12 +78,11 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
     };
     let mut sink = a.windows_out.as_deref().map(WindowSink::create).transpose()?;
     let mut twin_sink = a.twin_out.as_deref().map(WindowSink::create).transpose()?;
-    let maps = if a.no_twin {
-        s.assets.iter().map(|_| None).collect()
+    let core = if a.no_twin {
+        Core::with_twins(&s, s.assets.iter().map(|_| None).collect())
     } else {
-        crate::daemon::twin::maps(&s, &super::Bar::new("model runs"))?
+        crate::daemon::twin::core_with_twins(&s, &super::Bar::new("model runs"))?
     };
-    let core = Core::with_twins(&s, maps);
     let mut alarms = AlarmLog::default();
     let mut on_events = |ev: &[AlarmEvent]| {
         for e in ev {

@@ -20,6 +20,19 @@ pub struct TwinMapArgs {
 pub fn run(a: &TwinMapArgs) -> Result<(), CliError> {
     let s = crate::daemon::load(&a.config)?;
     let maps = crate::daemon::twin::maps(&s, &super::Bar::new("model runs"))?;
+    let splits = crate::daemon::twin::split_maps(&s, &super::Bar::new("model runs"))?;
+    for (asset, split) in s.assets.iter().zip(&splits) {
+        if let Some(m) = split {
+            println!(
+                "{}: two-bearing map (sensors at nodes {} and {}) {} points, key {}",
+                asset.name,
+                m.spec.nodes[0],
+                m.spec.nodes[1],
+                m.points.len(),
+                &m.key[..16]
+            );
+        }
+    }
     for (asset, map) in s.assets.iter().zip(maps) {
         let Some(map) = map else { continue };
         let speed = map.spec.nominal_rpm();

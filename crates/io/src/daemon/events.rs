@@ -355,6 +355,13 @@ impl InternalEvent for TwinGauges<'_> {
             m.set(Gauge::Estimate, l.clone(), v);
             m.set(Gauge::EstimateSigma, l, sg);
         }
+        for b in &est.bearings {
+            let n = b.bearing.to_string();
+            let l =
+                labels!["asset" => asset, "bearing" => n.as_str(), "parameter" => "bearing_clearance_meters"];
+            m.set(Gauge::Estimate, l.clone(), b.clearance_um.value * 1e-6);
+            m.set(Gauge::EstimateSigma, l, b.clearance_um.sigma * 1e-6);
+        }
         let unexplained = t.last_step().map_or(0, |s| s.unexplained_lines.len());
         m.set(
             Gauge::TwinUnexplainedLines,

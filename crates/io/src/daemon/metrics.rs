@@ -153,7 +153,7 @@ families!(
     (EnvelopeAmplitudeMetersPerSecondSquared, "rotortwin_envelope_amplitude_meters_per_second_squared", "Envelope-spectrum amplitude at a bearing defect line."),
     (ConformanceRatio, "rotortwin_conformance_ratio", "Twin conformance: |predicted - measured| / measured for a check."),
     (ConformancePass, "rotortwin_conformance_pass", "1 when the conformance check is within its tolerance, else 0."),
-    (Estimate, "rotortwin_estimate", "Drift estimate of a parameter in base units (clearance_meters, eccentricity_meters)."),
+    (Estimate, "rotortwin_estimate", "Drift estimate of a parameter in base units (clearance_meters: the larger bearing's with a sensor at each; eccentricity_meters; bearing_clearance_meters with a bearing label, with a sensor at each bearing)."),
     (EstimateSigma, "rotortwin_estimate_sigma", "One standard deviation of the estimate, base units."),
     (AlarmActive, "rotortwin_alarm_active", "1 while an alarm is active (unacknowledged or acknowledged), else 0."),
     (AlarmUnacknowledged, "rotortwin_alarm_unacknowledged", "1 while an alarm waits for acknowledgement, else 0."),

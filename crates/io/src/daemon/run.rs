@@ -338,11 +338,10 @@ async fn shutdown_signal() {
 fn start_core(s: &Settings, opts: &RunOptions) -> Result<Core, DaemonError> {
     // The twins' model maps first (cached in the state directory; the first
     // start computes them, with progress reported to the caller).
-    let maps = match &opts.progress {
-        Some(p) => super::twin::maps(s, p.as_ref())?,
-        None => super::twin::maps(s, &super::twin::Quiet)?,
+    let mut core = match &opts.progress {
+        Some(p) => super::twin::core_with_twins(s, p.as_ref())?,
+        None => super::twin::core_with_twins(s, &super::twin::Quiet)?,
     };
-    let mut core = Core::with_twins(s, maps);
     if let Some(snaps) = super::state::load(&s.state_dir.join("alarms.json")) {
         core.restore(snaps);
     }

@@ -1,11 +1,13 @@
-//! Start-up of the twins: each asset's sensitivity map, loaded from the
-//! cache in the state directory (keyed by the SHA-256 of the machine file
-//! and the map's grid) or computed with a progress bar and cached.
+//! Start-up of the twins: each asset's sensitivity map (and its two-bearing
+//! map, with a sensor at each bearing), loaded from the cache in the state
+//! directory (keyed by the SHA-256 of the machine file and the map's grid)
+//! or computed with a progress bar and cached.
 
 use super::config::Settings;
 use rotortwin_model::machine::MachineFile;
 use rotortwin_monitor::monitor::mounting::Location;
 use rotortwin_monitor::twin::map::{key, MapSpec, SensitivityMap};
+use rotortwin_monitor::twin::split::{self, map::SplitMap, map::SplitSpec};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -57,26 +59,109 @@ pub fn map_of(
     spec: MapSpec,
     progress: &dyn Progress,
 ) -> Result<Arc<SensitivityMap>, super::DaemonError> {
-    let a = &s.assets[ai];
     let k = key(machine_sha256, &spec);
+    let n = spec.points();
     let path = cache_path(&s.cache_dir, &k);
-    if let Ok(bytes) = std::fs::read(&path) {
-        match serde_json::from_slice::<SensitivityMap>(&bytes) {
-            Ok(m) if m.key == k => {
-                tracing::info!(asset = %a.name, file = %path.display(), "twin map from cache");
+    cached(
+        s,
+        ai,
+        (&path, &k, n, "twin map"),
+        |m: &SensitivityMap| &m.key,
+        progress,
+        |tick| SensitivityMap::compute(machine, machine_sha256, spec, tick),
+    )
+}
+
+/// The core with every asset's twin: the maps (and two-bearing maps) from
+/// the cache or computed, progress reported to `progress`.
+pub fn core_with_twins(
+    s: &Settings,
+    progress: &dyn Progress,
+) -> Result<super::core::Core, super::DaemonError> {
+    let maps = maps(s, progress)?;
+    let splits = split_maps(s, progress)?;
+    Ok(super::core::Core::with_twins(s, maps).with_splits(s, splits))
+}
+
+/// The two-sensor map spec of an asset (None: it has no sensor at each
+/// bearing, or no twin).
+pub fn split_spec_for(s: &Settings, ai: usize) -> Option<SplitSpec> {
+    let a = &s.assets[ai];
+    let [s1, s2] = a.split_sensors?;
+    let one = spec_for(s, ai)?;
+    let nodes = [a.sensors[s1].node, a.sensors[s2].node];
+    let mut spec = SplitSpec::default_for(a.fixed_rpm, nodes, true);
+    spec.samples = one.samples;
+    spec.fs_hz = one.fs_hz;
+    Some(spec)
+}
+
+/// Every asset's two-sensor map (None without a sensor at each bearing),
+/// of the machine file its twin runs.
+pub fn split_maps(
+    s: &Settings,
+    progress: &dyn Progress,
+) -> Result<Vec<Option<Arc<SplitMap>>>, super::DaemonError> {
+    (0..s.assets.len())
+        .map(|ai| match split_spec_for(s, ai) {
+            None => Ok(None),
+            Some(spec) => {
+                let (machine, sha) = s.assets[ai].twin_machine();
+                split_map_of(s, ai, machine, sha, spec, progress).map(Some)
+            }
+        })
+        .collect()
+}
+
+/// The two-sensor map of asset `ai` with `machine`, cached as the map is.
+pub fn split_map_of(
+    s: &Settings,
+    ai: usize,
+    machine: &MachineFile,
+    machine_sha256: &str,
+    spec: SplitSpec,
+    progress: &dyn Progress,
+) -> Result<Arc<SplitMap>, super::DaemonError> {
+    let k = split::map::key(machine_sha256, &spec);
+    let n = spec.points();
+    let path = s.cache_dir.join(format!("split-map-{}.json", &k[..16]));
+    cached(
+        s,
+        ai,
+        (&path, &k, n, "two-bearing map"),
+        |m: &SplitMap| &m.key,
+        progress,
+        |tick| SplitMap::compute(machine, machine_sha256, spec, tick),
+    )
+}
+
+/// A map from its cache file when that holds the key, else computed (with
+/// `points` ticks of progress) and cached.
+fn cached<T: serde::Serialize + serde::de::DeserializeOwned>(
+    s: &Settings,
+    ai: usize,
+    (path, k, points, what): (&Path, &str, usize, &str),
+    key_of: fn(&T) -> &String,
+    progress: &dyn Progress,
+    compute: impl FnOnce(&(dyn Fn() + Sync)) -> Result<T, rotortwin_model::solve::SolveError>,
+) -> Result<Arc<T>, super::DaemonError> {
+    let a = &s.assets[ai];
+    if let Ok(bytes) = std::fs::read(path) {
+        match serde_json::from_slice::<T>(&bytes) {
+            Ok(m) if key_of(&m) == k => {
+                tracing::info!(asset = %a.name, file = %path.display(), "{what} from cache");
                 return Ok(Arc::new(m));
             }
-            Ok(_) => tracing::warn!(file = %path.display(), "stale twin map cache (other key); recomputing"),
+            Ok(_) => tracing::warn!(file = %path.display(), "stale {what} cache (other key); recomputing"),
             Err(e) => {
-                tracing::warn!(error = %e, file = %path.display(), "unreadable twin map cache; recomputing")
+                tracing::warn!(error = %e, file = %path.display(), "unreadable {what} cache; recomputing")
             }
         }
     }
-    let n = spec.points();
-    tracing::info!(asset = %a.name, points = n, "computing the twin's sensitivity map (cached afterwards)");
-    progress.start(&format!("twin map for {}", a.name), n as u64);
+    tracing::info!(asset = %a.name, points, "computing the twin's {what} (cached afterwards)");
+    progress.start(&format!("{what} for {}", a.name), points as u64);
     let tick = || progress.tick();
-    let m = SensitivityMap::compute(machine, machine_sha256, spec, &tick);
+    let m = compute(&tick);
     progress.finish();
     let m = m.map_err(|source| super::DaemonError::Map {
         asset: a.name.clone(),
@@ -84,9 +169,9 @@ pub fn map_of(
     })?;
     let written = serde_json::to_vec(&m)
         .map_err(std::io::Error::other)
-        .and_then(|b| super::state::write_atomic(&path, &b));
+        .and_then(|b| super::state::write_atomic(path, &b));
     if let Err(e) = written {
-        tracing::warn!(error = %e, file = %path.display(), "cannot cache the twin map");
+        tracing::warn!(error = %e, file = %path.display(), "cannot cache the {what}");
     }
     Ok(Arc::new(m))
 }

@@ -210,6 +210,11 @@ pub struct Asset {
     pub twin: TwinSettings,
     /// The sensor (0-based) the twin follows: the first with x and y mapped.
     pub twin_sensor: Option<usize>,
+    /// The sensors (0-based) on the housings of bearing 1 and bearing 2
+    /// (x and y mapped, on the pedestal) when the machine has two bearings
+    /// and the twin's sensor is one of them: the twin then estimates
+    /// clearance per bearing.
+    pub split_sensors: Option<[usize; 2]>,
     pub commissioning_spec: CommissioningSpec,
     /// The asset's commissioning, as found in the state directory
     /// (`crate::daemon::commission::attach`).
@@ -242,6 +247,19 @@ pub struct ActiveCommissioning {
     /// Its identity for the map's cache: the source's SHA-256 and the
     /// calibration's overrides, hashed.
     pub machine_key: String,
+    /// With a sensor at each bearing: each sensor's correction and the
+    /// state at installation, for the two-bearing fit (None: commissioned
+    /// with one sensor; the two-bearing fit then learns its own).
+    pub split: Option<SplitCommissioning>,
+}
+
+/// A commissioning's references for the two-bearing fit.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SplitCommissioning {
+    /// Bearing 1's sensor's, then bearing 2's.
+    pub corrections: [Correction; 2],
+    pub state: rotortwin_monitor::twin::split::map::SplitParams,
 }
 
 impl Asset {

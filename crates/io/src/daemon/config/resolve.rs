@@ -7,7 +7,7 @@ use super::validate::{asset_key, check_node, check_rpm, sensor_key, AssetStep, F
 use super::{Asset, AssetSection, DaemonFile, Sensor, SensorSection, Settings};
 use rotortwin_model::machine::checks::Checks;
 use rotortwin_model::machine::Machine;
-use rotortwin_monitor::monitor::mounting::Direction;
+use rotortwin_monitor::monitor::mounting::{Direction, Location};
 use rotortwin_monitor::monitor::MachineGroup;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -131,6 +131,7 @@ fn asset(ai: usize, a: &AssetSection, base: &Path, found: &mut Found) -> Option<
     }
     let machine: Machine = machine?;
     let sensors: Vec<Sensor> = a.sensor.iter().map(sensor).collect();
+    let split = split_sensors(&machine, &sensors);
     let an = &a.analysis;
     Some(Asset {
         name: a.name.clone(),
@@ -144,15 +145,35 @@ fn asset(ai: usize, a: &AssetSection, base: &Path, found: &mut Found) -> Option<
         foundation: an.foundation(),
         envelope_band_hz: an.envelope_band(),
         search_bins: an.search_bins,
-        twin_sensor: sensors.iter().position(|sn| {
-            sn.axes.iter().any(|m| m.direction == Direction::X)
-                && sn.axes.iter().any(|m| m.direction == Direction::Y)
-        }),
+        twin_sensor: sensors.iter().position(has_xy),
+        split_sensors: split,
         sensors,
         twin: a.twin.clone(),
         commissioning_spec: a.commissioning.clone(),
         commissioning: Default::default(),
     })
+}
+
+fn has_xy(sn: &Sensor) -> bool {
+    sn.axes.iter().any(|m| m.direction == Direction::X) && sn.axes.iter().any(|m| m.direction == Direction::Y)
+}
+
+/// The sensors on the housings of bearing 1 and 2, when the machine has
+/// two bearings, each has one (x and y mapped, on its pedestal), and the
+/// twin's sensor (the first with x and y) is one of them.
+fn split_sensors(machine: &Machine, sensors: &[Sensor]) -> Option<[usize; 2]> {
+    let bearings = machine.file.bearings.ordered();
+    if bearings.len() != 2 {
+        return None;
+    }
+    let at = |node: usize| {
+        sensors
+            .iter()
+            .position(|sn| sn.node == node && sn.location == Location::Pedestal && has_xy(sn))
+    };
+    let pair = [at(bearings[0].1.node)?, at(bearings[1].1.node)?];
+    let twin = sensors.iter().position(has_xy)?;
+    pair.contains(&twin).then_some(pair)
 }
 
 fn sensor(sc: &SensorSection) -> Sensor {

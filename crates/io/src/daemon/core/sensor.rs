@@ -220,7 +220,9 @@ impl Core {
     }
 
     /// Steps the asset's twin with a window of the sensor it follows (None
-    /// for other sensors, or a window without both x and y).
+    /// for other sensors, or a window without both x and y). A window of
+    /// the sensor at the other bearing (with a sensor at each) goes to the
+    /// twin's two-bearing fit, and also gives None.
     fn step_twin(
         &mut self,
         ai: usize,
@@ -230,7 +232,9 @@ impl Core {
         recv_ns: i64,
     ) -> Option<TwinStep> {
         let a = &mut self.assets[ai];
-        if a.cfg.twin_sensor != Some(si) || a.twin.is_none() {
+        let own = a.cfg.twin_sensor == Some(si);
+        let partner = !own && a.cfg.split_sensors.is_some_and(|p| p.contains(&si));
+        if !(own || partner) || a.twin.is_none() {
             return None;
         }
         let s = &mut a.sensors[si];
@@ -246,7 +250,7 @@ impl Core {
             .fold(0.0, f64::max);
         let started = self.stopwatch.now_ns();
         let twin = self.assets[ai].twin.as_mut()?;
-        let step = twin.on_window(TwinWindow {
+        let tw = TwinWindow {
             t0_ns: w.t0_ns,
             x,
             y,
@@ -256,7 +260,14 @@ impl Core {
             lost_blocks: c.missing_blocks - m0,
             received_blocks: c.blocks - b0,
             recv_ns,
-        });
+        };
+        if partner {
+            if let Some(fault) = twin.on_partner_window(tw) {
+                tracing::debug!(asset = %twin.asset, sensor = si + 1, fault, "the other bearing's window is not used");
+            }
+            return None;
+        }
+        let step = twin.on_window(tw);
         let lag_s = self.stopwatch.now_ns().saturating_sub(started) as f64 * 1e-9;
         TwinStepped { step: &step, lag_s }.emit(&mut self.metrics);
         self.twin_gauges(ai);

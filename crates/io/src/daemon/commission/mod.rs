@@ -10,7 +10,7 @@
 //! longer matches is not used: the twin runs uncommissioned, and health and
 //! `check` say why.
 
-use super::config::{ActiveCommissioning, Commissioning, Settings};
+use super::config::{ActiveCommissioning, Commissioning, Settings, SplitCommissioning};
 use super::core::{Action, Core};
 use super::replay::{replay_with, ReplaySettings};
 use super::twin::{map_of, spec_for};
@@ -29,6 +29,8 @@ use serde_json::{json, Value};
 use sha2::Digest;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+mod split;
 
 /// The file format's name and version.
 pub const FORMAT: &str = "rotortwin-commissioning";
@@ -82,7 +84,7 @@ fn calibrated(base: &MachineFile, overrides: &[String]) -> Result<MachineFile, S
 
 /// The baseline's windows of the asset's twin sensor, replayed through the
 /// daemon's pipeline (uncommissioned; the features do not depend on it).
-fn baseline_windows(
+pub(super) fn baseline_windows(
     s: &Settings,
     ai: usize,
     session: &Path,
@@ -182,7 +184,22 @@ pub fn commission(
     let alert = iso_alert_mm_s(baseline.velocity_mm_s[0], iso[1]);
     let correction = correct(&map, &good, state, alert);
     commission::baseline::check_correction(&correction, good.len(), cs).map_err(refused)?;
-    let (json, correction) = document(s, ai, session, &baseline, &calibration, &overrides, correction);
+    let inputs = split::SplitInputs {
+        machine: (&machine, &key),
+        state,
+        own: (&windows, &baseline),
+        limits: (rpm, (iso[1], iso[2])),
+        alert,
+    };
+    let split = split::commission_split(s, ai, session, inputs, progress)?;
+    let (json, correction, split) = document(
+        s,
+        ai,
+        session,
+        (&baseline, &calibration, &overrides),
+        correction,
+        split,
+    );
     Ok(Commissioned {
         json,
         active: ActiveCommissioning {
@@ -190,6 +207,7 @@ pub fn commission(
             correction,
             machine,
             machine_key: key,
+            split,
         },
         baseline,
         calibration,
@@ -302,11 +320,10 @@ fn document(
     s: &Settings,
     ai: usize,
     session: &Path,
-    baseline: &Baseline,
-    calibration: &Calibration,
-    overrides: &[String],
+    (baseline, calibration, overrides): (&Baseline, &Calibration, &[String]),
     mut correction: Correction,
-) -> (Value, Correction) {
+    mut split: Option<SplitCommissioning>,
+) -> (Value, Correction, Option<SplitCommissioning>) {
     let a = &s.assets[ai];
     let session_sha = std::fs::read(session).map(|b| sha256_hex(&b)).unwrap_or_default();
     let mut doc = json!({
@@ -323,10 +340,21 @@ fn document(
         "overrides": overrides,
         "correction": correction,
     });
+    if let Some(sp) = &split {
+        doc["split"] = json!(sp);
+    }
     let id = sha256_hex(doc.to_string().as_bytes());
     correction.id = id.clone();
-    doc["correction"]["id"] = Value::String(id);
-    (doc, correction)
+    doc["correction"]["id"] = Value::String(id.clone());
+    // The two-bearing references carry the same id: the filters' state is
+    // relative to the one commissioning.
+    if let Some(sp) = split.as_mut() {
+        for (k, c) in sp.corrections.iter_mut().enumerate() {
+            c.id = id.clone();
+            doc["split"]["corrections"][k]["id"] = Value::String(id.clone());
+        }
+    }
+    (doc, correction, split)
 }
 
 /// Writes a commissioning to its place in the state directory.
@@ -376,11 +404,23 @@ pub fn read(s: &Settings, ai: usize, path: &Path) -> Result<ActiveCommissioning,
     }
     let machine =
         calibrated(&a.machine.file, &overrides).map_err(|e| format!("its overrides do not apply: {e}"))?;
+    let split = match doc.get("split") {
+        None | Some(Value::Null) => None,
+        Some(v) => {
+            let sp: SplitCommissioning =
+                serde_json::from_value(v.clone()).map_err(|e| format!("bad `split`: {e}"))?;
+            if !sp.corrections.iter().all(Correction::is_valid) {
+                return Err("its two-bearing corrections hold numbers out of range".into());
+            }
+            Some(sp)
+        }
+    };
     Ok(ActiveCommissioning {
         file: Some(path.to_path_buf()),
         correction,
         machine,
         machine_key: machine_key(&a.machine.source_sha256, &overrides),
+        split,
     })
 }
 
