@@ -13,15 +13,15 @@
 
 mod common;
 
-use common::sessions::{config_text, crossing, generate, root, scenario};
+use common::plants::{session, PLANTS};
+use common::sessions::{config_text, crossing, generate, raised, replay_summary, root, rotortwin};
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::commission::commission;
 use rotortwin::daemon::config::{self, Commissioning};
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
 use rotortwin::daemon::twin::{maps, Quiet};
 use rotortwin::daemon::{Action, Core, Settings};
-use rotortwin::synth::{PlantSpec, Resonance};
-use rotortwin::synth::{Scenario, Truth};
+use rotortwin::synth::Truth;
 
 // The uncommissioned twin on the same plants' healthy sessions: below.
 use std::path::Path;
@@ -29,75 +29,6 @@ use std::path::Path;
 fn settings() -> Settings {
     let text = config_text(&Path::new(env!("CARGO_TARGET_TMPDIR")).join("foreign-state"));
     config::from_text(&text, &root().join("configs/rotortwin.toml")).unwrap()
-}
-
-struct Plant {
-    name: &'static str,
-    set: &'static [&'static str],
-    gain: (f64, f64),
-    resonance: (f64, f64),
-    seed: u64,
-}
-
-const PLANTS: [Plant; 2] = [
-    Plant {
-        name: "c",
-        set: &[
-            "gear.transmission_error_amplitude_um=26.4",
-            "gear.mesh_damping_ns_per_m=234",
-            "bearings.2.stiffness_n_per_m=7.65e8",
-            "die.process_damping_ns_per_m=3e3",
-            "die.plateau_pressure_mpa=40",
-        ],
-        gain: (0.96, 1.05),
-        resonance: (470.0, 25.0),
-        seed: 5100,
-    },
-    Plant {
-        name: "d",
-        set: &[
-            "gear.transmission_error_amplitude_um=17.6",
-            "bearings.1.stiffness_n_per_m=5.95e8",
-            "bearings.1.pedestal_mass_kg=14",
-            "gear.polar_inertia_kg_m2=0",
-            "gear.diametral_inertia_kg_m2=0",
-            "die.process_damping_ns_per_m=3e3",
-        ],
-        gain: (1.05, 0.96),
-        resonance: (430.0, 20.0),
-        seed: 6200,
-    },
-];
-
-/// A session of a plant: its healthy baseline, a healthy session, wear to
-/// 85 um, or a 1 mm eccentricity step.
-fn session(p: &Plant, kind: &str, k: u64) -> Scenario {
-    let base = match kind {
-        "wear" => "clearance-wear",
-        "ecc" => "eccentricity-drift",
-        _ => "baseline",
-    };
-    scenario(base, |s| {
-        s.name = format!("plant-{}-{kind}", p.name);
-        s.seed = p.seed + k;
-        s.plant = PlantSpec {
-            set: p.set.iter().map(|v| v.to_string()).collect(),
-            gain_x: p.gain.0,
-            gain_y: p.gain.1,
-            resonance: Some(Resonance {
-                frequency_hz: p.resonance.0,
-                q: p.resonance.1,
-            }),
-        };
-        if kind == "wear" {
-            s.drift.clearance_um.to = Some(85.0);
-        }
-        // A baseline that spans the speeds the mill runs at (docs/twin.md,
-        // "Recording a baseline"): 120 captures of the random walk.
-        if kind == "baseline" {
-            s.session.captures = 120;
-        }
-    })
 }
 
 #[derive(Debug, Default)]
@@ -315,13 +246,6 @@ fn config_in(dir: &Path, machine: &Path) -> std::path::PathBuf {
     path
 }
 
-fn rotortwin(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_rotortwin"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
 #[test]
 fn the_commission_command_should_write_a_file_that_run_replay_and_check_use_until_the_machine_file_changes() {
     let dir = tempfile::tempdir().unwrap();
@@ -434,34 +358,6 @@ fn a_baseline_that_cannot_serve_should_be_refused_with_exit_code_3_and_nothing_w
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("outside the twin's map"), "{stderr}");
-}
-
-/// `rotortwin replay ... --json`'s summary (the last line).
-fn replay_summary(args: &[&str]) -> serde_json::Value {
-    let mut a = vec!["replay", "--json"];
-    a.extend_from_slice(args);
-    let out = rotortwin(&a);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let text = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(text.lines().last().unwrap()).unwrap()
-}
-
-/// The alarms a summary lists, "kind severity", sorted.
-fn raised(s: &serde_json::Value) -> Vec<String> {
-    let mut v: Vec<String> = s["alarms"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|a| {
-            format!(
-                "{} {}",
-                a["kind"].as_str().unwrap(),
-                a["severity"].as_str().unwrap()
-            )
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]

@@ -9,6 +9,7 @@
 //! and CI (which has it) runs them.
 #![allow(dead_code)]
 
+pub mod plants;
 pub mod sessions;
 
 use std::f64::consts::PI;

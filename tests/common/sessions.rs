@@ -55,14 +55,50 @@ pub fn generate(sc: &Scenario, dir: &Path) -> PathBuf {
         metadata: BTreeMap::from([("rotortwin.session".to_string(), md)]),
         attachments: vec![],
     };
-    let kinds = HashMap::from([
-        (sc.sensor.topic.clone(), ChannelKind::AccelJsonV1),
-        ("plant/mill-1/speed".to_string(), ChannelKind::SpeedJsonV1),
-    ]);
+    let mut kinds = HashMap::from([("plant/mill-1/speed".to_string(), ChannelKind::SpeedJsonV1)]);
+    for (_, topic, _) in sc.sensors() {
+        kinds.insert(topic.to_string(), ChannelKind::AccelJsonV1);
+    }
     let mut r = Recorder::create(&out, RecorderOptions::default(), header, kinds).unwrap();
     for msg in msgs {
         r.write(&msg.topic, msg.log_time_ns, &msg.payload).unwrap();
     }
     r.finish().unwrap();
     out
+}
+
+/// Runs the `rotortwin` binary.
+pub fn rotortwin(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_rotortwin"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+/// `rotortwin replay ... --json`'s summary (the last line).
+pub fn replay_summary(args: &[&str]) -> serde_json::Value {
+    let mut a = vec!["replay", "--json"];
+    a.extend_from_slice(args);
+    let out = rotortwin(&a);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.lines().last().unwrap()).unwrap()
+}
+
+/// The alarms a summary lists, "kind severity", sorted.
+pub fn raised(s: &serde_json::Value) -> Vec<String> {
+    let mut v: Vec<String> = s["alarms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            format!(
+                "{} {}",
+                a["kind"].as_str().unwrap(),
+                a["severity"].as_str().unwrap()
+            )
+        })
+        .collect();
+    v.sort();
+    v
 }
