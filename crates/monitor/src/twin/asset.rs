@@ -8,7 +8,7 @@ use super::bank::AlarmBank;
 use super::commission::BaselineWindow;
 use super::commissioned::Correction;
 use super::conformance::{conformance, Compared, Conformance};
-use super::estimator::{fit, FitConfig, Tracker};
+use super::estimator::{fit, FitConfig, Tracker, PRIOR_SIGMA_M};
 use super::features::{self, Features, Lines};
 use super::lines::{LineTracker, UnexplainedLine};
 use super::live::{LivePredictor, LiveStats};
@@ -103,10 +103,6 @@ pub type Clock = Arc<dyn Fn() -> u64 + Send + Sync>;
 
 /// The longest shelve an operator may ask for [s]: 30 days.
 pub const MAX_SHELVE_S: f64 = 30.0 * 86_400.0;
-
-/// The drift filters' prior standard deviations of (clearance,
-/// eccentricity) around the nominal parameters [m].
-const PRIOR_SIGMA_M: [f64; 2] = [30e-6, 1e-3];
 
 /// One rotor direction of the twin's sensor in a window: the samples
 /// [m/s^2], their Hann amplitude spectrum and RMS (mean removed), as the

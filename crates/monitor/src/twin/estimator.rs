@@ -459,6 +459,52 @@ const GRID_DC_M: f64 = 0.5e-6;
 const GRID_RATE: (f64, f64, f64) = (-1e-6, 6e-6, 0.25e-6);
 /// The most clearance cells a restored grid may have (5 mm at 0.5 um).
 const MAX_GRID_CELLS_C: usize = 10_001;
+/// The drift filters' prior standard deviations of (clearance,
+/// eccentricity) around their starting state [m].
+pub const PRIOR_SIGMA_M: [f64; 2] = [30e-6, 1e-3];
+
+impl ClearanceGrid {
+    /// The drift filters' grid ([`GRID_DC_M`], [`GRID_RATE`]) up to
+    /// `c_max_m`, with a Gaussian prior of clearance (mean, sigma) and of
+    /// the wear rate a tenth of its sigma per window.
+    pub fn standard(c_max_m: f64, prior_c: (f64, f64)) -> Self {
+        ClearanceGrid::new(c_max_m, GRID_DC_M, GRID_RATE, prior_c, prior_c.1 / 10.0)
+    }
+
+    /// Whether a restored grid can be used: this version's steps and rate
+    /// axis, a size that matches its cells, and finite, non-negative
+    /// probabilities.
+    pub fn is_valid(&self) -> bool {
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+        let (r_min, r_max, dr) = GRID_RATE;
+        self.nc > 0
+            && self.nc <= MAX_GRID_CELLS_C
+            && self.nr == ((r_max - r_min) / dr).round() as usize + 1
+            && self.nc.checked_mul(self.nr) == Some(self.p.len())
+            && same(self.dc_m, GRID_DC_M)
+            && same(self.r0_m, r_min)
+            && same(self.dr_m, dr)
+            && [self.c0_m, self.dc_m, self.r0_m, self.dr_m]
+                .iter()
+                .all(|v| v.is_finite())
+            && self.p.iter().all(|v| v.is_finite() && *v >= 0.0)
+    }
+}
+
+/// One step of the eccentricity filter, a random walk of `q` per window:
+/// from (e, its variance) and a fit (z, its variance r), the new (e,
+/// variance). A fit more than 5 sigma from the prediction is down-weighted
+/// (its variance raised to put it at 5 sigma).
+pub fn walk_update((e, pe): (f64, f64), (z, r): (f64, f64), q: f64) -> (f64, f64) {
+    let pe = pe + q * q;
+    let mut r = r;
+    let y = z - e;
+    if y * y > 25.0 * (pe + r) {
+        r *= y * y / (25.0 * (pe + r));
+    }
+    let k = pe / (pe + r);
+    (e + k * y, (1.0 - k) * pe)
+}
 
 impl Tracker {
     /// `sigma0`: prior standard deviations of (clearance, eccentricity);
@@ -467,13 +513,7 @@ impl Tracker {
     /// upper end: beyond it a window's likelihood is not known).
     pub fn new(start: Params, sigma0: [f64; 2], q: [f64; 2], c_max_m: f64) -> Self {
         Tracker {
-            grid: ClearanceGrid::new(
-                c_max_m,
-                GRID_DC_M,
-                GRID_RATE,
-                (start.clearance_m, sigma0[0]),
-                sigma0[0] / 10.0,
-            ),
+            grid: ClearanceGrid::standard(c_max_m, (start.clearance_m, sigma0[0])),
             e: start.eccentricity_m,
             pe: sigma0[1] * sigma0[1],
             q,
@@ -495,22 +535,10 @@ impl Tracker {
     /// (its steps and rate axis), its size matches its cells, and every
     /// number is finite.
     pub fn is_valid(&self) -> bool {
-        let g = &self.grid;
-        let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
-        let (r_min, r_max, dr) = GRID_RATE;
-        g.nc > 0
-            && g.nc <= MAX_GRID_CELLS_C
-            && g.nr == ((r_max - r_min) / dr).round() as usize + 1
-            && g.nc.checked_mul(g.nr) == Some(g.p.len())
-            && same(g.dc_m, GRID_DC_M)
-            && same(g.r0_m, r_min)
-            && same(g.dr_m, dr)
-            && [
-                g.c0_m, g.dc_m, g.r0_m, g.dr_m, self.e, self.pe, self.q[0], self.q[1],
-            ]
-            .iter()
-            .all(|v| v.is_finite())
-            && g.p.iter().all(|v| v.is_finite() && *v >= 0.0)
+        self.grid.is_valid()
+            && [self.e, self.pe, self.q[0], self.q[1]]
+                .iter()
+                .all(|v| v.is_finite())
     }
 
     /// The eccentricity filter's prediction for the next window (mean,
@@ -528,15 +556,11 @@ impl Tracker {
         self.grid.predict(self.q[0]);
         self.grid.update(&z.clearance_loglik, z.c0_m, z.dc_m);
         // Eccentricity: random walk.
-        let pe = self.pe + self.q[1] * self.q[1];
-        let mut re = z.cov[1][1];
-        let ye = z.params.eccentricity_m - self.e;
-        if ye * ye > 25.0 * (pe + re) {
-            re *= ye * ye / (25.0 * (pe + re));
-        }
-        let ke = pe / (pe + re);
-        self.e += ke * ye;
-        self.pe = (1.0 - ke) * pe;
+        (self.e, self.pe) = walk_update(
+            (self.e, self.pe),
+            (z.params.eccentricity_m, z.cov[1][1]),
+            self.q[1],
+        );
     }
 }
 

@@ -18,9 +18,10 @@
 //!   (docs/twin.md, "Uncommissioned").
 
 use super::commissioned::Correction;
-use super::estimator::detected;
+use super::estimator::{detected, FitConfig};
 use super::features::{Features, N};
 use super::model::Params;
+use super::settings::TwinSettings;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -56,6 +57,44 @@ impl Reference {
             Reference::Commissioned(_) => "commissioned",
             Reference::Learning { .. } => "learning",
             Reference::Provisional(_) => "provisional",
+        }
+    }
+
+    /// Uncommissioned and still learning: adds a window's residuals, and
+    /// when enough are in makes them the provisional reference (taken at
+    /// `state`). True while learning, this window included; false (and
+    /// nothing added) when the reference is already there.
+    pub fn learn(&mut self, window: Residuals, state: Params, iso_alert_mm_s: f64) -> bool {
+        let Reference::Learning { residuals, needed } = self else {
+            return false;
+        };
+        residuals.push(window);
+        if residuals.len() >= *needed {
+            let c = correction_from(residuals, state, iso_alert_mm_s, "provisional".into());
+            *self = Reference::Provisional(c);
+        }
+        true
+    }
+
+    /// How fast a feature's error grows outside the reference's speeds
+    /// (per percent of speed).
+    pub fn speed_floor_per_pct(&self, cfg: &TwinSettings) -> f64 {
+        match self.is_commissioned() {
+            true => cfg.speed_floor_per_pct,
+            false => cfg.uncommissioned_speed_floor_per_pct,
+        }
+    }
+
+    /// The fit's feature errors and corrections at a speed: the
+    /// reference's spread and the uncertainty of its offset (at least the
+    /// model floor), and its offsets; the model floor alone while learning.
+    pub fn fit_config(&self, cfg: &TwinSettings, speed_rpm: f64) -> FitConfig {
+        match self.correction() {
+            Some(c) => FitConfig {
+                floor: c.floor_at(speed_rpm, cfg.model_floor, self.speed_floor_per_pct(cfg)),
+                offset: c.offset_at(speed_rpm),
+            },
+            None => FitConfig::uniform(cfg.model_floor),
         }
     }
 

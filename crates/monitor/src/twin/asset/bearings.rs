@@ -117,11 +117,7 @@ impl AssetTwin {
         for (v, o) in features.values.iter_mut().zip(offset) {
             *v *= o.exp();
         }
-        let per_pct = match s.is_commissioned() {
-            true => self.cfg.speed_floor_per_pct,
-            false => self.cfg.uncommissioned_speed_floor_per_pct,
-        };
-        let extra = c.extrapolation_at(speed_rpm, per_pct);
+        let extra = c.extrapolation_at(speed_rpm, s.speed_floor_per_pct(link.own));
         let uncertainty = std::array::from_fn(|k| if c.corrected[k] { extra } else { 0.0 });
         Some(SplitPrediction {
             features,

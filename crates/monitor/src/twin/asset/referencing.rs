@@ -11,25 +11,15 @@ use crate::twin::lines;
 use crate::twin::reference::{self, Reference};
 
 impl AssetTwin {
-    /// The fit's feature errors and corrections: the reference's spread
-    /// and the uncertainty of its offset (at least the model floor), and
-    /// its offsets; none while learning.
+    /// The fit's feature errors and corrections (see
+    /// [`Reference::fit_config`]).
     pub(super) fn fit_config(&self, speed_rpm: f64) -> FitConfig {
-        match self.reference.correction() {
-            Some(c) => FitConfig {
-                floor: c.floor_at(speed_rpm, self.cfg.model_floor, self.speed_floor_per_pct()),
-                offset: c.offset_at(speed_rpm),
-            },
-            None => FitConfig::uniform(self.cfg.model_floor),
-        }
+        self.reference.fit_config(&self.cfg, speed_rpm)
     }
 
     /// How fast a feature's error grows outside the reference's speeds.
     pub(super) fn speed_floor_per_pct(&self) -> f64 {
-        match self.reference.is_commissioned() {
-            true => self.cfg.speed_floor_per_pct,
-            false => self.cfg.uncommissioned_speed_floor_per_pct,
-        }
+        self.reference.speed_floor_per_pct(&self.cfg)
     }
 
     /// How many sigmas past its limit a drift estimate must be.
@@ -45,18 +35,16 @@ impl AssetTwin {
     /// makes them the provisional reference. True while learning (this
     /// window included): the window is not fitted and raises no alarm.
     pub(super) fn learn(&mut self, m: &Features, speed_rpm: f64) -> bool {
-        let Reference::Learning { residuals, needed } = &mut self.reference else {
+        if !matches!(self.reference, Reference::Learning { .. }) {
             return false;
-        };
+        }
         let r = reference::residuals(m, &self.map.predict(speed_rpm, self.nominal));
-        residuals.push((speed_rpm, r));
         self.learning_windows += 1;
-        if residuals.len() >= *needed {
-            let (alert, _) = self.iso_limits_mm_s;
-            let c = reference::correction_from(residuals, self.nominal, alert, "provisional".into());
-            tracing::info!(asset = %self.asset, windows = residuals.len(), offsets = ?c.offset,
+        let (alert, _) = self.iso_limits_mm_s;
+        self.reference.learn((speed_rpm, r), self.nominal, alert);
+        if let Some(c) = self.reference.correction() {
+            tracing::info!(asset = %self.asset, windows = self.learning_windows, offsets = ?c.offset,
                 "uncommissioned: the first windows are the provisional reference (commission the asset for alarms relative to a checked baseline)");
-            self.reference = Reference::Provisional(c);
         }
         true
     }

@@ -225,36 +225,28 @@ impl BearingSplit {
     /// Uncommissioned and still learning this sensor's reference: adds the
     /// window. True while learning (this window included).
     fn learn(&mut self, s: usize, w: &Pending) -> bool {
-        let nominal = self.nominal;
-        let Reference::Learning { residuals, needed } = &mut self.state.references[s] else {
+        if !matches!(self.state.references[s], Reference::Learning { .. }) {
             return false;
-        };
-        let p = self.map.predict(w.speed_rpm, nominal)[s];
-        residuals.push((w.speed_rpm, reference::residuals(&w.features, &p)));
-        if residuals.len() >= *needed {
-            let state = Params {
-                clearance_m: nominal.clearance_m[0].max(nominal.clearance_m[1]),
-                eccentricity_m: nominal.eccentricity_m,
-            };
-            let c = reference::correction_from(residuals, state, self.iso_alert_mm_s, "provisional".into());
-            self.state.references[s] = Reference::Provisional(c);
         }
-        true
+        let nominal = self.nominal;
+        let p = self.map.predict(w.speed_rpm, nominal)[s];
+        let state = Params {
+            clearance_m: nominal.clearance_m[0].max(nominal.clearance_m[1]),
+            eccentricity_m: nominal.eccentricity_m,
+        };
+        let window = (w.speed_rpm, reference::residuals(&w.features, &p));
+        self.state.references[s].learn(window, state, self.iso_alert_mm_s)
     }
 
     /// The fit's errors and corrections of sensor `s` at a speed.
     fn fit_config(&self, s: usize, speed_rpm: f64) -> FitConfig {
-        let per_pct = match self.state.references[s].is_commissioned() {
-            true => self.cfg.speed_floor_per_pct,
-            false => self.cfg.uncommissioned_speed_floor_per_pct,
-        };
-        match self.state.references[s].correction() {
-            Some(c) => FitConfig {
-                floor: c.floor_at(speed_rpm, self.cfg.model_floor, per_pct),
-                offset: c.offset_at(speed_rpm),
-            },
-            None => FitConfig::uniform(self.cfg.model_floor),
-        }
+        self.state.references[s].fit_config(&self.cfg, speed_rpm)
+    }
+
+    /// How fast sensor `s`'s feature errors grow outside its reference's
+    /// speeds.
+    pub fn speed_floor_per_pct(&self, s: usize) -> f64 {
+        self.state.references[s.min(1)].speed_floor_per_pct(&self.cfg)
     }
 
     /// The correction of sensor `s` (None while it learns).
