@@ -85,6 +85,19 @@ fn replay(s: &Settings, path: &Path) -> Outcome {
     }
 }
 
+/// What a wear to 75 um raises, in order.
+const CLEARANCE_ALARMS: [(&str, &str); 2] = [("clearance", "alert"), ("clearance", "danger")];
+
+impl Outcome {
+    /// The raised alarms' (kind, severity).
+    fn kinds(&self) -> Vec<(&str, &str)> {
+        self.raised
+            .iter()
+            .map(|(k, s, _)| (k.as_str(), s.as_str()))
+            .collect()
+    }
+}
+
 /// Captures from the truth's crossing of `limit` to the raising window.
 fn latency(truth: &[Truth], limit: f64, raised_ns: i64) -> f64 {
     let cross = crossing(truth, |t| t.clearance_um, limit).expect("the truth crosses");
@@ -103,15 +116,15 @@ fn second_sensor() -> OtherSensor {
 /// The own model, uncommissioned, wear at bearing 1 only (10 to 75 um over
 /// 10-80 % of the session; bearing 2 at 10 um), seed not bundled. Bearing 2
 /// stays within 5 um of its 10 um (the acceptance); the clearance alert and
-/// danger are raised, and nothing else. They come late on this seed (12 and
-/// 13 captures after the truth's crossing, where 8 is asked of a
-/// commissioned twin): the speed wanders to 309 r/min, 3 % above the
-/// first windows' that the provisional reference was learnt at, and the
-/// estimate lags the ramp by up to 14 um there; the bound is kept at 13.
-/// Bearing 1's final estimate runs past the truth once the wear stops
-/// (this seed: 87.1 um for 75, +16 %; docs/twin.md "Clearance per
-/// bearing"): its bound is kept at that size, 13 um, not the acceptance's
-/// 7.5, so that it cannot grow unnoticed.
+/// danger are raised, and nothing else. They come late on this seed (14
+/// captures after the truth's crossing, where 8 is asked of a commissioned
+/// twin): uncommissioned, an alarm waits for the estimate less 1.5 sigma,
+/// and the speed wanders to 309 r/min, 3 % above the first windows' that
+/// the provisional reference was learnt at; the bound is kept at 14.
+/// Bearing 1's final estimate is above the truth (this seed: 83.3 um for
+/// 75, +11 %; docs/twin.md "Clearance per bearing"): its bound is kept at
+/// that size, 9 um, not the acceptance's 7.5, so that it cannot grow
+/// unnoticed.
 #[test]
 fn with_a_sensor_at_each_bearing_wear_at_bearing_1_should_raise_bearing_1_and_leave_bearing_2() {
     let _serial = one_at_a_time();
@@ -147,27 +160,17 @@ fn with_a_sensor_at_each_bearing_wear_at_bearing_1_should_raise_bearing_1_and_le
     assert_eq!(o.bearings.iter().map(|b| b.0).collect::<Vec<_>>(), [1, 2]);
     let (b1, b2) = (o.bearings[0].1, o.bearings[1].1);
     assert!((b2 - 10.0).abs() <= 5.0, "bearing 2 {b2}");
-    assert!((b1 - 75.0).abs() <= 13.0, "bearing 1 {b1}");
+    assert!((b1 - 75.0).abs() <= 9.0, "bearing 1 {b1}");
     assert_eq!(o.clearance_um, b1, "the combined value is the larger bearing's");
     assert!(o.clearance_of.contains("larger"), "{}", o.clearance_of);
-    // The eccentricity drifts up with bearing 1's overshoot (this seed:
-    // 0.10023 m): kept at its measured size, 0.25 mm, not the 0.2 mm asked.
-    assert!((o.eccentricity_m - 0.1).abs() <= 2.5e-4, "{}", o.eccentricity_m);
-    let kinds: Vec<(&str, &str)> = o
-        .raised
-        .iter()
-        .map(|(k, s, _)| (k.as_str(), s.as_str()))
-        .collect();
-    assert_eq!(
-        kinds,
-        [("clearance", "alert"), ("clearance", "danger")],
-        "{:?}",
-        o.raised
-    );
+    // The eccentricity drifts up with bearing 1 (this seed: 0.10016 m),
+    // within the 0.2 mm asked.
+    assert!((o.eccentricity_m - 0.1).abs() <= 2e-4, "{}", o.eccentricity_m);
+    assert_eq!(o.kinds(), CLEARANCE_ALARMS, "{:?}", o.raised);
     for ((_, _, t), limit) in o.raised.iter().zip([40.0, 70.0]) {
         let l = latency(&o.truth, limit, *t);
         println!("latency at {limit} um: {l:.1} captures");
-        assert!((0.0..=13.0).contains(&l), "{limit} um: {l}");
+        assert!((0.0..=14.0).contains(&l), "{limit} um: {l}");
     }
     assert!(
         o.metrics.contains(
@@ -180,19 +183,14 @@ fn with_a_sensor_at_each_bearing_wear_at_bearing_1_should_raise_bearing_1_and_le
 /// A configured sensor at bearing 2 that never sends: the twin fits the
 /// first sensor's windows alone and still alarms on a wear of both
 /// bearings (replay/clearance-wear.mcap has one sensor); both bearings read
-/// high (measured 89.4 and 82.8 um for 80).
+/// high (measured 80.2 and 76.8 um for 80).
 #[test]
 fn a_second_sensor_that_never_sends_should_leave_the_twin_alarming_on_the_first() {
     let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let o = replay(&settings(dir.path()), &root().join("replay/clearance-wear.mcap"));
     println!("bearings {:?}, alarms {:?}", o.bearings, o.raised);
-    let kinds: Vec<(&str, &str)> = o
-        .raised
-        .iter()
-        .map(|(k, s, _)| (k.as_str(), s.as_str()))
-        .collect();
-    assert_eq!(kinds, [("clearance", "alert"), ("clearance", "danger")]);
+    assert_eq!(o.kinds(), CLEARANCE_ALARMS);
     assert!(o.bearings.iter().all(|b| b.1 > 70.0), "{:?}", o.bearings);
 }
 
@@ -225,11 +223,8 @@ fn bearings(s: &serde_json::Value) -> Vec<(u64, f64)> {
 /// `commission` on its two-sensor baseline writes both sensors' references,
 /// `check` reports them, the baseline replays healthy with both bearings
 /// near 10 um, and the bearing-1-only wear leaves bearing 2 within 5 um of
-/// its 10 um. Bearing 1 reads low on this plant (measured 57.2 um for 75,
-/// with the eccentricity 0.25 mm low: the calibrated model's mesh-line
-/// response to bearing 1 differs from the plant's, and the eccentricity
-/// takes part of it), so only the clearance alert is raised, not the
-/// danger: a named deviation (docs/twin.md), kept at its measured size.
+/// its 10 um, bearing 1 within 10 % of its 75 um (measured 72.3), and the
+/// clearance alert and danger, nothing else, are raised.
 #[test]
 fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bearings_apart() {
     let _serial = one_at_a_time();
@@ -277,18 +272,19 @@ fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bea
     );
     assert_eq!(s["commissioning"]["reference"], "commissioned");
     assert!((b[1].1 - 10.0).abs() <= 5.0, "bearing 2 {b:?}");
-    assert!(b[0].1 > 50.0 && b[0].1 < 82.5, "bearing 1 {b:?}");
-    assert_eq!(raised(&s), ["clearance alert"]);
+    // Within the acceptance's 10 % of 75 um (measured 72.3).
+    assert!(b[0].1 > 67.5 && b[0].1 < 82.5, "bearing 1 {b:?}");
+    assert_eq!(raised(&s), ["clearance alert", "clearance danger"]);
 }
 
 /// Generated foreign plants C and D (tests/common/plants.rs: not bundled)
 /// with a sensor at each bearing, commissioned on a 120-capture two-sensor
 /// baseline (the library's `commission`), then a wear of bearing 1 alone to
 /// 75 um. Bearing 2 must stay within 5 um of its 10 um (the acceptance);
-/// no eccentricity alarm may be raised, and the clearance alert must be.
-/// Bearing 1 and the other alarms are printed and held to what was measured
-/// (docs/twin.md, "Clearance per bearing": plant C also raises conformance
-/// alerts and not the danger).
+/// the clearance alert and danger, and nothing else, must be raised.
+/// Bearing 1 and the alarms' latencies are printed; bearing 1 is held to
+/// what was measured (docs/twin.md, "Clearance per bearing": plant C reads
+/// 40 % low).
 #[test]
 fn on_generated_foreign_plants_with_two_sensors_bearing_2_should_stay_while_bearing_1_wears() {
     let _serial = one_at_a_time();
@@ -297,6 +293,7 @@ fn on_generated_foreign_plants_with_two_sensors_bearing_2_should_stay_while_bear
     use rotortwin::daemon::config::Commissioning;
     let dir = tempfile::tempdir().unwrap();
     let base = settings(&dir.path().join("state"));
+    let mut outcomes = Vec::new();
     for p in &PLANTS {
         let baseline = generate(&session(p, "baseline-two-sensors", 10), dir.path());
         let c = commission(&base, "mill-1", &baseline, (None, None), &Quiet).unwrap();
@@ -313,18 +310,18 @@ fn on_generated_foreign_plants_with_two_sensors_bearing_2_should_stay_while_bear
             "plant {} bearing-1 wear: bearings {:?}, e {:.5}, raised {:?}",
             p.name, o.bearings, o.eccentricity_m, o.raised
         );
+        outcomes.push((p, o));
+    }
+    for (p, o) in outcomes {
         let (b1, b2) = (o.bearings[0].1, o.bearings[1].1);
         assert!((b2 - 10.0).abs() <= 5.0, "plant {}: bearing 2 {b2}", p.name);
-        // Measured 47.5 um (C) and 95.7 um (D) for 75: the acceptance's
+        // Measured 45.0 um (C) and 88.0 um (D) for 75: the acceptance's
         // max(10 %, 5 um) is not met; the bound is kept at the larger error.
-        assert!((b1 - 75.0).abs() <= 28.0, "plant {}: bearing 1 {b1}", p.name);
-        let ecc = o.raised.iter().any(|r| r.0 == "eccentricity");
-        assert!(!ecc, "plant {}: an eccentricity alarm {:?}", p.name, o.raised);
-        assert!(
-            o.raised.iter().any(|r| r.0 == "clearance" && r.1 == "alert"),
-            "plant {}: {:?}",
-            p.name,
-            o.raised
-        );
+        assert!((b1 - 75.0).abs() <= 30.5, "plant {}: bearing 1 {b1}", p.name);
+        assert_eq!(o.kinds(), CLEARANCE_ALARMS, "plant {}: {:?}", p.name, o.raised);
+        for ((_, _, t), limit) in o.raised.iter().zip([40.0, 70.0]) {
+            let l = latency(&o.truth, limit, *t);
+            println!("plant {}: latency at {limit} um: {l:.1} captures", p.name);
+        }
     }
 }

@@ -150,6 +150,18 @@ struct FitGrid {
     ne: usize,
 }
 
+/// Scales probabilities to sum to 1; uniform when they cannot be (all zero
+/// or not finite).
+pub fn normalise(p: &mut [f64]) {
+    let s: f64 = p.iter().sum();
+    if s > 0.0 && s.is_finite() {
+        p.iter_mut().for_each(|v| *v /= s);
+    } else {
+        let u = 1.0 / p.len() as f64;
+        p.iter_mut().for_each(|v| *v = u);
+    }
+}
+
 /// The fit grid's cells [m].
 const FIT_DC_M: f64 = 2e-6;
 const FIT_DE_M: f64 = 1e-4;
@@ -331,13 +343,7 @@ impl ClearanceGrid {
     }
 
     fn normalise(&mut self) {
-        let s: f64 = self.p.iter().sum();
-        if s > 0.0 && s.is_finite() {
-            self.p.iter_mut().for_each(|v| *v /= s);
-        } else {
-            let u = 1.0 / self.p.len() as f64;
-            self.p.iter_mut().for_each(|v| *v = u);
-        }
+        normalise(&mut self.p);
     }
 
     fn clearance(&self, i: usize) -> f64 {

@@ -1,6 +1,7 @@
 //! One window pair's fit of (clearance of bearing 1, clearance of bearing 2,
-//! eccentricity): the posterior over a uniform grid of the map's range, as
-//! the one-sensor fit (`estimator::fit`) with a second clearance axis.
+//! eccentricity): the likelihood over a uniform grid of the map's range, as
+//! the one-sensor fit (`estimator::fit`) with a second clearance axis. The
+//! joint belief ([`super::joint`]) takes it in.
 //!
 //! Each sensor's features enter with the one-sensor fit's residual:
 //! `(ln m - ln p - offset) / sigma`, `sigma^2 = floor^2 + (n/m)^2 +
@@ -12,31 +13,18 @@ use super::map::Slice;
 use crate::twin::estimator::{detected, FitConfig, DETECT_SNR};
 use crate::twin::features::{Features, N};
 
-/// The fit grid's cells: 2.5 um of clearance, 0.25 mm of eccentricity.
-pub const FIT_DC_M: f64 = 2.5e-6;
-const FIT_DE_M: f64 = 2.5e-4;
-
-/// What the filters believe before the window: (mean, sigma) of each
-/// bearing's clearance [m] and of the eccentricity [m].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Beliefs {
-    pub clearance: [(f64, f64); 2],
-    pub eccentricity: (f64, f64),
-}
+/// The fit grid's cells: 2.5 um of clearance, 0.125 mm of eccentricity
+/// (0.25 mm held the eccentricity on a node a quarter of a millimetre from
+/// the truth on the bearing-1 wear sessions).
+const FIT_DC_M: f64 = 2.5e-6;
+const FIT_DE_M: f64 = 1.25e-4;
 
 /// One window pair's fit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SplitFit {
-    /// Each bearing's log-likelihood of its clearance (0 at the maximum),
-    /// marginal over the other bearing and the eccentricity weighted by
-    /// the filters' beliefs, on the grid `c0_m + i dc_m`.
-    pub clearance_loglik: [Vec<f64>; 2],
-    pub c0_m: f64,
-    pub dc_m: f64,
-    /// The eccentricity's posterior mean and variance [m, m^2], marginal
-    /// over the clearances weighted by their beliefs (not by the
-    /// eccentricity filter's own, which would count it twice).
-    pub eccentricity: (f64, f64),
+    /// The window's likelihood at every node of the grid ((c1, c2, e), e
+    /// fastest), 1 at the best node, tempered by the Birge ratio.
+    pub lik: Vec<f64>,
     pub chi2: f64,
     /// Features that took part uncensored, both sensors.
     pub used: usize,
@@ -61,23 +49,21 @@ fn observations(m: &Features) -> [Obs; N] {
     })
 }
 
-fn gauss(x: f64, (m, s): (f64, f64)) -> f64 {
-    (-0.5 * ((x - m) / s.max(1e-12)).powi(2)).exp()
-}
-
-/// The fit grid over the slice's range: clearance and eccentricity nodes.
-struct Grid {
-    cs: Vec<f64>,
-    es: Vec<f64>,
-    dc: f64,
-    de: f64,
+/// The fit grid over the map's range: clearance and eccentricity nodes [m].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    pub cs: Vec<f64>,
+    pub es: Vec<f64>,
+    pub dc: f64,
+    pub de: f64,
 }
 
 impl Grid {
-    fn over(slice: &Slice) -> Self {
-        let c = &slice.clearance_um;
+    /// Over the range of the map's clearances [um] and eccentricities [m].
+    pub fn over(clearance_um: &[f64], eccentricity_m: &[f64]) -> Self {
+        let c = clearance_um;
         let (c_lo, c_hi) = (c[0] * 1e-6, c[c.len() - 1] * 1e-6);
-        let e = &slice.eccentricity_m;
+        let e = eccentricity_m;
         let (e_lo, e_hi) = (e[0], e[e.len() - 1]);
         let nc = (((c_hi - c_lo) / FIT_DC_M).round() as usize).max(1);
         let ne = (((e_hi - e_lo) / FIT_DE_M).round() as usize).max(1);
@@ -122,8 +108,8 @@ impl Grid {
 }
 
 /// Fits one window pair (`m[s]`: sensor s's features, bearing 1's first;
-/// None when it has no window). None when no feature is usable.
-pub fn fit(slice: &Slice, m: [Option<&Features>; 2], cfg: [&FitConfig; 2], b: Beliefs) -> Option<SplitFit> {
+/// None when it has no window) on `grid`. None when no feature is usable.
+pub fn fit(grid: &Grid, slice: &Slice, m: [Option<&Features>; 2], cfg: [&FitConfig; 2]) -> Option<SplitFit> {
     let obs: [Option<[Obs; N]>; 2] = m.map(|f| f.map(observations));
     let used = obs
         .iter()
@@ -134,43 +120,11 @@ pub fn fit(slice: &Slice, m: [Option<&Features>; 2], cfg: [&FitConfig; 2], b: Be
     if used == 0 {
         return None;
     }
-    let grid = Grid::over(slice);
     let (chi2, best) = grid.chi2(slice, &obs, cfg);
     let birge = (best / used as f64).max(1.0);
-    let (cs, es) = (&grid.cs, &grid.es);
-    let g: [Vec<f64>; 2] = [0, 1].map(|k| cs.iter().map(|&c| gauss(c, b.clearance[k])).collect());
-    let ge: Vec<f64> = es.iter().map(|&x| gauss(x, b.eccentricity)).collect();
-    let (n1, ne1) = (cs.len(), es.len());
-    let mut marg = [vec![0.0; n1], vec![0.0; n1]];
-    let (mut sw, mut me, mut me2) = (0.0, 0.0, 0.0);
-    for i in 0..n1 {
-        for j in 0..n1 {
-            for (k, &ee) in es.iter().enumerate() {
-                let w = (-(chi2[(i * n1 + j) * ne1 + k] - best) / (2.0 * birge)).exp();
-                marg[0][i] += w * g[1][j] * ge[k];
-                marg[1][j] += w * g[0][i] * ge[k];
-                let we = w * g[0][i] * g[1][j];
-                sw += we;
-                me += we * ee;
-                me2 += we * ee * ee;
-            }
-        }
-    }
-    let loglik = marg.map(|v| {
-        let top = v.iter().cloned().fold(0.0, f64::max).max(1e-300);
-        v.iter().map(|w| (w / top).max(1e-300).ln()).collect::<Vec<f64>>()
-    });
-    let eccentricity = if sw > 0.0 {
-        let mean = me / sw;
-        (mean, (me2 / sw - mean * mean).max(grid.de * grid.de / 12.0))
-    } else {
-        (b.eccentricity.0, b.eccentricity.1.powi(2))
-    };
+    let lik = chi2.iter().map(|v| (-(v - best) / (2.0 * birge)).exp()).collect();
     Some(SplitFit {
-        clearance_loglik: loglik,
-        c0_m: cs[0],
-        dc_m: grid.dc,
-        eccentricity,
+        lik,
         chi2: best,
         used,
     })

@@ -13,37 +13,39 @@
 //! The state machine: each sensor's windows come in as they complete, in
 //! any order. A pair (both sensors' windows within one window length of
 //! each other) is fitted together; a window whose partner does not come
-//! before that sensor's next one is fitted alone. Each bearing has its own
-//! clearance filter (the one-sensor twin's [`ClearanceGrid`], wear rate and
-//! all), fed with its marginal likelihood given the other's belief; the
-//! eccentricity has a Kalman filter as in the one-sensor [`Tracker`].
+//! before that sensor's next one is fitted alone. The two clearances and the
+//! eccentricity share one belief on the fit's grid ([`joint::JointBelief`]):
+//! a random walk on each, and every window's likelihood multiplied in. It
+//! keeps their correlation, which separate filters for each lost (the
+//! module docs of [`joint`] give the figures).
 //!
 //! Each sensor has its own reference ([`Reference`]): commissioned (its
 //! correction from the commissioning's baseline) or learnt from its first
 //! sound windows, as the one-sensor twin's.
-//!
-//! [`Tracker`]: crate::twin::estimator::Tracker
 
 pub mod fit;
+pub mod joint;
 pub mod map;
 
 use super::commissioned::Correction;
-use super::estimator::{ClearanceGrid, FitConfig};
+use super::estimator::{FitConfig, PRIOR_SIGMA_M};
 use super::features::{self, Features, Lines};
 use super::model::Params;
 use super::reference::{self, Reference};
 use super::settings::TwinSettings;
-use fit::{fit, Beliefs, SplitFit};
+use fit::{fit, Grid, SplitFit};
+use joint::JointBelief;
 use map::{SplitMap, SplitParams};
 use rotortwin_model::analysis::Spectrum;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// The filters' prior standard deviations (each clearance, eccentricity) [m].
-const PRIOR_SIGMA_M: [f64; 2] = [30e-6, 1e-3];
-/// The clearance filters' grid, as the one-sensor twin's.
-const GRID_DC_M: f64 = 0.5e-6;
-const GRID_RATE: (f64, f64, f64) = (-1e-6, 6e-6, 0.25e-6);
+/// The joint belief's clearance walk per window [m]: one fit cell. The
+/// bundled wear sessions wear about 1 um per window, which it follows a
+/// window or two behind; 1 um read plant A's wear at 62 um (75 true), the
+/// belief too sure of its past, and 4 um changed no figure by more than
+/// 0.6 um.
+const JOINT_WALK_C_M: f64 = 2.5e-6;
 
 /// One sensor's window as the split keeps it until its partner comes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -66,8 +68,9 @@ pub struct BearingClearance {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SplitState {
     pub references: [Reference; 2],
-    pub grids: [ClearanceGrid; 2],
-    /// Eccentricity [m] and its variance.
+    /// The belief over both clearances and the eccentricity ([`joint`]).
+    pub joint: JointBelief,
+    /// Eccentricity [m] and its variance: the joint belief's marginal.
     pub e: f64,
     pub pe: f64,
     /// Window pairs (or lone windows) fitted.
@@ -92,6 +95,8 @@ pub struct SplitSetup {
 
 pub struct BearingSplit {
     map: Arc<SplitMap>,
+    /// The fit's grid over the map's range.
+    grid: Grid,
     nominal: SplitParams,
     /// The machine file's numbers of the two bearings.
     numbers: [usize; 2],
@@ -114,15 +119,11 @@ impl BearingSplit {
             needed,
         };
         let nominal = setup.nominal;
-        let state = SplitState {
-            references: [learning(), learning()],
-            grids: Self::grids(&map, nominal),
-            e: nominal.eccentricity_m,
-            pe: PRIOR_SIGMA_M[1].powi(2),
-            fitted: 0,
-        };
+        let grid = Grid::over(&map.spec.clearance_um, &map.spec.eccentricity_m);
+        let state = Self::fresh(&grid, [learning(), learning()], nominal);
         BearingSplit {
             map,
+            grid,
             nominal,
             numbers: setup.numbers,
             lines: setup.lines,
@@ -148,30 +149,26 @@ impl BearingSplit {
         )
     }
 
-    fn grids(map: &SplitMap, start: SplitParams) -> [ClearanceGrid; 2] {
-        let c_max = map.range().0 .1;
-        [0, 1].map(|k| {
-            ClearanceGrid::new(
-                c_max,
-                GRID_DC_M,
-                GRID_RATE,
-                (start.clearance_m[k], PRIOR_SIGMA_M[0]),
-                PRIOR_SIGMA_M[0] / 10.0,
-            )
-        })
+    /// The filters at their priors about `start`.
+    fn fresh(grid: &Grid, references: [Reference; 2], start: SplitParams) -> SplitState {
+        let c = [0, 1].map(|k| (start.clearance_m[k], PRIOR_SIGMA_M[0]));
+        let e = (start.eccentricity_m, PRIOR_SIGMA_M[1]);
+        let joint = JointBelief::new(&grid.cs, &grid.es, c, e);
+        let (e, pe) = joint.eccentricity(&grid.es);
+        SplitState {
+            references,
+            joint,
+            e,
+            pe,
+            fitted: 0,
+        }
     }
 
     /// Commissioned: each sensor's correction from the baseline, the
     /// filters started at the state at installation.
     pub fn commissioned(mut self, corrections: [Correction; 2], state: SplitParams) -> Self {
         self.nominal = state;
-        self.state = SplitState {
-            references: corrections.map(Reference::Commissioned),
-            grids: Self::grids(&self.map, state),
-            e: state.eccentricity_m,
-            pe: PRIOR_SIGMA_M[1].powi(2),
-            fitted: 0,
-        };
+        self.state = Self::fresh(&self.grid, corrections.map(Reference::Commissioned), state);
         self
     }
 
@@ -268,59 +265,36 @@ impl BearingSplit {
         }
         let Some(speed) = speed else { return false };
         let cfg = [self.fit_config(0, speed), self.fit_config(1, speed)];
-        let q = [self.cfg.clearance_rate_change_m(), self.cfg.eccentricity_walk_m()];
-        for g in self.state.grids.iter_mut() {
-            g.predict(q[0]);
-        }
-        let beliefs = self.beliefs();
         let slice = self.map.slice(speed);
         let Some(f) = fit(
+            &self.grid,
             &slice,
             [m[0].as_ref(), m[1].as_ref()],
             [&cfg[0], &cfg[1]],
-            beliefs,
         ) else {
             return false;
         };
         tracing::trace!(chi2 = f.chi2, used = f.used, "two-bearing fit");
-        self.update(&f, q[1]);
+        self.update(&f);
         true
     }
 
-    fn beliefs(&self) -> Beliefs {
-        let c = [0, 1].map(|k| {
-            let (m, v, _) = self.state.grids[k].moments();
-            (m, v.sqrt().max(fit::FIT_DC_M))
-        });
-        let q = self.cfg.eccentricity_walk_m();
-        Beliefs {
-            clearance: c,
-            eccentricity: (self.state.e, (self.state.pe + q * q).sqrt()),
-        }
-    }
-
-    fn update(&mut self, f: &SplitFit, q_e: f64) {
-        for k in 0..2 {
-            self.state.grids[k].update(&f.clearance_loglik[k], f.c0_m, f.dc_m);
-        }
-        // Eccentricity: a random walk, a fit over 5 sigma down-weighted (as
-        // the one-sensor Tracker).
-        let pe = self.state.pe + q_e * q_e;
-        let (z, mut r) = f.eccentricity;
-        let y = z - self.state.e;
-        if y * y > 25.0 * (pe + r) {
-            r *= y * y / (25.0 * (pe + r));
-        }
-        let k = pe / (pe + r);
-        self.state.e += k * y;
-        self.state.pe = (1.0 - k) * pe;
+    /// Moves the filters one window on and takes the fit in.
+    fn update(&mut self, f: &SplitFit) {
+        let walk = (
+            JOINT_WALK_C_M / self.grid.dc,
+            self.cfg.eccentricity_walk_m() / self.grid.de,
+        );
+        self.state.joint.predict(walk);
+        self.state.joint.update(&f.lik);
+        (self.state.e, self.state.pe) = self.state.joint.eccentricity(&self.grid.es);
         self.state.fitted += 1;
     }
 
     /// The estimates: each bearing's clearance and the eccentricity.
     pub fn params(&self) -> SplitParams {
         SplitParams {
-            clearance_m: [0, 1].map(|k| self.state.grids[k].moments().0),
+            clearance_m: [0, 1].map(|k| self.state.joint.clearance(k, &self.grid.cs).0),
             eccentricity_m: self.state.e,
         }
     }
@@ -328,7 +302,7 @@ impl BearingSplit {
     /// Standard deviations: (each bearing's clearance, eccentricity) [m].
     pub fn sigma(&self) -> ([f64; 2], f64) {
         (
-            [0, 1].map(|k| self.state.grids[k].moments().1.sqrt()),
+            [0, 1].map(|k| self.state.joint.clearance(k, &self.grid.cs).1.sqrt()),
             self.state.pe.max(0.0).sqrt(),
         )
     }
@@ -353,18 +327,12 @@ impl BearingSplit {
         usize::from(p.clearance_m[1] > p.clearance_m[0])
     }
 
-    /// Restores a saved state when it is usable: grids of this version and
+    /// Restores a saved state when it is usable: a belief of this grid and
     /// references of the same kind (a commissioned split keeps its
     /// commissioning's references).
     pub fn restore(&mut self, s: SplitState) {
         let fresh = &self.state;
-        let same_grid = |a: &ClearanceGrid, b: &ClearanceGrid| {
-            a.nc == b.nc
-                && a.nr == b.nr
-                && a.p.len() == b.p.len()
-                && a.p.iter().all(|v| v.is_finite() && *v >= 0.0)
-        };
-        let usable = s.grids.iter().zip(&fresh.grids).all(|(a, b)| same_grid(a, b))
+        let usable = s.joint.is_valid(fresh.joint.nc, fresh.joint.ne)
             && s.e.is_finite()
             && s.pe.is_finite()
             && s.references.iter().all(Reference::is_valid);

@@ -200,7 +200,7 @@ fn a_restored_state_should_carry_on_and_a_malformed_one_should_be_refused() {
     assert!((a.eccentricity_m / b.eccentricity_m - 1.0).abs() < 1e-12);
     assert_eq!(back.state.fitted, sp.state.fitted);
     let mut bad = saved;
-    bad.grids[0].p.pop();
+    bad.joint.p.pop();
     let mut fresh = split();
     fresh.restore(bad);
     assert_eq!(fresh.state.fitted, 0);
