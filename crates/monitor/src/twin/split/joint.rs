@@ -23,10 +23,10 @@ const FLOOR: f64 = 1e-4;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JointBelief {
-    /// Clearance nodes per bearing and eccentricity nodes.
-    pub nc: usize,
-    pub ne: usize,
-    /// Probabilities, (c1, c2, e) with e fastest; they sum to 1.
+    /// Nodes on each axis (clearance of bearing 1, of bearing 2,
+    /// eccentricity).
+    pub n: [usize; 3],
+    /// Probabilities, the last axis fastest; they sum to 1.
     pub p: Vec<f64>,
 }
 
@@ -34,20 +34,17 @@ fn gauss(x: f64, m: f64, s: f64) -> f64 {
     (-0.5 * ((x - m) / s.max(1e-12)).powi(2)).exp()
 }
 
-/// A Gaussian blur of `sigma` cells along one axis of a (a, b, c) array
-/// (`dims`), renormalised at the ends (mass does not leave the grid).
+/// A Gaussian blur of `sigma` cells along one axis of an array of `dims`
+/// (the last fastest), renormalised at the ends (mass does not leave the
+/// grid).
 fn blur(p: &mut [f64], dims: [usize; 3], axis: usize, sigma: f64) {
-    if sigma < 1e-3 {
+    let n = dims[axis];
+    if sigma < 1e-3 || n < 2 {
         return;
     }
-    let n = dims[axis];
     let half = (3.0 * sigma).ceil().min(n as f64) as isize;
     let kernel: Vec<f64> = (-half..=half).map(|k| gauss(k as f64, 0.0, sigma)).collect();
-    let stride = match axis {
-        0 => dims[1] * dims[2],
-        1 => dims[2],
-        _ => 1,
-    };
+    let stride: usize = dims[axis + 1..].iter().product();
     let lines = p.len() / n;
     let mut line = vec![0.0; n];
     for l in 0..lines {
@@ -71,19 +68,22 @@ fn blur(p: &mut [f64], dims: [usize; 3], axis: usize, sigma: f64) {
 }
 
 impl JointBelief {
-    /// A Gaussian prior on each axis: `cs`, `es` the grid's nodes [m],
-    /// (mean, sigma) of the clearances (both bearings) and the eccentricity.
-    pub fn new(cs: &[f64], es: &[f64], c: [(f64, f64); 2], e: (f64, f64)) -> Self {
-        let (nc, ne) = (cs.len(), es.len());
-        let mut p = Vec::with_capacity(nc * nc * ne);
-        for &c1 in cs {
-            for &c2 in cs {
-                for &x in es {
-                    p.push(gauss(c1, c[0].0, c[0].1) * gauss(c2, c[1].0, c[1].1) * gauss(x, e.0, e.1));
+    /// A Gaussian prior (mean, sigma) on each axis, whose nodes are `axes`.
+    pub fn new(axes: [&[f64]; 3], prior: [(f64, f64); 3]) -> Self {
+        let n = axes.map(<[f64]>::len);
+        let mut p = Vec::with_capacity(n.iter().product());
+        for &a in axes[0] {
+            for &b in axes[1] {
+                for &c in axes[2] {
+                    p.push(
+                        gauss(a, prior[0].0, prior[0].1)
+                            * gauss(b, prior[1].0, prior[1].1)
+                            * gauss(c, prior[2].0, prior[2].1),
+                    );
                 }
             }
         }
-        let mut b = JointBelief { nc, ne, p };
+        let mut b = JointBelief { n, p };
         b.normalise();
         b
     }
@@ -93,21 +93,19 @@ impl JointBelief {
     }
 
     /// Of this grid's size, finite, non-negative and not empty.
-    pub fn is_valid(&self, nc: usize, ne: usize) -> bool {
-        self.nc == nc
-            && self.ne == ne
-            && self.p.len() == nc * nc * ne
+    pub fn is_valid(&self, n: [usize; 3]) -> bool {
+        self.n == n
+            && self.p.len() == n.iter().product::<usize>()
             && self.p.iter().all(|v| v.is_finite() && *v >= 0.0)
             && self.p.iter().sum::<f64>() > 0.0
     }
 
-    /// One window's random walk: `walk_cells` (clearance, eccentricity)
-    /// the walks' standard deviations in cells.
-    pub fn predict(&mut self, walk_cells: (f64, f64)) {
-        let dims = [self.nc, self.nc, self.ne];
-        blur(&mut self.p, dims, 0, walk_cells.0);
-        blur(&mut self.p, dims, 1, walk_cells.0);
-        blur(&mut self.p, dims, 2, walk_cells.1);
+    /// One window's random walk: the walks' standard deviations in cells,
+    /// per axis.
+    pub fn predict(&mut self, walk_cells: [f64; 3]) {
+        for (axis, w) in walk_cells.into_iter().enumerate() {
+            blur(&mut self.p, self.n, axis, w);
+        }
         self.normalise();
         let u = FLOOR / self.p.len() as f64;
         self.p.iter_mut().for_each(|v| *v = (1.0 - FLOOR) * *v + u);
@@ -121,27 +119,15 @@ impl JointBelief {
         self.normalise();
     }
 
-    /// Bearing `b`'s clearance marginal mean and variance on nodes `cs` [m, m^2].
-    pub fn clearance(&self, b: usize, cs: &[f64]) -> (f64, f64) {
-        let (nc, ne) = (self.nc, self.ne);
-        let mut m = vec![0.0; nc];
+    /// The marginal mean and variance along `axis`, whose nodes are `nodes`.
+    pub fn marginal(&self, axis: usize, nodes: &[f64]) -> (f64, f64) {
+        let stride: usize = self.n[axis + 1..].iter().product();
+        let mut m = vec![0.0; self.n[axis]];
         for (at, p) in self.p.iter().enumerate() {
-            let i = if b == 0 { at / (nc * ne) } else { (at / ne) % nc };
-            m[i] += p;
+            m[(at / stride) % self.n[axis]] += p;
         }
-        let mean: f64 = m.iter().zip(cs).map(|(w, x)| w * x).sum();
-        let var: f64 = m.iter().zip(cs).map(|(w, x)| w * (x - mean).powi(2)).sum();
-        (mean, var)
-    }
-
-    /// The eccentricity's marginal mean and variance on nodes `es` [m, m^2].
-    pub fn eccentricity(&self, es: &[f64]) -> (f64, f64) {
-        let mut m = vec![0.0; self.ne];
-        for (at, p) in self.p.iter().enumerate() {
-            m[at % self.ne] += p;
-        }
-        let mean: f64 = m.iter().zip(es).map(|(w, x)| w * x).sum();
-        let var: f64 = m.iter().zip(es).map(|(w, x)| w * (x - mean).powi(2)).sum();
+        let mean: f64 = m.iter().zip(nodes).map(|(w, x)| w * x).sum();
+        let var: f64 = m.iter().zip(nodes).map(|(w, x)| w * (x - mean).powi(2)).sum();
         (mean, var)
     }
 }
@@ -157,8 +143,8 @@ mod tests {
     #[test]
     fn a_blur_should_keep_the_mass_and_spread_a_point_by_its_sigma() {
         let (cs, es) = (nodes(41, 1.0), nodes(9, 1.0));
-        let mut b = JointBelief::new(&cs, &es, [(20.0, 1e-6); 2], (4.0, 1e-6));
-        b.predict((2.0, 0.0));
+        let mut b = JointBelief::new([&cs, &cs, &es], [(20.0, 1e-6), (20.0, 1e-6), (4.0, 1e-6)]);
+        b.predict([2.0, 2.0, 0.0]);
         let total: f64 = b.p.iter().sum();
         assert!((total - 1.0).abs() < 1e-12, "{total}");
         // The c1 marginal's variance: the kernel's (a Gaussian of sigma 2
@@ -193,28 +179,28 @@ mod tests {
                 gauss(c1 + 2.0 * e, 24.0, 1.0)
             })
             .collect();
-        let mut known = JointBelief::new(&cs, &es, [(20.0, 100.0); 2], (4.0, 0.3));
+        let mut known = JointBelief::new([&cs, &cs, &es], [(20.0, 100.0), (20.0, 100.0), (4.0, 0.3)]);
         known.update(&lik);
-        let (m, v) = known.clearance(0, &cs);
+        let (m, v) = known.marginal(0, &cs);
         // The likelihood's width (1) and the prior's (2 x 0.3) in quadrature,
         // less the grid's discreteness: 1.36 at most.
         assert!((m - 16.0).abs() < 0.05 && v < 1.4, "{m} {v}");
-        let mut free = JointBelief::new(&cs, &es, [(20.0, 100.0); 2], (4.0, 100.0));
+        let mut free = JointBelief::new([&cs, &cs, &es], [(20.0, 100.0), (20.0, 100.0), (4.0, 100.0)]);
         free.update(&lik);
-        let (m, v) = free.clearance(0, &cs);
+        let (m, v) = free.marginal(0, &cs);
         // Uniform over 8..24 in steps of 2 (variance 24 less), plus the
         // likelihood's own width of 1.
         assert!((m - 16.0).abs() < 0.05 && v > 20.0 && v < 30.0, "{m} {v}");
         // Bearing 2's clearance is not in the likelihood: its prior stays.
-        let (m2, _) = free.clearance(1, &cs);
+        let (m2, _) = free.marginal(1, &cs);
         assert!((m2 - 20.0).abs() < 0.05, "{m2}");
     }
 
     #[test]
     fn the_eccentricity_marginal_should_be_the_priors_mean_and_variance() {
         let (cs, es) = (nodes(5, 1.0), nodes(41, 0.1));
-        let b = JointBelief::new(&cs, &es, [(2.0, 1.0); 2], (2.0, 0.3));
-        let (m, v) = b.eccentricity(&es);
+        let b = JointBelief::new([&cs, &cs, &es], [(2.0, 1.0), (2.0, 1.0), (2.0, 0.3)]);
+        let (m, v) = b.marginal(2, &es);
         assert!((m - 2.0).abs() < 1e-9 && (v - 0.09).abs() < 1e-4, "{m} {v}");
     }
 }

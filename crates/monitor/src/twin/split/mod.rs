@@ -153,8 +153,8 @@ impl BearingSplit {
     fn fresh(grid: &Grid, references: [Reference; 2], start: SplitParams) -> SplitState {
         let c = [0, 1].map(|k| (start.clearance_m[k], PRIOR_SIGMA_M[0]));
         let e = (start.eccentricity_m, PRIOR_SIGMA_M[1]);
-        let joint = JointBelief::new(&grid.cs, &grid.es, c, e);
-        let (e, pe) = joint.eccentricity(&grid.es);
+        let joint = JointBelief::new([&grid.cs, &grid.cs, &grid.es], [c[0], c[1], e]);
+        let (e, pe) = joint.marginal(2, &grid.es);
         SplitState {
             references,
             joint,
@@ -281,20 +281,18 @@ impl BearingSplit {
 
     /// Moves the filters one window on and takes the fit in.
     fn update(&mut self, f: &SplitFit) {
-        let walk = (
-            JOINT_WALK_C_M / self.grid.dc,
-            self.cfg.eccentricity_walk_m() / self.grid.de,
-        );
+        let c = JOINT_WALK_C_M / self.grid.dc;
+        let walk = [c, c, self.cfg.eccentricity_walk_m() / self.grid.de];
         self.state.joint.predict(walk);
         self.state.joint.update(&f.lik);
-        (self.state.e, self.state.pe) = self.state.joint.eccentricity(&self.grid.es);
+        (self.state.e, self.state.pe) = self.state.joint.marginal(2, &self.grid.es);
         self.state.fitted += 1;
     }
 
     /// The estimates: each bearing's clearance and the eccentricity.
     pub fn params(&self) -> SplitParams {
         SplitParams {
-            clearance_m: [0, 1].map(|k| self.state.joint.clearance(k, &self.grid.cs).0),
+            clearance_m: [0, 1].map(|k| self.state.joint.marginal(k, &self.grid.cs).0),
             eccentricity_m: self.state.e,
         }
     }
@@ -302,7 +300,7 @@ impl BearingSplit {
     /// Standard deviations: (each bearing's clearance, eccentricity) [m].
     pub fn sigma(&self) -> ([f64; 2], f64) {
         (
-            [0, 1].map(|k| self.state.joint.clearance(k, &self.grid.cs).1.sqrt()),
+            [0, 1].map(|k| self.state.joint.marginal(k, &self.grid.cs).1.sqrt()),
             self.state.pe.max(0.0).sqrt(),
         )
     }
@@ -332,7 +330,7 @@ impl BearingSplit {
     /// commissioning's references).
     pub fn restore(&mut self, s: SplitState) {
         let fresh = &self.state;
-        let usable = s.joint.is_valid(fresh.joint.nc, fresh.joint.ne)
+        let usable = s.joint.is_valid(fresh.joint.n)
             && s.e.is_finite()
             && s.pe.is_finite()
             && s.references.iter().all(Reference::is_valid);
