@@ -323,3 +323,58 @@ fn sweep_should_draw_a_bifurcation_diagram_over_any_key() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("clearence_um"));
 }
+
+fn replay_exit(session: &Path, extra: &[&str]) -> (Option<i32>, String, String) {
+    let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/rotortwin.toml");
+    let mut args = vec!["replay", "--config", cfg.to_str().unwrap(), "--no-twin", "--json"];
+    args.extend_from_slice(extra);
+    args.push(session.to_str().unwrap());
+    let out = run(&args);
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A test pipeline that replays a broken session must not pass: a file
+/// that is not MCAP, or one of which nothing matches, exits 4; a whole
+/// session exits 0; one cut short after good data prints its summary and
+/// exits 5 (documented in `rotortwin replay --help`).
+#[test]
+fn replay_should_exit_non_zero_on_a_file_it_cannot_read_and_distinctly_on_a_truncated_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.mcap");
+    // Deterministic bytes that are not MCAP.
+    let bytes: Vec<u8> = (0..5000u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+        .collect();
+    std::fs::write(&junk, bytes).unwrap();
+    let (code, _, err) = replay_exit(&junk, &[]);
+    assert_eq!(code, Some(4), "{err}");
+    assert!(
+        err.contains("nothing was read") && err.contains("not a valid MCAP"),
+        "{err}"
+    );
+
+    let whole = Path::new(env!("CARGO_MANIFEST_DIR")).join("replay/baseline.mcap");
+    let (code, out, err) = replay_exit(&whole, &[]);
+    assert_eq!(code, Some(0), "{err}");
+    let last: Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    let all = last["messages"].as_u64().unwrap();
+
+    let (code, _, err) = replay_exit(&whole, &["--topic", "no/such/topic"]);
+    assert_eq!(code, Some(4), "{err}");
+
+    // Cut after about half of the file: the complete chunks are read.
+    let full = std::fs::read(&whole).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &full[..full.len() * 4 / 7]).unwrap();
+    let (code, out, err) = replay_exit(&cut, &[]);
+    assert_eq!(code, Some(5), "{err}");
+    let last: Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    let read = last["messages"].as_u64().unwrap();
+    assert!(read > 0 && read < all, "{read} of {all}");
+    assert!(last["error"].as_str().unwrap().contains("ends early"), "{last}");
+    assert!(err.contains("damaged after"), "{err}");
+}

@@ -151,6 +151,18 @@ pub enum CliError {
         #[source]
         source: std::io::Error,
     },
+    /// Nothing could be read from a session: not MCAP, or no message (of
+    /// the topics and times asked).
+    #[error("nothing was read from {path}: {reason} (is it an MCAP recording of rotortwin record or run? check --topic, --start-ns and --end-ns)")]
+    Unreadable { path: PathBuf, reason: String },
+    /// A session damaged after some good data: the summary printed covers
+    /// what was read.
+    #[error("{path} is damaged after {messages} good messages: {reason}; the summary above covers those")]
+    Damaged {
+        path: PathBuf,
+        messages: u64,
+        reason: String,
+    },
 }
 
 impl CliError {
@@ -166,6 +178,8 @@ impl CliError {
                 | crate::daemon::commission::CommissionError::NoTwin(_),
             ) => 2,
             CliError::Commission(crate::daemon::commission::CommissionError::Refused { .. }) => 3,
+            CliError::Unreadable { .. } => 4,
+            CliError::Damaged { .. } => 5,
             _ => 1,
         }
     }

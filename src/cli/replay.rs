@@ -13,6 +13,11 @@ use std::path::PathBuf;
 
 /// Replay a recorded session through the same decode and analysis path as
 /// live data and print a summary.
+///
+/// Exit codes: 0 the whole session was read; 4 nothing could be read (not
+/// MCAP, or no message of the topics and times asked); 5 the session is
+/// damaged after good data (a truncated file: the summary covers what was
+/// read); 2 a bad config or argument; 1 any other error.
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
     /// The daemon config (its [mqtt] table is not needed).
@@ -123,17 +128,34 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
             source,
         })?;
     }
-    let summary = ReplaySummary::new(&a.session, &r, s.assets.len(), alarms.into_records());
-    if let Some(e) = &r.error {
-        eprintln!("warning: {e}");
+    if r.messages == 0 {
+        return Err(CliError::Unreadable {
+            path: a.session.clone(),
+            reason: r.error.clone().unwrap_or_else(|| "no message".into()),
+        });
     }
+    let summary = ReplaySummary::new(&a.session, &r, s.assets.len(), alarms.into_records());
     if a.json {
         println!("{}", serde_json::to_string(&summary).expect("summary serialises"));
     } else {
         print_summary(&summary);
         print_last_windows(&r.core);
     }
-    Ok(())
+    outcome(&a.session, &r)
+}
+
+/// What the exit code says of a replay that read `r.messages` (at least
+/// one): 0 for a whole session, 5 ([`CliError::Damaged`]) for one damaged
+/// after good data.
+fn outcome(path: &std::path::Path, r: &crate::daemon::replay::Replay) -> Result<(), CliError> {
+    match &r.error {
+        None => Ok(()),
+        Some(e) => Err(CliError::Damaged {
+            path: path.to_path_buf(),
+            messages: r.messages,
+            reason: e.clone(),
+        }),
+    }
 }
 
 /// Commissions every asset with a twin on `baseline` (in memory).
