@@ -83,7 +83,11 @@ pub fn channel_kinds(s: &Settings) -> HashMap<String, ChannelKind> {
 /// config, and each machine file with its SHA-256.
 pub fn session_header(s: &Settings) -> SessionHeader {
     let mut md = BTreeMap::new();
-    md.insert("config".to_string(), s.text.clone());
+    // The text as written, less its secrets: a recording is shared.
+    md.insert(
+        "config".to_string(),
+        crate::ingest::mqtt::config::redacted(&s.text),
+    );
     md.insert("config_path".to_string(), s.path.display().to_string());
     md.insert(
         "rotortwin_version".to_string(),
@@ -527,4 +531,39 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
         "stopped"
     );
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_should_carry_the_config_without_its_inline_password() {
+        let text = r#"
+[mqtt]
+username = "line-1"
+password = "hunter2"
+
+[[asset]]
+name = "mill-1"
+machine = "szlh420.toml"
+[asset.speed]
+topic = "plant/mill-1/speed"
+[[asset.sensor]]
+id = "A302-0017"
+topic = "bs951/A302-0017/accel"
+node = 2
+axes = { x = "+x", y = "-y" }
+"#;
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/x.toml");
+        let s = crate::daemon::config::from_text(text, &path).unwrap();
+        let h = session_header(&s);
+        let all: Vec<&String> = h.metadata.values().flat_map(|m| m.values()).collect();
+        assert!(all.iter().all(|v| !v.contains("hunter2")), "{all:?}");
+        let config = h.metadata.values().find_map(|m| m.get("config")).unwrap();
+        assert!(
+            config.contains("username = \"line-1\"") && config.contains("<redacted>"),
+            "{config}"
+        );
+    }
 }

@@ -2,7 +2,7 @@
 //! credentials and backoff of the MQTT source, its checks, and the
 //! [`MqttSettings`] it builds once the password and TLS files are read.
 
-use super::{MqttSettings, Protocol, TlsSettings};
+use super::{MqttSettings, Protocol, Secret, TlsSettings};
 use rotortwin_model::machine::checks::Checks;
 use serde::Deserialize;
 
@@ -64,6 +64,36 @@ pub struct TlsSection {
     pub client_cert_file: Option<String>,
     #[serde(default)]
     pub client_key_file: Option<String>,
+}
+
+/// The config text with its secrets (`mqtt.password`) replaced by
+/// `"<redacted>"`, for anything recorded or logged. The rest of the text,
+/// comments and layout included, is kept as written.
+pub fn redacted(text: &str) -> String {
+    const MARK: &str = "<redacted>";
+    match text.parse::<toml_edit::DocumentMut>() {
+        Ok(mut doc) => {
+            if let Some(m) = doc.get_mut("mqtt").and_then(|t| t.as_table_like_mut()) {
+                if let Some(p) = m.get_mut("password") {
+                    *p = toml_edit::value(MARK);
+                }
+            }
+            doc.to_string()
+        }
+        // Not TOML (a config is parsed before it is recorded, so this is a
+        // fallback only): every line that sets a password goes.
+        Err(_) => text
+            .lines()
+            .map(|l| {
+                if l.contains("password") && !l.contains("password_file") {
+                    format!("# a line with a password: {MARK}")
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n"),
+    }
 }
 
 /// A topic one can subscribe or publish to: 1 to 1024 bytes, no wildcards.
@@ -139,7 +169,8 @@ impl MqttSection {
                     .to_string()
             }),
             _ => None,
-        };
+        }
+        .map(Secret);
         let tls = self.tls.as_ref().and_then(|t| t.settings(read));
         MqttSettings {
             host: self.host.clone(),
@@ -191,5 +222,55 @@ impl TlsSection {
             _ => None,
         };
         ca.map(|ca_pem| TlsSettings { ca_pem, client_auth })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recorded_config_should_keep_everything_but_the_password() {
+        let text = "# line 1\n[mqtt]\nhost = \"broker\" # the broker\nusername = \"u\"\npassword = \"hunter2\"\n\n[daemon]\nstate_dir = \"s\"\n";
+        let r = redacted(text);
+        assert!(!r.contains("hunter2"), "{r}");
+        assert!(r.contains("password = \"<redacted>\""), "{r}");
+        for kept in [
+            "# line 1",
+            "host = \"broker\" # the broker",
+            "username = \"u\"",
+            "state_dir = \"s\"",
+        ] {
+            assert!(r.contains(kept), "{kept} in {r}");
+        }
+        // Inline and dotted forms, and a password file (not a secret) kept.
+        for text in [
+            "mqtt = { username = \"u\", password = \"hunter2\" }\n",
+            "mqtt.username = \"u\"\nmqtt.password = \"hunter2\"\n",
+        ] {
+            let r = redacted(text);
+            assert!(!r.contains("hunter2") && r.contains("<redacted>"), "{r}");
+        }
+        let r = redacted("[mqtt]\npassword_file = \"/etc/rotortwin/pw\"\n");
+        assert!(r.contains("/etc/rotortwin/pw"), "{r}");
+        // Not TOML: the line goes whole.
+        let r = redacted("[mqtt\npassword = \"hunter2\"\n");
+        assert!(!r.contains("hunter2"), "{r}");
+    }
+
+    #[test]
+    fn the_settings_debug_form_should_not_show_the_password() {
+        let sec = MqttSection {
+            username: Some("u".into()),
+            password: Some("hunter2".into()),
+            ..Default::default()
+        };
+        let s = sec.settings(&mut |_, _| None);
+        assert_eq!(s.password.as_ref().map(|p| p.0.as_str()), Some("hunter2"));
+        let shown = format!("{s:?}");
+        assert!(
+            !shown.contains("hunter2") && shown.contains("<redacted>"),
+            "{shown}"
+        );
     }
 }

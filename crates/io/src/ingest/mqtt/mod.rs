@@ -35,6 +35,17 @@ pub struct TlsSettings {
     pub client_auth: Option<(Vec<u8>, Vec<u8>)>,
 }
 
+/// A secret (the broker password): kept as given, never shown by `Debug`,
+/// so a logged settings struct does not carry it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Secret(pub String);
+
+impl std::fmt::Debug for Secret {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("<redacted>")
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct MqttSettings {
     pub host: String,
@@ -46,7 +57,7 @@ pub struct MqttSettings {
     pub session_expiry_s: u32,
     pub keep_alive_s: u64,
     pub username: Option<String>,
-    pub password: Option<String>,
+    pub password: Option<Secret>,
     pub tls: Option<TlsSettings>,
     pub reconnect_initial_ms: u64,
     pub reconnect_max_ms: u64,
@@ -357,7 +368,10 @@ pub fn spawn(
                 .set_max_packet_size(s.max_packet_bytes, s.max_packet_bytes)
                 .set_transport(transport(&s));
             if let Some(u) = &s.username {
-                o.set_credentials(u.clone(), s.password.clone().unwrap_or_default());
+                o.set_credentials(
+                    u.clone(),
+                    s.password.as_ref().map(|p| p.0.clone()).unwrap_or_default(),
+                );
             }
             if let Some(w) = will {
                 o.set_last_will(rumqttc::LastWill::new(
@@ -393,7 +407,10 @@ pub fn spawn(
                 o.set_session_expiry_interval(Some(s.session_expiry_s));
             }
             if let Some(u) = &s.username {
-                o.set_credentials(u.clone(), s.password.clone().unwrap_or_default());
+                o.set_credentials(
+                    u.clone(),
+                    s.password.as_ref().map(|p| p.0.clone()).unwrap_or_default(),
+                );
             }
             if let Some(w) = will {
                 o.set_last_will(LastWill::new(w.topic, w.payload, QoS::AtLeastOnce, true, None));
