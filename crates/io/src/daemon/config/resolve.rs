@@ -25,7 +25,12 @@ fn relative_to(base: &Path, p: &str) -> PathBuf {
 fn read_file(base: &Path, key: &str, p: &str, found: &mut Found) -> Option<Vec<u8>> {
     let full = relative_to(base, p);
     match std::fs::read(&full) {
-        Ok(b) => Some(b),
+        Ok(b) => {
+            if matches!(key, "mqtt.password_file" | "mqtt.tls.client_key_file") {
+                warn_if_shared(key, &full);
+            }
+            Some(b)
+        }
         Err(e) => {
             found.at(Step::MqttFiles, "", |c| {
                 c.push(
@@ -37,6 +42,48 @@ fn read_file(base: &Path, key: &str, p: &str, found: &mut Found) -> Option<Vec<u
             None
         }
     }
+}
+
+/// Warns when a secret's file can be read by its group or by others.
+fn warn_if_shared(key: &str, path: &Path) {
+    if let Some(mode) = shared_mode(path) {
+        tracing::warn!(
+            key,
+            path = %path.display(),
+            mode = format!("{mode:o}"),
+            "a secret's file is readable by its group or others; make it 0600 (chmod 600) or use systemd's LoadCredential= (docs/deploy.md)"
+        );
+    }
+}
+
+/// The file's permission bits when its group or others may read it.
+fn shared_mode(path: &Path) -> Option<u32> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(path).ok()?.permissions().mode() & 0o777;
+        (mode & 0o044 != 0).then_some(mode)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        None
+    }
+}
+
+#[cfg(all(test, unix))]
+#[test]
+fn a_secret_file_readable_by_others_should_be_told_apart_from_a_private_one() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("pw");
+    std::fs::write(&f, "x").unwrap();
+    std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o644)).unwrap();
+    assert_eq!(shared_mode(&f), Some(0o644));
+    std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o640)).unwrap();
+    assert_eq!(shared_mode(&f), Some(0o640));
+    std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600)).unwrap();
+    assert_eq!(shared_mode(&f), None);
 }
 
 /// The state directory: `daemon.state_dir`, else the first of

@@ -28,6 +28,9 @@ pub struct MqttSection {
     pub password: Option<String>,
     pub password_file: Option<String>,
     pub tls: Option<TlsSection>,
+    /// Allow a username and password over plain TCP to a broker that is not
+    /// on this host (anyone on the network between can read them).
+    pub allow_insecure: bool,
     pub reconnect_initial_ms: u64,
     pub reconnect_max_ms: u64,
     pub max_packet_bytes: usize,
@@ -48,6 +51,7 @@ impl Default for MqttSection {
             password: None,
             password_file: None,
             tls: None,
+            allow_insecure: false,
             reconnect_initial_ms: 250,
             reconnect_max_ms: 30_000,
             max_packet_bytes: 4 << 20,
@@ -94,6 +98,12 @@ pub fn redacted(text: &str) -> String {
             .collect::<Vec<_>>()
             .join("\n"),
     }
+}
+
+/// A host name or address on this host: `localhost` or a loopback address.
+fn is_loopback(host: &str) -> bool {
+    let h = host.trim_start_matches('[').trim_end_matches(']');
+    h.eq_ignore_ascii_case("localhost") || h.parse::<std::net::IpAddr>().is_ok_and(|a| a.is_loopback())
 }
 
 /// A topic one can subscribe or publish to: 1 to 1024 bytes, no wildcards.
@@ -147,6 +157,17 @@ impl MqttSection {
                 "password_file",
                 "both `password` and `password_file` are set",
                 "keep one; `password_file` keeps the secret out of the config",
+            );
+        }
+        let credentials = self.username.is_some() || self.password.is_some() || self.password_file.is_some();
+        if credentials && self.tls.is_none() && !is_loopback(&self.host) && !self.allow_insecure {
+            issues.push(
+                "allow_insecure",
+                format!(
+                    "a username and password would go in plain text to `{}`, which is not this host",
+                    self.host
+                ),
+                "add [mqtt.tls] with the broker's CA (ca_file) and port 8883, or set allow_insecure = true if the network between is trusted",
             );
         }
         if (self.password.is_some() || self.password_file.is_some()) && self.username.is_none() {
@@ -256,6 +277,50 @@ mod tests {
         // Not TOML: the line goes whole.
         let r = redacted("[mqtt\npassword = \"hunter2\"\n");
         assert!(!r.contains("hunter2"), "{r}");
+    }
+
+    fn issues(sec: &MqttSection) -> Vec<String> {
+        let mut v = Vec::new();
+        sec.validate(&mut Checks::new("mqtt", &mut v));
+        v.into_iter().map(|i| i.key).collect()
+    }
+
+    #[test]
+    fn credentials_over_plain_tcp_to_another_host_should_be_refused_unless_allowed() {
+        let remote = MqttSection {
+            host: "broker.plant.local".into(),
+            username: Some("u".into()),
+            password_file: Some("pw".into()),
+            ..Default::default()
+        };
+        assert_eq!(issues(&remote), ["mqtt.allow_insecure"]);
+        let allowed = MqttSection {
+            allow_insecure: true,
+            ..remote.clone()
+        };
+        assert!(issues(&allowed).is_empty());
+        let tls = MqttSection {
+            tls: Some(TlsSection {
+                ca_file: "ca.pem".into(),
+                client_cert_file: None,
+                client_key_file: None,
+            }),
+            ..remote.clone()
+        };
+        assert!(issues(&tls).is_empty());
+        for host in ["127.0.0.1", "localhost", "::1", "[::1]", "127.0.1.1"] {
+            let local = MqttSection {
+                host: host.into(),
+                ..remote.clone()
+            };
+            assert!(issues(&local).is_empty(), "{host}");
+        }
+        // No credentials: nothing to leak.
+        let anonymous = MqttSection {
+            host: "broker.plant.local".into(),
+            ..Default::default()
+        };
+        assert!(issues(&anonymous).is_empty());
     }
 
     #[test]
