@@ -119,6 +119,7 @@ fn replay(c: &mut Criterion) {
                         topic: &m.topic,
                         payload: &m.payload,
                         recv_ns: t,
+                        retain: false,
                     };
                     w += core.handle(Input::Message(incoming), t).len();
                 }

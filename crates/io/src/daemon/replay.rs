@@ -71,6 +71,7 @@ pub fn replay_with(
             topic: &m.topic,
             payload: &m.payload,
             recv_ns: t,
+            retain: false,
         };
         let actions = core.handle(Input::Message(incoming), t);
         let ticks = core.handle(Input::Tick, t);

@@ -195,14 +195,18 @@ impl Shell {
                 topic,
                 payload,
                 recv_ns,
+                retain,
             }) => {
                 self.busy_since_ns.store(wall_now_ns(), Ordering::Relaxed);
                 self.summary.messages += 1;
-                self.record(&topic, recv_ns, &payload);
+                if self.core.records(&topic, retain) {
+                    self.record(&topic, recv_ns, &payload);
+                }
                 let incoming = Incoming {
                     topic: &topic,
                     payload: &payload,
                     recv_ns,
+                    retain,
                 };
                 let actions = self.core.handle(Input::Message(incoming), recv_ns);
                 self.carry_out(actions);

@@ -36,6 +36,13 @@ pub struct Command {
 
 impl Core {
     pub(super) fn handle_command(&mut self, ai: usize, verb: Verb, m: Incoming<'_>) -> Vec<AlarmEvent> {
+        // A retained command was sent before this subscription, perhaps long
+        // ago, and the broker hands it to every new one: applying it would
+        // acknowledge or shelve again on every reconnect.
+        if m.retain {
+            self.reject(ai, m.topic, PayloadKind::Command, "retained", None);
+            return Vec::new();
+        }
         let cmd: Command = match serde_json::from_slice(m.payload) {
             Ok(c) => c,
             Err(e) => {

@@ -47,6 +47,9 @@ pub struct Incoming<'a> {
     pub payload: &'a [u8],
     /// When it was received (UTC ns): wall clock live, log time in replay.
     pub recv_ns: i64,
+    /// Delivered as a retained message (live only; a recording keeps no
+    /// retained command: see [`Core::records`]).
+    pub retain: bool,
 }
 
 /// What the core is told. Time comes with each input.
@@ -524,6 +527,12 @@ impl Core {
             error,
         }
         .emit(&mut self.metrics);
+    }
+
+    /// Whether a received message goes into the recording: all but retained
+    /// commands, which the core ignores (a replay must not apply them).
+    pub fn records(&self, topic: &str, retain: bool) -> bool {
+        !(retain && matches!(self.routes.get(topic), Some(Route::Command(..))))
     }
 
     /// Every twin's state, for the state directory.

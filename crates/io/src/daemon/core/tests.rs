@@ -55,14 +55,46 @@ fn block_json(seq: u64, n: usize, amp: f64) -> String {
 }
 
 fn feed(core: &mut Core, topic: &str, payload: &str) -> Vec<Action> {
+    feed_as(core, topic, payload, false)
+}
+
+fn feed_as(core: &mut Core, topic: &str, payload: &str, retain: bool) -> Vec<Action> {
     core.handle(
         Input::Message(Incoming {
             topic,
             payload: payload.as_bytes(),
             recv_ns: 0,
+            retain,
         }),
         0,
     )
+}
+
+/// A retained command reaches every new subscription, perhaps long after
+/// it was sent: it is counted as rejected, applied never, and kept out of
+/// the recording so that a replay cannot apply it either. Retained data
+/// (a speed a PLC keeps retained) is still recorded.
+#[test]
+fn a_retained_command_should_be_counted_and_neither_applied_nor_recorded() {
+    let mut core = Core::new(&settings());
+    let rejected = |c: &Core| {
+        c.metrics()
+            .get(
+                "rotortwin_decode_errors_total",
+                &[("asset", "mill-1"), ("reason", "retained")],
+            )
+            .unwrap_or(0.0)
+    };
+    let ack = "rotortwin/mill-1/alarms/ack";
+    assert!(feed_as(&mut core, ack, r#"{"by":"op"}"#, true).is_empty());
+    assert_eq!(rejected(&core), 1.0);
+    assert!(feed_as(&mut core, ack, r#"{"by":"op"}"#, false).is_empty());
+    assert_eq!(rejected(&core), 1.0, "a live command is not rejected");
+    assert!(!core.records(ack, true));
+    assert!(!core.records("rotortwin/mill-1/alarms/shelve", true));
+    assert!(core.records(ack, false));
+    assert!(core.records("plant/mill-1/speed", true));
+    assert!(core.records("bs951/A302-0017/accel", true));
 }
 
 #[test]

@@ -78,6 +78,9 @@ pub enum SourceEvent {
         topic: String,
         payload: Bytes,
         recv_ns: i64,
+        /// The broker delivered it as a retained message (sent before this
+        /// subscription, possibly long ago).
+        retain: bool,
     },
 }
 
@@ -226,6 +229,7 @@ enum Polled {
     Publish {
         topic: String,
         payload: Bytes,
+        retain: bool,
     },
     /// Our own DISCONNECT went out: a deliberate end.
     Disconnected,
@@ -254,6 +258,7 @@ impl EventLoop for V311Loop {
             Ok(Event::Incoming(Packet::Publish(p))) => Polled::Publish {
                 topic: p.topic,
                 payload: p.payload,
+                retain: p.retain,
             },
             Ok(Event::Outgoing(Outgoing::Disconnect)) => Polled::Disconnected,
             Ok(_) => Polled::Other,
@@ -282,6 +287,7 @@ impl EventLoop for V5Loop {
             Ok(Event::Incoming(Packet::Publish(p))) => Polled::Publish {
                 topic: String::from_utf8_lossy(&p.topic).into_owned(),
                 payload: p.payload,
+                retain: p.retain,
             },
             Ok(Event::Outgoing(Outgoing::Disconnect)) => Polled::Disconnected,
             Ok(_) => Polled::Other,
@@ -322,10 +328,15 @@ async fn drive<L: EventLoop>(
                 }
                 SourceEvent::Connected { session_present }
             }
-            Polled::Publish { topic, payload } => SourceEvent::Message {
+            Polled::Publish {
+                topic,
+                payload,
+                retain,
+            } => SourceEvent::Message {
                 topic,
                 payload,
                 recv_ns: crate::clock::wall_now_ns(),
+                retain,
             },
             Polled::Disconnected => break,
             Polled::Other => continue,
