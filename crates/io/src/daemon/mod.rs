@@ -11,6 +11,7 @@ pub mod http;
 pub mod metrics;
 pub mod replay;
 pub mod run;
+pub mod sink;
 pub mod state;
 pub mod summary;
 pub mod twin;

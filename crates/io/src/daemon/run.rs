@@ -16,7 +16,7 @@
 //! disconnect, then close the recording.
 
 use super::config::Settings;
-use super::core::{Action, Body, Core, Incoming, Input, WindowReport};
+use super::core::{Action, Body, Core, Incoming, Input};
 use super::events::{HealthPublished, MqttConnected, MqttDisconnected, RecordFailed, Recorded, ShellStarted};
 use super::metrics::MetricsSnapshot;
 use super::DaemonError;
@@ -24,7 +24,6 @@ use crate::clock::wall_now_ns;
 use crate::ingest::mqtt::{self, Publisher, SourceEvent, Will};
 use crate::ingest::{ChannelKind, Recorder, SessionHeader};
 use std::collections::{BTreeMap, HashMap};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::Arc;
@@ -128,28 +127,7 @@ fn recorder_for(s: &Settings, out: &Path) -> Result<Recorder, DaemonError> {
 }
 
 /// Writes window reports as JSON lines.
-pub struct WindowSink(std::io::BufWriter<std::fs::File>);
-
-impl WindowSink {
-    pub fn create(p: &Path) -> Result<Self, DaemonError> {
-        let f = std::fs::File::create(p).map_err(|source| DaemonError::WindowsOut {
-            path: p.to_path_buf(),
-            source,
-        })?;
-        Ok(WindowSink(std::io::BufWriter::new(f)))
-    }
-    pub fn write(&mut self, r: &WindowReport) -> std::io::Result<()> {
-        self.write_json(r)
-    }
-    /// Any report as one JSON line.
-    pub fn write_json<T: serde::Serialize>(&mut self, r: &T) -> std::io::Result<()> {
-        serde_json::to_writer(&mut self.0, r)?;
-        self.0.write_all(b"\n")
-    }
-    pub fn flush(&mut self) -> std::io::Result<()> {
-        self.0.flush()
-    }
-}
+pub use super::sink::WindowSink;
 
 /// What the analysis thread is handed, in order.
 enum Work {
