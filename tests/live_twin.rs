@@ -148,7 +148,18 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
     let est = d.metric(r#"rotortwin_estimate{asset="mill-1",parameter="clearance_meters"}"#);
     assert!(est > 40e-6 && est < 80e-6, "clearance estimate {est}");
     assert!(d.metric(r#"rotortwin_estimate_sigma{asset="mill-1",parameter="clearance_meters"}"#) > 0.0);
+    let windows = d.metric(r#"rotortwin_windows_total{asset="mill-1",node="2"}"#);
     assert!(d.stop().success());
+    // A clean stop saves the filters as they are at the stop, not as the
+    // last alarm transition left them.
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("state/alarms.json")).unwrap()).unwrap();
+    assert_eq!(
+        state[0][1]["windows"].as_f64(),
+        Some(windows),
+        "{}",
+        state[0][1]["windows"]
+    );
 
     // Restart: the active alarm is back before any new data.
     let mut d = Daemon::start(&cfg, mport, &[]);

@@ -293,6 +293,12 @@ impl Shell {
 
     fn finish(mut self) -> RunSummary {
         self.publish_snapshot();
+        // The filters have moved since the last alarm transition saved them:
+        // a restart carries on from here.
+        let snaps = self.core.snapshots();
+        if !snaps.is_empty() {
+            super::state::save(&self.state_file, &snaps);
+        }
         if let Some(w) = &mut self.windows {
             let _ = w.flush();
         }

@@ -4,14 +4,39 @@
 use rotortwin_monitor::twin::Snapshot;
 use std::path::Path;
 
-/// Writes via a temporary file and a rename, so a crash leaves the old file.
+/// The previous good copy of a state file, kept beside it.
+fn backup_of(path: &Path) -> std::path::PathBuf {
+    path.with_extension("json.bak")
+}
+
+/// Writes durably and atomically: a temporary file, fsynced, renamed over
+/// the old one (which is kept as `<name>.json.bak` first), and the folder
+/// fsynced so that the renames survive a power loss. A crash at any point
+/// leaves the old file or the new one whole, and [`load`] finds it.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    if let Some(d) = path.parent() {
+    use std::io::Write;
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+    if let Some(d) = dir {
         std::fs::create_dir_all(d)?;
     }
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    if path.exists() {
+        std::fs::rename(path, backup_of(path))?;
+    }
+    std::fs::rename(&tmp, path)?;
+    if let Some(d) = dir {
+        // A folder opened read-only can be fsynced on Linux; where it
+        // cannot, the rename is still atomic, only its durability waits.
+        if let Ok(f) = std::fs::File::open(d) {
+            let _ = f.sync_all();
+        }
+    }
+    Ok(())
 }
 
 /// Saves the twins' state (errors are logged: the daemon keeps running).
@@ -26,18 +51,59 @@ pub fn save(path: &Path, snaps: &[(String, Snapshot)]) {
     }
 }
 
-/// Reads back the saved state (None when missing or unreadable: a fresh
-/// start, with a warning for a damaged file).
+/// Reads back the saved state: the file, or its previous copy when the
+/// file is missing or damaged (a crash between the two renames of
+/// [`write_atomic`], or a disk that lost it). None when neither can be read:
+/// a fresh start, with a warning for a damaged file.
 pub fn load(path: &Path) -> Option<Vec<(String, Snapshot)>> {
-    let bytes = std::fs::read(path).ok()?;
-    match serde_json::from_slice::<Vec<(String, Snapshot)>>(&bytes) {
-        Ok(snaps) => {
-            tracing::info!(file = %path.display(), assets = snaps.len(), "alarm state restored");
-            Some(snaps)
+    for p in [path.to_path_buf(), backup_of(path)] {
+        let Ok(bytes) = std::fs::read(&p) else { continue };
+        match serde_json::from_slice::<Vec<(String, Snapshot)>>(&bytes) {
+            Ok(snaps) => {
+                tracing::info!(file = %p.display(), assets = snaps.len(), "alarm state restored");
+                return Some(snaps);
+            }
+            Err(e) => tracing::warn!(error = %e, file = %p.display(), "alarm state unreadable"),
         }
-        Err(e) => {
-            tracing::warn!(error = %e, file = %path.display(), "alarm state unreadable; starting fresh");
-            None
-        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn snaps(tag: &str) -> Vec<(String, Snapshot)> {
+        let s = serde_json::from_str(r#"{"alarms": [], "windows": 7, "passes": 7, "evaluated": 7}"#).unwrap();
+        vec![(tag.to_string(), s)]
+    }
+
+    #[test]
+    fn a_saved_state_should_come_back_and_leave_no_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("state/alarms.json");
+        save(&p, &snaps("mill-1"));
+        save(&p, &snaps("mill-2"));
+        assert_eq!(load(&p).unwrap()[0].0, "mill-2");
+        assert!(!p.with_extension("tmp").exists());
+        // The previous copy is kept.
+        assert!(backup_of(&p).exists());
+    }
+
+    #[test]
+    fn a_damaged_state_file_should_fall_back_to_the_previous_copy() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("alarms.json");
+        save(&p, &snaps("old"));
+        save(&p, &snaps("new"));
+        // Torn or zeroed by the disk: the copy before it is read.
+        std::fs::write(&p, b"[[\"new\", {\"alarms\": [").unwrap();
+        assert_eq!(load(&p).unwrap()[0].0, "old");
+        // A crash between the renames: no file, only the copy.
+        std::fs::remove_file(&p).unwrap();
+        assert_eq!(load(&p).unwrap()[0].0, "old");
+        // Neither readable: a fresh start.
+        std::fs::write(backup_of(&p), b"junk").unwrap();
+        assert!(load(&p).is_none());
     }
 }
