@@ -9,6 +9,7 @@ pub mod error;
 pub mod events;
 pub mod http;
 pub mod metrics;
+pub mod notify;
 pub mod replay;
 pub mod run;
 pub mod sink;

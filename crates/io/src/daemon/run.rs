@@ -330,10 +330,9 @@ async fn shutdown_signal() {
 fn start_core(s: &Settings, opts: &RunOptions) -> Result<Core, DaemonError> {
     // The twins' model maps first (cached in the state directory; the first
     // start computes them, with progress reported to the caller).
-    let mut core = match &opts.progress {
-        Some(p) => super::twin::core_with_twins(s, p.as_ref())?,
-        None => super::twin::core_with_twins(s, &super::twin::Quiet)?,
-    };
+    let quiet = super::twin::Quiet;
+    let inner: &dyn super::twin::Progress = opts.progress.as_deref().unwrap_or(&quiet);
+    let mut core = super::twin::core_with_twins(s, &super::notify::StartProgress::new(inner))?;
     if let Some(snaps) = super::state::load(&s.state_dir.join("alarms.json")) {
         core.restore(snaps);
     }
