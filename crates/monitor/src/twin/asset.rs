@@ -155,6 +155,10 @@ fn cfg_learning(cfg: &TwinSettings) -> usize {
     cfg.uncommissioned_learning_windows.max(1) as usize
 }
 
+/// How long a sensor has after a restart to be heard from before its
+/// silence is alarmed [ns].
+pub const RESUME_GRACE_NS: f64 = 10e9;
+
 /// 1 for a true condition, 0 for a false one: the value of a flag alarm.
 fn flag(on: bool) -> f64 {
     if on {
@@ -179,6 +183,11 @@ pub struct AssetTwin {
     /// not counted in `evaluated`).
     pub learning_windows: u64,
     last_window_ns: Option<i64>,
+    /// Restored from a snapshot and no time seen since: the next
+    /// [`AssetTwin::on_time`] marks when the twin came back.
+    resuming: bool,
+    /// When the twin came back from a snapshot (UTC ns).
+    resumed_ns: Option<i64>,
     last_step: Option<TwinStep>,
     live: Option<LivePredictor>,
     clock: Option<Clock>,
@@ -218,6 +227,8 @@ impl AssetTwin {
             evaluated: 0,
             learning_windows: 0,
             last_window_ns: None,
+            resuming: false,
+            resumed_ns: None,
             last_step: None,
             live: None,
             clock: None,
@@ -414,8 +425,21 @@ impl AssetTwin {
     /// Time passing without windows (no data is a sensor fault).
     pub fn on_time(&mut self, now_ns: i64) -> Vec<AlarmEvent> {
         let mut events = Vec::new();
+        if std::mem::take(&mut self.resuming) {
+            self.resumed_ns = Some(now_ns);
+        }
         if let Some(last) = self.last_window_ns {
-            if now_ns.saturating_sub(last) as f64 > self.cfg.no_data_ns() {
+            // After a restart the sensor gets RESUME_GRACE_NS to be heard
+            // from (a kept session's backlog arrives in that time): a daemon
+            // that was away is not a silent sensor. One silent through the
+            // restart is alarmed at most that grace after its no_data_s.
+            let resumed = self.resumed_ns.filter(|&r| r > last);
+            let since = match resumed {
+                Some(r) => (now_ns.saturating_sub(last) as f64 - self.cfg.no_data_ns())
+                    .min(now_ns.saturating_sub(r) as f64 - RESUME_GRACE_NS),
+                None => now_ns.saturating_sub(last) as f64 - self.cfg.no_data_ns(),
+            };
+            if since > 0.0 {
                 // The silence has lasted no_data_s: persisted already,
                 // whatever the sensor alarm's count in windows.
                 events = self.alarms.evaluate_persisted(Kind::Sensor, 1.0, now_ns);
@@ -463,6 +487,7 @@ impl AssetTwin {
             reference: (!self.reference.is_commissioned()).then(|| self.reference.clone()),
             reference_id: Some(self.reference_id()),
             split: self.split.as_ref().map(|l| l.split.state.clone()),
+            last_window_ns: self.last_window_ns,
         }
     }
 
@@ -509,6 +534,10 @@ impl AssetTwin {
             self.reference = r;
         }
         self.alarms.restore(s.alarms);
+        if s.last_window_ns > self.last_window_ns {
+            self.last_window_ns = s.last_window_ns;
+            self.resuming = true;
+        }
         self.windows = s.windows;
         self.passes = s.passes;
         self.evaluated = s.evaluated;

@@ -35,6 +35,10 @@ pub struct Snapshot {
         skip_serializing_if = "Option::is_none"
     )]
     pub split: Option<SplitState>,
+    /// When the twin's sensor last gave a window (UTC ns): a sensor silent
+    /// through a restart is still alarmed (None in older files).
+    #[serde(default)]
+    pub last_window_ns: Option<i64>,
 }
 
 fn lenient_split<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<SplitState>, D::Error> {

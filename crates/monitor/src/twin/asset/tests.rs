@@ -74,3 +74,40 @@ fn a_shelve_should_be_positive_and_at_most_thirty_days() {
     }
     assert!(AssetTwin::shelve_until(i64::MAX - 10, MAX_SHELVE_S).is_some());
 }
+
+/// A sensor silent through a restart: the restored twin alarms it when its
+/// silence passes no_data_s, or 10 s after the restart if that is later (a
+/// daemon that was away is not a silent sensor; its kept session's backlog
+/// comes in that time). A twin that never saw a window alarms nothing.
+#[test]
+fn a_sensor_silent_through_a_restart_should_still_be_alarmed() {
+    let s = 1_000_000_000i64;
+    let no_data = TwinSettings::default().no_data_s;
+    let sensor_raised = |ev: &[AlarmEvent]| {
+        ev.iter()
+            .any(|e| e.kind == Kind::Sensor && e.transition == crate::alarm::Transition::Raised)
+    };
+    let mut before = twin();
+    before.last_window_ns = Some(100 * s);
+    let snap = before.snapshot();
+    assert_eq!(snap.last_window_ns, Some(100 * s));
+    let snap: Snapshot = serde_json::from_str(&serde_json::to_string(&snap).unwrap()).unwrap();
+    // Restarted 5 s after the last window: alarmed at no_data_s, not before.
+    let mut after = twin();
+    after.restore(snap.clone());
+    let restart = 105 * s;
+    assert!(after.on_time(restart).is_empty());
+    let due = 100 * s + (no_data * 1e9) as i64;
+    assert!(after.on_time(due - s).is_empty());
+    assert!(sensor_raised(&after.on_time(due + s)));
+    // Restarted long after (the daemon was away): 10 s of grace first.
+    let mut late = twin();
+    late.restore(snap);
+    let restart = 100 * s + (3.0 * no_data * 1e9) as i64;
+    assert!(late.on_time(restart).is_empty());
+    assert!(late.on_time(restart + 9 * s).is_empty());
+    assert!(sensor_raised(&late.on_time(restart + 11 * s)));
+    // Never a window, nothing to be silent about.
+    let mut fresh = twin();
+    assert!(fresh.on_time(1000 * s).is_empty());
+}
