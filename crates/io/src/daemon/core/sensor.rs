@@ -45,6 +45,11 @@ impl Analysed {
     }
 }
 
+/// How far a block's first sample may be ahead of its receipt [ns]: 10 min,
+/// far more than an NTP-less gateway's clock drifts in a day (and a block
+/// behind it is always taken: a replay's and a reconnect's are).
+pub const MAX_T0_AHEAD_NS: i64 = 600_000_000_000;
+
 impl Core {
     pub(super) fn handle_speed(&mut self, ai: usize, m: Incoming<'_>) {
         let decoded = self.assets[ai].speed_decoder.decode(m.topic, m.payload);
@@ -88,6 +93,14 @@ impl Core {
             self.emit(MessageOutcome {
                 outcome: "sensor_mismatch",
             });
+            return None;
+        }
+        if block.t0_ns.saturating_sub(m.recv_ns) > MAX_T0_AHEAD_NS {
+            // Further ahead of its receipt than a gateway's clock drifts: a
+            // forged or corrupt block. Taken, it would move the stream to its
+            // numbering and time, and every real block after it would read
+            // as a duplicate.
+            self.reject(ai, m.topic, PayloadKind::Sensor, "t0_ahead", None);
             return None;
         }
         Some(block)

@@ -282,3 +282,55 @@ fn without_a_twin_start_ticks_and_commands_should_ask_for_nothing() {
         Some(1.0)
     );
 }
+
+/// A forged block, its seq and t0 both far ahead: rejected (counted as
+/// `t0_ahead`), and the real stream goes on with no duplicate and no gap.
+/// (Taken, it moved the stream to its numbering, and every real block after
+/// it read as a duplicate.)
+#[test]
+fn a_block_far_ahead_of_its_receipt_should_be_refused_and_the_stream_kept() {
+    let mut core = Core::new(&settings());
+    let topic = "bs951/A302-0017/accel";
+    let block_at = |core: &mut Core, payload: &str, recv_ns: i64| {
+        core.handle(
+            Input::Message(Incoming {
+                topic,
+                payload: payload.as_bytes(),
+                recv_ns,
+                retain: false,
+            }),
+            recv_ns,
+        )
+    };
+    let blocks_s = 256.0 / 2560.0;
+    let mut windows = 0;
+    for seq in 0..40u64 {
+        let recv = ((seq as f64 + 1.0) * blocks_s * 1e9) as i64 + 5_000_000;
+        if seq == 0 {
+            // A day ahead, and a million blocks on, before the first real
+            // one (a daemon's start, or a sensor's).
+            let forged = block_json(1_000_000, 256, 2.0).replace(
+                &format!("\"t0_ns\":{}", (1_000_000.0 * blocks_s * 1e9) as i64),
+                &format!("\"t0_ns\":{}", recv + 86_400_000_000_000),
+            );
+            assert!(forged.contains(&format!("{}", recv + 86_400_000_000_000)));
+            assert!(block_at(&mut core, &forged, recv).is_empty());
+        }
+        for a in block_at(&mut core, &block_json(seq, 256, 2.0), recv) {
+            windows += usize::from(matches!(a, Action::Window(_)));
+        }
+    }
+    assert_eq!(windows, 10, "40 blocks of 256 are 10 windows of 1024");
+    let m = core.metrics();
+    assert_eq!(
+        m.get(
+            "rotortwin_decode_errors_total",
+            &[("asset", "mill-1"), ("reason", "t0_ahead")]
+        ),
+        Some(1.0)
+    );
+    assert_eq!(
+        m.get("rotortwin_ingest_messages_total", &[("outcome", "accepted")]),
+        Some(40.0)
+    );
+}
