@@ -116,17 +116,13 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
         }
         Action::Publish { .. } | Action::PersistState(_) => {}
     })?;
-    if let Some(sink) = &mut twin_sink {
-        sink.flush().map_err(|source| CliError::Write {
-            path: a.twin_out.clone().unwrap_or_default(),
-            source,
-        })?;
-    }
-    if let Some(sink) = &mut sink {
-        sink.flush().map_err(|source| CliError::Write {
-            path: a.windows_out.clone().unwrap_or_default(),
-            source,
-        })?;
+    for (sink, path) in [(&mut twin_sink, &a.twin_out), (&mut sink, &a.windows_out)] {
+        if let Some(sink) = sink {
+            sink.flush().map_err(|source| CliError::Write {
+                path: path.clone().unwrap_or_default(),
+                source,
+            })?;
+        }
     }
     if r.messages == 0 {
         return Err(CliError::Unreadable {
