@@ -150,6 +150,24 @@ struct FitGrid {
     ne: usize,
 }
 
+/// `out[i]`: the weighted mean of `line` about `i` with `kernel` (odd
+/// length, centred), renormalised over the part of the kernel inside the
+/// line, so that no mass leaves it at its ends (0 where none is inside).
+pub fn blur_line(line: &[f64], kernel: &[f64], out: &mut [f64]) {
+    let half = (kernel.len() / 2) as isize;
+    for (i, o) in out.iter_mut().enumerate() {
+        let (mut acc, mut wsum) = (0.0, 0.0);
+        for (k, w) in kernel.iter().enumerate() {
+            let j = i as isize + k as isize - half;
+            if j >= 0 && (j as usize) < line.len() {
+                acc += w * line[j as usize];
+                wsum += w;
+            }
+        }
+        *o = if wsum > 0.0 { acc / wsum } else { 0.0 };
+    }
+}
+
 /// Scales probabilities to sum to 1; uniform when they cannot be (all zero
 /// or not finite).
 pub fn normalise(p: &mut [f64]) {
@@ -384,18 +402,11 @@ impl ClearanceGrid {
             .map(|k| (-0.5 * (k as f64 / s).powi(2)).exp())
             .collect();
         for i in 0..nc {
-            let row = &moved[i * nr..(i + 1) * nr];
-            for j in 0..nr {
-                let (mut acc, mut wsum) = (0.0, 0.0);
-                for (kk, w) in kernel.iter().enumerate() {
-                    let src = j as isize + kk as isize - half;
-                    if src >= 0 && (src as usize) < nr {
-                        acc += w * row[src as usize];
-                        wsum += w;
-                    }
-                }
-                self.p[i * nr + j] = if wsum > 0.0 { acc / wsum } else { 0.0 };
-            }
+            blur_line(
+                &moved[i * nr..(i + 1) * nr],
+                &kernel,
+                &mut self.p[i * nr..(i + 1) * nr],
+            );
         }
         self.normalise();
         let u = JUMP / self.p.len() as f64;

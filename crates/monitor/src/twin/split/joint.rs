@@ -46,23 +46,16 @@ fn blur(p: &mut [f64], dims: [usize; 3], axis: usize, sigma: f64) {
     let kernel: Vec<f64> = (-half..=half).map(|k| gauss(k as f64, 0.0, sigma)).collect();
     let stride: usize = dims[axis + 1..].iter().product();
     let lines = p.len() / n;
-    let mut line = vec![0.0; n];
+    let (mut line, mut out) = (vec![0.0; n], vec![0.0; n]);
     for l in 0..lines {
         // The first element of line l along `axis`.
         let base = (l / stride) * stride * n + l % stride;
         for (i, v) in line.iter_mut().enumerate() {
             *v = p[base + i * stride];
         }
-        for i in 0..n {
-            let (mut acc, mut wsum) = (0.0, 0.0);
-            for (ki, w) in kernel.iter().enumerate() {
-                let j = i as isize + ki as isize - half;
-                if j >= 0 && (j as usize) < n {
-                    acc += w * line[j as usize];
-                    wsum += w;
-                }
-            }
-            p[base + i * stride] = acc / wsum;
+        crate::twin::estimator::blur_line(&line, &kernel, &mut out);
+        for (i, v) in out.iter().enumerate() {
+            p[base + i * stride] = *v;
         }
     }
 }
