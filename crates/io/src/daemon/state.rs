@@ -10,10 +10,15 @@ fn backup_of(path: &Path) -> std::path::PathBuf {
 }
 
 /// Writes durably and atomically: a temporary file, fsynced, renamed over
-/// the old one (which is kept as `<name>.json.bak` first), and the folder
-/// fsynced so that the renames survive a power loss. A crash at any point
-/// leaves the old file or the new one whole, and [`load`] finds it.
+/// the old one, and the folder fsynced so that the rename survives a power
+/// loss. A crash at any point leaves the old file or the new one whole.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_replacing(path, bytes, None)
+}
+
+/// As [`write_atomic`]; with `keep`, the old file is first renamed to it
+/// (between the two renames only `keep` exists, which [`load`] reads).
+fn write_replacing(path: &Path, bytes: &[u8], keep: Option<&Path>) -> std::io::Result<()> {
     use std::io::Write;
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
     if let Some(d) = dir {
@@ -25,8 +30,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         f.write_all(bytes)?;
         f.sync_all()?;
     }
-    if path.exists() {
-        std::fs::rename(path, backup_of(path))?;
+    if let Some(keep) = keep.filter(|_| path.exists()) {
+        std::fs::rename(path, keep)?;
     }
     std::fs::rename(&tmp, path)?;
     if let Some(d) = dir {
@@ -39,11 +44,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     Ok(())
 }
 
-/// Saves the twins' state (errors are logged: the daemon keeps running).
+/// Saves the twins' state, the previous copy kept as `<name>.json.bak`
+/// (errors are logged: the daemon keeps running).
 pub fn save(path: &Path, snaps: &[(String, Snapshot)]) {
     match serde_json::to_vec(snaps) {
         Ok(b) => {
-            if let Err(e) = write_atomic(path, &b) {
+            if let Err(e) = write_replacing(path, &b, Some(&backup_of(path))) {
                 tracing::error!(error = %e, file = %path.display(), "cannot persist the alarm state");
             }
         }
@@ -88,6 +94,12 @@ mod tests {
         assert!(!p.with_extension("tmp").exists());
         // The previous copy is kept.
         assert!(backup_of(&p).exists());
+        // Other files (the map cache, a commissioning) keep no copy.
+        let other = dir.path().join("state/cache.json");
+        write_atomic(&other, b"1").unwrap();
+        write_atomic(&other, b"2").unwrap();
+        assert_eq!(std::fs::read(&other).unwrap(), b"2");
+        assert!(!backup_of(&other).exists());
     }
 
     #[test]
