@@ -68,11 +68,9 @@ pub struct BearingClearance {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SplitState {
     pub references: [Reference; 2],
-    /// The belief over both clearances and the eccentricity ([`joint`]).
+    /// The belief over both clearances and the eccentricity ([`joint`]):
+    /// the estimates are its marginals.
     pub joint: JointBelief,
-    /// Eccentricity [m] and its variance: the joint belief's marginal.
-    pub e: f64,
-    pub pe: f64,
     /// Window pairs (or lone windows) fitted.
     pub fitted: u64,
 }
@@ -153,13 +151,9 @@ impl BearingSplit {
     fn fresh(grid: &Grid, references: [Reference; 2], start: SplitParams) -> SplitState {
         let c = [0, 1].map(|k| (start.clearance_m[k], PRIOR_SIGMA_M[0]));
         let e = (start.eccentricity_m, PRIOR_SIGMA_M[1]);
-        let joint = JointBelief::new([&grid.cs, &grid.cs, &grid.es], [c[0], c[1], e]);
-        let (e, pe) = joint.marginal(2, &grid.es);
         SplitState {
             references,
-            joint,
-            e,
-            pe,
+            joint: JointBelief::new([&grid.cs, &grid.cs, &grid.es], [c[0], c[1], e]),
             fitted: 0,
         }
     }
@@ -285,24 +279,33 @@ impl BearingSplit {
         let walk = [c, c, self.cfg.eccentricity_walk_m() / self.grid.de];
         self.state.joint.predict(walk);
         self.state.joint.update(&f.lik);
-        (self.state.e, self.state.pe) = self.state.joint.marginal(2, &self.grid.es);
         self.state.fitted += 1;
+    }
+
+    /// The joint belief's marginals (mean, variance) of each bearing's
+    /// clearance and of the eccentricity [m, m^2].
+    fn marginals(&self) -> [(f64, f64); 3] {
+        let j = &self.state.joint;
+        [
+            j.marginal(0, &self.grid.cs),
+            j.marginal(1, &self.grid.cs),
+            j.marginal(2, &self.grid.es),
+        ]
     }
 
     /// The estimates: each bearing's clearance and the eccentricity.
     pub fn params(&self) -> SplitParams {
+        let [c1, c2, e] = self.marginals();
         SplitParams {
-            clearance_m: [0, 1].map(|k| self.state.joint.marginal(k, &self.grid.cs).0),
-            eccentricity_m: self.state.e,
+            clearance_m: [c1.0, c2.0],
+            eccentricity_m: e.0,
         }
     }
 
     /// Standard deviations: (each bearing's clearance, eccentricity) [m].
     pub fn sigma(&self) -> ([f64; 2], f64) {
-        (
-            [0, 1].map(|k| self.state.joint.marginal(k, &self.grid.cs).1.sqrt()),
-            self.state.pe.max(0.0).sqrt(),
-        )
+        let [c1, c2, e] = self.marginals().map(|(_, v)| v.max(0.0).sqrt());
+        ([c1, c2], e)
     }
 
     /// Each bearing's clearance as users read it.
@@ -330,10 +333,7 @@ impl BearingSplit {
     /// commissioning's references).
     pub fn restore(&mut self, s: SplitState) {
         let fresh = &self.state;
-        let usable = s.joint.is_valid(fresh.joint.n)
-            && s.e.is_finite()
-            && s.pe.is_finite()
-            && s.references.iter().all(Reference::is_valid);
+        let usable = s.joint.is_valid(fresh.joint.n) && s.references.iter().all(Reference::is_valid);
         if !usable {
             tracing::warn!(
                 "the saved two-bearing state is of another version or malformed; it starts afresh"
