@@ -168,6 +168,23 @@ pub fn blur_line(line: &[f64], kernel: &[f64], out: &mut [f64]) {
     }
 }
 
+/// A Gaussian kernel of `sigma` cells, cut at 3 sigma (or at `n` cells
+/// either side: a kernel wider than the axis only renormalises at its ends).
+pub fn gaussian_kernel(sigma: f64, n: usize) -> Vec<f64> {
+    let half = (3.0 * sigma).ceil().min(n as f64) as isize;
+    (-half..=half)
+        .map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp())
+        .collect()
+}
+
+/// Renormalises and spreads `share` of the probability uniformly (so that
+/// a jump the walk cannot follow still has somewhere to go).
+pub fn normalise_with_floor(p: &mut [f64], share: f64) {
+    normalise(p);
+    let u = share / p.len() as f64;
+    p.iter_mut().for_each(|v| *v = (1.0 - share) * *v + u);
+}
+
 /// Scales probabilities to sum to 1; uniform when they cannot be (all zero
 /// or not finite).
 pub fn normalise(p: &mut [f64]) {
@@ -395,12 +412,7 @@ impl ClearanceGrid {
         }
         // Rate diffusion: a Gaussian kernel over the rate cells, renormalised
         // at the grid's ends.
-        let s = (q_rate / self.dr_m).max(1e-9);
-        // A kernel wider than the rate axis only renormalises at its ends.
-        let half = (3.0 * s).ceil().min(nr as f64) as isize;
-        let kernel: Vec<f64> = (-half..=half)
-            .map(|k| (-0.5 * (k as f64 / s).powi(2)).exp())
-            .collect();
+        let kernel = gaussian_kernel((q_rate / self.dr_m).max(1e-9), nr);
         for i in 0..nc {
             blur_line(
                 &moved[i * nr..(i + 1) * nr],
@@ -408,9 +420,7 @@ impl ClearanceGrid {
                 &mut self.p[i * nr..(i + 1) * nr],
             );
         }
-        self.normalise();
-        let u = JUMP / self.p.len() as f64;
-        self.p.iter_mut().for_each(|v| *v = (1.0 - JUMP) * *v + u);
+        normalise_with_floor(&mut self.p, JUMP);
     }
 
     /// Weights each cell by a window's likelihood of its clearance.

@@ -42,8 +42,7 @@ fn blur(p: &mut [f64], dims: [usize; 3], axis: usize, sigma: f64) {
     if sigma < 1e-3 || n < 2 {
         return;
     }
-    let half = (3.0 * sigma).ceil().min(n as f64) as isize;
-    let kernel: Vec<f64> = (-half..=half).map(|k| gauss(k as f64, 0.0, sigma)).collect();
+    let kernel = crate::twin::estimator::gaussian_kernel(sigma, n);
     let stride: usize = dims[axis + 1..].iter().product();
     let lines = p.len() / n;
     let (mut line, mut out) = (vec![0.0; n], vec![0.0; n]);
@@ -99,9 +98,7 @@ impl JointBelief {
         for (axis, w) in walk_cells.into_iter().enumerate() {
             blur(&mut self.p, self.n, axis, w);
         }
-        self.normalise();
-        let u = FLOOR / self.p.len() as f64;
-        self.p.iter_mut().for_each(|v| *v = (1.0 - FLOOR) * *v + u);
+        crate::twin::estimator::normalise_with_floor(&mut self.p, FLOOR);
     }
 
     /// Multiplies a window's likelihood in.
