@@ -242,6 +242,30 @@ impl Daemon {
         }
     }
 
+    /// SIGKILL: no shutdown of any kind, as an OOM kill or a power cut.
+    pub fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
+    /// Waits until the series has not changed for `quiet` (and is above 0).
+    pub fn wait_settled(&self, series: &str, quiet: Duration, timeout: Duration) -> f64 {
+        let t = Instant::now();
+        let (mut last, mut since) = (self.metric(series), Instant::now());
+        while t.elapsed() < timeout {
+            std::thread::sleep(Duration::from_millis(100));
+            let v = self.metric(series);
+            if v != last {
+                (last, since) = (v, Instant::now());
+            } else if v > 0.0 && since.elapsed() >= quiet {
+                break;
+            }
+        }
+        last
+    }
+
     /// SIGTERM, then wait for a clean exit.
     pub fn stop(&mut self) -> std::process::ExitStatus {
         let mut c = self.child.take().expect("running");
@@ -323,6 +347,11 @@ pub fn sparkplug_block(sensor: &str, seq: u64, tones: &[(f64, f64)]) -> Vec<u8> 
 
 /// Publishes every message at QoS 1 and waits for all acknowledgements.
 pub fn publish(port: u16, msgs: &[(String, Vec<u8>)]) {
+    publish_paced(port, msgs, None)
+}
+
+/// As [`publish`], at most `per_s` messages a second (None: at once).
+pub fn publish_paced(port: u16, msgs: &[(String, Vec<u8>)], per_s: Option<f64>) {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -337,7 +366,11 @@ pub fn publish(port: u16, msgs: &[(String, Vec<u8>)]) {
         let c2 = client.clone();
         let msgs = msgs.to_vec();
         let feeder = tokio::spawn(async move {
-            for (t, p) in msgs {
+            let start = tokio::time::Instant::now();
+            for (i, (t, p)) in msgs.into_iter().enumerate() {
+                if let Some(r) = per_s {
+                    tokio::time::sleep_until(start + Duration::from_secs_f64(i as f64 / r)).await;
+                }
                 c2.publish(t, rumqttc::QoS::AtLeastOnce, false, p).await.unwrap();
             }
         });

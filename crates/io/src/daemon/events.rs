@@ -440,6 +440,35 @@ impl InternalEvent for Recorded<'_> {
     }
 }
 
+/// Acknowledgements released by a group commit.
+pub struct AcksSent {
+    pub sent: usize,
+    pub dropped: usize,
+}
+
+impl InternalEvent for AcksSent {
+    fn emit(self, m: &mut Metrics) {
+        if self.sent > 0 {
+            m.inc(
+                Counter::MqttAcksTotal,
+                labels!["outcome" => "sent"],
+                self.sent as f64,
+            );
+        }
+        if self.dropped > 0 {
+            tracing::info!(
+                dropped = self.dropped,
+                "acknowledgements not sent (connection lost); the broker resends those messages"
+            );
+            m.inc(
+                Counter::MqttAcksTotal,
+                labels!["outcome" => "dropped"],
+                self.dropped as f64,
+            );
+        }
+    }
+}
+
 /// A message could not be recorded.
 pub struct RecordFailed<'a> {
     pub reason: &'static str,
@@ -448,7 +477,11 @@ pub struct RecordFailed<'a> {
 
 impl InternalEvent for RecordFailed<'_> {
     fn emit(self, m: &mut Metrics) {
-        tracing::error!(error = %self.error, "recording failed for a message");
+        if self.reason == "suspended" {
+            tracing::debug!(error = %self.error, "recording suspended for a message");
+        } else {
+            tracing::error!(error = %self.error, "recording failed for a message");
+        }
         m.inc(
             Counter::RecordingErrorsTotal,
             labels!["reason" => self.reason],

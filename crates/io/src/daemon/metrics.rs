@@ -56,6 +56,11 @@ families!(
         "MQTT connection errors and disconnects."
     ),
     (
+        MqttAcksTotal,
+        "rotortwin_mqtt_acks_total",
+        "Acknowledgements of received QoS 1/2 messages, sent after the store's commit, by outcome (sent; dropped: the connection was lost first, and the broker resends)."
+    ),
+    (
         IngestMessagesTotal,
         "rotortwin_ingest_messages_total",
         "Messages received, by outcome (accepted, decode_error, unknown_topic, sensor_mismatch, control)."
@@ -198,6 +203,7 @@ pub const FAMILIES: &[Family] = &[
     Family::Gauge(Gauge::MqttConnected),
     Family::Counter(Counter::MqttConnectionsTotal),
     Family::Counter(Counter::MqttDisconnectsTotal),
+    Family::Counter(Counter::MqttAcksTotal),
     Family::Counter(Counter::IngestMessagesTotal),
     Family::Counter(Counter::DecodeErrorsTotal),
     Family::Counter(Counter::IngestBlocksTotal),

@@ -14,6 +14,7 @@ pub mod replay;
 pub mod run;
 pub mod sink;
 pub mod state;
+pub mod store;
 pub mod summary;
 pub mod twin;
 

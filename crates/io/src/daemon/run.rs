@@ -11,17 +11,23 @@
 //! ```
 //!
 //! The analysis thread owns the core: no lock is shared with the I/O tasks.
-//! Shutdown (SIGTERM, SIGINT or `--duration-s`): notify STOPPING, let the
-//! analysis thread work through what is queued and publish the final health,
-//! disconnect, then close the recording.
+//! A QoS 1 message is acknowledged only after it is analysed and durably
+//! stored ([`super::store`]).
+//! Shutdown (SIGTERM, SIGINT or `--duration-s`): notify STOPPING, stop
+//! taking messages, let the analysis thread work through every one already
+//! received, commit, acknowledge and publish the final health, disconnect,
+//! then close the recording.
 
 use super::config::Settings;
 use super::core::{Action, Body, Core, Incoming, Input};
-use super::events::{HealthPublished, MqttConnected, MqttDisconnected, RecordFailed, Recorded, ShellStarted};
+use super::events::{
+    AcksSent, HealthPublished, MqttConnected, MqttDisconnected, RecordFailed, Recorded, ShellStarted,
+};
 use super::metrics::MetricsSnapshot;
+use super::store::{Store, Stored};
 use super::DaemonError;
 use crate::clock::wall_now_ns;
-use crate::ingest::mqtt::{self, Publisher, SourceEvent, Will};
+use crate::ingest::mqtt::{self, Ack, Publisher, SourceEvent, Will};
 use crate::ingest::{ChannelKind, Recorder, SessionHeader};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -117,8 +123,12 @@ pub fn session_header(s: &Settings) -> SessionHeader {
     }
 }
 
-fn recorder_for(s: &Settings, out: &Path) -> Result<Recorder, DaemonError> {
-    Recorder::create(out, s.record.options.clone(), session_header(s), channel_kinds(s)).map_err(|source| {
+fn recorder_for(
+    s: &Settings,
+    out: &Path,
+    opts: crate::ingest::RecorderOptions,
+) -> Result<Recorder, DaemonError> {
+    Recorder::create(out, opts, session_header(s), channel_kinds(s)).map_err(|source| {
         DaemonError::Recording {
             path: out.to_path_buf(),
             source,
@@ -134,6 +144,8 @@ enum Work {
     Source(SourceEvent),
     /// The health interval.
     Health,
+    /// The group commit's interval.
+    Commit,
     /// Shutdown: the final health once what is queued before it is done;
     /// then the sender is answered.
     Drain(oneshot::Sender<()>),
@@ -143,8 +155,10 @@ enum Work {
 struct Shell {
     core: Core,
     publisher: Option<Publisher>,
+    /// For the acknowledgements' async sends from this (non-runtime) thread.
+    runtime: tokio::runtime::Handle,
     state_file: PathBuf,
-    recorder: Option<Recorder>,
+    store: Store,
     windows: Option<WindowSink>,
     busy_since_ns: Arc<AtomicI64>,
     snapshot: MetricsSnapshot,
@@ -164,6 +178,14 @@ impl Shell {
                 self.core.emit(MqttConnected { session_present })
             }
             Work::Source(SourceEvent::Disconnected { error, retry_in_ms }) => {
+                // What was received stays stored; its acknowledgements belong
+                // to the lost connection (the broker resends those messages).
+                self.commit();
+                let forgotten = self.store.forget_owed();
+                self.core.emit(AcksSent {
+                    sent: 0,
+                    dropped: forgotten,
+                });
                 self.core.emit(MqttDisconnected {
                     error: &error,
                     retry_in_ms,
@@ -174,6 +196,7 @@ impl Shell {
                 payload,
                 recv_ns,
                 retain,
+                ack,
             }) => {
                 self.busy_since_ns.store(wall_now_ns(), Ordering::Relaxed);
                 self.summary.messages += 1;
@@ -188,10 +211,18 @@ impl Shell {
                 };
                 let actions = self.core.handle(Input::Message(incoming), recv_ns);
                 self.carry_out(actions);
+                if let Some(a) = ack {
+                    self.store.owe(a);
+                    if self.store.due() {
+                        self.commit();
+                    }
+                }
                 self.busy_since_ns.store(0, Ordering::Relaxed);
             }
             Work::Health => self.health(),
+            Work::Commit => self.commit(),
             Work::Drain(done) => {
+                self.commit();
                 self.health();
                 let _ = done.send(());
             }
@@ -232,24 +263,55 @@ impl Shell {
     }
 
     fn record(&mut self, topic: &str, recv_ns: i64, payload: &[u8]) {
-        let Some(r) = &mut self.recorder else {
-            return;
-        };
-        let files = r.files.len();
-        match r.write(topic, recv_ns.max(0) as u64, payload) {
-            Ok(()) => self.core.emit(Recorded {
+        match self.store.write(topic, recv_ns, payload) {
+            Stored::Written { rotated_to } => self.core.emit(Recorded {
                 bytes: payload.len(),
-                rotated_to: r
-                    .files
-                    .last()
-                    .filter(|_| r.files.len() > files)
-                    .map(PathBuf::as_path),
+                rotated_to: rotated_to.as_deref(),
             }),
-            Err(e) => self.core.emit(RecordFailed {
+            Stored::Failed(e) => self.core.emit(RecordFailed {
                 reason: e.reason(),
                 error: &e,
             }),
+            Stored::Nowhere => {}
         }
+    }
+
+    /// The group commit: the store made durable, then the acknowledgements
+    /// it released, in receive order.
+    fn commit(&mut self) {
+        let (acks, err) = self.store.commit(wall_now_ns());
+        if let Some(e) = err {
+            self.core.emit(RecordFailed {
+                reason: e.reason(),
+                error: &e,
+            });
+        }
+        if acks.is_empty() {
+            return;
+        }
+        let (sent, dropped) = self.send_acks(&acks);
+        self.core.emit(AcksSent { sent, dropped });
+    }
+
+    /// Hands the acknowledgements to the MQTT client, waiting for room in
+    /// its queue (bounded: a client that takes none for a second is not
+    /// connected, and the broker resends what is not acknowledged).
+    fn send_acks(&self, acks: &[Ack]) -> (usize, usize) {
+        let Some(p) = &self.publisher else {
+            return (0, acks.len());
+        };
+        let mut sent = 0;
+        for a in acks {
+            // The timer is made inside the runtime's context.
+            let r = self
+                .runtime
+                .block_on(async { tokio::time::timeout(Duration::from_secs(1), p.ack(*a)).await });
+            match r {
+                Ok(Ok(())) => sent += 1,
+                _ => break,
+            }
+        }
+        (sent, acks.len() - sent)
     }
 
     fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), mqtt::PublishError> {
@@ -292,6 +354,7 @@ impl Shell {
     }
 
     fn finish(mut self) -> RunSummary {
+        self.commit();
         self.publish_snapshot();
         // The filters have moved since the last alarm transition saved them:
         // a restart carries on from here.
@@ -302,12 +365,11 @@ impl Shell {
         if let Some(w) = &mut self.windows {
             let _ = w.flush();
         }
-        if let Some(r) = self.recorder.take() {
-            self.summary.recorded_messages = r.messages;
-            match r.finish() {
-                Ok(files) => self.summary.recorded_files = files,
-                Err(e) => tracing::error!(error = %e, "cannot close the recording"),
-            }
+        let (files, messages) = self.store.finish();
+        self.summary.recorded_messages = messages;
+        match files {
+            Ok(files) => self.summary.recorded_files = files,
+            Err(e) => tracing::error!(error = %e, "cannot close the recording"),
         }
         self.summary
     }
@@ -342,23 +404,45 @@ fn start_core(s: &Settings, opts: &RunOptions) -> Result<Core, DaemonError> {
     Ok(core)
 }
 
-/// The recording, when one is asked for (`--record` or `record.enabled`).
-fn start_recorder(s: &Settings, opts: &RunOptions) -> Result<Option<Recorder>, DaemonError> {
+/// The store: the recording, when one is asked for (`--record` or
+/// `record.enabled`), else the journal (unless `record.journal = false`).
+fn start_store(s: &Settings, opts: &RunOptions) -> Result<Store, DaemonError> {
+    let stamp = wall_now_ns() / 1_000_000_000;
     let record_out = match (&opts.record_out, s.record.enabled) {
         (Some(p), _) => Some(p.clone()),
-        (None, true) => {
-            let dir = &s.record.dir;
-            let stamp = wall_now_ns() / 1_000_000_000;
-            Some(dir.join(format!("rotortwin-{stamp}.mcap")))
-        }
+        (None, true) => Some(s.record.dir.join(format!("rotortwin-{stamp}.mcap"))),
         (None, false) => None,
     };
-    match &record_out {
-        Some(p) => {
-            tracing::info!(file = %p.display(), "recording every received message");
-            Ok(Some(recorder_for(s, p)?))
-        }
-        None => Ok(None),
+    if let Some(p) = &record_out {
+        tracing::info!(file = %p.display(), "recording every received message");
+        return Ok(Store::new(Some(recorder_for(s, p, s.record.options.clone())?)));
+    }
+    let Some(dir) = &s.record.journal_dir else {
+        tracing::info!("no recording and no journal: QoS 1 messages are acknowledged once analysed");
+        return Ok(Store::new(None));
+    };
+    let p = dir.join(format!("journal-{stamp}.mcap"));
+    // A journal from an earlier run is kept (it may hold the last messages
+    // before a crash) but only the newest files: older ones go.
+    prune_journal(dir);
+    tracing::info!(file = %p.display(), "journaling received messages (recording is off)");
+    Ok(Store::new(Some(recorder_for(s, &p, s.record.journal_options())?)))
+}
+
+/// Deletes all but the newest journal files of earlier runs.
+fn prune_journal(dir: &Path) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut files: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    // journal-<stamp>[-NNN].mcap: the name order is the time order.
+    files.sort();
+    let keep = crate::ingest::recording_config::JOURNAL_FILES;
+    for old in files.iter().rev().skip(keep) {
+        let _ = std::fs::remove_file(old);
     }
 }
 
@@ -383,13 +467,53 @@ async fn start_http(
     }))))
 }
 
-/// Moves the source's events into the analysis thread's queue.
-fn forward(mut rx: mpsc::Receiver<SourceEvent>, tx: mpsc::Sender<Work>) -> tokio::task::JoinHandle<()> {
+/// Moves the source's events into the analysis thread's queue until intake
+/// stops (shutdown). Then it hands over everything already received, says
+/// so on `drained`, and from there on discards what still arrives: those
+/// messages are not acknowledged, so the broker keeps them for the session,
+/// while the source goes on polling to publish and disconnect.
+fn forward(
+    mut rx: mpsc::Receiver<SourceEvent>,
+    tx: mpsc::Sender<Work>,
+    mut intake_stop: watch::Receiver<bool>,
+    drained: oneshot::Sender<()>,
+) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
-        while let Some(ev) = rx.recv().await {
+        loop {
+            tokio::select! {
+                biased;
+                r = intake_stop.changed() => {
+                    if r.is_err() || *intake_stop.borrow() {
+                        break;
+                    }
+                }
+                ev = rx.recv() => {
+                    let sent = match ev {
+                        Some(ev) => tx.send(Work::Source(ev)).await.is_ok(),
+                        None => false,
+                    };
+                    if !sent {
+                        let _ = drained.send(());
+                        return;
+                    }
+                }
+            }
+        }
+        while let Ok(ev) = rx.try_recv() {
             if tx.send(Work::Source(ev)).await.is_err() {
                 break;
             }
+        }
+        let _ = drained.send(());
+        let mut discarded = 0u64;
+        while let Some(ev) = rx.recv().await {
+            discarded += u64::from(matches!(ev, SourceEvent::Message { .. }));
+        }
+        if discarded > 0 {
+            tracing::info!(
+                discarded,
+                "messages after the intake stopped left to the broker's session"
+            );
         }
     })
 }
@@ -400,6 +524,8 @@ async fn event_loop(s: &Settings, work: &mpsc::Sender<Work>, busy: &AtomicI64, d
     let watchdog = sd_notify::watchdog_enabled();
     let mut wd_tick = tokio::time::interval(watchdog.map(|d| d / 2).unwrap_or(Duration::from_secs(3600)));
     let mut health_tick = tokio::time::interval(Duration::from_secs_f64(s.health_interval_s));
+    let mut commit_tick = tokio::time::interval(super::store::COMMIT_EVERY);
+    commit_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let deadline = async {
         match duration {
             Some(d) => tokio::time::sleep(d).await,
@@ -413,6 +539,10 @@ async fn event_loop(s: &Settings, work: &mpsc::Sender<Work>, busy: &AtomicI64, d
         tokio::select! {
             _ = &mut signal => break,
             _ = &mut deadline => { tracing::info!("duration reached; shutting down"); break }
+            _ = commit_tick.tick() => {
+                // A full queue has a commit coming: each due message asks.
+                let _ = work.try_send(Work::Commit);
+            }
             _ = health_tick.tick() => {
                 if work.try_send(Work::Health).is_err() {
                     tracing::debug!("analysis queue full; health tick skipped");
@@ -450,7 +580,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     };
     let mut core = start_core(&s, &opts)?;
     let topics = core.topics();
-    let recorder = start_recorder(&s, &opts)?;
+    let store = start_store(&s, &opts)?;
     let windows = opts.windows_out.as_deref().map(WindowSink::create).transpose()?;
     let snapshot = MetricsSnapshot::default();
     snapshot.publish(core.metrics());
@@ -467,7 +597,9 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let (publisher, mqtt_task) =
         mqtt::spawn(mqtt_settings, topics.clone(), Some(will), src_tx, stop_rx.clone());
     tracing::info!(topics = ?topics, "subscribing");
-    let forwarder = forward(src_rx, work_tx.clone());
+    let (intake_tx, intake_rx) = watch::channel(false);
+    let (drained_tx, drained_rx) = oneshot::channel();
+    let forwarder = forward(src_rx, work_tx.clone(), intake_rx, drained_tx);
 
     let busy = Arc::new(AtomicI64::new(0));
     // Retained state right away: a restart shows the restored alarms.
@@ -475,8 +607,9 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let mut shell = Shell {
         core,
         publisher: Some(publisher.clone()),
+        runtime: tokio::runtime::Handle::current(),
         state_file: s.state_dir.join("alarms.json"),
-        recorder,
+        store,
         windows,
         busy_since_ns: busy.clone(),
         snapshot,
@@ -495,6 +628,10 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     event_loop(&s, &work_tx, &busy, opts.duration).await;
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+    // Every message already received is analysed, stored and acknowledged
+    // before the final health and the disconnect.
+    let _ = intake_tx.send(true);
+    let _ = tokio::time::timeout(Duration::from_secs(10), drained_rx).await;
     drain(work_tx).await;
     let _ = publisher.try_publish(&online_topic, b"false".to_vec(), true);
     let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;

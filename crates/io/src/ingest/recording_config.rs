@@ -16,6 +16,10 @@ pub struct RecordSection {
     pub rotate_interval_s: Option<f64>,
     pub zstd_level: u32,
     pub chunk_kb: u64,
+    /// With recording off, keep a short rolling journal of received
+    /// messages under `<state_dir>/journal`, so that a QoS 1 message is
+    /// acknowledged only once it is on disk. Off: acknowledged once analysed.
+    pub journal: bool,
 }
 
 impl Default for RecordSection {
@@ -27,6 +31,7 @@ impl Default for RecordSection {
             rotate_interval_s: Some(3600.0),
             zstd_level: 3,
             chunk_kb: 1024,
+            journal: true,
         }
     }
 }
@@ -38,6 +43,25 @@ pub struct RecordSettings {
     /// The folder recordings go into (`dir` under the state directory).
     pub dir: PathBuf,
     pub options: RecorderOptions,
+    /// Where the journal goes when recording is off (None: no journal).
+    pub journal_dir: Option<PathBuf>,
+}
+
+/// The journal's files: rotated at this size, the newest `JOURNAL_FILES` kept.
+pub const JOURNAL_FILE_BYTES: u64 = 64_000_000;
+pub const JOURNAL_FILES: usize = 2;
+
+impl RecordSettings {
+    /// The journal's recorder options: the recording's compression, its own
+    /// rotation and retention.
+    pub fn journal_options(&self) -> RecorderOptions {
+        RecorderOptions {
+            rotate_bytes: Some(JOURNAL_FILE_BYTES),
+            rotate_ns: None,
+            keep_files: Some(JOURNAL_FILES),
+            ..self.options.clone()
+        }
+    }
 }
 
 impl RecordSection {
@@ -65,7 +89,9 @@ impl RecordSection {
                 chunk_bytes: self.chunk_kb * 1024,
                 rotate_bytes: self.rotate_size_mb.map(|mb| (mb * 1e6) as u64),
                 rotate_ns: self.rotate_interval_s.map(|sec| (sec * 1e9) as u64),
+                keep_files: None,
             },
+            journal_dir: (!self.enabled && self.journal).then(|| state_dir.join("journal")),
         }
     }
 }

@@ -14,6 +14,11 @@
 //! Messages go into the channel with `send().await`: when the core falls
 //! behind, the broker is back-pressured through TCP instead of data being
 //! dropped.
+//!
+//! Acknowledgements are manual: a QoS 1 message carries its [`Ack`], and the
+//! daemon sends it through [`Publisher::ack`] only once the message is
+//! analysed and durably stored (docs/reliability.md). Until then the broker
+//! keeps it, and resends it to a persistent session after a crash.
 
 pub mod config;
 
@@ -81,7 +86,25 @@ pub enum SourceEvent {
         /// The broker delivered it as a retained message (sent before this
         /// subscription, possibly long ago).
         retain: bool,
+        /// What acknowledges it to the broker (None at QoS 0).
+        ack: Option<Ack>,
     },
+}
+
+/// The acknowledgement a received QoS 1 or 2 message is owed: its packet id
+/// and QoS, as the broker sent them. Acknowledgements go out in receive
+/// order (MQTT 3.1.1 section 4.6, MQTT 5 section 4.6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Ack {
+    pub pkid: u16,
+    /// 1 or 2.
+    pub qos: u8,
+}
+
+impl Ack {
+    fn new(pkid: u16, qos: u8) -> Option<Ack> {
+        (qos > 0).then_some(Ack { pkid, qos })
+    }
 }
 
 /// Exponential reconnect backoff: initial, doubling, capped; reset on a
@@ -165,6 +188,39 @@ impl Publisher {
         })
     }
 
+    /// Acknowledges a received message (PUBACK, or PUBREC at QoS 2),
+    /// waiting for room in the request queue.
+    pub async fn ack(&self, a: Ack) -> Result<(), PublishError> {
+        let r = match self {
+            Publisher::V5(c) => {
+                use rumqttc::v5::mqttbytes::{v5::Publish, QoS};
+                let qos = if a.qos >= 2 {
+                    QoS::ExactlyOnce
+                } else {
+                    QoS::AtLeastOnce
+                };
+                let mut p = Publish::new("", qos, Vec::new(), None);
+                p.pkid = a.pkid;
+                c.ack(&p).await.map_err(|e| e.to_string())
+            }
+            Publisher::V311(c) => {
+                use rumqttc::{Publish, QoS};
+                let qos = if a.qos >= 2 {
+                    QoS::ExactlyOnce
+                } else {
+                    QoS::AtLeastOnce
+                };
+                let mut p = Publish::new("", qos, Vec::new());
+                p.pkid = a.pkid;
+                c.ack(&p).await.map_err(|e| e.to_string())
+            }
+        };
+        r.map_err(|reason| PublishError {
+            topic: String::new(),
+            reason,
+        })
+    }
+
     pub async fn disconnect(&self) {
         let _ = match self {
             Publisher::V5(c) => c.disconnect().await.map_err(|e| e.to_string()),
@@ -230,6 +286,7 @@ enum Polled {
         topic: String,
         payload: Bytes,
         retain: bool,
+        ack: Option<Ack>,
     },
     /// Our own DISCONNECT went out: a deliberate end.
     Disconnected,
@@ -256,6 +313,7 @@ impl EventLoop for V311Loop {
                 session_present: ack.session_present,
             },
             Ok(Event::Incoming(Packet::Publish(p))) => Polled::Publish {
+                ack: Ack::new(p.pkid, p.qos as u8),
                 topic: p.topic,
                 payload: p.payload,
                 retain: p.retain,
@@ -285,6 +343,7 @@ impl EventLoop for V5Loop {
                 session_present: ack.session_present,
             },
             Ok(Event::Incoming(Packet::Publish(p))) => Polled::Publish {
+                ack: Ack::new(p.pkid, p.qos as u8),
                 topic: String::from_utf8_lossy(&p.topic).into_owned(),
                 payload: p.payload,
                 retain: p.retain,
@@ -332,11 +391,13 @@ async fn drive<L: EventLoop>(
                 topic,
                 payload,
                 retain,
+                ack,
             } => SourceEvent::Message {
                 topic,
                 payload,
                 recv_ns: crate::clock::wall_now_ns(),
                 retain,
+                ack,
             },
             Polled::Disconnected => break,
             Polled::Other => continue,
@@ -376,6 +437,7 @@ pub fn spawn(
             let mut o = rumqttc::MqttOptions::new(&s.client_id, &s.host, s.port);
             o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
                 .set_clean_session(s.clean_session)
+                .set_manual_acks(true)
                 .set_max_packet_size(s.max_packet_bytes, s.max_packet_bytes)
                 .set_transport(transport(&s));
             if let Some(u) = &s.username {
@@ -412,6 +474,7 @@ pub fn spawn(
             let mut o = MqttOptions::new(&s.client_id, &s.host, s.port);
             o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
                 .set_clean_start(s.clean_session)
+                .set_manual_acks(true)
                 .set_max_packet_size(Some(s.max_packet_bytes as u32))
                 .set_transport(transport(&s));
             if !s.clean_session {

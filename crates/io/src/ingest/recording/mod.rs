@@ -17,7 +17,7 @@ mod writer;
 
 pub use reader::{reader_from_bytes, ReplayOptions, SessionReader};
 pub use schema::{sparkplug_descriptor_set, ChannelKind, ACCEL_V1_SCHEMA, SPEED_V1_SCHEMA};
-pub use writer::{Recorder, RecorderOptions};
+pub use writer::{Recorder, RecorderOptions, RETRY_AFTER_FAILURE_NS};
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -35,6 +35,8 @@ pub enum SessionError {
     Truncated { path: PathBuf, messages: u64 },
     #[error("MCAP write error on `{path}`: {source}")]
     Write { path: PathBuf, source: mcap::McapError },
+    #[error("recording suspended after a write error; `{path}` is tried in {retry_in_s:.1} s (check free disk space)")]
+    Suspended { path: PathBuf, retry_in_s: f64 },
 }
 
 impl SessionError {
@@ -46,6 +48,7 @@ impl SessionError {
             SessionError::Corrupt { .. } => "corrupt",
             SessionError::Truncated { .. } => "truncated",
             SessionError::Write { .. } => "write",
+            SessionError::Suspended { .. } => "suspended",
         }
     }
 }

@@ -18,7 +18,14 @@ pub struct RecorderOptions {
     pub rotate_bytes: Option<u64>,
     /// Start a new file once the current one spans this long (by log time).
     pub rotate_ns: Option<u64>,
+    /// Keep only this many files on disk, deleting the oldest at rotation
+    /// (the journal); None keeps every file (a recording).
+    pub keep_files: Option<usize>,
 }
+
+/// How long a recorder that failed to write waits before it opens a new
+/// file (a full disk is not retried on every message).
+pub const RETRY_AFTER_FAILURE_NS: u64 = 10_000_000_000;
 
 impl Default for RecorderOptions {
     fn default() -> Self {
@@ -27,6 +34,7 @@ impl Default for RecorderOptions {
             chunk_bytes: 1 << 20,
             rotate_bytes: None,
             rotate_ns: None,
+            keep_files: None,
         }
     }
 }
@@ -34,6 +42,10 @@ impl Default for RecorderOptions {
 struct OpenFile {
     path: PathBuf,
     writer: Writer<BufWriter<File>>,
+    /// The same open file, for `sync_data` after a chunk is flushed.
+    sync: File,
+    /// Messages written since the last commit.
+    dirty: bool,
     channels: HashMap<String, u16>,
     sequence: u32,
     bytes: u64,
@@ -50,6 +62,8 @@ pub struct Recorder {
     kinds: HashMap<String, ChannelKind>,
     file: Option<OpenFile>,
     index: u32,
+    /// After a failed write or commit: no new file before this log time.
+    retry_at_ns: Option<u64>,
     /// Every file written so far.
     pub files: Vec<PathBuf>,
     pub messages: u64,
@@ -72,6 +86,7 @@ impl Recorder {
             kinds,
             file: None,
             index: 0,
+            retry_at_ns: None,
             files: Vec::new(),
             messages: 0,
             bytes: 0,
@@ -106,10 +121,12 @@ impl Recorder {
                 source,
             })?;
         }
-        let f = File::create(&path).map_err(|source| SessionError::Open {
+        let open = |source| SessionError::Open {
             path: path.clone(),
             source,
-        })?;
+        };
+        let f = File::create(&path).map_err(open)?;
+        let sync = f.try_clone().map_err(open)?;
         let werr = |p: &Path| {
             let p = p.to_path_buf();
             move |source| SessionError::Write { path: p, source }
@@ -143,15 +160,73 @@ impl Recorder {
                 .map_err(werr(&path))?;
         }
         self.files.push(path.clone());
+        self.prune();
         self.file = Some(OpenFile {
             path,
             writer,
+            sync,
+            dirty: false,
             channels: HashMap::new(),
             sequence: 0,
             bytes: 0,
             first_log_ns: None,
         });
         Ok(())
+    }
+
+    /// Deletes the oldest files beyond `keep_files`.
+    fn prune(&mut self) {
+        let Some(keep) = self.opts.keep_files else {
+            return;
+        };
+        while self.files.len() > keep.max(1) {
+            let old = self.files.remove(0);
+            if let Err(e) = std::fs::remove_file(&old) {
+                tracing::warn!(file = %old.display(), error = %e, "cannot delete an old journal file");
+            }
+        }
+    }
+
+    /// A failed write or commit: the file is given up (a writer that failed
+    /// once is not trusted with more), and a new one is tried after
+    /// [`RETRY_AFTER_FAILURE_NS`].
+    fn fail(&mut self, now_ns: u64, e: SessionError) -> SessionError {
+        if let Some(f) = self.file.take() {
+            // Best effort: what the disk still takes of the summary.
+            drop(f);
+        }
+        self.retry_at_ns = Some(now_ns.saturating_add(RETRY_AFTER_FAILURE_NS));
+        e
+    }
+
+    /// Makes everything written so far durable: the open chunk is finished
+    /// and written, and the file synced (`fdatasync`). A reader of the file
+    /// after a crash finds every committed message. Nothing to do when
+    /// nothing was written since the last commit.
+    pub fn commit(&mut self, now_ns: u64) -> Result<(), SessionError> {
+        let Some(f) = self.file.as_mut().filter(|f| f.dirty) else {
+            return Ok(());
+        };
+        let path = f.path.clone();
+        let r = f
+            .writer
+            .flush()
+            .map_err(|source| SessionError::Write {
+                path: path.clone(),
+                source,
+            })
+            .and_then(|_| {
+                f.sync
+                    .sync_data()
+                    .map_err(|source| SessionError::Io { path, source })
+            });
+        match r {
+            Ok(()) => {
+                f.dirty = false;
+                Ok(())
+            }
+            Err(e) => Err(self.fail(now_ns, e)),
+        }
     }
 
     fn close_current(&mut self) -> Result<(), SessionError> {
@@ -165,12 +240,32 @@ impl Recorder {
                 path: f.path.clone(),
                 source,
             })?;
+            f.sync.sync_data().map_err(|source| SessionError::Io {
+                path: f.path.clone(),
+                source,
+            })?;
         }
         Ok(())
     }
 
-    /// Records one message as received.
+    /// Records one message as received. After a failure nothing is written
+    /// (an error is returned) until [`RETRY_AFTER_FAILURE_NS`] have passed
+    /// in log time; then a new file is opened.
     pub fn write(&mut self, topic: &str, log_time_ns: u64, payload: &[u8]) -> Result<(), SessionError> {
+        if let Some(at) = self.retry_at_ns {
+            if log_time_ns < at {
+                return Err(SessionError::Suspended {
+                    path: self.path_for(self.index),
+                    retry_in_s: (at - log_time_ns) as f64 * 1e-9,
+                });
+            }
+            self.retry_at_ns = None;
+        }
+        self.write_inner(topic, log_time_ns, payload)
+            .map_err(|e| self.fail(log_time_ns, e))
+    }
+
+    fn write_inner(&mut self, topic: &str, log_time_ns: u64, payload: &[u8]) -> Result<(), SessionError> {
         let rotate = self.file.as_ref().is_some_and(|f| {
             let by_size = self
                 .opts
@@ -223,6 +318,7 @@ impl Recorder {
             )
             .map_err(werr)?;
         f.sequence = f.sequence.wrapping_add(1);
+        f.dirty = true;
         f.bytes += payload.len() as u64;
         f.first_log_ns.get_or_insert(log_time_ns);
         self.messages += 1;

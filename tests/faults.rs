@@ -1,0 +1,122 @@
+//! The fault campaign's short form (docs/reliability.md): the daemon against
+//! a real Mosquitto broker, faults injected, and every message the broker
+//! counted as delivered accounted for. See tests/common/mod.rs for how the
+//! broker is found.
+
+mod common;
+
+use common::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Duration;
+
+const TOPIC: &str = "bs951/gw-01/A302-0017/accel";
+const TONES: [(f64, f64); 2] = [(600.0, 2.0), (40.0, 0.5)];
+const ACCEPTED: &str = r#"rotortwin_ingest_messages_total{outcome="accepted"}"#;
+
+fn messages(seqs: std::ops::Range<u64>) -> Vec<(String, Vec<u8>)> {
+    seqs.map(|s| (TOPIC.to_string(), json_block("A302-0017", s, &TONES).into_bytes()))
+        .collect()
+}
+
+/// How often each block's `seq` is in a recording; a recording cut short
+/// by a kill gives what it has before the damage.
+fn recorded_seqs(files: &[&Path]) -> BTreeMap<u64, u32> {
+    let mut n = BTreeMap::new();
+    for f in files {
+        let Ok(rd) = rotortwin::ingest::SessionReader::open(f, Default::default()) else {
+            continue;
+        };
+        for m in rd.map_while(Result::ok) {
+            let v: serde_json::Value = serde_json::from_slice(&m.payload).unwrap();
+            *n.entry(v["seq"].as_u64().unwrap()).or_default() += 1;
+        }
+    }
+    n
+}
+
+/// Kills per run: 5 in CI; the long form sets ROTORTWIN_FAULT_ROUNDS=20
+/// (docs/reliability.md).
+fn rounds() -> usize {
+    std::env::var("ROTORTWIN_FAULT_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5)
+}
+
+#[test]
+fn a_daemon_sigkilled_again_and_again_under_load_should_lose_no_message_the_broker_counted_as_delivered() {
+    let Some(broker) = Mosquitto::start(false) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    // A persistent session (the default: clean_session = false).
+    let mqtt = format!(
+        "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"rt-kill\"\nreconnect_max_ms = 500",
+        broker.port
+    );
+    let cfg = write_config(dir.path(), &mqtt, mport, "");
+    let state = dir.path().join("state/alarms.json");
+    let kills = rounds();
+    // 100 blocks a second, ten times one sensor's rate, for about 1.6 s per
+    // kill: the daemon is killed while it receives.
+    let n = 160 * kills as u64 + 200;
+    let port = broker.port;
+    let mut files = Vec::new();
+    let mut publisher = None;
+    for k in 0..kills {
+        let rec = dir.path().join(format!("run-{k}.mcap"));
+        let d = Daemon::start(&cfg, mport, &["--record", rec.to_str().unwrap()]);
+        d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
+        if k == 0 {
+            std::thread::sleep(Duration::from_millis(300));
+            // Every one is acknowledged by the broker before `publish_paced`
+            // returns: delivered, as far as the sensor gateway knows.
+            publisher = Some(std::thread::spawn(move || {
+                publish_paced(port, &messages(0..n), Some(100.0))
+            }));
+        }
+        d.wait_metric(ACCEPTED, Duration::from_secs(30), |v| v >= 20.0);
+        // A kill at a different point of the commit cycle each time.
+        std::thread::sleep(Duration::from_millis(300 + 137 * k as u64 % 500));
+        let mut d = d;
+        d.kill();
+        files.push(rec);
+        if let Ok(text) = std::fs::read_to_string(&state) {
+            serde_json::from_str::<serde_json::Value>(&text)
+                .unwrap_or_else(|e| panic!("alarms.json damaged after kill {k}: {e}\n{text}"));
+        }
+    }
+    let rec = dir.path().join("run-last.mcap");
+    let mut d = Daemon::start(&cfg, mport, &["--record", rec.to_str().unwrap()]);
+    publisher.unwrap().join().unwrap();
+    d.wait_settled(ACCEPTED, Duration::from_secs(2), Duration::from_secs(60));
+    assert!(d.stop().success());
+    files.push(rec);
+
+    let per_file: Vec<usize> = files
+        .iter()
+        .map(|f| recorded_seqs(&[f.as_path()]).len())
+        .collect();
+    for (f, c) in files.iter().zip(&per_file) {
+        assert!(
+            rotortwin::ingest::SessionReader::open(f, Default::default()).is_ok(),
+            "{} ({c} messages) is not readable",
+            f.display()
+        );
+    }
+    let paths: Vec<&Path> = files.iter().map(|f| f.as_path()).collect();
+    let all = recorded_seqs(&paths);
+    let missing: Vec<u64> = (0..n).filter(|s| !all.contains_key(s)).collect();
+    let duplicated: u32 = all.values().map(|&c| c - 1).sum();
+    eprintln!(
+        "{kills} kills, {n} blocks published (broker-acked): recorded per run {per_file:?}; \
+         {} missing, {duplicated} recorded twice",
+        missing.len()
+    );
+    assert!(
+        missing.is_empty(),
+        "blocks the broker delivered but no recording holds: {missing:?}"
+    );
+}
