@@ -120,3 +120,80 @@ fn a_daemon_sigkilled_again_and_again_under_load_should_lose_no_message_the_brok
         "blocks the broker delivered but no recording holds: {missing:?}"
     );
 }
+
+fn broker_config(broker: &Mosquitto, dir: &Path, client_id: &str, mport: u16) -> std::path::PathBuf {
+    let mqtt = format!(
+        "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"{client_id}\"\nreconnect_max_ms = 500",
+        broker.port
+    );
+    write_config(dir, &mqtt, mport, "")
+}
+
+#[test]
+fn a_panic_on_the_analysis_thread_should_end_the_process_so_that_systemd_restarts_it() {
+    let Some(broker) = Mosquitto::start(false) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    let cfg = broker_config(&broker, dir.path(), "rt-panic", mport);
+    let inject = std::ffi::OsString::from("panic-after-messages=5");
+    let mut d = Daemon::start_with_env(&cfg, mport, &[], &[("ROTORTWIN_FAULT_INJECT", &inject)]);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
+    std::thread::sleep(Duration::from_millis(300));
+    publish(broker.port, &messages(0..10));
+    // Before: the thread died, the endpoint and the MQTT client lived on,
+    // and the daemon looked healthy while it analysed nothing.
+    let st = d
+        .wait_exit(Duration::from_secs(10))
+        .expect("the process ends after a panic");
+    assert!(!st.success(), "{st}");
+    eprintln!("after the injected panic: {st}");
+}
+
+#[test]
+fn a_stuck_analysis_thread_should_stop_the_watchdog_pings() {
+    use std::os::unix::net::UnixDatagram;
+    let Some(broker) = Mosquitto::start(false) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    let cfg = broker_config(&broker, dir.path(), "rt-stuck", mport);
+    let sock_path = dir.path().join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+    let inject = std::ffi::OsString::from("stall-after-messages=5");
+    // WatchdogSec=1: a ping every half second while all is well.
+    let usec = std::ffi::OsString::from("1000000");
+    let env = [
+        ("ROTORTWIN_FAULT_INJECT", inject.as_os_str()),
+        ("NOTIFY_SOCKET", sock_path.as_os_str()),
+        ("WATCHDOG_USEC", usec.as_os_str()),
+    ];
+    let d = Daemon::start_with_env(&cfg, mport, &[], &env);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
+    let pings = |for_: Duration| {
+        let t = std::time::Instant::now();
+        let mut buf = [0u8; 512];
+        let mut n = 0;
+        while t.elapsed() < for_ {
+            if let Ok(k) = sock.recv(&mut buf) {
+                n += String::from_utf8_lossy(&buf[..k])
+                    .lines()
+                    .filter(|l| *l == "WATCHDOG=1")
+                    .count();
+            }
+        }
+        n
+    };
+    let healthy = pings(Duration::from_secs(2));
+    publish(broker.port, &messages(0..10));
+    // The stall starts at the 5th message; the ping is withheld once a piece
+    // of work has taken half the watchdog interval.
+    pings(Duration::from_millis(1500));
+    let stuck = pings(Duration::from_secs(3));
+    eprintln!("watchdog pings: {healthy} in 2 s healthy, {stuck} in 3 s stuck");
+    assert!(healthy >= 3, "{healthy}");
+    assert_eq!(stuck, 0, "systemd would not see the analysis thread stuck");
+}

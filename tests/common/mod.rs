@@ -195,10 +195,21 @@ pub struct Daemon {
 
 impl Daemon {
     pub fn start(config: &Path, metrics_port: u16, extra: &[&str]) -> Daemon {
+        Daemon::start_with_env(config, metrics_port, extra, &[])
+    }
+
+    /// As [`Daemon::start`], with variables added to its environment.
+    pub fn start_with_env(
+        config: &Path,
+        metrics_port: u16,
+        extra: &[&str],
+        env: &[(&str, &std::ffi::OsStr)],
+    ) -> Daemon {
         let child = Command::new(env!("CARGO_BIN_EXE_rotortwin"))
             .args(["run", "--config"])
             .arg(config)
             .args(extra)
+            .envs(env.iter().copied())
             .env("RUST_LOG", "info")
             .stdout(Stdio::inherit())
             .stderr(Stdio::inherit())
@@ -240,6 +251,20 @@ impl Daemon {
             }
             std::thread::sleep(Duration::from_millis(50));
         }
+    }
+
+    /// The exit status, if it has exited within `timeout`.
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let t = Instant::now();
+        let c = self.child.as_mut()?;
+        while t.elapsed() < timeout {
+            if let Some(st) = c.try_wait().unwrap() {
+                self.child = None;
+                return Some(st);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
     }
 
     /// SIGKILL: no shutdown of any kind, as an OOM kill or a power cut.

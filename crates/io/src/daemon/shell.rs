@@ -1,0 +1,338 @@
+//! The analysis thread: it owns the core, and carries out what the core
+//! returns (publish, record, acknowledge, persist), in order. Nothing here
+//! is async; the tasks in [`super::run`] feed it through one queue.
+
+use super::core::{Action, Body, Core, Incoming, Input};
+use super::events::{AcksSent, HealthPublished, MqttConnected, MqttDisconnected, RecordFailed, Recorded};
+use super::metrics::MetricsSnapshot;
+use super::run::{channel_kinds, session_header, RunOptions, RunSummary, WindowSink};
+use super::store::{Store, Stored};
+use super::{DaemonError, Settings};
+use crate::clock::wall_now_ns;
+use crate::ingest::mqtt::{self, Ack, Publisher, SourceEvent};
+use crate::ingest::Recorder;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicI64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::{mpsc, oneshot};
+
+fn recorder_for(
+    s: &Settings,
+    out: &Path,
+    opts: crate::ingest::RecorderOptions,
+) -> Result<Recorder, DaemonError> {
+    Recorder::create(out, opts, session_header(s), channel_kinds(s)).map_err(|source| {
+        DaemonError::Recording {
+            path: out.to_path_buf(),
+            source,
+        }
+    })
+}
+
+/// What the analysis thread is handed, in order.
+pub(super) enum Work {
+    Source(SourceEvent),
+    /// The health interval.
+    Health,
+    /// The group commit's interval.
+    Commit,
+    /// Shutdown: the final health once what is queued before it is done;
+    /// then the sender is answered.
+    Drain(oneshot::Sender<()>),
+}
+
+/// The analysis thread: it owns the core and carries out its actions.
+pub(super) struct Shell {
+    core: Core,
+    publisher: Option<Publisher>,
+    /// For the acknowledgements' async sends from this (non-runtime) thread.
+    runtime: tokio::runtime::Handle,
+    state_file: PathBuf,
+    store: Store,
+    windows: Option<WindowSink>,
+    busy_since_ns: Arc<AtomicI64>,
+    snapshot: MetricsSnapshot,
+    /// Metrics changed since the last snapshot, and when that was taken.
+    dirty: bool,
+    snapshot_at: std::time::Instant,
+    summary: RunSummary,
+    inject: super::faults::Inject,
+}
+
+/// The longest the scrape's copy of the metrics lags a busy core.
+const SNAPSHOT_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
+
+impl Shell {
+    pub(super) fn new(
+        core: Core,
+        publisher: Publisher,
+        store: Store,
+        windows: Option<WindowSink>,
+        busy_since_ns: Arc<AtomicI64>,
+        snapshot: MetricsSnapshot,
+        state_file: PathBuf,
+    ) -> Shell {
+        Shell {
+            core,
+            publisher: Some(publisher),
+            runtime: tokio::runtime::Handle::current(),
+            state_file,
+            store,
+            windows,
+            busy_since_ns,
+            snapshot,
+            dirty: false,
+            snapshot_at: std::time::Instant::now(),
+            summary: RunSummary::default(),
+            inject: super::faults::Inject::from_env(),
+        }
+    }
+
+    fn on_work(&mut self, w: Work) {
+        match w {
+            Work::Source(SourceEvent::Connected { session_present }) => {
+                self.core.emit(MqttConnected { session_present })
+            }
+            Work::Source(SourceEvent::Disconnected { error, retry_in_ms }) => {
+                // What was received stays stored; its acknowledgements belong
+                // to the lost connection (the broker resends those messages).
+                self.commit();
+                let forgotten = self.store.forget_owed();
+                self.core.emit(AcksSent {
+                    sent: 0,
+                    dropped: forgotten,
+                });
+                self.core.emit(MqttDisconnected {
+                    error: &error,
+                    retry_in_ms,
+                })
+            }
+            Work::Source(SourceEvent::Message {
+                topic,
+                payload,
+                recv_ns,
+                retain,
+                ack,
+            }) => {
+                self.summary.messages += 1;
+                self.inject.at_message(self.summary.messages);
+                if self.core.records(&topic, retain) {
+                    self.record(&topic, recv_ns, &payload);
+                }
+                let incoming = Incoming {
+                    topic: &topic,
+                    payload: &payload,
+                    recv_ns,
+                    retain,
+                };
+                let actions = self.core.handle(Input::Message(incoming), recv_ns);
+                self.carry_out(actions);
+                if let Some(a) = ack {
+                    self.store.owe(a);
+                    if self.store.due() {
+                        self.commit();
+                    }
+                }
+            }
+            Work::Health => self.health(),
+            Work::Commit => self.commit(),
+            Work::Drain(done) => {
+                self.commit();
+                self.health();
+                let _ = done.send(());
+            }
+        }
+        self.dirty = true;
+    }
+
+    /// The analysis thread's loop: the work in order until the queue
+    /// closes, then the summary.
+    pub(super) fn serve(mut self, mut work_rx: mpsc::Receiver<Work>) -> RunSummary {
+        while let Some(w) = work_rx.blocking_recv() {
+            // The watchdog is withheld while one piece of work takes too
+            // long: an analysis, a commit's sync, an acknowledgement.
+            self.busy_since_ns.store(wall_now_ns(), Ordering::Relaxed);
+            self.on_work(w);
+            self.busy_since_ns.store(0, Ordering::Relaxed);
+            // The scrape's copy of the metrics: as soon as the queue is
+            // empty, and while it is not, at most every SNAPSHOT_EVERY (a
+            // copy of every series per message cost a whole core with 50
+            // assets, docs/performance.md "Fleet").
+            if work_rx.is_empty() || self.snapshot_at.elapsed() >= SNAPSHOT_EVERY {
+                self.publish_snapshot();
+            }
+        }
+        self.finish()
+    }
+
+    /// Publishes the scrape's copy of the metrics if they changed.
+    fn publish_snapshot(&mut self) {
+        if self.dirty {
+            self.snapshot.publish(self.core.metrics());
+            self.dirty = false;
+        }
+        self.snapshot_at = std::time::Instant::now();
+    }
+
+    /// The health interval: the twins' no-data checks and their alarm
+    /// events, then the retained health JSON.
+    fn health(&mut self) {
+        let actions = self.core.handle(Input::Health, wall_now_ns());
+        self.carry_out(actions);
+    }
+
+    fn record(&mut self, topic: &str, recv_ns: i64, payload: &[u8]) {
+        match self.store.write(topic, recv_ns, payload) {
+            Stored::Written { rotated_to } => self.core.emit(Recorded {
+                bytes: payload.len(),
+                rotated_to: rotated_to.as_deref(),
+            }),
+            Stored::Failed(e) => self.core.emit(RecordFailed {
+                reason: e.reason(),
+                error: &e,
+            }),
+            Stored::Nowhere => {}
+        }
+    }
+
+    /// The group commit: the store made durable, then the acknowledgements
+    /// it released, in receive order.
+    fn commit(&mut self) {
+        let (acks, err) = self.store.commit(wall_now_ns());
+        if let Some(e) = err {
+            self.core.emit(RecordFailed {
+                reason: e.reason(),
+                error: &e,
+            });
+        }
+        if acks.is_empty() {
+            return;
+        }
+        let (sent, dropped) = self.send_acks(&acks);
+        self.core.emit(AcksSent { sent, dropped });
+    }
+
+    /// Hands the acknowledgements to the MQTT client, waiting for room in
+    /// its queue (bounded: a client that takes none for a second is not
+    /// connected, and the broker resends what is not acknowledged).
+    fn send_acks(&self, acks: &[Ack]) -> (usize, usize) {
+        let Some(p) = &self.publisher else {
+            return (0, acks.len());
+        };
+        let mut sent = 0;
+        for a in acks {
+            // The timer is made inside the runtime's context.
+            let r = self
+                .runtime
+                .block_on(async { tokio::time::timeout(Duration::from_secs(1), p.ack(*a)).await });
+            match r {
+                Ok(Ok(())) => sent += 1,
+                _ => break,
+            }
+        }
+        (sent, acks.len() - sent)
+    }
+
+    fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), mqtt::PublishError> {
+        match &self.publisher {
+            Some(p) => p.try_publish(topic, payload, retain),
+            None => Ok(()),
+        }
+    }
+
+    /// Carries out the core's actions, in order.
+    pub(super) fn carry_out(&mut self, actions: Vec<Action>) {
+        for a in actions {
+            match a {
+                Action::Window(r) => {
+                    self.summary.windows += 1;
+                    if let Some(w) = &mut self.windows {
+                        if let Err(e) = w.write(&r) {
+                            tracing::error!(error = %e, "cannot write the window report");
+                        }
+                    }
+                }
+                Action::Twin(_) => self.summary.twin_windows += 1,
+                Action::AlarmTransition { topic, event } => {
+                    let payload = serde_json::to_vec(&event).unwrap_or_default();
+                    if let Err(err) = self.publish(&topic, payload, false) {
+                        tracing::warn!(error = %err, "alarm event not published (queue full or disconnected)");
+                    }
+                }
+                Action::Publish { topic, retain, body } => {
+                    let r = self.publish(&topic, body.to_json(), retain);
+                    if let Body::Health(_) = body {
+                        self.core.emit(HealthPublished {
+                            error: r.as_ref().err().map(|e| e as &dyn std::fmt::Display),
+                        });
+                    }
+                }
+                Action::PersistState(snaps) => super::state::save(&self.state_file, &snaps),
+            }
+        }
+    }
+
+    fn finish(mut self) -> RunSummary {
+        self.commit();
+        self.publish_snapshot();
+        // The filters have moved since the last alarm transition saved them:
+        // a restart carries on from here.
+        let snaps = self.core.snapshots();
+        if !snaps.is_empty() {
+            super::state::save(&self.state_file, &snaps);
+        }
+        if let Some(w) = &mut self.windows {
+            let _ = w.flush();
+        }
+        let (files, messages) = self.store.finish();
+        self.summary.recorded_messages = messages;
+        match files {
+            Ok(files) => self.summary.recorded_files = files,
+            Err(e) => tracing::error!(error = %e, "cannot close the recording"),
+        }
+        self.summary
+    }
+}
+
+/// The store: the recording, when one is asked for (`--record` or
+/// `record.enabled`), else the journal (unless `record.journal = false`).
+pub(super) fn start_store(s: &Settings, opts: &RunOptions) -> Result<Store, DaemonError> {
+    let stamp = wall_now_ns() / 1_000_000_000;
+    let record_out = match (&opts.record_out, s.record.enabled) {
+        (Some(p), _) => Some(p.clone()),
+        (None, true) => Some(s.record.dir.join(format!("rotortwin-{stamp}.mcap"))),
+        (None, false) => None,
+    };
+    if let Some(p) = &record_out {
+        tracing::info!(file = %p.display(), "recording every received message");
+        return Ok(Store::new(Some(recorder_for(s, p, s.record.options.clone())?)));
+    }
+    let Some(dir) = &s.record.journal_dir else {
+        tracing::info!("no recording and no journal: QoS 1 messages are acknowledged once analysed");
+        return Ok(Store::new(None));
+    };
+    let p = dir.join(format!("journal-{stamp}.mcap"));
+    // A journal from an earlier run is kept (it may hold the last messages
+    // before a crash) but only the newest files: older ones go.
+    prune_journal(dir);
+    tracing::info!(file = %p.display(), "journaling received messages (recording is off)");
+    Ok(Store::new(Some(recorder_for(s, &p, s.record.journal_options())?)))
+}
+
+/// Deletes all but the newest journal files of earlier runs.
+fn prune_journal(dir: &Path) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut files: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    // journal-<stamp>[-NNN].mcap: the name order is the time order.
+    files.sort();
+    let keep = crate::ingest::recording_config::JOURNAL_FILES;
+    for old in files.iter().rev().skip(keep) {
+        let _ = std::fs::remove_file(old);
+    }
+}
