@@ -92,7 +92,11 @@ fn a_daemon_sigkilled_again_and_again_under_load_should_lose_no_message_the_brok
     let mut d = Daemon::start(&cfg, mport, &["--record", rec.to_str().unwrap()]);
     publisher.unwrap().join().unwrap();
     d.wait_settled(ACCEPTED, Duration::from_secs(2), Duration::from_secs(60));
+    // The numbering carried over the kills: nothing the broker resent or
+    // kept reads as a gap.
+    let false_gaps = d.metric(r#"rotortwin_ingest_missing_blocks_total{asset="mill-1",node="2"}"#);
     assert!(d.stop().success());
+    assert_eq!(false_gaps, 0.0, "blocks counted missing after the last restart");
     files.push(rec);
 
     let per_file: Vec<usize> = files
@@ -196,4 +200,42 @@ fn a_stuck_analysis_thread_should_stop_the_watchdog_pings() {
     eprintln!("watchdog pings: {healthy} in 2 s healthy, {stuck} in 3 s stuck");
     assert!(healthy >= 3, "{healthy}");
     assert_eq!(stuck, 0, "systemd would not see the analysis thread stuck");
+}
+
+#[test]
+fn a_gap_that_spans_a_restart_should_be_counted_and_a_block_taken_before_it_refused() {
+    let Some(broker) = Mosquitto::start(false) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    let cfg = broker_config(&broker, dir.path(), "rt-gap", mport);
+    let mut d = Daemon::start(&cfg, mport, &[]);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
+    std::thread::sleep(Duration::from_millis(300));
+    publish(broker.port, &messages(0..20));
+    d.wait_metric(ACCEPTED, Duration::from_secs(20), |v| v == 20.0);
+    // Killed: only what the commits saved is known after it.
+    std::thread::sleep(Duration::from_millis(300));
+    d.kill();
+    let mut d = Daemon::start(&cfg, mport, &[]);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
+    // Blocks 20..30 never reached the broker (a gateway that lost them);
+    // block 19 comes again after 30..40 (a gateway that resent it). A
+    // fresh numbering would start at 30 and see neither.
+    let mut again = messages(30..40);
+    again.extend(messages(19..20));
+    publish(broker.port, &again);
+    d.wait_metric(ACCEPTED, Duration::from_secs(20), |v| v == 11.0);
+    let blocks = |o: &str| {
+        d.metric(&format!(
+            "rotortwin_ingest_blocks_total{{asset=\"mill-1\",node=\"2\",outcome=\"{o}\"}}"
+        ))
+    };
+    let missing = d.metric(r#"rotortwin_ingest_missing_blocks_total{asset="mill-1",node="2"}"#);
+    let (accepted, duplicate) = (blocks("accepted"), blocks("duplicate"));
+    eprintln!("after the restart: {accepted} blocks accepted, {duplicate} duplicate, {missing} missing");
+    assert!(d.stop().success());
+    assert_eq!(missing, 10.0, "the 10 blocks lost while the daemon was away");
+    assert_eq!(duplicate, 1.0, "block 19 was taken before the restart");
 }

@@ -147,6 +147,7 @@ fn start_core(s: &Settings, opts: &RunOptions) -> Result<Core, DaemonError> {
     if let Some(snaps) = super::state::load(&s.state_dir.join("alarms.json")) {
         core.restore(snaps);
     }
+    core.resume(&super::state::load_sequences(&s.state_dir.join("sequences.json")));
     core.emit(ShellStarted {
         start_time_s: wall_now_ns() as f64 * 1e-9,
     });

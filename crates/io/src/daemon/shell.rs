@@ -97,8 +97,8 @@ impl Shell {
             Work::Source(SourceEvent::Disconnected { error, retry_in_ms }) => {
                 // What was received stays stored; its acknowledgements belong
                 // to the lost connection (the broker resends those messages).
-                self.commit();
                 let forgotten = self.store.forget_owed();
+                self.commit();
                 self.core.emit(AcksSent {
                     sent: 0,
                     dropped: forgotten,
@@ -209,8 +209,16 @@ impl Shell {
         if acks.is_empty() {
             return;
         }
+        // Before the acknowledgements: a block the broker will not resend
+        // is never counted missing after a restart.
+        super::state::save_sequences(&self.sequences_file(), &self.core.resume_points());
         let (sent, dropped) = self.send_acks(&acks);
         self.core.emit(AcksSent { sent, dropped });
+    }
+
+    /// Where the sensors' sequence numbers are saved, beside the alarms.
+    fn sequences_file(&self) -> PathBuf {
+        self.state_file.with_file_name("sequences.json")
     }
 
     /// Hands the acknowledgements to the MQTT client, waiting for room in
@@ -281,6 +289,10 @@ impl Shell {
         let snaps = self.core.snapshots();
         if !snaps.is_empty() {
             super::state::save(&self.state_file, &snaps);
+        }
+        let points = self.core.resume_points();
+        if !points.is_empty() {
+            super::state::save_sequences(&self.sequences_file(), &points);
         }
         if let Some(w) = &mut self.windows {
             let _ = w.flush();

@@ -75,6 +75,28 @@ pub fn load(path: &Path) -> Option<Vec<(String, Snapshot)>> {
     None
 }
 
+/// Saves where each sensor's stream stands (durably; errors are logged).
+pub fn save_sequences(path: &Path, points: &[crate::daemon::core::SequencePoint]) {
+    let r = serde_json::to_vec(points)
+        .map_err(std::io::Error::other)
+        .and_then(|b| write_atomic(path, &b));
+    if let Err(e) = r {
+        tracing::error!(error = %e, file = %path.display(), "cannot persist the sequence numbers");
+    }
+}
+
+/// Reads the saved stream positions; none (a fresh numbering) when the
+/// file is missing or damaged.
+pub fn load_sequences(path: &Path) -> Vec<crate::daemon::core::SequencePoint> {
+    let Ok(bytes) = std::fs::read(path) else {
+        return Vec::new();
+    };
+    serde_json::from_slice(&bytes).unwrap_or_else(|e| {
+        tracing::warn!(error = %e, file = %path.display(), "sequence numbers unreadable; numbering starts afresh");
+        Vec::new()
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -51,7 +51,8 @@ pub struct Store {
 
 impl Store {
     /// `recorder` is the recording or the journal; None keeps nothing, and
-    /// acknowledgements are released as soon as they are owed.
+    /// a commit only releases the acknowledgements (with the sequence
+    /// numbers saved, as after every commit).
     pub fn new(recorder: Option<Recorder>) -> Self {
         Store {
             recorder,
@@ -80,7 +81,7 @@ impl Store {
 
     /// Whether enough is owed to commit before the next tick.
     pub fn due(&self) -> bool {
-        self.owed.len() >= COMMIT_AT_PENDING || (self.recorder.is_none() && !self.owed.is_empty())
+        self.owed.len() >= COMMIT_AT_PENDING
     }
 
     /// The connection that the owed acknowledgements belong to is gone: the
@@ -162,13 +163,13 @@ mod tests {
     }
 
     #[test]
-    fn without_a_store_an_owed_ack_should_be_due_at_once() {
+    fn without_a_store_a_commit_should_still_release_what_is_owed() {
         let mut s = Store::new(None);
-        assert!(!s.due());
         assert!(matches!(s.write("t", 0, b"x"), Stored::Nowhere));
         s.owe(ack(7));
-        assert!(s.due());
-        assert_eq!(s.commit(0).0, vec![ack(7)]);
+        let (acks, err) = s.commit(0);
+        assert_eq!(acks, vec![ack(7)]);
+        assert!(err.is_none());
     }
 
     #[test]

@@ -72,6 +72,17 @@ pub struct Counters {
     pub discontinuities: u64,
 }
 
+/// Where a stream stands between blocks: what a restarted daemon needs to
+/// tell a redelivered block (a duplicate), the next one, and a gap that
+/// spans the restart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Resume {
+    /// The sequence number expected next.
+    pub next_seq: u64,
+    /// End of the last block taken [ns].
+    pub last_end_ns: i64,
+}
+
 #[derive(Debug, Clone)]
 pub struct SensorPipeline {
     cfg: PipelineConfig,
@@ -101,6 +112,26 @@ impl SensorPipeline {
             expected_t_ns: None,
             last_end_ns: None,
             counters: Counters::default(),
+        }
+    }
+
+    /// Where the stream stands (None before its first block). Blocks held
+    /// for reordering are not counted as taken: after a restart they come
+    /// again, or count as missing.
+    pub fn resume_point(&self) -> Option<Resume> {
+        Some(Resume {
+            next_seq: self.next_seq?,
+            last_end_ns: self.last_end_ns?,
+        })
+    }
+
+    /// Carries on a stream from a saved point, before its first block: the
+    /// numbering continues (a gap across the restart is counted, a block
+    /// taken before it is a duplicate), the window starts empty.
+    pub fn resume_from(&mut self, r: Resume) {
+        if self.next_seq.is_none() {
+            self.next_seq = Some(r.next_seq);
+            self.last_end_ns = Some(r.last_end_ns);
         }
     }
 
@@ -406,5 +437,40 @@ mod tests {
         assert_eq!(p.counters.windows - before, 3);
         // An old block resent after the restart is still a duplicate.
         assert_eq!(p.push(block(1, 50)), vec![Event::Duplicate { seq: 1 }]);
+    }
+
+    #[test]
+    fn a_resumed_stream_should_count_a_gap_across_the_restart_and_refuse_what_it_took_before() {
+        let cfg = PipelineConfig {
+            window_samples: 8,
+            overlap: 0.0,
+            reorder_depth: 2,
+            time_tolerance_samples: 0.5,
+        };
+        let block = |seq: u64| AccelBlock {
+            sensor: "s".into(),
+            seq,
+            t0_ns: seq as i64 * 4_000_000,
+            fs_hz: 1000.0,
+            axes: [Some(vec![0.0; 4]), None, None],
+        };
+        let mut before = SensorPipeline::new(cfg);
+        for seq in 0..10 {
+            before.push(block(seq));
+        }
+        let saved = before.resume_point().unwrap();
+        assert_eq!(saved.next_seq, 10);
+        // Restarted: block 9 again (redelivered) is a duplicate; 10..=12
+        // were lost while it was away; 13.. come.
+        let mut after = SensorPipeline::new(cfg);
+        after.resume_from(saved);
+        assert_eq!(after.push(block(9)), vec![Event::Duplicate { seq: 9 }]);
+        let ev: Vec<Event> = (13..17).flat_map(|s| after.push(block(s))).collect();
+        assert!(ev.contains(&Event::Gap { missing: 3 }), "{ev:?}");
+        assert_eq!(after.counters.missing_blocks, 3);
+        // A fresh pipeline (no saved point) sees no gap at all.
+        let mut fresh = SensorPipeline::new(cfg);
+        let ev: Vec<Event> = (13..17).flat_map(|s| fresh.push(block(s))).collect();
+        assert!(!ev.iter().any(|e| matches!(e, Event::Gap { .. })), "{ev:?}");
     }
 }

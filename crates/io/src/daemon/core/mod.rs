@@ -120,6 +120,15 @@ pub struct WindowReport {
     pub axes: Vec<AxisReport>,
 }
 
+/// One sensor's place in its stream, saved with every group commit
+/// (`<state_dir>/sequences.json`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SequencePoint {
+    pub asset: String,
+    pub sensor: String,
+    pub resume: rotortwin_monitor::monitor::pipeline::Resume,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Route {
     Sensor(usize, usize),
@@ -542,6 +551,36 @@ impl Core {
             .filter_map(|a| a.twin.as_ref())
             .map(|t| (t.asset.clone(), t.snapshot()))
             .collect()
+    }
+
+    /// Where each sensor's stream stands: (asset, sensor id, point).
+    pub fn resume_points(&self) -> Vec<SequencePoint> {
+        self.assets
+            .iter()
+            .flat_map(|a| {
+                a.sensors.iter().filter_map(|s| {
+                    Some(SequencePoint {
+                        asset: a.cfg.name.clone(),
+                        sensor: s.cfg.id.clone(),
+                        resume: s.pipeline.resume_point()?,
+                    })
+                })
+            })
+            .collect()
+    }
+
+    /// Carries on each sensor's numbering from a saved point (before any
+    /// block): a gap across a restart is counted as missing, a block taken
+    /// before it is a duplicate. Unknown sensors are ignored.
+    pub fn resume(&mut self, points: &[SequencePoint]) {
+        for p in points {
+            let Some(ai) = self.asset_index(&p.asset) else {
+                continue;
+            };
+            if let Some(s) = self.assets[ai].sensors.iter_mut().find(|s| s.cfg.id == p.sensor) {
+                s.pipeline.resume_from(p.resume);
+            }
+        }
     }
 
     /// Restores twins' states by asset name; unknown assets are ignored.
