@@ -216,6 +216,17 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
         .iter()
         .any(|e| e["transition"] == "acknowledged" && e["kind"] == "clearance");
     assert!(acked, "the acknowledgement was published as an event");
+    // The event journal holds every transition published, in order.
+    let journal = std::fs::read_to_string(dir.path().join("state/events.jsonl")).unwrap();
+    let journaled: Vec<serde_json::Value> = journal
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["event"].clone())
+        .collect();
+    assert_eq!(
+        journaled,
+        *events.lock().unwrap(),
+        "events.jsonl holds what was published"
+    );
     // The retained state carries the acknowledgement for the audit trail.
     let st = first_message(broker.port, "rotortwin/mill-1/alarms", Duration::from_secs(5)).unwrap();
     let st: serde_json::Value = serde_json::from_slice(&st).unwrap();

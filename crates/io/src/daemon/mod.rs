@@ -11,6 +11,7 @@ pub mod faults;
 pub mod http;
 pub mod metrics;
 pub mod notify;
+pub mod outbox;
 pub mod replay;
 pub mod run;
 mod shell;

@@ -58,6 +58,7 @@ pub(super) struct Shell {
     snapshot_at: std::time::Instant,
     summary: RunSummary,
     inject: super::faults::Inject,
+    outbox: super::outbox::Outbox,
 }
 
 /// The longest the scrape's copy of the metrics lags a busy core.
@@ -77,7 +78,6 @@ impl Shell {
             core,
             publisher: Some(publisher),
             runtime: tokio::runtime::Handle::current(),
-            state_file,
             store,
             windows,
             busy_since_ns,
@@ -86,6 +86,8 @@ impl Shell {
             snapshot_at: std::time::Instant::now(),
             summary: RunSummary::default(),
             inject: super::faults::Inject::from_env(),
+            outbox: super::outbox::Outbox::open(&state_file.with_file_name("events.jsonl")),
+            state_file,
         }
     }
 
@@ -199,6 +201,8 @@ impl Shell {
     /// The group commit: the store made durable, then the acknowledgements
     /// it released, in receive order.
     fn commit(&mut self) {
+        self.outbox.sync();
+        self.flush_outbox();
         let (acks, err) = self.store.commit(wall_now_ns());
         if let Some(e) = err {
             self.core.emit(RecordFailed {
@@ -242,6 +246,25 @@ impl Shell {
         (sent, acks.len() - sent)
     }
 
+    /// Hands the waiting alarm events to the MQTT client, in order; what it
+    /// does not take waits for the next commit.
+    fn flush_outbox(&mut self) {
+        let before = self.outbox.pending();
+        let Some(p) = &self.publisher else {
+            return;
+        };
+        self.outbox.flush(|t, b| p.try_publish(t, b, false));
+        match (before, self.outbox.pending()) {
+            (0, 0) => {}
+            (0, n) => tracing::warn!(
+                waiting = n,
+                "alarm events wait for the MQTT client (queue full or disconnected)"
+            ),
+            (_, 0) => tracing::info!(sent = before, "waiting alarm events handed to the MQTT client"),
+            _ => {}
+        }
+    }
+
     fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), mqtt::PublishError> {
         match &self.publisher {
             Some(p) => p.try_publish(topic, payload, retain),
@@ -263,10 +286,8 @@ impl Shell {
                 }
                 Action::Twin(_) => self.summary.twin_windows += 1,
                 Action::AlarmTransition { topic, event } => {
-                    let payload = serde_json::to_vec(&event).unwrap_or_default();
-                    if let Err(err) = self.publish(&topic, payload, false) {
-                        tracing::warn!(error = %err, "alarm event not published (queue full or disconnected)");
-                    }
+                    self.outbox.push(&topic, &event);
+                    self.flush_outbox();
                 }
                 Action::Publish { topic, retain, body } => {
                     let r = self.publish(&topic, body.to_json(), retain);
@@ -283,6 +304,12 @@ impl Shell {
 
     fn finish(mut self) -> RunSummary {
         self.commit();
+        if self.outbox.pending() > 0 {
+            tracing::warn!(
+                waiting = self.outbox.pending(),
+                "alarm events not handed to the MQTT client before the stop; they are in events.jsonl"
+            );
+        }
         self.publish_snapshot();
         // The filters have moved since the last alarm transition saved them:
         // a restart carries on from here.
