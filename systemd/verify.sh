@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Check systemd/rotortwin.service with `systemd-analyze verify`.
+# Check systemd/rotortwin.service with `systemd-analyze verify`, and its
+# sandbox with `systemd-analyze security` (exposure at most 1.6).
 #
 # Usage: systemd/verify.sh [PATH-TO-ROTORTWIN-BINARY]
 #
@@ -47,4 +48,17 @@ if [[ $rc -ne 0 ]]; then
     echo "verify.sh: FAIL: systemd-analyze verify exited with $rc" >&2
     exit 1
 fi
-echo "verify.sh: OK: $unit_name (ExecStart binary $bin)"
+# The sandbox's exposure figure must not get worse than the 1.6 of the unit
+# before the hardening of issue 14 (it is 1.1 with it).
+max_exposure="1.6"
+exposure="$(systemd-analyze security --offline=true "$tmp/$unit_name" 2>/dev/null \
+    | sed -n 's/.*Overall exposure level for [^:]*: \([0-9.]*\).*/\1/p')"
+if [[ -z "$exposure" ]]; then
+    echo "verify.sh: FAIL: systemd-analyze security gave no exposure figure" >&2
+    exit 1
+fi
+if ! awk -v e="$exposure" -v m="$max_exposure" 'BEGIN { exit !(e <= m) }'; then
+    echo "verify.sh: FAIL: exposure $exposure is above $max_exposure" >&2
+    exit 1
+fi
+echo "verify.sh: OK: $unit_name (ExecStart binary $bin), exposure $exposure"
