@@ -81,6 +81,15 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
         broker.port
     );
     let cfg = write_config_twin(dir.path(), &mqtt, mport, "", true);
+    // One operator may acknowledge: a key of its own in a private file.
+    let keys = dir.path().join("operators.toml");
+    std::fs::write(
+        &keys,
+        "[operators]\ntest-operator = \"9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08\"\n",
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(&cfg).unwrap() + "\n[commands]\nkeys_file = \"operators.toml\"\n";
+    std::fs::write(&cfg, text).unwrap();
     let settings = config::load(&cfg).unwrap();
     // The model map, computed or loaded once into the shared test cache, so
     // the daemon starts from the cache.
@@ -186,7 +195,24 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
     let unack = r#"rotortwin_alarm_unacknowledged{asset="mill-1",kind="clearance",severity="danger"}"#;
     assert_eq!(d.metric(unack), 1.0);
 
-    // Acknowledge through the CLI (MQTT command topic).
+    // An unsigned acknowledgement, as anyone on the broker could send it,
+    // changes nothing.
+    publish(
+        broker.port,
+        &[(
+            "rotortwin/mill-1/alarms/ack".to_string(),
+            br#"{"by":"test-operator","kind":"clearance","severity":"danger"}"#.to_vec(),
+        )],
+    );
+    d.wait_metric(
+        r#"rotortwin_decode_errors_total{asset="mill-1",reason="unauthenticated"}"#,
+        Duration::from_secs(10),
+        |v| v == 1.0,
+    );
+    assert_eq!(d.metric(unack), 1.0, "an unsigned command changes nothing");
+
+    // Acknowledge through the CLI (MQTT command topic), signed with the
+    // operator's key from the keys file.
     let (st, out) = rotortwin(&[
         "ack",
         "--config",

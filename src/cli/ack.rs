@@ -33,6 +33,40 @@ pub struct AckArgs {
     /// Shelve for this many seconds instead of acknowledging (needs --kind and --severity).
     #[arg(long, value_name = "T")]
     pub shelve_s: Option<f64>,
+    /// The operator's key (hex, as in the daemon's `[commands] keys_file`);
+    /// default: the key of `--by` in the config's keys file.
+    #[arg(long, value_name = "FILE")]
+    pub key_file: Option<PathBuf>,
+}
+
+/// The operator's key: `--key-file`, else `--by`'s entry in the keys file.
+fn operator_key(a: &AckArgs, s: &crate::daemon::Settings) -> Result<Vec<u8>, CliError> {
+    if let Some(p) = &a.key_file {
+        let text = std::fs::read_to_string(p).map_err(|e| CliError::Argument {
+            arg: "--key-file",
+            message: format!("cannot read {}: {e}", p.display()),
+        })?;
+        return hex::decode(text.trim()).map_err(|e| CliError::Argument {
+            arg: "--key-file",
+            message: format!("{} is not a hex key: {e}", p.display()),
+        });
+    }
+    s.commands.keys.0.get(&a.by).cloned().ok_or_else(|| CliError::Argument {
+        arg: "--by",
+        message: format!(
+            "no key for operator `{}`: give --key-file, or add the operator to the keys file of [commands] in {} (docs/reliability.md, \"Commands\")",
+            a.by,
+            a.config.display()
+        ),
+    })
+}
+
+/// 16 random bytes, hex: a command's nonce.
+fn nonce() -> Result<String, CliError> {
+    let mut b = [0u8; 16];
+    getrandom::getrandom(&mut b)
+        .map_err(|e| CliError::Runtime(anyhow::anyhow!("no randomness for the command's nonce: {e}")))?;
+    Ok(hex::encode(b))
 }
 
 /// Every alarm kind, in the order of the enum.
@@ -86,13 +120,30 @@ pub fn run(a: &AckArgs) -> Result<(), CliError> {
         });
     }
     check_shelve(a)?;
+    let key = operator_key(a, &s)?;
     // Never the daemon's own client id: the broker would disconnect it.
     m.client_id = format!("{}-cli-{}", m.client_id, std::process::id());
     m.clean_session = true;
     let verb = if a.shelve_s.is_some() { "shelve" } else { "ack" };
     let topic = format!("{}/{}/alarms/{verb}", s.topic_prefix, a.asset);
+    let ts_ms = crate::daemon::clock::wall_now_ns() / 1_000_000;
+    let nonce = nonce()?;
+    let mac = crate::daemon::core::auth::sign(
+        &key,
+        &crate::daemon::core::auth::Signed {
+            topic: &topic,
+            by: &a.by,
+            kind: a.kind.map(Kind::label).unwrap_or(""),
+            severity: a.severity.map(Severity::label).unwrap_or(""),
+            duration_s: a.shelve_s,
+            comment: &a.comment,
+            ts_ms,
+            nonce: &nonce,
+        },
+    );
     let body = serde_json::json!({
         "kind": a.kind, "severity": a.severity, "by": a.by, "comment": a.comment, "duration_s": a.shelve_s,
+        "ts_ms": ts_ms, "nonce": nonce, "mac": mac,
     });
     let result: Result<(), String> = block_on(send(m, topic, body, verb))?;
     result.map_err(|e| CliError::Runtime(anyhow::anyhow!(e)))

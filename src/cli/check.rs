@@ -44,6 +44,17 @@ fn check_config(path: &std::path::Path) -> Result<(), CliError> {
         None => println!("  metrics          off"),
     }
     println!("  state dir        {}", s.state_dir.display());
+    let ops: Vec<&String> = s.commands.keys.0.keys().collect();
+    if ops.is_empty() {
+        println!("  commands         none taken (no [commands] keys_file)");
+    } else {
+        println!(
+            "  commands         signed by {} operator(s): {} (max age {} s)",
+            ops.len(),
+            ops.iter().map(|o| o.as_str()).collect::<Vec<_>>().join(", "),
+            s.commands.max_age_s
+        );
+    }
     for a in &s.assets {
         println!(
             "  asset {:<10} machine {} (sha256 {}), speed {}",

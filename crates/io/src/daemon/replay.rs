@@ -37,6 +37,8 @@ pub fn replay_with(
     mut on_action: impl FnMut(&Action, &Core),
 ) -> Result<Replay, crate::ingest::recording::SessionError> {
     let mut reader = SessionReader::open(path, opts.session.clone())?;
+    // The recording holds only the commands the live run took.
+    core.trust_recorded_commands();
     let started = Instant::now();
     let mut first_log: Option<u64> = None;
     let mut span: Option<(u64, u64)> = None;

@@ -119,9 +119,6 @@ impl Shell {
             }) => {
                 self.summary.messages += 1;
                 self.inject.at_message(self.summary.messages);
-                if self.core.records(&topic, retain) {
-                    self.record(&topic, recv_ns, &payload);
-                }
                 let incoming = Incoming {
                     topic: &topic,
                     payload: &payload,
@@ -129,6 +126,12 @@ impl Shell {
                     retain,
                 };
                 let actions = self.core.handle(Input::Message(incoming), recv_ns);
+                // Recorded once handled: a command the core refused is not
+                // (a replay applies what the live run took). Before its
+                // acknowledgement either way.
+                if self.core.records(&topic) {
+                    self.record(&topic, recv_ns, &payload);
+                }
                 self.carry_out(actions);
                 if let Some(a) = ack {
                     self.store.owe(a);

@@ -20,6 +20,7 @@
 //! [`rotortwin_monitor::monitor::config`], `[asset.twin]` in
 //! [`rotortwin_monitor::twin`]; the daemon's own sections are here.
 
+pub mod commands;
 mod resolve;
 mod validate;
 
@@ -56,6 +57,8 @@ pub struct DaemonFile {
     pub record: RecordSection,
     #[serde(default)]
     pub limits: LimitsSection,
+    #[serde(default)]
+    pub commands: commands::CommandsSection,
     #[serde(default)]
     pub asset: Vec<AssetSection>,
 }
@@ -288,6 +291,8 @@ pub struct Settings {
     pub metrics_listen: Option<SocketAddr>,
     pub record: RecordSettings,
     pub limits: DecodeLimits,
+    /// Who may acknowledge and shelve (no keys: nobody).
+    pub commands: commands::CommandSettings,
     pub assets: Vec<Asset>,
 }
 

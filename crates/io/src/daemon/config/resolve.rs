@@ -138,8 +138,44 @@ pub(super) fn build(
         mqtt,
         metrics_listen: f.metrics.listen_addr(),
         limits: f.limits.limits(),
+        commands: commands(&f.commands, &base, found),
         assets,
     }
+}
+
+/// The operators' keys, read from `[commands] keys_file`.
+fn commands(
+    c: &super::commands::CommandsSection,
+    base: &Path,
+    found: &mut Found,
+) -> super::commands::CommandSettings {
+    let mut out = super::commands::CommandSettings {
+        max_age_s: c.max_age_s,
+        ..Default::default()
+    };
+    let Some(p) = &c.keys_file else {
+        return out;
+    };
+    let full = relative_to(base, p);
+    let r = std::fs::read_to_string(&full)
+        .map_err(|e| {
+            (
+                format!("cannot read `{}`: {e}", full.display()),
+                "give the path of a readable file (relative paths are relative to the config file)"
+                    .to_string(),
+            )
+        })
+        .and_then(|text| super::commands::parse_keys(&text));
+    match r {
+        Ok(keys) => {
+            warn_if_shared("commands.keys_file", &full);
+            out.keys = keys;
+        }
+        Err((message, fix)) => found.at(Step::Commands, "commands", |ch| {
+            ch.push("keys_file", message, fix)
+        }),
+    }
+    out
 }
 
 /// Loads the asset's machine file and checks the speed and nodes against it;

@@ -28,6 +28,8 @@ pub(super) enum Step {
     Metrics,
     Record,
     Limits,
+    /// `[commands]`, and its keys file (read by resolve).
+    Commands,
     Assets,
     Asset(usize, AssetStep),
 }
@@ -100,6 +102,7 @@ pub(super) fn validate(f: &DaemonFile, found: &mut Found) {
     found.at(Step::Metrics, "metrics", |c| f.metrics.validate(c));
     found.at(Step::Record, "record", |c| f.record.validate(c));
     found.at(Step::Limits, "limits", |c| f.limits.validate(c));
+    found.at(Step::Commands, "commands", |c| f.commands.validate(c));
     if f.asset.is_empty() {
         found.at(Step::Assets, "", |c| {
             c.push(

@@ -3,6 +3,7 @@
 //! event loop, so that a replay of a recording applies the recorded
 //! commands as the live run did.
 
+use super::auth::{Refused, Signed, Verifier};
 use super::{Core, Incoming};
 use crate::daemon::events::PayloadKind;
 use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, Kind, Severity, MAX_SHELVE_S};
@@ -16,6 +17,15 @@ pub(super) enum Verb {
 impl Verb {
     /// Each verb with the last level of its topic.
     pub(super) const ALL: [(Verb, &'static str); 2] = [(Verb::Ack, "ack"), (Verb::Shelve, "shelve")];
+}
+
+/// How commands are checked.
+#[derive(Debug, Clone)]
+pub(super) enum Policy {
+    /// Live: each command's HMAC, time and nonce (no keys: none is taken).
+    Verify(Verifier),
+    /// Replay: the recording holds only the commands taken live.
+    Recorded,
 }
 
 /// An operator command (a JSON object; `rotortwin ack` sends the same).
@@ -32,10 +42,48 @@ pub struct Command {
     /// Shelve only: for how long [s].
     #[serde(default)]
     pub duration_s: Option<f64>,
+    /// Authentication (daemon::core::auth): send time [UTC ms], a nonce
+    /// (hex) and the hex HMAC-SHA256.
+    #[serde(default)]
+    pub ts_ms: Option<i64>,
+    #[serde(default)]
+    pub nonce: Option<String>,
+    #[serde(default)]
+    pub mac: Option<String>,
+}
+
+impl Command {
+    /// Checks the command under the policy.
+    fn authenticate(&self, policy: &mut Policy, topic: &str, now_ns: i64) -> Result<(), Refused> {
+        let Policy::Verify(v) = policy else {
+            return Ok(());
+        };
+        if !v.has_keys() {
+            return Err(Refused::Disabled);
+        }
+        let (Some(ts_ms), Some(nonce), Some(mac)) = (self.ts_ms, &self.nonce, &self.mac) else {
+            return Err(Refused::Unsigned);
+        };
+        v.verify(&self.signed(topic, ts_ms, nonce), mac, now_ns)
+    }
+
+    fn signed<'a>(&'a self, topic: &'a str, ts_ms: i64, nonce: &'a str) -> Signed<'a> {
+        Signed {
+            topic,
+            by: &self.by,
+            kind: self.kind.map(Kind::label).unwrap_or(""),
+            severity: self.severity.map(Severity::label).unwrap_or(""),
+            duration_s: self.duration_s,
+            comment: &self.comment,
+            ts_ms,
+            nonce,
+        }
+    }
 }
 
 impl Core {
     pub(super) fn handle_command(&mut self, ai: usize, verb: Verb, m: Incoming<'_>) -> Vec<AlarmEvent> {
+        self.last_command_taken = false;
         // A retained command was sent before this subscription, perhaps long
         // ago, and the broker hands it to every new one: applying it would
         // acknowledge or shelve again on every reconnect.
@@ -50,6 +98,12 @@ impl Core {
                 return Vec::new();
             }
         };
+        if let Err(r) = cmd.authenticate(&mut self.commands, m.topic, m.recv_ns) {
+            let by = format!("refused a command said to be by `{}`", cmd.by);
+            self.reject(ai, m.topic, PayloadKind::Command, r.reason(), Some(&by));
+            return Vec::new();
+        }
+        self.last_command_taken = true;
         let events = match verb {
             Verb::Ack => self.acknowledge(ai, &cmd, m.recv_ns),
             Verb::Shelve => self.shelve(ai, &cmd, m),

@@ -11,6 +11,7 @@
 //! typed health and alarm state), and `super::events` (each event's log
 //! line and metrics).
 
+pub mod auth;
 mod commands;
 pub mod health;
 mod sensor;
@@ -183,6 +184,10 @@ pub struct Core {
     /// Measures compute time (the window and twin-lag gauges); injected so
     /// the core reads no clock of its own.
     stopwatch: Stopwatch,
+    /// How operator commands are checked.
+    commands: commands::Policy,
+    /// Whether the last command handled was taken (it is recorded only then).
+    last_command_taken: bool,
 }
 
 /// The two-bearing fit of an asset with a sensor at each bearing: at the
@@ -242,6 +247,11 @@ impl Core {
             metrics,
             topic_prefix: s.topic_prefix.clone(),
             stopwatch: Stopwatch::monotonic(),
+            commands: commands::Policy::Verify(auth::Verifier::new(
+                s.commands.keys.0.clone(),
+                s.commands.max_age_s,
+            )),
+            last_command_taken: false,
         }
     }
 
@@ -538,10 +548,19 @@ impl Core {
         .emit(&mut self.metrics);
     }
 
-    /// Whether a received message goes into the recording: all but retained
-    /// commands, which the core ignores (a replay must not apply them).
-    pub fn records(&self, topic: &str, retain: bool) -> bool {
-        !(retain && matches!(self.routes.get(topic), Some(Route::Command(..))))
+    /// Whether a message, once handled, goes into the recording: all but
+    /// the commands the core refused (retained, unauthenticated, replayed,
+    /// expired), so that a replay applies exactly what the live run took.
+    pub fn records(&self, topic: &str) -> bool {
+        !matches!(self.routes.get(topic), Some(Route::Command(..))) || self.last_command_taken
+    }
+
+    /// For a replay: every recorded command was taken live (refused ones are
+    /// not recorded), so they are applied without the keys. A recording
+    /// made before commands were authenticated holds the commands that run
+    /// applied.
+    pub fn trust_recorded_commands(&mut self) {
+        self.commands = commands::Policy::Recorded;
     }
 
     /// Every twin's state, for the state directory.

@@ -72,29 +72,57 @@ fn feed_as(core: &mut Core, topic: &str, payload: &str, retain: bool) -> Vec<Act
 
 /// A retained command reaches every new subscription, perhaps long after
 /// it was sent: it is counted as rejected, applied never, and kept out of
-/// the recording so that a replay cannot apply it either. Retained data
-/// (a speed a PLC keeps retained) is still recorded.
+/// the recording so that a replay cannot apply it either. So is a command
+/// without a valid signature. Data topics (a speed a PLC keeps retained)
+/// are always recorded.
 #[test]
-fn a_retained_command_should_be_counted_and_neither_applied_nor_recorded() {
-    let mut core = Core::new(&settings());
-    let rejected = |c: &Core| {
+fn a_retained_or_unsigned_command_should_be_counted_and_neither_applied_nor_recorded() {
+    let mut s = settings();
+    let key = b"0123456789abcdef".to_vec();
+    s.commands.keys = config::commands::OperatorKeys([("op".to_string(), key.clone())].into());
+    let mut core = Core::new(&s);
+    let rejected = |c: &Core, reason: &str| {
         c.metrics()
             .get(
                 "rotortwin_decode_errors_total",
-                &[("asset", "mill-1"), ("reason", "retained")],
+                &[("asset", "mill-1"), ("reason", reason)],
             )
             .unwrap_or(0.0)
     };
     let ack = "rotortwin/mill-1/alarms/ack";
-    assert!(feed_as(&mut core, ack, r#"{"by":"op"}"#, true).is_empty());
-    assert_eq!(rejected(&core), 1.0);
-    assert!(feed_as(&mut core, ack, r#"{"by":"op"}"#, false).is_empty());
-    assert_eq!(rejected(&core), 1.0, "a live command is not rejected");
-    assert!(!core.records(ack, true));
-    assert!(!core.records("rotortwin/mill-1/alarms/shelve", true));
-    assert!(core.records(ack, false));
-    assert!(core.records("plant/mill-1/speed", true));
-    assert!(core.records("bs951/A302-0017/accel", true));
+    let signed = |nonce: &str| {
+        let c = auth::Signed {
+            topic: ack,
+            by: "op",
+            kind: "",
+            severity: "",
+            duration_s: None,
+            comment: "",
+            ts_ms: 0,
+            nonce,
+        };
+        format!(
+            r#"{{"by":"op","ts_ms":0,"nonce":"{nonce}","mac":"{}"}}"#,
+            auth::sign(&key, &c)
+        )
+    };
+    feed_as(&mut core, ack, &signed("01"), true);
+    assert_eq!(rejected(&core, "retained"), 1.0);
+    assert!(!core.records(ack), "a retained command is not recorded");
+    feed_as(&mut core, ack, r#"{"by":"op"}"#, false);
+    assert_eq!(rejected(&core, "unauthenticated"), 1.0);
+    assert!(!core.records(ack), "an unsigned command is not recorded");
+    feed_as(&mut core, ack, &signed("01"), false);
+    assert!(core.records(ack), "a signed live command is taken and recorded");
+    feed_as(&mut core, ack, &signed("01"), false);
+    assert_eq!(rejected(&core, "replayed"), 1.0);
+    assert!(!core.records(ack));
+    assert!(core.records("plant/mill-1/speed"));
+    assert!(core.records("bs951/A302-0017/accel"));
+    // Without keys, no command is taken at all.
+    let mut closed = Core::new(&settings());
+    feed_as(&mut closed, ack, &signed("02"), false);
+    assert_eq!(rejected(&closed, "commands_disabled"), 1.0);
 }
 
 #[test]
