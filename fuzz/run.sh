@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 budget=${1:-60}
-for t in decode_json_v1 decode_sparkplug_b replay_mcap daemon_config calibration_spec; do
+for t in decode_json_v1 decode_sparkplug_b replay_mcap daemon_config calibration_spec core_messages; do
   mkdir -p "corpus/$t"
   log=$(mktemp)
   RUSTC_BOOTSTRAP=1 cargo fuzz run -O "$t" "corpus/$t" -- \

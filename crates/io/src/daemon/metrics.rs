@@ -357,17 +357,28 @@ impl Metrics {
 /// copy it finds. Neither waits on the other's work (the lock is held only
 /// to swap or clone an `Arc`).
 #[derive(Debug, Clone, Default)]
-pub struct MetricsSnapshot(Arc<Mutex<Arc<Metrics>>>);
+pub struct MetricsSnapshot(Arc<Mutex<(Arc<Metrics>, Option<std::time::Instant>)>>);
 
 impl MetricsSnapshot {
     pub fn publish(&self, m: &Metrics) {
         let copy = Arc::new(m.clone());
-        *self.0.lock().unwrap_or_else(|p| p.into_inner()) = copy;
+        *self.0.lock().unwrap_or_else(|p| p.into_inner()) = (copy, Some(std::time::Instant::now()));
     }
 
     /// The latest copy.
     pub fn get(&self) -> Arc<Metrics> {
-        self.0.lock().unwrap_or_else(|p| p.into_inner()).clone()
+        self.0.lock().unwrap_or_else(|p| p.into_inner()).0.clone()
+    }
+
+    /// How long ago the analysis thread last published (None: never). It
+    /// publishes at least every health interval while it works, so a stale
+    /// snapshot means a stuck or dead thread (`/healthz`).
+    pub fn age(&self) -> Option<std::time::Duration> {
+        self.0
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .1
+            .map(|t| t.elapsed())
     }
 
     pub fn render(&self) -> String {

@@ -167,12 +167,20 @@ async fn start_http(
     let l = super::http::bind(addr).await.map_err(listen)?;
     let bound = l.local_addr().map_err(listen)?;
     tracing::info!(address = %bound, "metrics at http://{bound}/metrics");
-    let snapshot = snapshot.clone();
-    let render = move || snapshot.render();
+    let limits = super::http::Limits {
+        // The analysis thread publishes at least every health interval.
+        stale_after: Duration::from_secs_f64((3.0 * s.health_interval_s).max(30.0)),
+        ..Default::default()
+    };
     let mut rx = stop.clone();
-    Ok(Some(tokio::spawn(super::http::serve(l, render, async move {
-        let _ = rx.wait_for(|v| *v).await;
-    }))))
+    Ok(Some(tokio::spawn(super::http::serve(
+        l,
+        snapshot.clone(),
+        limits,
+        async move {
+            let _ = rx.wait_for(|v| *v).await;
+        },
+    ))))
 }
 
 /// Moves the source's events into the analysis thread's queue until intake
