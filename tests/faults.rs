@@ -239,3 +239,154 @@ fn a_gap_that_spans_a_restart_should_be_counted_and_a_block_taken_before_it_refu
     assert_eq!(missing, 10.0, "the 10 blocks lost while the daemon was away");
     assert_eq!(duplicate, 1.0, "block 19 was taken before the restart");
 }
+
+/// Seconds of HTTP load: 10 in CI; the long form sets
+/// ROTORTWIN_HTTP_LOAD_S=60 (docs/reliability.md).
+fn http_load_s() -> u64 {
+    std::env::var("ROTORTWIN_HTTP_LOAD_S")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10)
+}
+
+#[test]
+fn a_thousand_idle_connections_and_200_scrapes_a_second_should_not_slow_ingest() {
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    use std::sync::Arc;
+    let Some(broker) = Mosquitto::start(false) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    let cfg = broker_config(&broker, dir.path(), "rt-http", mport);
+    let d = Daemon::start(&cfg, mport, &[]);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
+    let secs = http_load_s();
+    let stop = Arc::new(AtomicBool::new(false));
+    let addr = d.metrics;
+    // 1000 clients that connect and never send a request; each one the
+    // server drops (after its 5 s header timeout) connects again.
+    let idle = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut socks: Vec<std::net::TcpStream> = (0..1000)
+                .filter_map(|_| std::net::TcpStream::connect(addr).ok())
+                .collect();
+            let held = socks.len();
+            let mut reconnects = 0u64;
+            while !stop.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(500));
+                for s in socks.iter_mut() {
+                    s.set_nonblocking(true).unwrap();
+                    let mut b = [0u8; 1];
+                    if matches!(std::io::Read::read(s, &mut b), Ok(0)) {
+                        if let Ok(n) = std::net::TcpStream::connect(addr) {
+                            *s = n;
+                            reconnects += 1;
+                        }
+                    }
+                }
+            }
+            (held, reconnects)
+        })
+    };
+    let (ok, failed) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+    let scraper = {
+        let (stop, ok, failed) = (stop.clone(), ok.clone(), failed.clone());
+        std::thread::spawn(move || {
+            let start = std::time::Instant::now();
+            let mut i = 0u32;
+            while !stop.load(Ordering::Relaxed) {
+                let due = start + Duration::from_millis(5 * i as u64);
+                if let Some(w) = due.checked_duration_since(std::time::Instant::now()) {
+                    std::thread::sleep(w);
+                }
+                match rotortwin::daemon::http::get_with_status(addr, "/metrics") {
+                    Ok((200, _)) => ok.fetch_add(1, Ordering::Relaxed),
+                    _ => failed.fetch_add(1, Ordering::Relaxed),
+                };
+                i += 1;
+            }
+        })
+    };
+    // Two sensors' worth of blocks (20 a second) for the whole load.
+    let n = 20 * secs;
+    let started = std::time::Instant::now();
+    publish_paced(broker.port, &messages(0..n), Some(20.0));
+    let accepted = d.wait_metric(ACCEPTED, Duration::from_secs(10), |v| v == n as f64);
+    let lag = started.elapsed().as_secs_f64() - secs as f64;
+    stop.store(true, Ordering::Relaxed);
+    scraper.join().unwrap();
+    let (held, reconnects) = idle.join().unwrap();
+    let windows = d.metric(r#"rotortwin_windows_total{asset="mill-1",node="2"}"#);
+    let disconnects = d.metric("rotortwin_mqtt_disconnects_total");
+    let (ok, failed) = (ok.load(Ordering::Relaxed), failed.load(Ordering::Relaxed));
+    eprintln!(
+        "{secs} s: {held} idle connections held ({reconnects} reconnects), {ok} scrapes ok and {failed} failed \
+         ({:.0}/s); {accepted} of {n} blocks accepted, {windows} windows, done {lag:.2} s after the last was sent; \
+         {disconnects} MQTT disconnects",
+        (ok + failed) as f64 / secs as f64
+    );
+    // Windows of 1024 samples, hop 512, blocks of 256: one window every two
+    // blocks after the first four.
+    let want = ((n - 4) / 2 + 1) as f64;
+    assert!(
+        (windows - want).abs() <= 0.05 * want,
+        "{windows} windows, want {want}"
+    );
+    assert_eq!(disconnects, 0.0);
+    assert_eq!(held, 1000);
+    assert!(
+        failed * 100 <= ok + failed,
+        "{failed} of {} scrapes failed",
+        ok + failed
+    );
+}
+
+/// One packet over `max_packet_bytes`, then good blocks: ingest carries on.
+fn an_oversized_packet_should_not_stop_ingest(protocol: &str) {
+    let Some(broker) = Mosquitto::start(false) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    let mqtt = format!(
+        "[mqtt]\nport = {}\nprotocol = \"{protocol}\"\nclient_id = \"rt-big-{}\"\nreconnect_initial_ms = 50\nreconnect_max_ms = 500\nmax_packet_bytes = 65536",
+        broker.port,
+        protocol.replace('.', "")
+    );
+    let cfg = write_config(dir.path(), &mqtt, mport, "");
+    let d = Daemon::start(&cfg, mport, &[]);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut msgs = messages(0..5);
+    msgs.push((TOPIC.to_string(), vec![b' '; 200_000]));
+    msgs.extend(messages(5..10));
+    let sent = std::time::Instant::now();
+    publish(broker.port, &msgs);
+    // Blocks taken (not messages: a redelivered block counts once).
+    let blocks = r#"rotortwin_ingest_blocks_total{asset="mill-1",node="2",outcome="accepted"}"#;
+    let back = d.wait_metric(blocks, Duration::from_secs(5), |v| v == 10.0);
+    let took = sent.elapsed().as_secs_f64();
+    let before = d.metric("rotortwin_mqtt_disconnects_total");
+    std::thread::sleep(Duration::from_secs(1));
+    let after = d.metric("rotortwin_mqtt_disconnects_total");
+    eprintln!(
+        "MQTT {protocol}: {back} of 10 good blocks within {took:.2} s of an oversized packet; \
+         {before} disconnects, {after} a second later"
+    );
+    assert_eq!(
+        after, before,
+        "the connection keeps dropping: the broker resends the packet"
+    );
+}
+
+#[test]
+fn an_oversized_packet_on_mqtt_5_should_not_stop_ingest() {
+    an_oversized_packet_should_not_stop_ingest("5");
+}
+
+#[test]
+fn an_oversized_packet_on_mqtt_3_1_1_should_not_stop_ingest() {
+    an_oversized_packet_should_not_stop_ingest("3.1.1");
+}

@@ -291,7 +291,7 @@ async fn drain(work: mpsc::Sender<Work>) {
 
 /// Runs the daemon until a signal or the duration ends.
 pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonError> {
-    let Some(mqtt_settings) = s.mqtt.clone() else {
+    let Some(mut mqtt_settings) = s.mqtt.clone() else {
         return Err(DaemonError::NoBroker { path: s.path.clone() });
     };
     super::faults::exit_on_panic();
@@ -305,6 +305,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let http = start_http(&s, &snapshot, &stop_rx).await?;
 
     let (src_tx, src_rx) = mpsc::channel::<SourceEvent>(s.queue_capacity);
+    mqtt_settings.queue_bytes = s.queue_bytes;
     let (work_tx, work_rx) = mpsc::channel::<Work>(64);
     let will = Will {
         topic: format!("{}/_daemon/{}/online", s.topic_prefix, mqtt_settings.client_id),

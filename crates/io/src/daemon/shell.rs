@@ -116,6 +116,8 @@ impl Shell {
                 recv_ns,
                 retain,
                 ack,
+                // Given back to the source's budget at the end of this arm.
+                budget: _held,
             }) => {
                 self.summary.messages += 1;
                 self.inject.at_message(self.summary.messages);

@@ -71,6 +71,8 @@ pub struct DaemonSection {
     pub cache_dir: Option<String>,
     pub health_interval_s: f64,
     pub queue_capacity: usize,
+    /// The most payload bytes received but not yet analysed [MB].
+    pub queue_mb: f64,
 }
 
 impl Default for DaemonSection {
@@ -80,6 +82,7 @@ impl Default for DaemonSection {
             cache_dir: None,
             health_interval_s: 10.0,
             queue_capacity: 4096,
+            queue_mb: 64.0,
         }
     }
 }
@@ -286,6 +289,8 @@ pub struct Settings {
     pub cache_dir: PathBuf,
     pub health_interval_s: f64,
     pub queue_capacity: usize,
+    /// The byte budget of the same queue.
+    pub queue_bytes: usize,
     pub mqtt: Option<MqttSettings>,
     pub topic_prefix: String,
     pub metrics_listen: Option<SocketAddr>,

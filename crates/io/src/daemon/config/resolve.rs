@@ -130,6 +130,7 @@ pub(super) fn build(
         state_dir,
         health_interval_s: d.health_interval_s,
         queue_capacity: d.queue_capacity,
+        queue_bytes: (d.queue_mb * 1e6) as usize,
         topic_prefix: f
             .mqtt
             .as_ref()

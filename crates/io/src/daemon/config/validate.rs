@@ -217,6 +217,12 @@ impl DaemonSection {
             16..=1_000_000,
             "use a few thousand, e.g. 4096",
         );
+        issues.within(
+            "queue_mb",
+            self.queue_mb,
+            1.0..=4096.0,
+            "use 64 (well under the unit's MemoryHigh=512M)",
+        );
     }
 }
 

@@ -210,6 +210,7 @@ impl MqttSection {
             reconnect_initial_ms: self.reconnect_initial_ms,
             reconnect_max_ms: self.reconnect_max_ms,
             max_packet_bytes: self.max_packet_bytes,
+            queue_bytes: 0,
         }
     }
 }

@@ -67,6 +67,8 @@ pub struct MqttSettings {
     pub reconnect_initial_ms: u64,
     pub reconnect_max_ms: u64,
     pub max_packet_bytes: usize,
+    /// The byte budget of received messages not yet analysed (0: none).
+    pub queue_bytes: usize,
 }
 
 /// What the source reports.
@@ -88,8 +90,33 @@ pub enum SourceEvent {
         retain: bool,
         /// What acknowledges it to the broker (None at QoS 0).
         ack: Option<Ack>,
+        /// Its share of the queue's byte budget, given back when the event
+        /// is dropped (after the analysis).
+        budget: Budget,
     },
 }
+
+/// A share of the queue's byte budget ([`spawn`]'s `queue_bytes`): the
+/// source waits for it before it forwards a message, so the messages
+/// received but not analysed never hold more than the budget, whatever
+/// their count. Equal to any other (it is bookkeeping, not data).
+#[derive(Debug, Clone, Default)]
+pub struct Budget(pub Option<std::sync::Arc<tokio::sync::OwnedSemaphorePermit>>);
+
+impl PartialEq for Budget {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+/// On MQTT 3.1.1 a packet over the client's limit is a connection error,
+/// and the broker resends it to the session on every reconnect: ingest
+/// stops for good. MQTT 5 tells the broker the limit in CONNECT, and the
+/// broker does not send such a packet. So on 3.1.1 the client reads packets
+/// up to this size whatever `max_packet_bytes` says, and the decoder's
+/// `max_payload_bytes` rejects the payload (counted, acknowledged). Above it
+/// the loop remains: set the broker's `message_size_limit` below it.
+pub const V311_READ_CEILING: usize = 64 << 20;
 
 /// The acknowledgement a received QoS 1 or 2 message is owed: its packet id
 /// and QoS, as the broker sent them. Acknowledgements go out in receive
@@ -370,6 +397,9 @@ async fn drive<L: EventLoop>(
     mut stop: watch::Receiver<bool>,
 ) {
     let mut backoff = Backoff::new(s.reconnect_initial_ms, s.reconnect_max_ms);
+    let total_permits = (s.queue_bytes.min(u32::MAX as usize) as u32).max(1);
+    let queue_bytes =
+        (s.queue_bytes > 0).then(|| std::sync::Arc::new(tokio::sync::Semaphore::new(total_permits as usize)));
     loop {
         let ev = tokio::select! {
             ev = el.poll() => ev,
@@ -392,13 +422,26 @@ async fn drive<L: EventLoop>(
                 payload,
                 retain,
                 ack,
-            } => SourceEvent::Message {
-                topic,
-                payload,
-                recv_ns: crate::clock::wall_now_ns(),
-                retain,
-                ack,
-            },
+            } => {
+                let budget = match &queue_bytes {
+                    Some(sem) => {
+                        let want = (payload.len() as u32).clamp(1, total_permits);
+                        match sem.clone().acquire_many_owned(want).await {
+                            Ok(p) => Budget(Some(std::sync::Arc::new(p))),
+                            Err(_) => break,
+                        }
+                    }
+                    None => Budget(None),
+                };
+                SourceEvent::Message {
+                    topic,
+                    payload,
+                    recv_ns: crate::clock::wall_now_ns(),
+                    retain,
+                    ack,
+                    budget,
+                }
+            }
             Polled::Disconnected => break,
             Polled::Other => continue,
             Polled::Error(e) => {
@@ -438,7 +481,7 @@ pub fn spawn(
             o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
                 .set_clean_session(s.clean_session)
                 .set_manual_acks(true)
-                .set_max_packet_size(s.max_packet_bytes, s.max_packet_bytes)
+                .set_max_packet_size(s.max_packet_bytes.max(V311_READ_CEILING), s.max_packet_bytes)
                 .set_transport(transport(&s));
             if let Some(u) = &s.username {
                 o.set_credentials(
@@ -534,9 +577,45 @@ mod tests {
         fn subscribe(&self, _topic: &str) {}
     }
 
+    /// An event loop that delivers messages of 1 MB, one per poll.
+    struct Burst;
+
+    impl EventLoop for Burst {
+        async fn poll(&mut self) -> Polled {
+            Polled::Publish {
+                topic: "t".into(),
+                payload: Bytes::from(vec![0u8; 1_000_000]),
+                retain: false,
+                ack: None,
+            }
+        }
+        fn subscribe(&self, _topic: &str) {}
+    }
+
     #[tokio::test]
-    async fn the_polling_loop_should_end_when_its_stop_sender_is_dropped() {
-        let s = MqttSettings {
+    async fn the_source_should_hold_no_more_unanalysed_bytes_than_its_budget_whatever_the_count() {
+        let mut s = settings();
+        s.queue_bytes = 3_500_000;
+        // Room for 1000 messages by count: the bytes are what binds.
+        let (tx, mut rx) = mpsc::channel(1000);
+        let (_stop_tx, stop_rx) = watch::channel(false);
+        let task = tokio::spawn(drive(Burst, s, vec![], tx, stop_rx));
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let mut held = Vec::new();
+        while let Ok(ev) = rx.try_recv() {
+            held.push(ev);
+        }
+        assert_eq!(held.len(), 3, "3 of 1 MB fit a 3.5 MB budget");
+        // One analysed (dropped): one more comes.
+        held.pop();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        assert!(rx.try_recv().is_ok());
+        assert!(rx.try_recv().is_err());
+        task.abort();
+    }
+
+    fn settings() -> MqttSettings {
+        MqttSettings {
             host: "127.0.0.1".into(),
             port: 1,
             protocol: Protocol::V5,
@@ -550,7 +629,13 @@ mod tests {
             reconnect_initial_ms: 100,
             reconnect_max_ms: 100,
             max_packet_bytes: 1024,
-        };
+            queue_bytes: 0,
+        }
+    }
+
+    #[tokio::test]
+    async fn the_polling_loop_should_end_when_its_stop_sender_is_dropped() {
+        let s = settings();
         let (tx, _rx) = mpsc::channel(1);
         let (stop_tx, stop_rx) = watch::channel(false);
         let task = tokio::spawn(drive(Silent, s, vec![], tx, stop_rx));
