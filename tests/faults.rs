@@ -390,3 +390,109 @@ fn an_oversized_packet_on_mqtt_5_should_not_stop_ingest() {
 fn an_oversized_packet_on_mqtt_3_1_1_should_not_stop_ingest() {
     an_oversized_packet_should_not_stop_ingest("3.1.1");
 }
+
+/// Broker restarts per run: 5 in CI; the long form sets
+/// ROTORTWIN_BROKER_RESTARTS=20.
+fn broker_restarts() -> usize {
+    std::env::var("ROTORTWIN_BROKER_RESTARTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5)
+}
+
+#[test]
+fn broker_restarts_with_persistence_while_the_sensors_publish_should_lose_nothing() {
+    let Some(mut broker) = Mosquitto::start_persistent() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    let mqtt = format!(
+        "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"rt-restarts\"\nreconnect_initial_ms = 50\nreconnect_max_ms = 500",
+        broker.port
+    );
+    let cfg = write_config(dir.path(), &mqtt, mport, "");
+    let rec = dir.path().join("restarts.mcap");
+    let mut d = Daemon::start(&cfg, mport, &["--record", rec.to_str().unwrap()]);
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
+    std::thread::sleep(Duration::from_millis(300));
+    let restarts = broker_restarts();
+    let n = 40 * restarts as u64 + 40;
+    let port = broker.port;
+    let publisher = std::thread::spawn(move || publish_through_restarts(port, &messages(0..n), 20.0));
+    for _ in 0..restarts {
+        std::thread::sleep(Duration::from_millis(1500));
+        broker.stop_gracefully();
+        std::thread::sleep(Duration::from_millis(300));
+        broker.restart();
+    }
+    publisher.join().unwrap();
+    let blocks = r#"rotortwin_ingest_blocks_total{asset="mill-1",node="2",outcome="accepted"}"#;
+    let accepted = d.wait_metric(blocks, Duration::from_secs(30), |v| v == n as f64);
+    let missing = d.metric(r#"rotortwin_ingest_missing_blocks_total{asset="mill-1",node="2"}"#);
+    let dup = d.metric(r#"rotortwin_ingest_blocks_total{asset="mill-1",node="2",outcome="duplicate"}"#);
+    let connections = d.metric("rotortwin_mqtt_connections_total");
+    assert!(d.stop().success());
+    let all = recorded_seqs(&[&rec]);
+    let lost: Vec<u64> = (0..n).filter(|s| !all.contains_key(s)).collect();
+    eprintln!(
+        "{restarts} broker restarts, {n} blocks published: {accepted} accepted, {missing} missing, \
+         {dup} duplicates, {connections} connections; {} not recorded",
+        lost.len()
+    );
+    assert!(lost.is_empty(), "{lost:?}");
+    assert_eq!(missing, 0.0);
+}
+
+/// How long the broker or the daemon stays away: 10 s in CI; the long
+/// form sets ROTORTWIN_ABSENCE_S=60.
+fn absence_s() -> u64 {
+    std::env::var("ROTORTWIN_ABSENCE_S")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10)
+}
+
+#[test]
+fn a_broker_down_at_start_and_a_daemon_away_with_its_session_kept_should_lose_nothing() {
+    let Some(mut broker) = Mosquitto::start_persistent() else {
+        return;
+    };
+    let away = Duration::from_secs(absence_s());
+    // The broker is down when the daemon starts, and for `away` after.
+    broker.stop_gracefully();
+    let dir = tempfile::tempdir().unwrap();
+    let mport = free_port();
+    let cfg = broker_config(&broker, dir.path(), "rt-away", mport);
+    let rec1 = dir.path().join("away-1.mcap");
+    let mut d = Daemon::start(&cfg, mport, &["--record", rec1.to_str().unwrap()]);
+    std::thread::sleep(away);
+    broker.restart();
+    d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(30), |v| v == 1.0);
+    std::thread::sleep(Duration::from_millis(300));
+    // Then the daemon is away (a clean stop, its session kept) while the
+    // sensors publish for `away`.
+    let per_s = 20.0;
+    let n = (per_s * away.as_secs_f64()) as u64 * 2;
+    let port = broker.port;
+    let publisher = std::thread::spawn(move || publish_through_restarts(port, &messages(0..n), per_s));
+    std::thread::sleep(away / 2);
+    assert!(d.stop().success());
+    std::thread::sleep(away);
+    let rec2 = dir.path().join("away-2.mcap");
+    let mut d = Daemon::start(&cfg, mport, &["--record", rec2.to_str().unwrap()]);
+    publisher.join().unwrap();
+    d.wait_settled(ACCEPTED, Duration::from_secs(2), Duration::from_secs(60));
+    let missing = d.metric(r#"rotortwin_ingest_missing_blocks_total{asset="mill-1",node="2"}"#);
+    assert!(d.stop().success());
+    let all = recorded_seqs(&[&rec1, &rec2]);
+    let lost: Vec<u64> = (0..n).filter(|s| !all.contains_key(s)).collect();
+    eprintln!(
+        "broker down {away:?} at start, daemon away {away:?}: {n} blocks published, {} recorded, {} lost, \
+         {missing} counted missing",
+        all.len(),
+        lost.len()
+    );
+    assert!(lost.is_empty(), "{lost:?}");
+    assert_eq!(missing, 0.0);
+}

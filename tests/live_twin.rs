@@ -69,6 +69,31 @@ fn raised(events: &[serde_json::Value]) -> Vec<(String, String, i64)> {
     v
 }
 
+/// `promtool check metrics` (Debian's `prometheus` package, installed by
+/// .ci/run) on a live scrape: the exposition parses and passes its lint.
+fn promtool_check(scrape: &str) {
+    use std::io::Write;
+    let Ok(mut child) = std::process::Command::new("promtool")
+        .args(["check", "metrics"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+    else {
+        skip("promtool not found (apt-get install prometheus; .ci/run installs it)");
+        return;
+    };
+    child.stdin.take().unwrap().write_all(scrape.as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "promtool check metrics failed:\n{said}");
+    assert!(said.trim().is_empty(), "promtool has remarks:\n{said}");
+    eprintln!(
+        "promtool check metrics: clean on {} lines",
+        scrape.lines().count()
+    );
+}
+
 #[test]
 fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_restart() {
     let Some(broker) = Mosquitto::start(false) else {
@@ -88,6 +113,11 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
         "[operators]\ntest-operator = \"9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08\"\n",
     )
     .unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&keys, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
     let text = std::fs::read_to_string(&cfg).unwrap() + "\n[commands]\nkeys_file = \"operators.toml\"\n";
     std::fs::write(&cfg, text).unwrap();
     let settings = config::load(&cfg).unwrap();
@@ -192,6 +222,7 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
     );
     let danger = r#"rotortwin_alarm_active{asset="mill-1",kind="clearance",severity="danger"}"#;
     assert_eq!(d.metric(danger), 1.0);
+    promtool_check(&d.scrape());
     let unack = r#"rotortwin_alarm_unacknowledged{asset="mill-1",kind="clearance",severity="danger"}"#;
     assert_eq!(d.metric(unack), 1.0);
 

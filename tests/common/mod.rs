@@ -83,6 +83,17 @@ impl Mosquitto {
     /// Starts a broker: a plain anonymous listener, and with `tls` a second
     /// listener with TLS and a password file.
     pub fn start(tls: bool) -> Option<Mosquitto> {
+        Mosquitto::start_with(tls, false)
+    }
+
+    /// A broker that keeps its sessions and queued messages on disk across
+    /// restarts (`persistence true`, saved on every change), with queues
+    /// deep enough for a minute of the tests' rates (docs/deploy.md).
+    pub fn start_persistent() -> Option<Mosquitto> {
+        Mosquitto::start_with(false, true)
+    }
+
+    fn start_with(tls: bool, persistent: bool) -> Option<Mosquitto> {
         let Some(bin) = find_mosquitto() else {
             skip("mosquitto not found (apt-get install mosquitto; .ci/run installs it)");
             return None;
@@ -101,8 +112,17 @@ impl Mosquitto {
         } else {
             format!("user {me}\n")
         };
+        let persistence = if persistent {
+            format!(
+                "persistence true\npersistence_location {}/\nautosave_on_changes true\nautosave_interval 1\n",
+                dir.path().display()
+            )
+        } else {
+            "persistence false\n".to_string()
+        };
         let mut conf = format!(
-            "{user}per_listener_settings true\npersistence false\nlog_dest stderr\nlog_type error\nlog_type warning\n\
+            "{user}per_listener_settings true\n{persistence}max_queued_messages 10000\nmax_inflight_messages 20\n\
+             log_dest stderr\nlog_type error\nlog_type warning\n\
              listener {port} 127.0.0.1\nallow_anonymous true\n"
         );
         let mut tls_port = None;
@@ -157,9 +177,19 @@ impl Mosquitto {
         }
     }
 
+    /// Stops the broker with SIGTERM (it saves its database) and waits.
+    pub fn stop_gracefully(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = Command::new("kill").args(["-TERM", &c.id().to_string()]).status();
+            let _ = c.wait();
+        }
+    }
+
     /// (Re)starts the broker on the same ports.
     pub fn restart(&mut self) {
-        self.kill();
+        if self.child.is_some() {
+            self.kill();
+        }
         let child = Command::new(&self.bin)
             .arg("-c")
             .arg(&self.conf)
@@ -411,6 +441,50 @@ pub fn publish_paced(port: u16, msgs: &[(String, Vec<u8>)], per_s: Option<f64>) 
                 Ok(Ok(_)) => {}
                 Ok(Err(e)) => panic!("publisher connection failed: {e}"),
                 Err(_) => panic!("publisher stalled after {acked} acks"),
+            }
+        }
+        feeder.await.unwrap();
+        let _ = client.disconnect().await;
+        let _ = tokio::time::timeout(Duration::from_millis(200), el.poll()).await;
+    });
+}
+
+/// As [`publish_paced`], through broker restarts: the publisher keeps its
+/// session (clean_session off), reconnects, and resends what the broker
+/// had not acknowledged. Returns once every message is acknowledged.
+pub fn publish_through_restarts(port: u16, msgs: &[(String, Vec<u8>)], per_s: f64) {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let mut o = rumqttc::MqttOptions::new(format!("test-pub-keep-{}", free_port()), "127.0.0.1", port);
+        o.set_max_packet_size(8 << 20, 8 << 20)
+            .set_keep_alive(Duration::from_secs(5))
+            .set_clean_session(false);
+        let (client, mut el) = rumqttc::AsyncClient::new(o, 64);
+        let n = msgs.len();
+        let c2 = client.clone();
+        let msgs = msgs.to_vec();
+        let feeder = tokio::spawn(async move {
+            let start = tokio::time::Instant::now();
+            for (i, (t, p)) in msgs.into_iter().enumerate() {
+                tokio::time::sleep_until(start + Duration::from_secs_f64(i as f64 / per_s)).await;
+                c2.publish(t, rumqttc::QoS::AtLeastOnce, false, p).await.unwrap();
+            }
+        });
+        let mut acked = 0;
+        let deadline = Instant::now() + Duration::from_secs(300);
+        while acked < n {
+            assert!(
+                Instant::now() < deadline,
+                "publisher: only {acked} of {n} acknowledged"
+            );
+            match tokio::time::timeout(Duration::from_secs(10), el.poll()).await {
+                Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::PubAck(_)))) => acked += 1,
+                Ok(Ok(_)) => {}
+                // The broker is restarting: poll again after a pause.
+                Ok(Err(_)) | Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
             }
         }
         feeder.await.unwrap();

@@ -59,6 +59,8 @@ pub(super) struct Shell {
     summary: RunSummary,
     inject: super::faults::Inject,
     outbox: super::outbox::Outbox,
+    /// Alarm events are waiting for the MQTT client (said once).
+    backlog: bool,
 }
 
 /// The longest the scrape's copy of the metrics lags a busy core.
@@ -87,6 +89,7 @@ impl Shell {
             summary: RunSummary::default(),
             inject: super::faults::Inject::from_env(),
             outbox: super::outbox::Outbox::open(&state_file.with_file_name("events.jsonl")),
+            backlog: false,
             state_file,
         }
     }
@@ -254,19 +257,23 @@ impl Shell {
     /// Hands the waiting alarm events to the MQTT client, in order; what it
     /// does not take waits for the next commit.
     fn flush_outbox(&mut self) {
-        let before = self.outbox.pending();
         let Some(p) = &self.publisher else {
             return;
         };
-        self.outbox.flush(|t, b| p.try_publish(t, b, false));
-        match (before, self.outbox.pending()) {
-            (0, 0) => {}
-            (0, n) => tracing::warn!(
-                waiting = n,
-                "alarm events wait for the MQTT client (queue full or disconnected)"
-            ),
-            (_, 0) => tracing::info!(sent = before, "waiting alarm events handed to the MQTT client"),
-            _ => {}
+        let sent = self.outbox.flush(|t, b| p.try_publish(t, b, false));
+        match (self.backlog, self.outbox.pending()) {
+            (false, 0) | (true, 1..) => {}
+            (false, n) => {
+                self.backlog = true;
+                tracing::warn!(
+                    waiting = n,
+                    "alarm events wait for the MQTT client (queue full or disconnected)"
+                );
+            }
+            (true, 0) => {
+                self.backlog = false;
+                tracing::info!(sent, "the waiting alarm events are handed to the MQTT client");
+            }
         }
     }
 
