@@ -83,7 +83,9 @@ fn config_text(dir: &Path, assets: usize, prediction: &str, mqtt_port: u16, metr
     let mut t = format!(
         "[daemon]\nstate_dir = \"{0}/state\"\ncache_dir = \"{1}\"\nhealth_interval_s = 10.0\nqueue_capacity = 4096\n\n\
          [mqtt]\nhost = \"127.0.0.1\"\nport = {mqtt_port}\nprotocol = \"5\"\nclient_id = \"rotortwin-fleet\"\n\
-         clean_session = false\nkeep_alive_s = 30\n\n[metrics]\nenabled = true\nlisten = \"127.0.0.1:{metrics_port}\"\n",
+         clean_session = false\nkeep_alive_s = 30\n\n\
+         # The broker has no in-flight cap for this client: commit every 100 ms.\n\
+         [record]\ncommit_at_messages = 2000\n\n[metrics]\nenabled = true\nlisten = \"127.0.0.1:{metrics_port}\"\n",
         dir.display(),
         // The maps outlive a run (one computation, ~20 s, for every run).
         Path::new(env!("CARGO_MANIFEST_DIR")).join("target/fleet-map-cache").display()

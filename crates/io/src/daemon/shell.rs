@@ -357,18 +357,24 @@ pub(super) fn start_store(s: &Settings, opts: &RunOptions) -> Result<Store, Daem
     };
     if let Some(p) = &record_out {
         tracing::info!(file = %p.display(), "recording every received message");
-        return Ok(Store::new(Some(recorder_for(s, p, s.record.options.clone())?)));
+        return Ok(Store::with_commit_at(
+            Some(recorder_for(s, p, s.record.options.clone())?),
+            s.record.commit_at_messages,
+        ));
     }
     let Some(dir) = &s.record.journal_dir else {
         tracing::info!("no recording and no journal: QoS 1 messages are acknowledged once analysed");
-        return Ok(Store::new(None));
+        return Ok(Store::with_commit_at(None, s.record.commit_at_messages));
     };
     let p = dir.join(format!("journal-{stamp}.mcap"));
     // A journal from an earlier run is kept (it may hold the last messages
     // before a crash) but only the newest files: older ones go.
     prune_journal(dir);
     tracing::info!(file = %p.display(), "journaling received messages (recording is off)");
-    Ok(Store::new(Some(recorder_for(s, &p, s.record.journal_options())?)))
+    Ok(Store::with_commit_at(
+        Some(recorder_for(s, &p, s.record.journal_options())?),
+        s.record.commit_at_messages,
+    ))
 }
 
 /// Deletes all but the newest journal files of earlier runs.

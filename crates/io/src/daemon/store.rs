@@ -9,8 +9,8 @@
 //! and was analysed; a message whose acknowledgement a crash swallowed is
 //! resent to the persistent session and shows as a duplicate, not a loss.
 //!
-//! A commit happens every [`COMMIT_EVERY`], as soon as [`COMMIT_AT_PENDING`]
-//! acknowledgements are owed (the broker sends no more than its in-flight
+//! A commit happens every [`COMMIT_EVERY`], as soon as `commit_at_messages`
+//! ([`COMMIT_AT_PENDING`] by default) acknowledgements are owed (the broker sends no more than its in-flight
 //! window before it hears back), and at shutdown.
 //!
 //! When the store cannot write (a full disk), the message was still analysed:
@@ -27,8 +27,9 @@ use std::time::Duration;
 /// The longest an acknowledgement waits on its commit.
 pub const COMMIT_EVERY: Duration = Duration::from_millis(100);
 
-/// Commit at once when this many acknowledgements are owed: below
-/// Mosquitto's default in-flight window of 20 messages per client.
+/// The default of `[record] commit_at_messages`: commit at once when this
+/// many acknowledgements are owed, below Mosquitto's default in-flight
+/// window of 20 messages per client.
 pub const COMMIT_AT_PENDING: usize = 16;
 
 /// What one message's recording did.
@@ -47,6 +48,7 @@ pub enum Stored {
 pub struct Store {
     recorder: Option<Recorder>,
     owed: Vec<Ack>,
+    commit_at: usize,
 }
 
 impl Store {
@@ -54,9 +56,16 @@ impl Store {
     /// a commit only releases the acknowledgements (with the sequence
     /// numbers saved, as after every commit).
     pub fn new(recorder: Option<Recorder>) -> Self {
+        Store::with_commit_at(recorder, COMMIT_AT_PENDING)
+    }
+
+    /// As [`Store::new`], committing once `commit_at` acknowledgements are
+    /// owed (`[record] commit_at_messages`).
+    pub fn with_commit_at(recorder: Option<Recorder>, commit_at: usize) -> Self {
         Store {
             recorder,
             owed: Vec::new(),
+            commit_at: commit_at.max(1),
         }
     }
 
@@ -81,7 +90,7 @@ impl Store {
 
     /// Whether enough is owed to commit before the next tick.
     pub fn due(&self) -> bool {
-        self.owed.len() >= COMMIT_AT_PENDING
+        self.owed.len() >= self.commit_at
     }
 
     /// The connection that the owed acknowledgements belong to is gone: the

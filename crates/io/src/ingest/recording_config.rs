@@ -20,6 +20,12 @@ pub struct RecordSection {
     /// messages under `<state_dir>/journal`, so that a QoS 1 message is
     /// acknowledged only once it is on disk. Off: acknowledged once analysed.
     pub journal: bool,
+    /// Commit (sync, then acknowledge) as soon as this many QoS 1
+    /// acknowledgements are owed, besides every 100 ms. Keep it below the
+    /// broker's in-flight window for the daemon (Mosquitto's
+    /// `max_inflight_messages`, 20 by default); with no cap (0), a large
+    /// value saves syncs.
+    pub commit_at_messages: usize,
 }
 
 impl Default for RecordSection {
@@ -32,6 +38,7 @@ impl Default for RecordSection {
             zstd_level: 3,
             chunk_kb: 1024,
             journal: true,
+            commit_at_messages: 16,
         }
     }
 }
@@ -45,6 +52,7 @@ pub struct RecordSettings {
     pub options: RecorderOptions,
     /// Where the journal goes when recording is off (None: no journal).
     pub journal_dir: Option<PathBuf>,
+    pub commit_at_messages: usize,
 }
 
 /// The journal's files: rotated at this size, the newest `JOURNAL_FILES` kept.
@@ -77,6 +85,12 @@ impl RecordSection {
         }
         issues.within("zstd_level", self.zstd_level, 1..=19, "use 3");
         issues.within("chunk_kb", self.chunk_kb, 16..=65536, "use 1024");
+        issues.within(
+            "commit_at_messages",
+            self.commit_at_messages,
+            1..=100_000,
+            "use 16 (below the broker's in-flight window of 20)",
+        );
     }
 
     /// The runtime settings; a relative `dir` is under `state_dir`.
@@ -92,6 +106,7 @@ impl RecordSection {
                 keep_files: None,
             },
             journal_dir: (!self.enabled && self.journal).then(|| state_dir.join("journal")),
+            commit_at_messages: self.commit_at_messages,
         }
     }
 }
