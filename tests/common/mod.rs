@@ -407,6 +407,17 @@ pub fn publish(port: u16, msgs: &[(String, Vec<u8>)]) {
 
 /// As [`publish`], at most `per_s` messages a second (None: at once).
 pub fn publish_paced(port: u16, msgs: &[(String, Vec<u8>)], per_s: Option<f64>) {
+    publish_with(port, msgs, per_s, false)
+}
+
+/// As [`publish_paced`], through broker restarts: the publisher keeps its
+/// session (clean_session off), reconnects, and resends what the broker
+/// had not acknowledged. Returns once every message is acknowledged.
+pub fn publish_through_restarts(port: u16, msgs: &[(String, Vec<u8>)], per_s: f64) {
+    publish_with(port, msgs, Some(per_s), true)
+}
+
+fn publish_with(port: u16, msgs: &[(String, Vec<u8>)], per_s: Option<f64>, through_restarts: bool) {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -415,7 +426,8 @@ pub fn publish_paced(port: u16, msgs: &[(String, Vec<u8>)], per_s: Option<f64>) 
         let id = format!("test-pub-{}", free_port());
         let mut o = rumqttc::MqttOptions::new(id, "127.0.0.1", port);
         o.set_max_packet_size(8 << 20, 8 << 20)
-            .set_keep_alive(Duration::from_secs(30));
+            .set_keep_alive(Duration::from_secs(if through_restarts { 5 } else { 30 }))
+            .set_clean_session(!through_restarts);
         let (client, mut el) = rumqttc::AsyncClient::new(o, 64);
         let n = msgs.len();
         let c2 = client.clone();
@@ -430,51 +442,7 @@ pub fn publish_paced(port: u16, msgs: &[(String, Vec<u8>)], per_s: Option<f64>) 
             }
         });
         let mut acked = 0;
-        let deadline = Instant::now() + Duration::from_secs(60);
-        while acked < n {
-            assert!(
-                Instant::now() < deadline,
-                "publisher: only {acked} of {n} acknowledged"
-            );
-            match tokio::time::timeout(Duration::from_secs(10), el.poll()).await {
-                Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::PubAck(_)))) => acked += 1,
-                Ok(Ok(_)) => {}
-                Ok(Err(e)) => panic!("publisher connection failed: {e}"),
-                Err(_) => panic!("publisher stalled after {acked} acks"),
-            }
-        }
-        feeder.await.unwrap();
-        let _ = client.disconnect().await;
-        let _ = tokio::time::timeout(Duration::from_millis(200), el.poll()).await;
-    });
-}
-
-/// As [`publish_paced`], through broker restarts: the publisher keeps its
-/// session (clean_session off), reconnects, and resends what the broker
-/// had not acknowledged. Returns once every message is acknowledged.
-pub fn publish_through_restarts(port: u16, msgs: &[(String, Vec<u8>)], per_s: f64) {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.block_on(async {
-        let mut o = rumqttc::MqttOptions::new(format!("test-pub-keep-{}", free_port()), "127.0.0.1", port);
-        o.set_max_packet_size(8 << 20, 8 << 20)
-            .set_keep_alive(Duration::from_secs(5))
-            .set_clean_session(false);
-        let (client, mut el) = rumqttc::AsyncClient::new(o, 64);
-        let n = msgs.len();
-        let c2 = client.clone();
-        let msgs = msgs.to_vec();
-        let feeder = tokio::spawn(async move {
-            let start = tokio::time::Instant::now();
-            for (i, (t, p)) in msgs.into_iter().enumerate() {
-                tokio::time::sleep_until(start + Duration::from_secs_f64(i as f64 / per_s)).await;
-                c2.publish(t, rumqttc::QoS::AtLeastOnce, false, p).await.unwrap();
-            }
-        });
-        let mut acked = 0;
-        let deadline = Instant::now() + Duration::from_secs(300);
+        let deadline = Instant::now() + Duration::from_secs(if through_restarts { 300 } else { 60 });
         while acked < n {
             assert!(
                 Instant::now() < deadline,
@@ -484,7 +452,11 @@ pub fn publish_through_restarts(port: u16, msgs: &[(String, Vec<u8>)], per_s: f6
                 Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::PubAck(_)))) => acked += 1,
                 Ok(Ok(_)) => {}
                 // The broker is restarting: poll again after a pause.
-                Ok(Err(_)) | Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+                Ok(Err(_)) | Err(_) if through_restarts => {
+                    tokio::time::sleep(Duration::from_millis(100)).await
+                }
+                Ok(Err(e)) => panic!("publisher connection failed: {e}"),
+                Err(_) => panic!("publisher stalled after {acked} acks"),
             }
         }
         feeder.await.unwrap();
