@@ -64,7 +64,7 @@ impl Outbox {
     /// Journals an event and queues it for the client.
     pub fn push(&mut self, topic: &str, event: &impl serde::Serialize) {
         let payload = serde_json::to_vec(event).unwrap_or_default();
-        self.journal_line(topic, event);
+        self.journal_line(topic, &payload);
         if self.pending.len() >= MAX_PENDING {
             self.pending.pop_front();
             self.dropped += 1;
@@ -76,11 +76,15 @@ impl Outbox {
         self.pending.push_back((topic.to_string(), payload));
     }
 
-    fn journal_line(&mut self, topic: &str, event: &impl serde::Serialize) {
+    /// `{"topic": ..., "event": <the payload as published>}`: the event is
+    /// serialised once, for the client and the journal.
+    fn journal_line(&mut self, topic: &str, payload: &[u8]) {
         let Some(f) = &mut self.journal else { return };
-        let mut line =
-            serde_json::to_vec(&serde_json::json!({ "topic": topic, "event": event })).unwrap_or_default();
-        line.push(b'\n');
+        let mut line = b"{\"topic\":".to_vec();
+        line.extend(serde_json::to_vec(topic).unwrap_or_default());
+        line.extend_from_slice(b",\"event\":");
+        line.extend_from_slice(payload);
+        line.extend_from_slice(b"}\n");
         match f.write_all(&line) {
             Ok(()) => {
                 self.journal_bytes += line.len() as u64;

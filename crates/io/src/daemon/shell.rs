@@ -9,7 +9,7 @@ use super::run::{channel_kinds, session_header, RunOptions, RunSummary, WindowSi
 use super::store::{Store, Stored};
 use super::{DaemonError, Settings};
 use crate::clock::wall_now_ns;
-use crate::ingest::mqtt::{self, Ack, Publisher, SourceEvent};
+use crate::ingest::mqtt::{Ack, Publisher, SourceEvent};
 use crate::ingest::Recorder;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicI64, Ordering};
@@ -45,7 +45,7 @@ pub(super) enum Work {
 /// The analysis thread: it owns the core and carries out its actions.
 pub(super) struct Shell {
     core: Core,
-    publisher: Option<Publisher>,
+    publisher: Publisher,
     /// For the acknowledgements' async sends from this (non-runtime) thread.
     runtime: tokio::runtime::Handle,
     state_file: PathBuf,
@@ -78,7 +78,7 @@ impl Shell {
     ) -> Shell {
         Shell {
             core,
-            publisher: Some(publisher),
+            publisher,
             runtime: tokio::runtime::Handle::current(),
             store,
             windows,
@@ -237,9 +237,7 @@ impl Shell {
     /// its queue (bounded: a client that takes none for a second is not
     /// connected, and the broker resends what is not acknowledged).
     fn send_acks(&self, acks: &[Ack]) -> (usize, usize) {
-        let Some(p) = &self.publisher else {
-            return (0, acks.len());
-        };
+        let p = &self.publisher;
         let mut sent = 0;
         for a in acks {
             // The timer is made inside the runtime's context.
@@ -257,9 +255,7 @@ impl Shell {
     /// Hands the waiting alarm events to the MQTT client, in order; what it
     /// does not take waits for the next commit.
     fn flush_outbox(&mut self) {
-        let Some(p) = &self.publisher else {
-            return;
-        };
+        let p = &self.publisher;
         let sent = self.outbox.flush(|t, b| p.try_publish(t, b, false));
         match (self.backlog, self.outbox.pending()) {
             (false, 0) | (true, 1..) => {}
@@ -274,13 +270,6 @@ impl Shell {
                 self.backlog = false;
                 tracing::info!(sent, "the waiting alarm events are handed to the MQTT client");
             }
-        }
-    }
-
-    fn publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), mqtt::PublishError> {
-        match &self.publisher {
-            Some(p) => p.try_publish(topic, payload, retain),
-            None => Ok(()),
         }
     }
 
@@ -302,7 +291,7 @@ impl Shell {
                     self.flush_outbox();
                 }
                 Action::Publish { topic, retain, body } => {
-                    let r = self.publish(&topic, body.to_json(), retain);
+                    let r = self.publisher.try_publish(&topic, body.to_json(), retain);
                     if let Body::Health(_) = body {
                         self.core.emit(HealthPublished {
                             error: r.as_ref().err().map(|e| e as &dyn std::fmt::Display),
@@ -357,21 +346,21 @@ pub(super) fn start_store(s: &Settings, opts: &RunOptions) -> Result<Store, Daem
     };
     if let Some(p) = &record_out {
         tracing::info!(file = %p.display(), "recording every received message");
-        return Ok(Store::with_commit_at(
+        return Ok(Store::new(
             Some(recorder_for(s, p, s.record.options.clone())?),
             s.record.commit_at_messages,
         ));
     }
     let Some(dir) = &s.record.journal_dir else {
         tracing::info!("no recording and no journal: QoS 1 messages are acknowledged once analysed");
-        return Ok(Store::with_commit_at(None, s.record.commit_at_messages));
+        return Ok(Store::new(None, s.record.commit_at_messages));
     };
     let p = dir.join(format!("journal-{stamp}.mcap"));
     // A journal from an earlier run is kept (it may hold the last messages
     // before a crash) but only the newest files: older ones go.
     prune_journal(dir);
     tracing::info!(file = %p.display(), "journaling received messages (recording is off)");
-    Ok(Store::with_commit_at(
+    Ok(Store::new(
         Some(recorder_for(s, &p, s.record.journal_options())?),
         s.record.commit_at_messages,
     ))

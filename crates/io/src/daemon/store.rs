@@ -10,8 +10,9 @@
 //! resent to the persistent session and shows as a duplicate, not a loss.
 //!
 //! A commit happens every [`COMMIT_EVERY`], as soon as `commit_at_messages`
-//! ([`COMMIT_AT_PENDING`] by default) acknowledgements are owed (the broker sends no more than its in-flight
-//! window before it hears back), and at shutdown.
+//! ([`COMMIT_AT_PENDING`] by default) acknowledgements are owed (the broker
+//! sends no more than its in-flight window before it hears back), and at
+//! shutdown.
 //!
 //! When the store cannot write (a full disk), the message was still analysed:
 //! its acknowledgement is released at the next commit, and the failure is
@@ -54,14 +55,9 @@ pub struct Store {
 impl Store {
     /// `recorder` is the recording or the journal; None keeps nothing, and
     /// a commit only releases the acknowledgements (with the sequence
-    /// numbers saved, as after every commit).
-    pub fn new(recorder: Option<Recorder>) -> Self {
-        Store::with_commit_at(recorder, COMMIT_AT_PENDING)
-    }
-
-    /// As [`Store::new`], committing once `commit_at` acknowledgements are
-    /// owed (`[record] commit_at_messages`).
-    pub fn with_commit_at(recorder: Option<Recorder>, commit_at: usize) -> Self {
+    /// numbers saved, as after every commit). A commit is due once
+    /// `commit_at` acknowledgements are owed (`[record] commit_at_messages`).
+    pub fn new(recorder: Option<Recorder>, commit_at: usize) -> Self {
         Store {
             recorder,
             owed: Vec::new(),
@@ -144,7 +140,7 @@ mod tests {
             HashMap::new(),
         )
         .unwrap();
-        let mut s = Store::new(Some(r));
+        let mut s = Store::new(Some(r), COMMIT_AT_PENDING);
         for i in 0..5u16 {
             assert!(matches!(s.write("t", i as i64, b"{}"), Stored::Written { .. }));
             s.owe(ack(i));
@@ -173,7 +169,7 @@ mod tests {
 
     #[test]
     fn without_a_store_a_commit_should_still_release_what_is_owed() {
-        let mut s = Store::new(None);
+        let mut s = Store::new(None, COMMIT_AT_PENDING);
         assert!(matches!(s.write("t", 0, b"x"), Stored::Nowhere));
         s.owe(ack(7));
         let (acks, err) = s.commit(0);
@@ -191,7 +187,7 @@ mod tests {
             HashMap::new(),
         )
         .unwrap();
-        let mut s = Store::new(Some(r));
+        let mut s = Store::new(Some(r), COMMIT_AT_PENDING);
         for i in 0..COMMIT_AT_PENDING as u16 {
             assert!(!s.due(), "due after {i}");
             s.write("t", i as i64, b"{}");
