@@ -126,26 +126,24 @@ pub fn run(a: &AckArgs) -> Result<(), CliError> {
     m.clean_session = true;
     let verb = if a.shelve_s.is_some() { "shelve" } else { "ack" };
     let topic = format!("{}/{}/alarms/{verb}", s.topic_prefix, a.asset);
-    let ts_ms = crate::daemon::clock::wall_now_ns() / 1_000_000;
-    let nonce = nonce()?;
-    let mac = crate::daemon::core::auth::sign(
+    let mut cmd = crate::daemon::core::Command {
+        kind: a.kind,
+        severity: a.severity,
+        by: a.by.clone(),
+        comment: a.comment.clone(),
+        duration_s: a.shelve_s,
+        ts_ms: None,
+        nonce: None,
+        mac: None,
+    };
+    cmd.sign(
         &key,
-        &crate::daemon::core::auth::Signed {
-            topic: &topic,
-            by: &a.by,
-            kind: a.kind.map(Kind::label).unwrap_or(""),
-            severity: a.severity.map(Severity::label).unwrap_or(""),
-            duration_s: a.shelve_s,
-            comment: &a.comment,
-            ts_ms,
-            nonce: &nonce,
-        },
+        &topic,
+        crate::daemon::clock::wall_now_ns() / 1_000_000,
+        nonce()?,
     );
-    let body = serde_json::json!({
-        "kind": a.kind, "severity": a.severity, "by": a.by, "comment": a.comment, "duration_s": a.shelve_s,
-        "ts_ms": ts_ms, "nonce": nonce, "mac": mac,
-    });
-    let result: Result<(), String> = block_on(send(m, topic, body, verb))?;
+    let payload = serde_json::to_vec(&cmd).unwrap_or_default();
+    let result: Result<(), String> = block_on(send(m, topic, payload, verb))?;
     result.map_err(|e| CliError::Runtime(anyhow::anyhow!(e)))
 }
 
@@ -175,7 +173,7 @@ fn check_shelve(a: &AckArgs) -> Result<(), CliError> {
 async fn send(
     m: mqtt::MqttSettings,
     topic: String,
-    body: serde_json::Value,
+    payload: Vec<u8>,
     verb: &'static str,
 ) -> Result<(), String> {
     let (tx, mut rx) = tokio::sync::mpsc::channel(16);
@@ -195,7 +193,7 @@ async fn send(
         return Err("cannot reach the MQTT broker within 10 s; check [mqtt] in the config".to_string());
     }
     publisher
-        .publish(&topic, serde_json::to_vec(&body).unwrap_or_default(), false)
+        .publish(&topic, payload, false)
         .await
         .map_err(|e| e.to_string())?;
     tokio::time::sleep(Duration::from_millis(500)).await;

@@ -29,7 +29,7 @@ pub(super) enum Policy {
 }
 
 /// An operator command (a JSON object; `rotortwin ack` sends the same).
-#[derive(Debug, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Command {
     #[serde(default)]
@@ -53,6 +53,14 @@ pub struct Command {
 }
 
 impl Command {
+    /// Signs the command for `topic` with the operator's key, as sent at
+    /// `ts_ms` with `nonce` (what `rotortwin ack` does): the MAC covers the
+    /// same fields [`Command::authenticate`] checks.
+    pub fn sign(&mut self, key: &[u8], topic: &str, ts_ms: i64, nonce: String) {
+        let mac = super::auth::sign(key, &self.signed(topic, ts_ms, &nonce));
+        (self.ts_ms, self.nonce, self.mac) = (Some(ts_ms), Some(nonce), Some(mac));
+    }
+
     /// Checks the command under the policy.
     fn authenticate(&self, policy: &mut Policy, topic: &str, now_ns: i64) -> Result<(), Refused> {
         let Policy::Verify(v) = policy else {

@@ -13,6 +13,7 @@
 
 pub mod auth;
 mod commands;
+pub use commands::Command;
 pub mod health;
 mod sensor;
 #[cfg(test)]
