@@ -35,13 +35,18 @@ fn recorded_seqs(files: &[&Path]) -> BTreeMap<u64, u32> {
     n
 }
 
-/// Kills per run: 5 in CI; the long form sets ROTORTWIN_FAULT_ROUNDS=20
+/// A run's size: `short` in CI, or what the long form sets in `var`
 /// (docs/reliability.md).
-fn rounds() -> usize {
-    std::env::var("ROTORTWIN_FAULT_ROUNDS")
+fn run_size<T: std::str::FromStr>(var: &str, short: T) -> T {
+    std::env::var(var)
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(5)
+        .unwrap_or(short)
+}
+
+/// Kills per run: 5 in CI; the long form sets ROTORTWIN_FAULT_ROUNDS=20.
+fn rounds() -> usize {
+    run_size("ROTORTWIN_FAULT_ROUNDS", 5)
 }
 
 #[test]
@@ -52,11 +57,7 @@ fn a_daemon_sigkilled_again_and_again_under_load_should_lose_no_message_the_brok
     let dir = tempfile::tempdir().unwrap();
     let mport = free_port();
     // A persistent session (the default: clean_session = false).
-    let mqtt = format!(
-        "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"rt-kill\"\nreconnect_max_ms = 500",
-        broker.port
-    );
-    let cfg = write_config(dir.path(), &mqtt, mport, "");
+    let cfg = broker_config(&broker, dir.path(), "rt-kill", mport);
     let state = dir.path().join("state/alarms.json");
     let kills = rounds();
     // 100 blocks a second, ten times one sensor's rate, for about 1.6 s per
@@ -125,12 +126,24 @@ fn a_daemon_sigkilled_again_and_again_under_load_should_lose_no_message_the_brok
     );
 }
 
-fn broker_config(broker: &Mosquitto, dir: &Path, client_id: &str, mport: u16) -> std::path::PathBuf {
+/// The test config on `broker` over MQTT 5 (a persistent session, the
+/// default), with `extra` lines in its `[mqtt]` table.
+fn broker_config_with(
+    broker: &Mosquitto,
+    dir: &Path,
+    client_id: &str,
+    mport: u16,
+    extra: &str,
+) -> std::path::PathBuf {
     let mqtt = format!(
-        "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"{client_id}\"\nreconnect_max_ms = 500",
+        "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"{client_id}\"\nreconnect_max_ms = 500\n{extra}",
         broker.port
     );
     write_config(dir, &mqtt, mport, "")
+}
+
+fn broker_config(broker: &Mosquitto, dir: &Path, client_id: &str, mport: u16) -> std::path::PathBuf {
+    broker_config_with(broker, dir, client_id, mport, "")
 }
 
 #[test]
@@ -243,10 +256,7 @@ fn a_gap_that_spans_a_restart_should_be_counted_and_a_block_taken_before_it_refu
 /// Seconds of HTTP load: 10 in CI; the long form sets
 /// ROTORTWIN_HTTP_LOAD_S=60 (docs/reliability.md).
 fn http_load_s() -> u64 {
-    std::env::var("ROTORTWIN_HTTP_LOAD_S")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(10)
+    run_size("ROTORTWIN_HTTP_LOAD_S", 10)
 }
 
 #[test]
@@ -394,10 +404,7 @@ fn an_oversized_packet_on_mqtt_3_1_1_should_not_stop_ingest() {
 /// Broker restarts per run: 5 in CI; the long form sets
 /// ROTORTWIN_BROKER_RESTARTS=20.
 fn broker_restarts() -> usize {
-    std::env::var("ROTORTWIN_BROKER_RESTARTS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(5)
+    run_size("ROTORTWIN_BROKER_RESTARTS", 5)
 }
 
 #[test]
@@ -407,11 +414,13 @@ fn broker_restarts_with_persistence_while_the_sensors_publish_should_lose_nothin
     };
     let dir = tempfile::tempdir().unwrap();
     let mport = free_port();
-    let mqtt = format!(
-        "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"rt-restarts\"\nreconnect_initial_ms = 50\nreconnect_max_ms = 500",
-        broker.port
+    let cfg = broker_config_with(
+        &broker,
+        dir.path(),
+        "rt-restarts",
+        mport,
+        "reconnect_initial_ms = 50",
     );
-    let cfg = write_config(dir.path(), &mqtt, mport, "");
     let rec = dir.path().join("restarts.mcap");
     let mut d = Daemon::start(&cfg, mport, &["--record", rec.to_str().unwrap()]);
     d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(20), |v| v == 1.0);
@@ -447,10 +456,7 @@ fn broker_restarts_with_persistence_while_the_sensors_publish_should_lose_nothin
 /// How long the broker or the daemon stays away: 10 s in CI; the long
 /// form sets ROTORTWIN_ABSENCE_S=60.
 fn absence_s() -> u64 {
-    std::env::var("ROTORTWIN_ABSENCE_S")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(10)
+    run_size("ROTORTWIN_ABSENCE_S", 10)
 }
 
 #[test]
