@@ -114,7 +114,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
                 }
             }
         }
-        Action::Publish { .. } | Action::PersistState(_) => {}
+        Action::Publish { .. } | Action::PersistState(_) | Action::Sparkplug { .. } => {}
     })?;
     for (sink, path) in [(&mut twin_sink, &a.twin_out), (&mut sink, &a.windows_out)] {
         if let Some(sink) = sink {

@@ -52,7 +52,22 @@ pub enum Decoded {
     Speed(SpeedSample),
     /// A valid message that carries no samples (a Sparkplug birth or death
     /// certificate); counted, not an error.
-    Control,
+    Control(Control),
+}
+
+/// What a control message was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    /// An edge node's birth (NBIRTH): its devices are unknown until theirs.
+    NodeBirth,
+    /// An edge node's death (NDEATH): all its devices are offline.
+    NodeDeath,
+    /// A device's birth (DBIRTH): it is online, its aliases declared.
+    DeviceBirth,
+    /// A device's death (DDEATH): it is offline.
+    DeviceDeath,
+    /// Anything else that carries no samples (NDATA, commands).
+    Other,
 }
 
 /// Bounds on what a payload may carry.
@@ -99,6 +114,12 @@ pub enum DecodeError {
     BadTopic(String),
     #[error("metric `{0}` has the wrong data type or value; see docs/ingest.md")]
     BadMetric(String),
+    #[error(
+        "metric alias {0} was not declared by the device's birth certificate (DBIRTH); a rebirth is needed"
+    )]
+    UnknownAlias(u64),
+    #[error("metric `{0}` carries no datatype and no birth certificate (DBIRTH) declared one; a rebirth is needed")]
+    NoBirth(String),
 }
 
 impl DecodeError {
@@ -118,7 +139,15 @@ impl DecodeError {
             DecodeError::Protobuf(_) => "protobuf",
             DecodeError::BadTopic(_) => "bad_topic",
             DecodeError::BadMetric(_) => "bad_metric",
+            DecodeError::UnknownAlias(_) => "unknown_alias",
+            DecodeError::NoBirth(_) => "no_birth",
         }
+    }
+
+    /// Whether the sender's birth certificate is what is missing (a
+    /// Sparkplug host then asks the edge node for a rebirth).
+    pub fn needs_rebirth(&self) -> bool {
+        matches!(self, DecodeError::UnknownAlias(_) | DecodeError::NoBirth(_))
     }
 }
 
@@ -179,7 +208,8 @@ pub(crate) fn check_sample_rate(fs_hz: f64) -> Result<f64, DecodeError> {
 
 /// A block's axes: at least one, all of one length, at most `max` samples
 /// (shared by the decoders).
-pub(crate) fn check_axes(axes: &[Option<Vec<f64>>; 3], max: usize) -> Result<(), DecodeError> {
+/// Checks the axes and returns their common length.
+pub(crate) fn check_axes(axes: &[Option<Vec<f64>>; 3], max: usize) -> Result<usize, DecodeError> {
     let lens = [0, 1, 2].map(|i| axes[i].as_ref().map(Vec::len).unwrap_or(0));
     let Some(first) = (0..3).find(|&i| axes[i].is_some()) else {
         return Err(DecodeError::NoAxes);
@@ -191,7 +221,7 @@ pub(crate) fn check_axes(axes: &[Option<Vec<f64>>; 3], max: usize) -> Result<(),
     if n > max {
         return Err(DecodeError::TooManySamples(n, max));
     }
-    Ok(())
+    Ok(n)
 }
 
 /// One payload format. A real gateway's format is one more implementation.

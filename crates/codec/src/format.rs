@@ -12,19 +12,23 @@ pub enum PayloadFormat {
 }
 
 impl PayloadFormat {
-    /// The topics a stream on `topic` arrives on: Sparkplug B devices also
-    /// publish a birth certificate (DBIRTH) that declares the metric
-    /// aliases their data (DDATA) use.
+    /// The topics a stream on `topic` arrives on: a Sparkplug B device also
+    /// publishes a birth certificate (DBIRTH), which declares the metric
+    /// aliases and datatypes its data (DDATA) use, and a death certificate
+    /// (DDEATH). Its edge node's own births and deaths are the node's
+    /// (`sparkplug::host`).
     pub fn topics(self, topic: &str) -> Vec<String> {
         match self {
             PayloadFormat::JsonV1 => vec![topic.to_string()],
             PayloadFormat::SparkplugB => {
-                let birth = topic.replacen("/DDATA/", "/DBIRTH/", 1);
-                if birth == topic {
-                    vec![topic.to_string()]
-                } else {
-                    vec![topic.to_string(), birth]
+                let mut t = vec![topic.to_string()];
+                for ty in ["/DBIRTH/", "/DDEATH/"] {
+                    let other = topic.replacen("/DDATA/", ty, 1);
+                    if other != topic {
+                        t.push(other);
+                    }
                 }
+                t
             }
         }
     }

@@ -9,6 +9,6 @@ pub mod decode;
 pub mod format;
 pub mod sparkplug;
 
-pub use decode::{AccelBlock, DecodeError, DecodeLimits, Decoded, Decoder, JsonV1, SpeedSample};
+pub use decode::{AccelBlock, Control, DecodeError, DecodeLimits, Decoded, Decoder, JsonV1, SpeedSample};
 pub use format::{decoder, PayloadFormat};
 pub use sparkplug::SparkplugB;

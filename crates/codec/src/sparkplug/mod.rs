@@ -12,16 +12,25 @@
 //! - `accel/x`, `accel/y`, `accel/z`: FloatArray (30) or DoubleArray (31),
 //!   packed little-endian in `bytes_value` (Sparkplug 3.0 arrays);
 //! - `fs_hz`: Float or Double; `block_seq`: UInt64 (or any integer type);
-//! - `t0_ns`: Int64/UInt64, the UTC time of the first sample in ns; when it
-//!   is absent the payload timestamp (ms) is used;
+//! - `t0_ns`: Int64/UInt64, the UTC time of the first sample in ns. Without
+//!   it, blocks are timed by `block_seq` and the sample rate from the first
+//!   one, whose samples are taken to end at the payload timestamp (ms, the
+//!   send time): see [`BlockClock`];
 //! - `unit`: String `"m/s2"` (default) or `"g"`;
 //! - `speed_rpm`: Float or Double, for a speed reading (payload timestamp).
 //!
-//! A DBIRTH declares metric aliases; DDATA may then name metrics by alias
-//! only. Birth and death certificates are [`Decoded::Control`].
+//! A DBIRTH declares each metric's name, alias and datatype; DDATA may then
+//! name metrics by alias only and, as Sparkplug 3.0 recommends, leave out
+//! the datatypes. A DDEATH forgets the device's birth, and an NBIRTH or
+//! NDEATH of its edge node forgets the births of all its devices: data that
+//! then names a metric by an alias alone is refused as `unknown_alias` (the
+//! daemon asks the edge node for a rebirth: [`host`]). Birth and death
+//! certificates are [`Decoded::Control`].
+
+pub mod host;
 
 use crate::decode::{
-    check_axes, check_sample_rate, check_speed, scale_finite, unit_scale, AccelBlock, DecodeError,
+    check_axes, check_sample_rate, check_speed, scale_finite, unit_scale, AccelBlock, Control, DecodeError,
     DecodeLimits, Decoded, Decoder, SpeedSample,
 };
 use prost::Message;
@@ -88,6 +97,7 @@ pub mod datatype {
     pub const INT8: u32 = 1;
     pub const INT64: u32 = 4;
     pub const UINT8: u32 = 5;
+    pub const BOOLEAN: u32 = 11;
     pub const UINT64: u32 = 8;
     pub const FLOAT: u32 = 9;
     pub const DOUBLE: u32 = 10;
@@ -145,18 +155,28 @@ fn count_metrics(mut b: &[u8]) -> Option<usize> {
 }
 const MAX_ALIASES_PER_DEVICE: usize = 256;
 
-/// The Sparkplug B decoder; remembers aliases declared in DBIRTH messages.
+/// What a device's birth certificate declared: the name of each alias and
+/// the datatype of each metric (DDATA may leave both out).
+#[derive(Debug, Clone, Default)]
+struct Birth {
+    names: HashMap<u64, String>,
+    types: HashMap<String, u32>,
+}
+
+/// The Sparkplug B decoder of one device: remembers what its DBIRTH
+/// declared, and times blocks that carry no `t0_ns`.
 #[derive(Debug, Clone, Default)]
 pub struct SparkplugB {
     pub limits: DecodeLimits,
-    aliases: HashMap<String, HashMap<u64, String>>,
+    births: HashMap<String, Birth>,
+    clocks: HashMap<String, BlockClock>,
 }
 
 impl SparkplugB {
     pub fn new(limits: DecodeLimits) -> Self {
         SparkplugB {
             limits,
-            aliases: HashMap::new(),
+            ..Default::default()
         }
     }
 }
@@ -189,11 +209,12 @@ fn as_u64(m: &Metric, name: &str) -> Result<u64, DecodeError> {
 }
 
 /// Unpacks a Sparkplug 3.0 FloatArray or DoubleArray (little-endian bytes).
-fn as_array(m: &Metric, name: &str, max: usize) -> Result<Vec<f64>, DecodeError> {
+fn as_array(m: &Metric, name: &str, dt: Option<u32>, max: usize) -> Result<Vec<f64>, DecodeError> {
     let Some(metric::Value::BytesValue(b)) = &m.value else {
         return Err(DecodeError::BadMetric(name.into()));
     };
-    let width = match m.datatype {
+    let width = match dt {
+        None => return Err(DecodeError::NoBirth(name.into())),
         Some(datatype::FLOAT_ARRAY) => 4,
         Some(datatype::DOUBLE_ARRAY) => 8,
         _ => return Err(DecodeError::BadMetric(name.into())),
@@ -235,37 +256,113 @@ impl Decoder for SparkplugB {
         }
         let p = Payload::decode(payload).map_err(|e| DecodeError::Protobuf(e.to_string()))?;
         let key = format!("{edge}/{}", device.unwrap_or(""));
-        match ty {
-            "DBIRTH" | "NBIRTH" => {
+        match (ty, device) {
+            ("NBIRTH", None) | ("NDEATH", None) => {
+                // Every device of the node is new (or gone) until its DBIRTH.
+                let node = format!("{edge}/");
+                self.births.retain(|k, _| !k.starts_with(&node));
+                self.clocks.retain(|k, _| !k.starts_with(&node));
+                Ok(Decoded::Control(if ty == "NBIRTH" {
+                    Control::NodeBirth
+                } else {
+                    Control::NodeDeath
+                }))
+            }
+            ("DBIRTH", Some(_)) => {
                 self.birth(key, &p);
-                Ok(Decoded::Control)
+                Ok(Decoded::Control(Control::DeviceBirth))
             }
-            "DDATA" => {
-                let device = device.ok_or_else(bad_topic)?;
-                let metrics =
-                    DataMetrics::read(&p, self.aliases.get(&key), self.limits.max_samples_per_axis)?;
-                metrics.into_decoded(device, p.timestamp, self.limits.max_samples_per_axis)
+            ("DDEATH", Some(_)) => {
+                self.births.remove(&key);
+                self.clocks.remove(&key);
+                Ok(Decoded::Control(Control::DeviceDeath))
             }
-            "NDATA" | "NDEATH" | "DDEATH" | "STATE" | "NCMD" | "DCMD" => Ok(Decoded::Control),
+            ("DDATA", Some(device)) => {
+                let max = self.limits.max_samples_per_axis;
+                let metrics = DataMetrics::read(&p, self.births.get(&key), max)?;
+                let decoded = metrics.into_decoded(device, p.timestamp, max, self.clocks.get(&key))?;
+                if let Decoded::Accel(b) = &decoded {
+                    if self.clocks.len() < MAX_DEVICES || self.clocks.contains_key(&key) {
+                        self.clocks.insert(key, BlockClock::after(b));
+                    }
+                }
+                Ok(decoded)
+            }
+            ("NDATA", None) | ("NCMD", None) | ("DCMD", Some(_)) => Ok(Decoded::Control(Control::Other)),
             _ => Err(bad_topic()),
         }
     }
 }
 
 impl SparkplugB {
-    /// A birth certificate: the device's alias table, afresh (bounded in
-    /// devices and aliases).
+    /// A birth certificate: the device's aliases and datatypes, afresh
+    /// (bounded in devices and metrics), and a fresh clock.
     fn birth(&mut self, key: String, p: &Payload) {
-        if self.aliases.len() < MAX_DEVICES || self.aliases.contains_key(&key) {
-            let table = self.aliases.entry(key).or_default();
-            table.clear();
+        self.clocks.remove(&key);
+        if self.births.len() < MAX_DEVICES || self.births.contains_key(&key) {
+            let b = self.births.entry(key).or_default();
+            b.names.clear();
+            b.types.clear();
             for m in &p.metrics {
-                if let (Some(a), Some(n)) = (m.alias, &m.name) {
-                    if table.len() < MAX_ALIASES_PER_DEVICE {
-                        table.insert(a, n.clone());
-                    }
+                let Some(n) = &m.name else { continue };
+                if b.types.len() >= MAX_ALIASES_PER_DEVICE {
+                    break;
+                }
+                if let Some(a) = m.alias {
+                    b.names.insert(a, n.clone());
+                }
+                if let Some(dt) = m.datatype {
+                    b.types.insert(n.clone(), dt);
                 }
             }
+        }
+    }
+}
+
+/// How a device's blocks without `t0_ns` are timed: from the end of the
+/// last block, by `block_seq` and the sample rate (a block whose samples
+/// are 256 long and numbered 2 after the last starts one block-length after
+/// its end). The payload timestamp is the send time, in milliseconds with
+/// a millisecond or two of jitter, so it only anchors the first block (its
+/// samples end at it), a renumbered one, or one that has drifted more than
+/// [`MAX_CLOCK_SKEW_NS`] from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlockClock {
+    seq: u64,
+    end_ns: i64,
+    fs_hz: f64,
+    len: usize,
+}
+
+/// How far the block clock may run from the payload timestamps before it is
+/// anchored again [ns]: far more than a send's jitter and transit, far less
+/// than a lost minute.
+pub const MAX_CLOCK_SKEW_NS: i64 = 2_000_000_000;
+
+impl BlockClock {
+    fn after(b: &AccelBlock) -> Self {
+        BlockClock {
+            seq: b.seq,
+            end_ns: b.end_ns(),
+            fs_hz: b.fs_hz,
+            len: b.len(),
+        }
+    }
+
+    /// The first-sample time of block `seq` of `len` samples at `fs_hz`
+    /// sent at `sent_ns`.
+    fn t0_ns(clock: Option<&BlockClock>, seq: u64, len: usize, fs_hz: f64, sent_ns: i64) -> i64 {
+        let duration = |n: f64| (n * len as f64 * 1e9 / fs_hz).round() as i64;
+        let anchored = sent_ns.saturating_sub(duration(1.0));
+        let Some(c) = clock.filter(|c| c.fs_hz == fs_hz && c.len == len && seq > c.seq) else {
+            return anchored;
+        };
+        let skipped = (seq - c.seq - 1).min(1 << 32) as f64;
+        let t0 = c.end_ns.saturating_add(duration(skipped));
+        if t0.saturating_add(duration(1.0)).abs_diff(sent_ns) > MAX_CLOCK_SKEW_NS as u64 {
+            anchored
+        } else {
+            t0
         }
     }
 }
@@ -281,14 +378,11 @@ struct DataMetrics {
 }
 
 impl DataMetrics {
-    /// Reads the metrics it knows, by name or by the birth's alias; other
-    /// metrics of the device are not ours.
-    fn read(p: &Payload, table: Option<&HashMap<u64, String>>, max: usize) -> Result<Self, DecodeError> {
-        let name_of = |m: &Metric| -> Option<String> {
-            m.name
-                .clone()
-                .or_else(|| m.alias.and_then(|a| table.and_then(|t| t.get(&a).cloned())))
-        };
+    /// Reads the metrics it knows, by name or by the birth's alias, with the
+    /// birth's datatype where the metric carries none; other metrics of the
+    /// device are not ours. An alias the birth did not declare is refused:
+    /// the metric it stands for cannot be known.
+    fn read(p: &Payload, birth: Option<&Birth>, max: usize) -> Result<Self, DecodeError> {
         let mut d = DataMetrics {
             axes: [None, None, None],
             fs_hz: None,
@@ -298,11 +392,20 @@ impl DataMetrics {
             speed: None,
         };
         for m in &p.metrics {
-            let Some(name) = name_of(m) else { continue };
+            let name = match (&m.name, m.alias) {
+                (Some(n), _) => n.clone(),
+                (None, Some(a)) => birth
+                    .and_then(|b| b.names.get(&a).cloned())
+                    .ok_or(DecodeError::UnknownAlias(a))?,
+                (None, None) => continue,
+            };
+            let dt = m
+                .datatype
+                .or_else(|| birth.and_then(|b| b.types.get(&name).copied()));
             match name.as_str() {
-                "accel/x" => d.axes[0] = Some(as_array(m, &name, max)?),
-                "accel/y" => d.axes[1] = Some(as_array(m, &name, max)?),
-                "accel/z" => d.axes[2] = Some(as_array(m, &name, max)?),
+                "accel/x" => d.axes[0] = Some(as_array(m, &name, dt, max)?),
+                "accel/y" => d.axes[1] = Some(as_array(m, &name, dt, max)?),
+                "accel/z" => d.axes[2] = Some(as_array(m, &name, dt, max)?),
                 "fs_hz" => d.fs_hz = Some(as_f64(m, &name)?),
                 "block_seq" => d.seq = Some(as_u64(m, &name)?),
                 "t0_ns" => d.t0_ns = Some(as_u64(m, &name)? as i64),
@@ -325,8 +428,9 @@ impl DataMetrics {
         device: &str,
         timestamp_ms: Option<u64>,
         max: usize,
+        clock: Option<&BlockClock>,
     ) -> Result<Decoded, DecodeError> {
-        let ts_ns = timestamp_ms.map(|ms| (ms as i64).saturating_mul(1_000_000));
+        let ts_ns = timestamp_ms.map(|ms| (ms.min(i64::MAX as u64) as i64).saturating_mul(1_000_000));
         if let Some(rpm) = self.speed {
             if self.axes.iter().all(Option::is_none) {
                 let speed_rpm = check_speed(rpm)?;
@@ -334,15 +438,16 @@ impl DataMetrics {
                 return Ok(Decoded::Speed(SpeedSample { t_ns, speed_rpm }));
             }
         }
-        check_axes(&self.axes, max)?;
+        let len = check_axes(&self.axes, max)?;
         let fs_hz = check_sample_rate(self.fs_hz.ok_or_else(|| DecodeError::BadMetric("fs_hz".into()))?)?;
         let seq = self
             .seq
             .ok_or_else(|| DecodeError::BadMetric("block_seq".into()))?;
-        let t0_ns = self
-            .t0_ns
-            .or(ts_ns)
-            .ok_or_else(|| DecodeError::BadMetric("t0_ns".into()))?;
+        let t0_ns = match (self.t0_ns, ts_ns) {
+            (Some(t0), _) => t0,
+            (None, Some(sent)) => BlockClock::t0_ns(clock, seq, len, fs_hz, sent),
+            (None, None) => return Err(DecodeError::BadMetric("t0_ns".into())),
+        };
         scale_finite(&mut self.axes, self.scale)?;
         Ok(Decoded::Accel(AccelBlock {
             sensor: device.chars().take(128).collect(),

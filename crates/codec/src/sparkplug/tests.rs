@@ -67,7 +67,7 @@ fn aliases_declared_in_dbirth_should_name_ddata_metrics() {
     let btopic = TOPIC.replace("DDATA", "DBIRTH");
     assert_eq!(
         dec.decode(&btopic, &birth.encode_to_vec()).unwrap(),
-        Decoded::Control
+        Decoded::Control(Control::DeviceBirth)
     );
     let data = Payload {
         timestamp: Some(5),
@@ -99,8 +99,121 @@ fn aliases_declared_in_dbirth_should_name_ddata_metrics() {
     let Decoded::Accel(b) = dec.decode(TOPIC, &data.encode_to_vec()).unwrap() else {
         panic!()
     };
-    assert_eq!((b.seq, b.fs_hz, b.t0_ns), (9, 1000.0, 5_000_000));
+    // No t0_ns: the samples end at the payload timestamp (5 ms).
+    assert_eq!((b.seq, b.fs_hz, b.t0_ns), (9, 1000.0, 3_000_000));
     assert_eq!(b.axes[0].as_ref().unwrap(), &vec![1.0, 2.0]);
+}
+
+/// A birth declaring accel/x (alias 1), fs_hz (2) and block_seq (3) with
+/// their datatypes, and a DDATA that names them by alias only and carries
+/// no datatype (Sparkplug 3.0 DDATA), sent at `sent_ms`.
+fn birth_and_bare_data(seq: u64, sent_ms: u64) -> (Vec<u8>, Vec<u8>) {
+    let declared = |alias, name: &str, dt| Metric {
+        name: Some(name.into()),
+        alias: Some(alias),
+        datatype: Some(dt),
+        ..Default::default()
+    };
+    let birth = Payload {
+        timestamp: Some(0),
+        metrics: vec![
+            declared(1, "accel/x", datatype::FLOAT_ARRAY),
+            declared(2, "fs_hz", datatype::DOUBLE),
+            declared(3, "block_seq", datatype::UINT64),
+        ],
+        seq: Some(0),
+        ..Default::default()
+    };
+    let bare = |alias, value| Metric {
+        alias: Some(alias),
+        value: Some(value),
+        ..Default::default()
+    };
+    let data = Payload {
+        timestamp: Some(sent_ms),
+        metrics: vec![
+            bare(
+                1,
+                metric::Value::BytesValue([0.5f32; 4].iter().flat_map(|v| v.to_le_bytes()).collect()),
+            ),
+            bare(2, metric::Value::DoubleValue(1000.0)),
+            bare(3, metric::Value::LongValue(seq)),
+        ],
+        seq: Some(1),
+        ..Default::default()
+    };
+    (birth.encode_to_vec(), data.encode_to_vec())
+}
+
+#[test]
+fn ddata_without_datatypes_should_take_them_from_the_birth() {
+    let mut dec = SparkplugB::default();
+    let (birth, data) = birth_and_bare_data(0, 100);
+    // Before any birth the float width is unknown: a rebirth is needed.
+    let e = dec.decode(TOPIC, &data).unwrap_err();
+    assert_eq!(e.reason(), "unknown_alias");
+    assert!(e.needs_rebirth());
+    dec.decode(&TOPIC.replace("DDATA", "DBIRTH"), &birth).unwrap();
+    let Decoded::Accel(b) = dec.decode(TOPIC, &data).unwrap() else {
+        panic!()
+    };
+    assert_eq!(b.axes[0].as_deref(), Some(&[0.5; 4][..]));
+}
+
+#[test]
+fn a_device_or_node_death_should_forget_the_aliases_of_the_birth() {
+    let (birth, data) = birth_and_bare_data(0, 100);
+    for death in [
+        TOPIC.replace("DDATA", "DDEATH"),
+        "spBv1.0/plant/NDEATH/bs951-01".to_string(),
+        "spBv1.0/plant/NBIRTH/bs951-01".to_string(),
+    ] {
+        let mut dec = SparkplugB::default();
+        dec.decode(&TOPIC.replace("DDATA", "DBIRTH"), &birth).unwrap();
+        assert!(dec.decode(TOPIC, &data).is_ok());
+        assert!(matches!(dec.decode(&death, &[]).unwrap(), Decoded::Control(_)));
+        assert_eq!(
+            dec.decode(TOPIC, &data).unwrap_err().reason(),
+            "unknown_alias",
+            "{death}"
+        );
+    }
+    // Another node's death leaves this device's birth in place.
+    let mut dec = SparkplugB::default();
+    dec.decode(&TOPIC.replace("DDATA", "DBIRTH"), &birth).unwrap();
+    dec.decode("spBv1.0/plant/NDEATH/bs951-02", &[]).unwrap();
+    assert!(dec.decode(TOPIC, &data).is_ok());
+}
+
+#[test]
+fn blocks_without_t0_should_be_timed_by_block_seq_not_by_the_send_jitter() {
+    // 4 samples at 1 kHz: 4 ms a block. Sent with 0-2 ms of jitter; block 3
+    // is lost on the way.
+    let mut dec = SparkplugB::default();
+    let (birth, _) = birth_and_bare_data(0, 0);
+    dec.decode(&TOPIC.replace("DDATA", "DBIRTH"), &birth).unwrap();
+    let mut t0 = Vec::new();
+    for (seq, sent_ms) in [(0u64, 1_000u64), (1, 1_006), (2, 1_008), (4, 1_017), (5, 1_020)] {
+        let (_, data) = birth_and_bare_data(seq, sent_ms);
+        let Decoded::Accel(b) = dec.decode(TOPIC, &data).unwrap() else {
+            panic!()
+        };
+        t0.push(b.t0_ns / 1_000_000);
+    }
+    // The first ends at its send time; the rest follow 4 ms apart.
+    assert_eq!(t0, vec![996, 1_000, 1_004, 1_012, 1_016]);
+    // A renumbered block (a restarted sensor) or one sent far from where
+    // the clock puts it is anchored on its own send time again.
+    let (_, data) = birth_and_bare_data(0, 5_000);
+    let Decoded::Accel(b) = dec.decode(TOPIC, &data).unwrap() else {
+        panic!()
+    };
+    assert_eq!(b.t0_ns, 4_996_000_000);
+    let (_, data) = birth_and_bare_data(1, 60_000);
+    let Decoded::Accel(b) = dec.decode(TOPIC, &data).unwrap() else {
+        panic!()
+    };
+    assert_eq!(b.t0_ns, 59_996_000_000);
 }
 
 #[test]

@@ -45,6 +45,55 @@ impl InternalEvent for MessageOutcome {
     }
 }
 
+/// A Sparkplug B sensor was born or died (or its node was).
+pub struct SparkplugDevice<'a> {
+    pub asset: &'a str,
+    pub sensor: &'a str,
+    pub node: usize,
+    pub online: bool,
+    pub cause: rotortwin_codec::Control,
+}
+
+impl InternalEvent for SparkplugDevice<'_> {
+    fn emit(self, m: &mut Metrics) {
+        tracing::info!(
+            asset = self.asset,
+            sensor = self.sensor,
+            node = self.node,
+            online = self.online,
+            cause = ?self.cause,
+            "Sparkplug device state"
+        );
+        m.set(
+            Gauge::SparkplugDeviceOnline,
+            labels!["asset" => self.asset, "sensor" => self.sensor, "node" => self.node],
+            if self.online { 1.0 } else { 0.0 },
+        );
+    }
+}
+
+/// A rebirth was asked of a Sparkplug B edge node.
+pub struct RebirthRequested<'a> {
+    /// The NCMD topic (it names the group and edge node).
+    pub topic: &'a str,
+    pub reason: &'static str,
+}
+
+impl InternalEvent for RebirthRequested<'_> {
+    fn emit(self, m: &mut Metrics) {
+        tracing::info!(
+            topic = self.topic,
+            reason = self.reason,
+            "asking a Sparkplug edge node for a rebirth"
+        );
+        m.inc(
+            Counter::SparkplugRebirthRequestsTotal,
+            labels!["topic" => self.topic, "reason" => self.reason],
+            1.0,
+        );
+    }
+}
+
 /// What a rejected payload was meant to be.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PayloadKind {

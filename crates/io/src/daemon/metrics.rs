@@ -63,7 +63,7 @@ families!(
     (
         IngestMessagesTotal,
         "rotortwin_ingest_messages_total",
-        "Messages received, by outcome (accepted, decode_error, unknown_topic, sensor_mismatch, control)."
+        "Messages received, by outcome (accepted, decode_error, unknown_topic, sensor_mismatch, control; Sparkplug B also command and other_device)."
     ),
     (
         DecodeErrorsTotal,
@@ -136,6 +136,11 @@ families!(
         "Alarm state transitions by kind, severity and new state."
     ),
     (
+        SparkplugRebirthRequestsTotal,
+        "rotortwin_sparkplug_rebirth_requests_total",
+        "Sparkplug B rebirth requests (NCMD Node Control/Rebirth) sent, by edge node and reason (unborn, seq_gap, unknown_alias, no_birth)."
+    ),
+    (
         TwinPredictionsTotal,
         "rotortwin_twin_predictions_total",
         "Windows the twin predicted, by source (live, map) and start (cold, warm; map: none)."
@@ -166,6 +171,7 @@ families!(
     (TwinReference, "rotortwin_twin_reference", "1 for the reference the twin predicts relative to (reference = commissioned, learning or provisional), 0 for the others."),
     (TwinLagSeconds, "rotortwin_twin_lag_seconds", "The twin's compute time for the last window, on the analysis thread (its lag behind the window's indicators)."),
     (TwinPredictionSeconds, "rotortwin_twin_prediction_seconds", "Compute time of the last window's live model run (0 when the map predicted it)."),
+    (SparkplugDeviceOnline, "rotortwin_sparkplug_device_online", "1 while a Sparkplug B sensor is born, 0 after its or its edge node's death (or its node's rebirth, until its own)."),
 );
 
 /// A family of either type.
@@ -238,6 +244,8 @@ pub const FAMILIES: &[Family] = &[
     Family::Gauge(Gauge::TwinUnexplainedLines),
     Family::Gauge(Gauge::TwinPredictionSeconds),
     Family::Counter(Counter::TwinPredictionsTotal),
+    Family::Counter(Counter::SparkplugRebirthRequestsTotal),
+    Family::Gauge(Gauge::SparkplugDeviceOnline),
 ];
 
 /// Sorted (label, value) pairs.

@@ -55,6 +55,38 @@ pub struct RunSummary {
     pub recorded_messages: u64,
 }
 
+/// A retained presence message: online on every connection, offline at a
+/// clean stop and, for the last of them, as the connection's will.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Presence {
+    pub topic: String,
+    pub online: Vec<u8>,
+    pub offline: Vec<u8>,
+}
+
+impl Presence {
+    /// `<prefix>/_daemon/<client_id>/online`; with a Sparkplug host id, then
+    /// its STATE (Sparkplug 3.0, section 7.1), which takes the will: a
+    /// connection has one, and Sparkplug edge nodes rely on it.
+    pub(super) fn of(prefix: &str, m: &mqtt::MqttSettings, now_ns: i64) -> Vec<Presence> {
+        let mut p = vec![Presence {
+            topic: format!("{prefix}/_daemon/{}/online", m.client_id),
+            online: b"true".to_vec(),
+            offline: b"false".to_vec(),
+        }];
+        if let Some(id) = &m.sparkplug_host_id {
+            let ms = (now_ns.max(0) / 1_000_000) as u64;
+            use rotortwin_codec::sparkplug::host::state_payload;
+            p.push(Presence {
+                topic: format!("spBv1.0/STATE/{id}"),
+                online: state_payload(true, ms),
+                offline: state_payload(false, ms),
+            });
+        }
+        p
+    }
+}
+
 /// Each configured topic's MCAP channel kind.
 pub fn channel_kinds(s: &Settings) -> HashMap<String, ChannelKind> {
     use rotortwin_codec::PayloadFormat;
@@ -307,13 +339,12 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let (src_tx, src_rx) = mpsc::channel::<SourceEvent>(s.queue_capacity);
     mqtt_settings.queue_bytes = s.queue_bytes;
     let (work_tx, work_rx) = mpsc::channel::<Work>(64);
-    let will = Will {
-        topic: format!("{}/_daemon/{}/online", s.topic_prefix, mqtt_settings.client_id),
-        payload: b"false".to_vec(),
-    };
-    let online_topic = will.topic.clone();
-    let (publisher, mqtt_task) =
-        mqtt::spawn(mqtt_settings, topics.clone(), Some(will), src_tx, stop_rx.clone());
+    let presence = Presence::of(&s.topic_prefix, &mqtt_settings, wall_now_ns());
+    let will = presence.last().map(|p| Will {
+        topic: p.topic.clone(),
+        payload: p.offline.clone(),
+    });
+    let (publisher, mqtt_task) = mqtt::spawn(mqtt_settings, topics.clone(), will, src_tx, stop_rx.clone());
     tracing::info!(topics = ?topics, "subscribing");
     let (intake_tx, intake_rx) = watch::channel(false);
     let (drained_tx, drained_rx) = oneshot::channel();
@@ -330,7 +361,8 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
         busy.clone(),
         snapshot,
         s.state_dir.join("alarms.json"),
-    );
+    )
+    .with_presence(presence.clone());
     shell.carry_out(start);
     let analysis = std::thread::Builder::new()
         .name("rotortwin-core".into())
@@ -338,7 +370,9 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
         .map_err(DaemonError::Thread)?;
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
-    let _ = publisher.try_publish(&online_topic, b"true".to_vec(), true);
+    for p in &presence {
+        let _ = publisher.try_publish(&p.topic, p.online.clone(), true);
+    }
     event_loop(&s, &work_tx, &busy, opts.duration).await;
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
@@ -347,7 +381,9 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let _ = intake_tx.send(true);
     let _ = tokio::time::timeout(Duration::from_secs(10), drained_rx).await;
     drain(work_tx).await;
-    let _ = publisher.try_publish(&online_topic, b"false".to_vec(), true);
+    for p in &presence {
+        let _ = publisher.try_publish(&p.topic, p.offline.clone(), true);
+    }
     let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
     // Give the event loop a moment to send what is queued, then stop it.
     tokio::time::sleep(Duration::from_millis(300)).await;

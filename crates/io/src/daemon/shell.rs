@@ -61,6 +61,9 @@ pub(super) struct Shell {
     outbox: super::outbox::Outbox,
     /// Alarm events are waiting for the MQTT client (said once).
     backlog: bool,
+    /// Published (retained) on every connection: a will the broker sent
+    /// while the connection was down is put right.
+    presence: Vec<super::run::Presence>,
 }
 
 /// The longest the scrape's copy of the metrics lags a busy core.
@@ -91,13 +94,22 @@ impl Shell {
             outbox: super::outbox::Outbox::open(&state_file.with_file_name("events.jsonl")),
             backlog: false,
             state_file,
+            presence: Vec::new(),
         }
+    }
+
+    pub(super) fn with_presence(mut self, presence: Vec<super::run::Presence>) -> Self {
+        self.presence = presence;
+        self
     }
 
     fn on_work(&mut self, w: Work) {
         match w {
             Work::Source(SourceEvent::Connected { session_present }) => {
-                self.core.emit(MqttConnected { session_present })
+                self.core.emit(MqttConnected { session_present });
+                for p in &self.presence {
+                    let _ = self.publisher.try_publish(&p.topic, p.online.clone(), true);
+                }
             }
             Work::Source(SourceEvent::Disconnected { error, retry_in_ms }) => {
                 // What was received stays stored; its acknowledgements belong
@@ -299,6 +311,11 @@ impl Shell {
                     }
                 }
                 Action::PersistState(snaps) => super::state::save(&self.state_file, &snaps),
+                Action::Sparkplug { topic, payload } => {
+                    if let Err(e) = self.publisher.try_publish_at(&topic, payload, false, false) {
+                        tracing::warn!(error = %e, "Sparkplug rebirth request not sent; the next gap asks again");
+                    }
+                }
             }
         }
     }

@@ -31,6 +31,10 @@ pub struct SensorHealth {
     pub status: &'static str,
     pub last_recv_ns: Option<i64>,
     pub lag_s: Option<f64>,
+    /// Sparkplug B: true after the device's birth, false after its (or its
+    /// edge node's) death or its node's rebirth until its own; null before
+    /// either, and for JSON streams.
+    pub online: Option<bool>,
     pub blocks: u64,
     pub windows: u64,
     pub missing_blocks: u64,
@@ -190,6 +194,7 @@ fn sensor_health(s: &super::SensorState, window_samples: usize, now_ns: i64) -> 
             .last_recv_ns
             .zip(s.last_sample_ns)
             .map(|(r, t)| (r - t) as f64 * 1e-9),
+        online: s.online,
         blocks: c.blocks,
         windows: c.windows,
         missing_blocks: c.missing_blocks,

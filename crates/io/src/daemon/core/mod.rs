@@ -16,6 +16,7 @@ mod commands;
 pub use commands::Command;
 pub mod health;
 mod sensor;
+mod sparkplug;
 #[cfg(test)]
 pub(crate) mod tests;
 
@@ -82,6 +83,9 @@ pub enum Action {
     Publish { topic: String, retain: bool, body: Body },
     /// Save the twins' state, so a restart resumes it.
     PersistState(Vec<(String, Snapshot)>),
+    /// A Sparkplug B command to an edge node (a rebirth request): published
+    /// at QoS 0, not retained, as Sparkplug 3.0 requires of an NCMD.
+    Sparkplug { topic: String, payload: Vec<u8> },
 }
 
 /// A typed message body, serialised at the edge ([`Body::to_json`]).
@@ -147,6 +151,9 @@ struct SensorState {
     bearing: HertzContact,
     last_recv_ns: Option<i64>,
     last_sample_ns: Option<i64>,
+    /// Sparkplug B: whether the device is born and not dead since (None
+    /// before its first birth or death, and for JSON streams).
+    online: Option<bool>,
     /// (missing, blocks) counters at the previous window, for per-window loss.
     at_last_window: (u64, u64),
     last_window: Option<WindowReport>,
@@ -189,6 +196,8 @@ pub struct Core {
     commands: commands::Policy,
     /// Whether the last command handled was taken (it is recorded only then).
     last_command_taken: bool,
+    /// The Sparkplug B edge nodes of the streams.
+    sparkplug: sparkplug::Host,
 }
 
 /// The two-bearing fit of an asset with a sensor at each bearing: at the
@@ -231,11 +240,12 @@ impl Core {
     /// A core without twins, timing its work with the monotonic clock.
     pub fn new(s: &Settings) -> Self {
         let mut routes = HashMap::new();
+        let mut streams = Vec::new();
         let assets = s
             .assets
             .iter()
             .enumerate()
-            .map(|(ai, a)| Self::asset_state(s, ai, a, &mut routes))
+            .map(|(ai, a)| Self::asset_state(s, ai, a, &mut routes, &mut streams))
             .collect();
         let mut metrics = Metrics::new();
         Started {
@@ -253,10 +263,19 @@ impl Core {
                 s.commands.max_age_s,
             )),
             last_command_taken: false,
+            sparkplug: sparkplug::Host::new(&streams),
         }
     }
 
-    fn asset_state(s: &Settings, ai: usize, a: &Asset, routes: &mut HashMap<String, Route>) -> AssetState {
+    /// An asset's state; its routes go into `routes`, and those of its
+    /// Sparkplug streams into `streams` as well.
+    fn asset_state(
+        s: &Settings,
+        ai: usize,
+        a: &Asset,
+        routes: &mut HashMap<String, Route>,
+        streams: &mut Vec<(String, Route)>,
+    ) -> AssetState {
         let rotor = Rotor::from_machine(&a.machine.file);
         let sensors = a
             .sensors
@@ -264,6 +283,9 @@ impl Core {
             .enumerate()
             .map(|(si, sc)| {
                 for t in sc.format.topics(&sc.topic) {
+                    if sc.format == PayloadFormat::SparkplugB {
+                        streams.push((t.clone(), Route::Sensor(ai, si)));
+                    }
                     routes.insert(t, Route::Sensor(ai, si));
                 }
                 let bearing = rotor
@@ -277,6 +299,7 @@ impl Core {
                     bearing,
                     last_recv_ns: None,
                     last_sample_ns: None,
+                    online: None,
                     at_last_window: (0, 0),
                     last_window: None,
                 }
@@ -284,6 +307,9 @@ impl Core {
             .collect::<Vec<_>>();
         if let Some(t) = &a.speed_topic {
             for t in a.speed_format.topics(t) {
+                if a.speed_format == PayloadFormat::SparkplugB {
+                    streams.push((t.clone(), Route::Speed(ai)));
+                }
                 routes.insert(t, Route::Speed(ai));
             }
         }
@@ -413,9 +439,17 @@ impl Core {
         self.assets.iter().position(|a| a.cfg.name == name)
     }
 
-    /// Every topic to subscribe to.
+    /// Every topic to subscribe to: each route's, and for a Sparkplug
+    /// stream its edge node's wildcard, which covers the stream's topics.
     pub fn topics(&self) -> Vec<String> {
-        let mut t: Vec<String> = self.routes.keys().cloned().collect();
+        let sparkplug = self.sparkplug.subscriptions();
+        let mut t: Vec<String> = self
+            .routes
+            .keys()
+            .filter(|k| !self.sparkplug.covers(k))
+            .cloned()
+            .chain(sparkplug)
+            .collect();
         t.sort();
         t
     }
@@ -445,15 +479,23 @@ impl Core {
     }
 
     fn handle_message(&mut self, m: Incoming<'_>, out: &mut Vec<Action>) -> Vec<AlarmEvent> {
+        if self.sparkplug_message(m, out).is_some() {
+            return Vec::new();
+        }
         let Some(&route) = self.routes.get(m.topic) else {
-            self.emit(super::events::MessageOutcome {
-                outcome: "unknown_topic",
-            });
+            // A device of a tracked Sparkplug node that no sensor reads is
+            // the node's business, not a misrouted message.
+            let outcome = if self.sparkplug.covers(m.topic) {
+                "other_device"
+            } else {
+                "unknown_topic"
+            };
+            self.emit(super::events::MessageOutcome { outcome });
             return Vec::new();
         };
         match route {
             Route::Speed(ai) => {
-                self.handle_speed(ai, m);
+                self.handle_speed(ai, m, out);
                 Vec::new()
             }
             Route::Sensor(ai, si) => self.handle_sensor(ai, si, m, out),
@@ -551,8 +593,14 @@ impl Core {
 
     /// Whether a message, once handled, goes into the recording: all but
     /// the commands the core refused (retained, unauthenticated, replayed,
-    /// expired), so that a replay applies exactly what the live run took.
+    /// expired), so that a replay applies exactly what the live run took,
+    /// and Sparkplug NCMD/DCMD.
     pub fn records(&self, topic: &str) -> bool {
+        if rotortwin_codec::sparkplug::host::Nodes::is_command(topic) {
+            // Sparkplug commands carry no data (ours come back through the
+            // node's wildcard); a replay has nothing to do with them.
+            return false;
+        }
         !matches!(self.routes.get(topic), Some(Route::Command(..))) || self.last_command_taken
     }
 

@@ -51,7 +51,7 @@ impl Analysed {
 pub const MAX_T0_AHEAD_NS: i64 = 600_000_000_000;
 
 impl Core {
-    pub(super) fn handle_speed(&mut self, ai: usize, m: Incoming<'_>) {
+    pub(super) fn handle_speed(&mut self, ai: usize, m: Incoming<'_>, out: &mut Vec<Action>) {
         let decoded = self.assets[ai].speed_decoder.decode(m.topic, m.payload);
         match decoded {
             Ok(Decoded::Speed(s)) => {
@@ -63,20 +63,30 @@ impl Core {
                 }
                 .emit(&mut self.metrics);
             }
-            Ok(Decoded::Control) => self.emit(MessageOutcome { outcome: "control" }),
+            Ok(Decoded::Control(_)) => self.emit(MessageOutcome { outcome: "control" }),
             Ok(Decoded::Accel(_)) => self.reject(ai, m.topic, PayloadKind::Speed, "not_speed", None),
-            Err(e) => self.reject(ai, m.topic, PayloadKind::Speed, e.reason(), Some(&e)),
+            Err(e) => {
+                self.rebirth_if_needed(m, &e, out);
+                self.reject(ai, m.topic, PayloadKind::Speed, e.reason(), Some(&e))
+            }
         }
     }
 
     /// Decodes a sensor message; None when it carries no block for this
     /// sensor (counted).
-    fn decode_block(&mut self, ai: usize, si: usize, m: Incoming<'_>) -> Option<AccelBlock> {
+    fn decode_block(
+        &mut self,
+        ai: usize,
+        si: usize,
+        m: Incoming<'_>,
+        out: &mut Vec<Action>,
+    ) -> Option<AccelBlock> {
         let decoded = self.assets[ai].sensors[si].decoder.decode(m.topic, m.payload);
         let block = match decoded {
             Ok(Decoded::Accel(b)) => b,
-            Ok(Decoded::Control) => {
+            Ok(Decoded::Control(c)) => {
                 self.emit(MessageOutcome { outcome: "control" });
+                self.device_control(ai, si, c);
                 return None;
             }
             Ok(Decoded::Speed(_)) => {
@@ -84,6 +94,7 @@ impl Core {
                 return None;
             }
             Err(e) => {
+                self.rebirth_if_needed(m, &e, out);
                 self.reject(ai, m.topic, PayloadKind::Sensor, e.reason(), Some(&e));
                 return None;
             }
@@ -113,7 +124,7 @@ impl Core {
         m: Incoming<'_>,
         out: &mut Vec<Action>,
     ) -> Vec<AlarmEvent> {
-        let Some(block) = self.decode_block(ai, si, m) else {
+        let Some(block) = self.decode_block(ai, si, m, out) else {
             return Vec::new();
         };
         let n = block.len();

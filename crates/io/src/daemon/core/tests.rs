@@ -256,21 +256,23 @@ fn a_measured_speed_should_be_used_until_it_goes_stale() {
 }
 
 #[test]
-fn a_sparkplug_speed_topic_should_also_receive_its_birth_certificate() {
+fn a_sparkplug_speed_topic_should_subscribe_to_all_of_its_edge_node() {
     let s = settings_with(
         "topic = \"spBv1.0/plant/DDATA/edge-1/speed-1\"\nformat = \"sparkplug-b\"",
         "",
     );
     let t = Core::new(&s).topics();
-    assert!(
-        t.contains(&"spBv1.0/plant/DDATA/edge-1/speed-1".to_string()),
-        "{t:?}"
+    // The node's wildcard covers the data, birth and death topics, and
+    // the node's own births and deaths.
+    assert_eq!(
+        t,
+        [
+            "bs951/A302-0017/accel",
+            "rotortwin/mill-1/alarms/ack",
+            "rotortwin/mill-1/alarms/shelve",
+            "spBv1.0/plant/+/edge-1/#"
+        ]
     );
-    assert!(
-        t.contains(&"spBv1.0/plant/DBIRTH/edge-1/speed-1".to_string()),
-        "{t:?}"
-    );
-    assert!(t.contains(&"rotortwin/mill-1/alarms/ack".to_string()), "{t:?}");
 }
 
 #[test]

@@ -35,6 +35,11 @@ pub struct MqttSection {
     pub reconnect_max_ms: u64,
     pub max_packet_bytes: usize,
     pub topic_prefix: String,
+    /// Sparkplug B 3.0 host id: the daemon then publishes its STATE
+    /// (`spBv1.0/STATE/<id>`, retained) online on each connection, with an
+    /// offline one as its will, so edge nodes that name it as their primary
+    /// host know whether it is there.
+    pub sparkplug_host_id: Option<String>,
 }
 
 impl Default for MqttSection {
@@ -56,6 +61,7 @@ impl Default for MqttSection {
             reconnect_max_ms: 30_000,
             max_packet_bytes: 4 << 20,
             topic_prefix: "rotortwin".into(),
+            sparkplug_host_id: None,
         }
     }
 }
@@ -152,6 +158,15 @@ impl MqttSection {
                 "use plain levels without + or #, e.g. `rotortwin`",
             );
         }
+        if let Some(id) = &self.sparkplug_host_id {
+            if id.is_empty() || id.len() > 64 || id.contains(['/', '+', '#']) {
+                issues.push(
+                    "sparkplug_host_id",
+                    format!("`{id}` is not a Sparkplug host id"),
+                    "use 1 to 64 characters without /, + or #, e.g. `rotortwin-line1`",
+                );
+            }
+        }
         if self.password.is_some() && self.password_file.is_some() {
             issues.push(
                 "password_file",
@@ -211,6 +226,7 @@ impl MqttSection {
             reconnect_max_ms: self.reconnect_max_ms,
             max_packet_bytes: self.max_packet_bytes,
             queue_bytes: 0,
+            sparkplug_host_id: self.sparkplug_host_id.clone(),
         }
     }
 }

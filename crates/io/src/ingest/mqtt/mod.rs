@@ -69,6 +69,8 @@ pub struct MqttSettings {
     pub max_packet_bytes: usize,
     /// The byte budget of received messages not yet analysed (0: none).
     pub queue_bytes: usize,
+    /// Sparkplug B host id, for the host's STATE (`MqttSection`).
+    pub sparkplug_host_id: Option<String>,
 }
 
 /// What the source reports.
@@ -183,13 +185,30 @@ impl Publisher {
     /// QoS 1 publish; fails at once (without waiting) if the request queue
     /// is full, for instance while disconnected.
     pub fn try_publish(&self, topic: &str, payload: Vec<u8>, retain: bool) -> Result<(), PublishError> {
+        self.try_publish_at(topic, payload, retain, true)
+    }
+
+    /// The same at QoS 0 (`qos1` false): sent once, never resent.
+    pub fn try_publish_at(
+        &self,
+        topic: &str,
+        payload: Vec<u8>,
+        retain: bool,
+        qos1: bool,
+    ) -> Result<(), PublishError> {
         let r = match self {
-            Publisher::V5(c) => c
-                .try_publish(topic, rumqttc::v5::mqttbytes::QoS::AtLeastOnce, retain, payload)
-                .map_err(|e| e.to_string()),
-            Publisher::V311(c) => c
-                .try_publish(topic, rumqttc::QoS::AtLeastOnce, retain, payload)
-                .map_err(|e| e.to_string()),
+            Publisher::V5(c) => {
+                use rumqttc::v5::mqttbytes::QoS;
+                let qos = if qos1 { QoS::AtLeastOnce } else { QoS::AtMostOnce };
+                c.try_publish(topic, qos, retain, payload)
+                    .map_err(|e| e.to_string())
+            }
+            Publisher::V311(c) => {
+                use rumqttc::QoS;
+                let qos = if qos1 { QoS::AtLeastOnce } else { QoS::AtMostOnce };
+                c.try_publish(topic, qos, retain, payload)
+                    .map_err(|e| e.to_string())
+            }
         };
         r.map_err(|reason| PublishError {
             topic: topic.to_string(),
@@ -630,6 +649,7 @@ mod tests {
             reconnect_max_ms: 100,
             max_packet_bytes: 1024,
             queue_bytes: 0,
+            sparkplug_host_id: None,
         }
     }
 

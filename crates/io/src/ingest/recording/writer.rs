@@ -282,7 +282,17 @@ impl Recorder {
             self.close_current()?;
             self.open_next()?;
         }
-        let kind = self.kinds.get(topic).copied().unwrap_or(ChannelKind::Unknown);
+        // A Sparkplug edge node's other topics (births, deaths, commands)
+        // come through its wildcard subscription: same encoding.
+        let kind = self
+            .kinds
+            .get(topic)
+            .copied()
+            .unwrap_or(if topic.starts_with("spBv1.0/") {
+                ChannelKind::SparkplugB
+            } else {
+                ChannelKind::Unknown
+            });
         let f = self.file.as_mut().expect("a file is open");
         let path = f.path.clone();
         let werr = |source| SessionError::Write {
