@@ -12,46 +12,7 @@ use rotortwin::daemon::replay::{replay_with, ReplaySettings};
 use rotortwin::daemon::{config, Action, Core};
 use rotortwin::ingest::{ReplayOptions, SessionReader};
 use std::path::Path;
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
-
-fn collect_events(
-    port: u16,
-    topic: &str,
-) -> (Arc<Mutex<Vec<serde_json::Value>>>, std::thread::JoinHandle<()>) {
-    let out = Arc::new(Mutex::new(Vec::new()));
-    let o2 = out.clone();
-    let topic = topic.to_string();
-    let h = std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .unwrap();
-        rt.block_on(async move {
-            let mut opts =
-                rumqttc::MqttOptions::new(format!("test-events-{}", free_port()), "127.0.0.1", port);
-            opts.set_keep_alive(Duration::from_secs(30));
-            let (client, mut el) = rumqttc::AsyncClient::new(opts, 64);
-            client.subscribe(&topic, rumqttc::QoS::AtLeastOnce).await.unwrap();
-            let end = tokio::time::Instant::now() + Duration::from_secs(240);
-            while tokio::time::Instant::now() < end {
-                match tokio::time::timeout(Duration::from_secs(1), el.poll()).await {
-                    Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::Publish(p)))) => {
-                        if let Ok(v) = serde_json::from_slice(&p.payload) {
-                            o2.lock().unwrap().push(v);
-                        }
-                        if p.payload.as_ref() == b"stop" {
-                            break;
-                        }
-                    }
-                    Ok(Err(_)) => tokio::time::sleep(Duration::from_millis(100)).await,
-                    _ => {}
-                }
-            }
-        });
-    });
-    (out, h)
-}
 
 fn raised(events: &[serde_json::Value]) -> Vec<(String, String, i64)> {
     let mut v: Vec<(String, String, i64)> = events

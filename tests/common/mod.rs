@@ -565,3 +565,46 @@ pub fn rotortwin(args: &[&str]) -> (std::process::ExitStatus, String) {
         .expect("run rotortwin");
     (out.status, String::from_utf8_lossy(&out.stdout).into_owned())
 }
+
+/// Collects every JSON message on `topic` (for up to 240 s, or until a
+/// plain `stop` payload) on a thread of its own.
+pub fn collect_events(
+    port: u16,
+    topic: &str,
+) -> (
+    std::sync::Arc<std::sync::Mutex<Vec<serde_json::Value>>>,
+    std::thread::JoinHandle<()>,
+) {
+    let out = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let o2 = out.clone();
+    let topic = topic.to_string();
+    let h = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            let mut opts =
+                rumqttc::MqttOptions::new(format!("test-events-{}", free_port()), "127.0.0.1", port);
+            opts.set_keep_alive(Duration::from_secs(30));
+            let (client, mut el) = rumqttc::AsyncClient::new(opts, 64);
+            client.subscribe(&topic, rumqttc::QoS::AtLeastOnce).await.unwrap();
+            let end = tokio::time::Instant::now() + Duration::from_secs(240);
+            while tokio::time::Instant::now() < end {
+                match tokio::time::timeout(Duration::from_secs(1), el.poll()).await {
+                    Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::Publish(p)))) => {
+                        if let Ok(v) = serde_json::from_slice(&p.payload) {
+                            o2.lock().unwrap().push(v);
+                        }
+                        if p.payload.as_ref() == b"stop" {
+                            break;
+                        }
+                    }
+                    Ok(Err(_)) => tokio::time::sleep(Duration::from_millis(100)).await,
+                    _ => {}
+                }
+            }
+        });
+    });
+    (out, h)
+}

@@ -45,6 +45,21 @@ impl InternalEvent for MessageOutcome {
     }
 }
 
+/// The daemon's wall clock stepped against its monotonic clock.
+pub struct ClockStepped {
+    pub delta_ns: i64,
+}
+
+impl InternalEvent for ClockStepped {
+    fn emit(self, m: &mut Metrics) {
+        tracing::warn!(
+            step_s = self.delta_ns as f64 * 1e-9,
+            "the wall clock stepped; the no-data checks and shelves move with it"
+        );
+        m.inc(Counter::ClockStepsTotal, Labels::new(), 1.0);
+    }
+}
+
 /// A Sparkplug B sensor was born or died (or its node was).
 pub struct SparkplugDevice<'a> {
     pub asset: &'a str,

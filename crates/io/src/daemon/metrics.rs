@@ -136,6 +136,11 @@ families!(
         "Alarm state transitions by kind, severity and new state."
     ),
     (
+        ClockStepsTotal,
+        "rotortwin_clock_steps_total",
+        "Steps of the wall clock against the monotonic clock of more than 1 s, seen by the analysis thread (the no-data checks and shelves move with them)."
+    ),
+    (
         SparkplugRebirthRequestsTotal,
         "rotortwin_sparkplug_rebirth_requests_total",
         "Sparkplug B rebirth requests (NCMD Node Control/Rebirth) sent, by edge node and reason (unborn, seq_gap, unknown_alias, no_birth)."
@@ -245,6 +250,7 @@ pub const FAMILIES: &[Family] = &[
     Family::Gauge(Gauge::TwinPredictionSeconds),
     Family::Counter(Counter::TwinPredictionsTotal),
     Family::Counter(Counter::SparkplugRebirthRequestsTotal),
+    Family::Counter(Counter::ClockStepsTotal),
     Family::Gauge(Gauge::SparkplugDeviceOnline),
 ];
 

@@ -63,6 +63,19 @@ pub fn replay_with(
                 std::thread::sleep(wait);
             }
         }
+        if m.topic == super::core::CLOCK_STEP_TOPIC {
+            // The live run's clock stepped here: so does the replay's.
+            let step = serde_json::from_slice::<serde_json::Value>(&m.payload)
+                .ok()
+                .and_then(|v| v["delta_ns"].as_i64());
+            if let Some(delta_ns) = step {
+                let t = i64::try_from(m.log_time_ns).unwrap_or(i64::MAX);
+                for a in core.handle(Input::ClockStep { delta_ns }, t) {
+                    on_action(&a, &core);
+                }
+            }
+            continue;
+        }
         messages += 1;
         span = Some(span.map_or((m.log_time_ns, m.log_time_ns), |(a, b)| {
             (a.min(m.log_time_ns), b.max(m.log_time_ns))

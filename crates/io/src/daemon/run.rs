@@ -299,7 +299,7 @@ async fn event_loop(s: &Settings, work: &mpsc::Sender<Work>, busy: &AtomicI64, d
             _ = wd_tick.tick(), if watchdog.is_some() => {
                 let since = busy.load(Ordering::Relaxed);
                 let limit = watchdog.map(|d| d.as_nanos() as i64 / 2).unwrap_or(i64::MAX);
-                if since == 0 || wall_now_ns() - since < limit {
+                if since == 0 || crate::clock::mono_now_ns() - since < limit {
                     let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
                 } else {
                     tracing::error!("analysis thread stuck; withholding the watchdog ping");

@@ -57,13 +57,15 @@ pub(super) struct Shell {
     dirty: bool,
     snapshot_at: std::time::Instant,
     summary: RunSummary,
-    inject: super::faults::Inject,
+    inject: super::faults::Injected,
     outbox: super::outbox::Outbox,
     /// Alarm events are waiting for the MQTT client (said once).
     backlog: bool,
     /// Published (retained) on every connection: a will the broker sent
     /// while the connection was down is put right.
     presence: Vec<super::run::Presence>,
+    /// Steps of the wall clock, and the receipts put on it.
+    clock: crate::clock::StepDetector,
 }
 
 /// The longest the scrape's copy of the metrics lags a busy core.
@@ -90,11 +92,12 @@ impl Shell {
             dirty: false,
             snapshot_at: std::time::Instant::now(),
             summary: RunSummary::default(),
-            inject: super::faults::Inject::from_env(),
+            inject: super::faults::Injected::from_env(),
             outbox: super::outbox::Outbox::open(&state_file.with_file_name("events.jsonl")),
             backlog: false,
             state_file,
             presence: Vec::new(),
+            clock: Default::default(),
         }
     }
 
@@ -103,7 +106,22 @@ impl Shell {
         self
     }
 
+    /// Reads the wall clock (plus an injected step, in the fault campaign)
+    /// against the monotonic one; a step is handed to the core, and
+    /// recorded, before anything timed on the new clock.
+    fn read_clock(&mut self) -> i64 {
+        let wall = wall_now_ns().saturating_add(self.inject.clock_offset_ns(self.summary.messages));
+        if let Some(delta_ns) = self.clock.observe(wall, std::time::Instant::now()) {
+            let actions = self.core.handle(Input::ClockStep { delta_ns }, wall);
+            let marker = serde_json::json!({ "delta_ns": delta_ns }).to_string();
+            self.record(super::core::CLOCK_STEP_TOPIC, wall, marker.as_bytes());
+            self.carry_out(actions);
+        }
+        wall
+    }
+
     fn on_work(&mut self, w: Work) {
+        let now_ns = self.read_clock();
         match w {
             Work::Source(SourceEvent::Connected { session_present }) => {
                 self.core.emit(MqttConnected { session_present });
@@ -128,7 +146,8 @@ impl Shell {
             Work::Source(SourceEvent::Message {
                 topic,
                 payload,
-                recv_ns,
+                recv_ns: _,
+                recv_at,
                 retain,
                 ack,
                 // Given back to the source's budget at the end of this arm.
@@ -136,6 +155,7 @@ impl Shell {
             }) => {
                 self.summary.messages += 1;
                 self.inject.at_message(self.summary.messages);
+                let recv_ns = self.clock.wall_of(recv_at).unwrap_or(now_ns);
                 let incoming = Incoming {
                     topic: &topic,
                     payload: &payload,
@@ -157,11 +177,11 @@ impl Shell {
                     }
                 }
             }
-            Work::Health => self.health(),
+            Work::Health => self.health(now_ns),
             Work::Commit => self.commit(),
             Work::Drain(done) => {
                 self.commit();
-                self.health();
+                self.health(now_ns);
                 let _ = done.send(());
             }
         }
@@ -174,7 +194,8 @@ impl Shell {
         while let Some(w) = work_rx.blocking_recv() {
             // The watchdog is withheld while one piece of work takes too
             // long: an analysis, a commit's sync, an acknowledgement.
-            self.busy_since_ns.store(wall_now_ns(), Ordering::Relaxed);
+            self.busy_since_ns
+                .store(crate::clock::mono_now_ns(), Ordering::Relaxed);
             self.on_work(w);
             self.busy_since_ns.store(0, Ordering::Relaxed);
             // The scrape's copy of the metrics: as soon as the queue is
@@ -199,8 +220,8 @@ impl Shell {
 
     /// The health interval: the twins' no-data checks and their alarm
     /// events, then the retained health JSON.
-    fn health(&mut self) {
-        let actions = self.core.handle(Input::Health, wall_now_ns());
+    fn health(&mut self, now_ns: i64) {
+        let actions = self.core.handle(Input::Health, now_ns);
         self.carry_out(actions);
     }
 

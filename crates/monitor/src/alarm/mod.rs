@@ -240,6 +240,15 @@ impl Alarm {
     }
 
     /// Shelves until `until_ns`: hidden, back to Normal.
+    /// The clock the times are read on stepped by `delta_ns`: a shelve
+    /// still ends when it would have (its deadline moves with the clock);
+    /// the times of what already happened are history and stay.
+    pub fn shift_clock(&mut self, delta_ns: i64) {
+        if let Some(t) = &mut self.shelved_until_ns {
+            *t = t.saturating_add(delta_ns);
+        }
+    }
+
     pub fn shelve(&mut self, until_ns: i64) -> Transition {
         self.shelved_until_ns = Some(until_ns);
         self.go_normal();

@@ -423,6 +423,20 @@ impl AssetTwin {
     }
 
     /// Time passing without windows (no data is a sensor fault).
+    /// The daemon's clock stepped by `delta_ns` (an NTP step, an operator's
+    /// `date`): the times the no-data check and the shelves measure from
+    /// move with it, so the step itself is no silence (+) and hides none
+    /// (-).
+    pub fn shift_clock(&mut self, delta_ns: i64) {
+        for t in [&mut self.last_window_ns, &mut self.resumed_ns]
+            .into_iter()
+            .flatten()
+        {
+            *t = t.saturating_add(delta_ns);
+        }
+        self.alarms.shift_clock(delta_ns);
+    }
+
     pub fn on_time(&mut self, now_ns: i64) -> Vec<AlarmEvent> {
         let mut events = Vec::new();
         if std::mem::take(&mut self.resuming) {

@@ -15,6 +15,13 @@ pub struct AlarmBank {
 }
 
 impl AlarmBank {
+    /// See [`crate::alarm::Alarm::shift_clock`].
+    pub fn shift_clock(&mut self, delta_ns: i64) {
+        for (_, _, a) in &mut self.alarms {
+            a.shift_clock(delta_ns);
+        }
+    }
+
     pub fn new(asset: &str, configs: Vec<(Kind, Severity, AlarmConfig)>) -> Self {
         AlarmBank {
             asset: asset.to_string(),

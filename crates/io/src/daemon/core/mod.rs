@@ -43,6 +43,11 @@ use serde::Serialize;
 use std::collections::HashMap;
 use std::sync::Arc;
 
+/// The recording's channel of the daemon's clock steps (JSON
+/// `{"delta_ns": N}`), which a replay hands to the core as
+/// [`Input::ClockStep`].
+pub const CLOCK_STEP_TOPIC: &str = "_rotortwin/clock_step";
+
 /// One message as it arrived.
 #[derive(Debug, Clone, Copy)]
 pub struct Incoming<'a> {
@@ -68,6 +73,10 @@ pub enum Input<'a> {
     /// The health interval: the no-data checks, then each asset's retained
     /// health.
     Health,
+    /// The clock the shell reads stepped by `delta_ns` against the
+    /// monotonic clock (an NTP step, a manual `date`): every later time is
+    /// on the new clock. Recorded, so a replay steps where the run did.
+    ClockStep { delta_ns: i64 },
 }
 
 /// What the shell is to do, in order.
@@ -467,6 +476,10 @@ impl Core {
             }
             Input::Message(m) => self.handle_message(m, &mut out),
             Input::Tick => self.no_data(now_ns),
+            Input::ClockStep { delta_ns } => {
+                self.clock_step(delta_ns);
+                return out;
+            }
             Input::Health => {
                 let ev = self.no_data(now_ns);
                 let mut out = self.alarm_actions(ev, now_ns);
@@ -500,6 +513,26 @@ impl Core {
             }
             Route::Sensor(ai, si) => self.handle_sensor(ai, si, m, out),
             Route::Command(ai, verb) => self.handle_command(ai, verb, m),
+        }
+    }
+
+    /// Moves the times kept on the daemon's clock by a step of it. The
+    /// samples' own times (the gateway's clock) do not move.
+    fn clock_step(&mut self, delta_ns: i64) {
+        super::events::ClockStepped { delta_ns }.emit(&mut self.metrics);
+        for a in &mut self.assets {
+            for s in &mut a.sensors {
+                if let Some(t) = &mut s.last_recv_ns {
+                    *t = t.saturating_add(delta_ns);
+                }
+            }
+            if let Some(sp) = &mut a.speed {
+                // Its staleness is judged on the daemon's clock.
+                sp.t_ns = sp.t_ns.saturating_add(delta_ns);
+            }
+            if let Some(t) = &mut a.twin {
+                t.shift_clock(delta_ns);
+            }
         }
     }
 

@@ -106,11 +106,18 @@ impl Core {
             });
             return None;
         }
-        if block.t0_ns.saturating_sub(m.recv_ns) > MAX_T0_AHEAD_NS {
-            // Further ahead of its receipt than a gateway's clock drifts: a
-            // forged or corrupt block. Taken, it would move the stream to its
-            // numbering and time, and every real block after it would read
-            // as a duplicate.
+        let stream_end = self.assets[ai].sensors[si]
+            .pipeline
+            .resume_point()
+            .map(|r| r.last_end_ns);
+        let continues = stream_end.is_some_and(|end| block.t0_ns.abs_diff(end) <= MAX_T0_AHEAD_NS as u64);
+        if block.t0_ns.saturating_sub(m.recv_ns) > MAX_T0_AHEAD_NS && !continues {
+            // Further ahead of its receipt than a gateway's clock drifts, and
+            // not where its stream goes on: a forged or corrupt block. Taken,
+            // it would move the stream to its numbering and time, and every
+            // real block after it would read as a duplicate. (A stream that
+            // goes on where it was is taken: the daemon's own clock may have
+            // stepped back.)
             self.reject(ai, m.topic, PayloadKind::Sensor, "t0_ahead", None);
             return None;
         }

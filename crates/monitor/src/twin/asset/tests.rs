@@ -111,3 +111,33 @@ fn a_sensor_silent_through_a_restart_should_still_be_alarmed() {
     let mut fresh = twin();
     assert!(fresh.on_time(1000 * s).is_empty());
 }
+
+/// The daemon's clock steps an hour forward and then back: neither step is
+/// a silence, and a real silence after them is still alarmed on time.
+#[test]
+fn a_clock_step_of_an_hour_should_neither_raise_nor_hide_a_sensor_alarm() {
+    let s = 1_000_000_000i64;
+    let h = 3600 * s;
+    let no_data = (TwinSettings::default().no_data_s * 1e9) as i64;
+    let sensor_raised = |ev: &[AlarmEvent]| {
+        ev.iter()
+            .any(|e| e.kind == Kind::Sensor && e.transition == crate::alarm::Transition::Raised)
+    };
+    // Unshifted, the forward step would read as an hour of silence.
+    let mut unshifted = twin();
+    unshifted.last_window_ns = Some(100 * s);
+    assert!(sensor_raised(&unshifted.on_time(101 * s + h)));
+    let mut t = twin();
+    t.last_window_ns = Some(100 * s);
+    t.shift_clock(h);
+    assert!(t.on_time(101 * s + h).is_empty(), "a step forward is no silence");
+    t.shift_clock(-h);
+    assert!(t.on_time(102 * s).is_empty());
+    // Stepped back without the shift, a silence would go unseen for an
+    // hour; shifted, it is alarmed at no_data_s.
+    let mut back = twin();
+    back.last_window_ns = Some(100 * s + h);
+    back.shift_clock(-h);
+    assert!(back.on_time(100 * s + no_data - s).is_empty());
+    assert!(sensor_raised(&back.on_time(100 * s + no_data + s)));
+}
