@@ -256,6 +256,21 @@ impl Daemon {
         d
     }
 
+    /// The daemon's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// The daemon's peak resident memory so far (VmHWM) [MiB].
+    pub fn peak_rss_mib(&self) -> f64 {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.pid())).unwrap_or_default();
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmHWM:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+            .map_or(0.0, |kb| kb / 1024.0)
+    }
+
     pub fn scrape(&self) -> String {
         rotortwin::daemon::http::get(self.metrics, "/metrics").unwrap_or_default()
     }
@@ -442,7 +457,10 @@ fn publish_with(port: u16, msgs: &[(String, Vec<u8>)], per_s: Option<f64>, throu
             }
         });
         let mut acked = 0;
-        let deadline = Instant::now() + Duration::from_secs(if through_restarts { 300 } else { 60 });
+        // The sending time itself, and a minute (five through restarts).
+        let sending_s = per_s.map_or(n as f64 / 1000.0, |r| n as f64 / r);
+        let slack_s = if through_restarts { 300.0 } else { 60.0 };
+        let deadline = Instant::now() + Duration::from_secs_f64(sending_s + slack_s);
         while acked < n {
             assert!(
                 Instant::now() < deadline,

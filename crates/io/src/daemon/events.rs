@@ -508,6 +508,8 @@ impl InternalEvent for Recorded<'_> {
 pub struct AcksSent {
     pub sent: usize,
     pub dropped: usize,
+    /// Not taken by the MQTT client yet: sent at the next commit.
+    pub deferred: usize,
 }
 
 impl InternalEvent for AcksSent {
@@ -517,6 +519,17 @@ impl InternalEvent for AcksSent {
                 Counter::MqttAcksTotal,
                 labels!["outcome" => "sent"],
                 self.sent as f64,
+            );
+        }
+        if self.deferred > 0 {
+            tracing::debug!(
+                deferred = self.deferred,
+                "the MQTT client's queue is full; acknowledgements wait for the next commit"
+            );
+            m.inc(
+                Counter::MqttAcksTotal,
+                labels!["outcome" => "deferred"],
+                self.deferred as f64,
             );
         }
         if self.dropped > 0 {

@@ -58,7 +58,7 @@ families!(
     (
         MqttAcksTotal,
         "rotortwin_mqtt_acks_total",
-        "Acknowledgements of received QoS 1/2 messages, sent after the store's commit, by outcome (sent; dropped: the connection was lost first, and the broker resends)."
+        "Acknowledgements of received QoS 1/2 messages, sent after the store's commit, by outcome (sent; deferred: the client's queue was full, sent at the next commit; dropped: the connection was lost first, and the broker resends)."
     ),
     (
         IngestMessagesTotal,

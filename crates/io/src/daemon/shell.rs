@@ -137,6 +137,7 @@ impl Shell {
                 self.core.emit(AcksSent {
                     sent: 0,
                     dropped: forgotten,
+                    deferred: 0,
                 });
                 self.core.emit(MqttDisconnected {
                     error: &error,
@@ -257,8 +258,12 @@ impl Shell {
         // Before the acknowledgements: a block the broker will not resend
         // is never counted missing after a restart.
         super::state::save_sequences(&self.sequences_file(), &self.core.resume_points());
-        let (sent, dropped) = self.send_acks(&acks);
-        self.core.emit(AcksSent { sent, dropped });
+        let (sent, deferred) = self.send_acks(acks);
+        self.core.emit(AcksSent {
+            sent,
+            dropped: 0,
+            deferred,
+        });
     }
 
     /// Where the sensors' sequence numbers are saved, beside the alarms.
@@ -266,23 +271,28 @@ impl Shell {
         self.state_file.with_file_name("sequences.json")
     }
 
-    /// Hands the acknowledgements to the MQTT client, waiting for room in
-    /// its queue (bounded: a client that takes none for a second is not
-    /// connected, and the broker resends what is not acknowledged).
-    fn send_acks(&self, acks: &[Ack]) -> (usize, usize) {
+    /// Hands the acknowledgements to the MQTT client, in order, waiting
+    /// briefly for room in its queue; what it does not take goes back to
+    /// the store for the next commit (never dropped while connected: the
+    /// client's queue drains once the polling task, perhaps waiting for
+    /// room in the analysis queue, gets to it). Returns (sent, deferred).
+    fn send_acks(&mut self, acks: Vec<Ack>) -> (usize, usize) {
         let p = &self.publisher;
         let mut sent = 0;
-        for a in acks {
+        for a in &acks {
             // The timer is made inside the runtime's context.
             let r = self
                 .runtime
-                .block_on(async { tokio::time::timeout(Duration::from_secs(1), p.ack(*a)).await });
+                .block_on(async { tokio::time::timeout(Duration::from_millis(20), p.ack(*a)).await });
             match r {
                 Ok(Ok(())) => sent += 1,
                 _ => break,
             }
         }
-        (sent, acks.len() - sent)
+        let rest = acks[sent..].to_vec();
+        let deferred = rest.len();
+        self.store.give_back(rest);
+        (sent, deferred)
     }
 
     /// Hands the waiting alarm events to the MQTT client, in order; what it

@@ -49,6 +49,8 @@ pub enum Stored {
 pub struct Store {
     recorder: Option<Recorder>,
     owed: Vec<Ack>,
+    /// Released by a commit, not yet taken by the MQTT client.
+    unsent: Vec<Ack>,
     commit_at: usize,
 }
 
@@ -61,6 +63,7 @@ impl Store {
         Store {
             recorder,
             owed: Vec::new(),
+            unsent: Vec::new(),
             commit_at: commit_at.max(1),
         }
     }
@@ -93,7 +96,16 @@ impl Store {
     /// broker resends those messages to the session, and acknowledging
     /// their old packet ids on a new connection could acknowledge others.
     pub fn forget_owed(&mut self) -> usize {
-        std::mem::take(&mut self.owed).len()
+        std::mem::take(&mut self.unsent).len() + std::mem::take(&mut self.owed).len()
+    }
+
+    /// Acknowledgements a commit released that the MQTT client could not
+    /// take yet (its request queue was full): they go first, in order, at
+    /// the next commit. Dropping them instead would leave the broker's
+    /// in-flight window full of messages it never resends on this
+    /// connection, and delivery would stop.
+    pub fn give_back(&mut self, rest: Vec<Ack>) {
+        self.unsent = rest;
     }
 
     /// Makes everything written durable and returns the acknowledgements it
@@ -103,7 +115,9 @@ impl Store {
             Some(r) => r.commit(now_ns.max(0) as u64).err(),
             None => None,
         };
-        (std::mem::take(&mut self.owed), err)
+        let mut acks = std::mem::take(&mut self.unsent);
+        acks.append(&mut self.owed);
+        (acks, err)
     }
 
     /// Closes the store (after a last commit by the caller): the files
