@@ -81,37 +81,15 @@ fn parts(topic: &str) -> Option<(&str, &str, &str, Option<&str>)> {
 
 /// The top-level `seq` (field 3, a varint) of a payload, read off the wire
 /// without decoding the metrics.
-fn payload_seq(mut b: &[u8]) -> Option<u64> {
-    fn varint(b: &mut &[u8]) -> Option<u64> {
-        let mut v = 0u64;
-        for shift in (0..64).step_by(7) {
-            let (&byte, rest) = b.split_first()?;
-            *b = rest;
-            v |= u64::from(byte & 0x7f) << shift;
-            if byte & 0x80 == 0 {
-                return Some(v);
-            }
+fn payload_seq(b: &[u8]) -> Option<u64> {
+    let mut seq = None;
+    super::walk_fields(b, |field, v| {
+        if field == 3 && v.is_some() {
+            seq = v;
         }
-        None
-    }
-    while !b.is_empty() {
-        let key = varint(&mut b)?;
-        let skip = match key & 7 {
-            0 => {
-                let v = varint(&mut b)?;
-                if key >> 3 == 3 {
-                    return Some(v);
-                }
-                0
-            }
-            1 => 8,
-            2 => usize::try_from(varint(&mut b)?).ok()?,
-            5 => 4,
-            _ => return None,
-        };
-        b = b.get(skip..)?;
-    }
-    None
+        seq.is_some()
+    });
+    seq
 }
 
 /// The `bdSeq` metric of a birth or death certificate.

@@ -116,11 +116,12 @@ const MAX_DEVICES: usize = 1024;
 /// metrics; a few thousand is far more than any gateway sends.
 const MAX_METRICS: usize = 4096;
 
-/// Counts the top-level `metrics` records (field 2) of a Payload without
-/// decoding them (the protobuf wire format: a varint key, then a varint,
-/// 8 bytes, a length-prefixed run or 4 bytes). None when the bytes are not
-/// a well-formed sequence of fields; the decoder then reports why.
-fn count_metrics(mut b: &[u8]) -> Option<usize> {
+/// Walks the top-level fields of a protobuf message without decoding them
+/// (the wire format: a varint key, then a varint, 8 bytes, a
+/// length-prefixed run or 4 bytes), handing `on` each field number and, for
+/// a varint field, its value; `on` returns true to stop. None when the
+/// bytes are not a well-formed sequence of fields.
+pub(crate) fn walk_fields(mut b: &[u8], mut on: impl FnMut(u64, Option<u64>) -> bool) -> Option<()> {
     fn varint(b: &mut &[u8]) -> Option<u64> {
         let mut v = 0u64;
         for shift in (0..64).step_by(7) {
@@ -133,24 +134,32 @@ fn count_metrics(mut b: &[u8]) -> Option<usize> {
         }
         None
     }
-    let mut n = 0;
     while !b.is_empty() {
         let key = varint(&mut b)?;
-        let skip = match key & 7 {
-            0 => {
-                varint(&mut b)?;
-                0
-            }
-            1 => 8,
-            2 => usize::try_from(varint(&mut b)?).ok()?,
-            5 => 4,
+        let (value, skip) = match key & 7 {
+            0 => (Some(varint(&mut b)?), 0),
+            1 => (None, 8),
+            2 => (None, usize::try_from(varint(&mut b)?).ok()?),
+            5 => (None, 4),
             _ => return None,
         };
         b = b.get(skip..)?;
-        if key >> 3 == 2 {
-            n += 1;
+        if on(key >> 3, value) {
+            break;
         }
     }
+    Some(())
+}
+
+/// Counts the top-level `metrics` records (field 2) of a Payload without
+/// decoding them. None when the bytes are not a well-formed sequence of
+/// fields; the decoder then reports why.
+fn count_metrics(b: &[u8]) -> Option<usize> {
+    let mut n = 0;
+    walk_fields(b, |field, _| {
+        n += usize::from(field == 2);
+        false
+    })?;
     Some(n)
 }
 const MAX_ALIASES_PER_DEVICE: usize = 256;

@@ -9,6 +9,9 @@ use crate::labels;
 use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, TwinStep};
 use std::fmt::Display;
 
+mod host;
+pub use host::{ClockStepped, RebirthRequested, SparkplugDevice};
+
 /// A thing that happened: its log line and its metrics.
 pub trait InternalEvent {
     fn emit(self, m: &mut Metrics);
@@ -40,70 +43,6 @@ impl InternalEvent for MessageOutcome {
         m.inc(
             Counter::IngestMessagesTotal,
             labels!["outcome" => self.outcome],
-            1.0,
-        );
-    }
-}
-
-/// The daemon's wall clock stepped against its monotonic clock.
-pub struct ClockStepped {
-    pub delta_ns: i64,
-}
-
-impl InternalEvent for ClockStepped {
-    fn emit(self, m: &mut Metrics) {
-        tracing::warn!(
-            step_s = self.delta_ns as f64 * 1e-9,
-            "the wall clock stepped; the no-data checks and shelves move with it"
-        );
-        m.inc(Counter::ClockStepsTotal, Labels::new(), 1.0);
-    }
-}
-
-/// A Sparkplug B sensor was born or died (or its node was).
-pub struct SparkplugDevice<'a> {
-    pub asset: &'a str,
-    pub sensor: &'a str,
-    pub node: usize,
-    pub online: bool,
-    pub cause: rotortwin_codec::Control,
-}
-
-impl InternalEvent for SparkplugDevice<'_> {
-    fn emit(self, m: &mut Metrics) {
-        tracing::info!(
-            asset = self.asset,
-            sensor = self.sensor,
-            node = self.node,
-            online = self.online,
-            cause = ?self.cause,
-            "Sparkplug device state"
-        );
-        m.set(
-            Gauge::SparkplugDeviceOnline,
-            labels!["asset" => self.asset, "sensor" => self.sensor, "node" => self.node],
-            if self.online { 1.0 } else { 0.0 },
-        );
-    }
-}
-
-/// A rebirth was asked of a Sparkplug B edge node.
-pub struct RebirthRequested<'a> {
-    /// The NCMD topic (it names the group and edge node).
-    pub topic: &'a str,
-    pub reason: &'static str,
-}
-
-impl InternalEvent for RebirthRequested<'_> {
-    fn emit(self, m: &mut Metrics) {
-        tracing::info!(
-            topic = self.topic,
-            reason = self.reason,
-            "asking a Sparkplug edge node for a rebirth"
-        );
-        m.inc(
-            Counter::SparkplugRebirthRequestsTotal,
-            labels!["topic" => self.topic, "reason" => self.reason],
             1.0,
         );
     }

@@ -85,6 +85,14 @@ impl Presence {
         }
         p
     }
+
+    /// Publishes each online (or offline) message, retained.
+    pub(super) fn announce(all: &[Presence], publisher: &mqtt::Publisher, online: bool) {
+        for p in all {
+            let body = if online { &p.online } else { &p.offline };
+            let _ = publisher.try_publish(&p.topic, body.clone(), true);
+        }
+    }
 }
 
 /// Each configured topic's MCAP channel kind.
@@ -370,9 +378,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
         .map_err(DaemonError::Thread)?;
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
-    for p in &presence {
-        let _ = publisher.try_publish(&p.topic, p.online.clone(), true);
-    }
+    Presence::announce(&presence, &publisher, true);
     event_loop(&s, &work_tx, &busy, opts.duration).await;
 
     let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
@@ -381,9 +387,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let _ = intake_tx.send(true);
     let _ = tokio::time::timeout(Duration::from_secs(10), drained_rx).await;
     drain(work_tx).await;
-    for p in &presence {
-        let _ = publisher.try_publish(&p.topic, p.offline.clone(), true);
-    }
+    Presence::announce(&presence, &publisher, false);
     let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
     // Give the event loop a moment to send what is queued, then stop it.
     tokio::time::sleep(Duration::from_millis(300)).await;

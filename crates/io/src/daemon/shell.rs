@@ -125,9 +125,7 @@ impl Shell {
         match w {
             Work::Source(SourceEvent::Connected { session_present }) => {
                 self.core.emit(MqttConnected { session_present });
-                for p in &self.presence {
-                    let _ = self.publisher.try_publish(&p.topic, p.online.clone(), true);
-                }
+                super::run::Presence::announce(&self.presence, &self.publisher, true);
             }
             Work::Source(SourceEvent::Disconnected { error, retry_in_ms }) => {
                 // What was received stays stored; its acknowledgements belong
