@@ -11,16 +11,9 @@ use std::path::Path;
 use std::time::Duration;
 
 const JSON_TOPIC: &str = "bs951/gw-01/A302-0017/accel";
-const SP_TOPIC: &str = "spBv1.0/plant/DDATA/bs951-01/A302-0018";
 /// Gear mesh at 300 r/min x 120 teeth = 600 Hz (bin 240 of 1024 at 2560 Hz)
 /// and a 40 Hz line (bin 16): on-bin tones, so Hann amplitude is exact.
 const TONES: [(f64, f64); 2] = [(600.0, 2.0), (40.0, 0.5)];
-
-fn sparkplug_sensor() -> String {
-    format!(
-        "[[asset.sensor]]\nid = \"A302-0018\"\nformat = \"sparkplug-b\"\ntopic = \"{SP_TOPIC}\"\nnode = 9\naxes = {{ x = \"-x\" }}\n"
-    )
-}
 
 fn read_windows(p: &Path) -> Vec<serde_json::Value> {
     std::fs::read_to_string(p)

@@ -15,7 +15,6 @@ use rotortwin::daemon::{config, Action, Core};
 use std::time::{Duration, Instant};
 
 const JSON_TOPIC: &str = "bs951/gw-01/A302-0017/accel";
-const SP_TOPIC: &str = "spBv1.0/plant/DDATA/bs951-01/A302-0018";
 
 fn env_or(key: &str, default: f64) -> f64 {
     std::env::var(key)
@@ -191,9 +190,7 @@ fn mutated_payloads_through_mosquitto_should_cause_no_panic_and_each_be_accounte
         "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"rt-mutated\"\nreconnect_max_ms = 1000",
         broker.port
     );
-    let sensor = format!(
-        "[[asset.sensor]]\nid = \"A302-0018\"\nformat = \"sparkplug-b\"\ntopic = \"{SP_TOPIC}\"\nnode = 9\naxes = {{ x = \"-x\" }}\n"
-    );
+    let sensor = sparkplug_sensor();
     let cfg = write_config(dir.path(), &mqtt, mport, &sensor);
     let n = env_or("ROTORTWIN_MUTATED", 10_000.0) as usize;
     let tones = [(600.0, 2.0), (40.0, 0.5)];

@@ -12,7 +12,6 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-const SP_TOPIC: &str = "spBv1.0/plant/DDATA/bs951-01/A302-0018";
 const HOST_ID: &str = "rotortwin-test";
 
 fn pysparkplug() -> bool {
@@ -25,12 +24,7 @@ fn pysparkplug() -> bool {
         .map(|s| s.success())
         .unwrap_or(false);
     if !ok {
-        let why = "python3 with pysparkplug 0.6.1 not found (pip install pysparkplug==0.6.1)";
-        assert!(
-            std::env::var_os("ROTORTWIN_REQUIRE_E2E").is_none(),
-            "ROTORTWIN_REQUIRE_E2E is set but {why}"
-        );
-        eprintln!("SKIPPED: {why}");
+        skip("python3 with pysparkplug 0.6.1 not found (pip install pysparkplug==0.6.1)");
     }
     ok
 }
@@ -49,9 +43,7 @@ fn a_third_party_sparkplug_edge_node_should_be_read_counted_and_asked_for_rebirt
         "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"rt-sparkplug\"\nsparkplug_host_id = \"{HOST_ID}\"",
         broker.port
     );
-    let sensor = format!(
-        "[[asset.sensor]]\nid = \"A302-0018\"\nformat = \"sparkplug-b\"\ntopic = \"{SP_TOPIC}\"\nnode = 9\naxes = {{ x = \"-x\" }}\n"
-    );
+    let sensor = sparkplug_sensor();
     let cfg = write_config(dir.path(), &mqtt, mport, &sensor);
     let mut d = Daemon::start(&cfg, mport, &[]);
     d.wait_metric("rotortwin_mqtt_connected", Duration::from_secs(10), |v| v == 1.0);

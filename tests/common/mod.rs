@@ -373,6 +373,16 @@ pub fn metric_in(text: &str, series: &str) -> f64 {
         .unwrap_or(0.0)
 }
 
+/// The Sparkplug B sensor of the end-to-end tests (node 9, on its edge
+/// node bs951-01), and its `[[asset.sensor]]` table.
+pub const SP_TOPIC: &str = "spBv1.0/plant/DDATA/bs951-01/A302-0018";
+
+pub fn sparkplug_sensor() -> String {
+    format!(
+        "[[asset.sensor]]\nid = \"A302-0018\"\nformat = \"sparkplug-b\"\ntopic = \"{SP_TOPIC}\"\nnode = 9\naxes = {{ x = \"-x\" }}\n"
+    )
+}
+
 pub const FS: f64 = 2560.0;
 pub const BLOCK: usize = 256;
 pub const T0_NS: i64 = 1_765_000_000_000_000_000;

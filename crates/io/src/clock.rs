@@ -29,10 +29,9 @@ pub fn mono_now_ns() -> i64 {
 /// instant (a message's receipt) on the wall clock as it reads now, so
 /// every time handed to the core is on one clock, and the core is told of
 /// a step before any time on the new clock reaches it.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct StepDetector {
     last: Option<(i64, Instant)>,
-    threshold_ns: i64,
 }
 
 /// The least difference between the two clocks' advances that is a step
@@ -40,22 +39,13 @@ pub struct StepDetector {
 /// readings of the two clocks are microseconds apart.
 pub const STEP_THRESHOLD_NS: i64 = 1_000_000_000;
 
-impl Default for StepDetector {
-    fn default() -> Self {
-        StepDetector {
-            last: None,
-            threshold_ns: STEP_THRESHOLD_NS,
-        }
-    }
-}
-
 impl StepDetector {
     /// Takes a reading; the step since the last one, if it is one.
     pub fn observe(&mut self, wall_ns: i64, mono: Instant) -> Option<i64> {
         let step = self.last.and_then(|(w, m)| {
             let advanced = mono.saturating_duration_since(m).as_nanos() as i64;
             let d = wall_ns.saturating_sub(w.saturating_add(advanced));
-            (d.abs() > self.threshold_ns).then_some(d)
+            (d.abs() > STEP_THRESHOLD_NS).then_some(d)
         });
         self.last = Some((wall_ns, mono));
         step

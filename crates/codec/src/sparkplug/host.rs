@@ -65,18 +65,9 @@ pub struct Nodes {
     nodes: HashMap<String, Node>,
 }
 
-/// `(group, message type, edge, device)` of a Sparkplug topic.
+/// `(group, message type, edge, device)` of a Sparkplug topic with a group.
 fn parts(topic: &str) -> Option<(&str, &str, &str, Option<&str>)> {
-    let mut it = topic.split('/');
-    if it.next()? != "spBv1.0" {
-        return None;
-    }
-    let (group, ty, edge) = (it.next()?, it.next()?, it.next()?);
-    let device = it.next();
-    if it.next().is_some() || group.is_empty() || edge.is_empty() {
-        return None;
-    }
-    Some((group, ty, edge, device))
+    super::parse_topic(topic).filter(|(group, ..)| !group.is_empty())
 }
 
 /// The top-level `seq` (field 3, a varint) of a payload, read off the wire

@@ -190,15 +190,15 @@ impl SparkplugB {
     }
 }
 
-/// The parts of a Sparkplug topic: (message type, edge node, device).
-fn parse_topic(topic: &str) -> Option<(&str, &str, Option<&str>)> {
+/// The parts of a Sparkplug topic: (group, message type, edge node, device).
+pub(crate) fn parse_topic(topic: &str) -> Option<(&str, &str, &str, Option<&str>)> {
     let mut it = topic.split('/');
-    let (ns, _group, ty, edge) = (it.next()?, it.next()?, it.next()?, it.next()?);
+    let (ns, group, ty, edge) = (it.next()?, it.next()?, it.next()?, it.next()?);
     let device = it.next();
     if ns != "spBv1.0" || it.next().is_some() || edge.is_empty() {
         return None;
     }
-    Some((ty, edge, device))
+    Some((group, ty, edge, device))
 }
 
 fn as_f64(m: &Metric, name: &str) -> Result<f64, DecodeError> {
@@ -255,7 +255,7 @@ impl Decoder for SparkplugB {
             ));
         }
         let bad_topic = || DecodeError::BadTopic(topic.chars().take(128).collect());
-        let Some((ty, edge, device)) = parse_topic(topic) else {
+        let Some((_, ty, edge, device)) = parse_topic(topic) else {
             return Err(bad_topic());
         };
         if let Some(n) = count_metrics(payload).filter(|&n| n > MAX_METRICS) {

@@ -145,7 +145,6 @@ impl Shell {
             Work::Source(SourceEvent::Message {
                 topic,
                 payload,
-                recv_ns: _,
                 recv_at,
                 retain,
                 ack,

@@ -86,11 +86,10 @@ pub enum SourceEvent {
     Message {
         topic: String,
         payload: Bytes,
-        /// When it was received, on the wall clock.
-        recv_ns: i64,
-        /// The same on the monotonic clock (the daemon puts it on the wall
-        /// clock as that reads when the message is analysed, so that a step
-        /// of the wall clock in between cannot give it a time from before).
+        /// When it was received, on the monotonic clock (the daemon puts it
+        /// on the wall clock as that reads when the message is analysed, so
+        /// that a step of the wall clock in between cannot give it a time
+        /// from before).
         recv_at: std::time::Instant,
         /// The broker delivered it as a retained message (sent before this
         /// subscription, possibly long ago).
@@ -460,7 +459,6 @@ async fn drive<L: EventLoop>(
                 SourceEvent::Message {
                     topic,
                     payload,
-                    recv_ns: crate::clock::wall_now_ns(),
                     recv_at: std::time::Instant::now(),
                     retain,
                     ack,
