@@ -240,27 +240,74 @@ pub struct JsonV1 {
     pub limits: DecodeLimits,
 }
 
+/// Either JSON v1 message, parsed straight into its fields: no
+/// `serde_json::Value` tree in between (that cost about 16 bytes of memory
+/// a byte of payload; a sample is now the 8 bytes of its f64). Which one it
+/// is, and what each lacks, is told after the parse.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct BlockV1 {
-    sensor: String,
-    seq: u64,
-    t0_ns: i64,
-    fs_hz: f64,
-    unit: String,
-    #[serde(default)]
+struct MessageV1 {
+    sensor: Option<String>,
+    seq: Option<u64>,
+    t0_ns: Option<i64>,
+    fs_hz: Option<f64>,
+    unit: Option<String>,
     x: Option<Vec<f64>>,
-    #[serde(default)]
     y: Option<Vec<f64>>,
-    #[serde(default)]
     z: Option<Vec<f64>>,
+    t_ns: Option<i64>,
+    speed_rpm: Option<f64>,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SpeedV1 {
-    t_ns: i64,
-    speed_rpm: f64,
+fn missing(field: &str) -> DecodeError {
+    DecodeError::Schema(format!("missing field `{field}`"))
+}
+
+impl MessageV1 {
+    fn speed(self) -> Result<Decoded, DecodeError> {
+        let block_keys = [
+            self.sensor.is_some(),
+            self.seq.is_some(),
+            self.t0_ns.is_some(),
+            self.fs_hz.is_some(),
+            self.unit.is_some(),
+            self.x.is_some() || self.y.is_some() || self.z.is_some(),
+        ];
+        if block_keys.iter().any(|&k| k) {
+            return Err(DecodeError::Schema(
+                "a speed reading (`speed_rpm`) with a block's fields".into(),
+            ));
+        }
+        Ok(Decoded::Speed(SpeedSample {
+            t_ns: self.t_ns.ok_or_else(|| missing("t_ns"))?,
+            speed_rpm: check_speed(self.speed_rpm.unwrap_or(f64::NAN))?,
+        }))
+    }
+
+    fn block(self, limits: &DecodeLimits) -> Result<Decoded, DecodeError> {
+        if self.t_ns.is_some() {
+            return Err(DecodeError::Schema(
+                "unknown field `t_ns` in a block (a speed reading needs `speed_rpm`)".into(),
+            ));
+        }
+        let sensor = self.sensor.ok_or_else(|| missing("sensor"))?;
+        let seq = self.seq.ok_or_else(|| missing("seq"))?;
+        let t0_ns = self.t0_ns.ok_or_else(|| missing("t0_ns"))?;
+        let fs_hz = self.fs_hz.ok_or_else(|| missing("fs_hz"))?;
+        let unit = self.unit.ok_or_else(|| missing("unit"))?;
+        check_sample_rate(fs_hz)?;
+        let scale = unit_scale(&unit)?;
+        let mut axes = [self.x, self.y, self.z];
+        check_axes(&axes, limits.max_samples_per_axis)?;
+        scale_finite(&mut axes, scale)?;
+        Ok(Decoded::Accel(AccelBlock {
+            sensor,
+            seq,
+            t0_ns,
+            fs_hz,
+            axes,
+        }))
+    }
 }
 
 impl Decoder for JsonV1 {
@@ -271,29 +318,16 @@ impl Decoder for JsonV1 {
                 self.limits.max_payload_bytes,
             ));
         }
-        let value: serde_json::Value =
-            serde_json::from_slice(payload).map_err(|e| DecodeError::Malformed(e.to_string()))?;
-        let is_speed = value.get("speed_rpm").is_some();
-        if is_speed {
-            let s: SpeedV1 = serde_json::from_value(value).map_err(|e| DecodeError::Schema(e.to_string()))?;
-            return Ok(Decoded::Speed(SpeedSample {
-                t_ns: s.t_ns,
-                speed_rpm: check_speed(s.speed_rpm)?,
-            }));
+        let m: MessageV1 = serde_json::from_slice(payload).map_err(|e| match e.classify() {
+            // Valid JSON of the wrong shape: a type, an unknown key.
+            serde_json::error::Category::Data => DecodeError::Schema(e.to_string()),
+            _ => DecodeError::Malformed(e.to_string()),
+        })?;
+        if m.speed_rpm.is_some() {
+            m.speed()
+        } else {
+            m.block(&self.limits)
         }
-        let b: BlockV1 = serde_json::from_value(value).map_err(|e| DecodeError::Schema(e.to_string()))?;
-        check_sample_rate(b.fs_hz)?;
-        let scale = unit_scale(&b.unit)?;
-        let mut axes = [b.x, b.y, b.z];
-        check_axes(&axes, self.limits.max_samples_per_axis)?;
-        scale_finite(&mut axes, scale)?;
-        Ok(Decoded::Accel(AccelBlock {
-            sensor: b.sensor,
-            seq: b.seq,
-            t0_ns: b.t0_ns,
-            fs_hz: b.fs_hz,
-            axes,
-        }))
     }
 }
 
@@ -358,6 +392,15 @@ mod tests {
             ),
             ("[]".into(), "schema"),
             ("".into(), "malformed"),
+            (r#"{"t_ns":5}"#.into(), "schema"),
+            (r#"{"speed_rpm":300.0}"#.into(), "schema"),
+            (r#"{"t_ns":5,"speed_rpm":300.0,"seq":1}"#.into(), "schema"),
+            (base(r#""fs_hz":2560.0,"x":[1],"t_ns":5"#), "schema"),
+            (
+                r#"{"seq":1,"t0_ns":0,"fs_hz":1.0,"unit":"g","x":[1]}"#.into(),
+                "schema",
+            ),
+            (base(r#""fs_hz":2560.0,"x":[1]} trailing"#), "malformed"),
         ];
         for (payload, reason) in cases {
             let e = dec(&payload).unwrap_err();
