@@ -346,6 +346,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
 
     let (src_tx, src_rx) = mpsc::channel::<SourceEvent>(s.queue_capacity);
     mqtt_settings.queue_bytes = s.queue_bytes;
+    mqtt_settings.receive_maximum = s.queue_capacity.min(u16::MAX as usize) as u16;
     let (work_tx, work_rx) = mpsc::channel::<Work>(64);
     let presence = Presence::of(&s.topic_prefix, &mqtt_settings, wall_now_ns());
     let will = presence.last().map(|p| Will {

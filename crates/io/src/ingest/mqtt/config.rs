@@ -226,6 +226,7 @@ impl MqttSection {
             reconnect_max_ms: self.reconnect_max_ms,
             max_packet_bytes: self.max_packet_bytes,
             queue_bytes: 0,
+            receive_maximum: 0,
             sparkplug_host_id: self.sparkplug_host_id.clone(),
         }
     }

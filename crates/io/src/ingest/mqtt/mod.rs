@@ -69,6 +69,12 @@ pub struct MqttSettings {
     pub max_packet_bytes: usize,
     /// The byte budget of received messages not yet analysed (0: none).
     pub queue_bytes: usize,
+    /// MQTT 5: the Receive Maximum announced in CONNECT, the most QoS 1
+    /// messages the broker may have sent us unacknowledged (0: none
+    /// announced, the protocol's 65 535). The daemon sets its analysis
+    /// queue's capacity: the broker then holds back what the queue could
+    /// not take, instead of the polling task holding the acknowledgements.
+    pub receive_maximum: u16,
     /// Sparkplug B host id, for the host's STATE (`MqttSection`).
     pub sparkplug_host_id: Option<String>,
 }
@@ -500,75 +506,81 @@ pub fn spawn(
     let cap = 256;
     match s.protocol {
         Protocol::V311 => {
-            let mut o = rumqttc::MqttOptions::new(&s.client_id, &s.host, s.port);
-            o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
-                .set_clean_session(s.clean_session)
-                .set_manual_acks(true)
-                .set_max_packet_size(s.max_packet_bytes.max(V311_READ_CEILING), s.max_packet_bytes)
-                .set_transport(transport(&s));
-            if let Some(u) = &s.username {
-                o.set_credentials(
-                    u.clone(),
-                    s.password.as_ref().map(|p| p.0.clone()).unwrap_or_default(),
-                );
-            }
-            if let Some(w) = will {
-                o.set_last_will(rumqttc::LastWill::new(
-                    w.topic,
-                    w.payload,
-                    rumqttc::QoS::AtLeastOnce,
-                    true,
-                ));
-            }
-            let (client, el) = rumqttc::AsyncClient::new(o, cap);
-            let task = tokio::spawn(drive(
-                V311Loop {
-                    el,
-                    client: client.clone(),
-                },
-                s,
-                topics,
-                tx,
-                stop,
-            ));
+            let (client, el) = rumqttc::AsyncClient::new(v311_options(&s, will), cap);
+            let el = V311Loop {
+                el,
+                client: client.clone(),
+            };
+            let task = tokio::spawn(drive(el, s, topics, tx, stop));
             (Publisher::V311(client), task)
         }
         Protocol::V5 => {
-            use rumqttc::v5::mqttbytes::v5::LastWill;
-            use rumqttc::v5::mqttbytes::QoS;
-            use rumqttc::v5::{AsyncClient, MqttOptions};
-            let mut o = MqttOptions::new(&s.client_id, &s.host, s.port);
-            o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
-                .set_clean_start(s.clean_session)
-                .set_manual_acks(true)
-                .set_max_packet_size(Some(s.max_packet_bytes as u32))
-                .set_transport(transport(&s));
-            if !s.clean_session {
-                o.set_session_expiry_interval(Some(s.session_expiry_s));
-            }
-            if let Some(u) = &s.username {
-                o.set_credentials(
-                    u.clone(),
-                    s.password.as_ref().map(|p| p.0.clone()).unwrap_or_default(),
-                );
-            }
-            if let Some(w) = will {
-                o.set_last_will(LastWill::new(w.topic, w.payload, QoS::AtLeastOnce, true, None));
-            }
-            let (client, el) = AsyncClient::new(o, cap);
-            let task = tokio::spawn(drive(
-                V5Loop {
-                    el,
-                    client: client.clone(),
-                },
-                s,
-                topics,
-                tx,
-                stop,
-            ));
+            let (client, el) = rumqttc::v5::AsyncClient::new(v5_options(&s, will), cap);
+            let el = V5Loop {
+                el,
+                client: client.clone(),
+            };
+            let task = tokio::spawn(drive(el, s, topics, tx, stop));
             (Publisher::V5(client), task)
         }
     }
+}
+
+/// The user name and password, when the config gives a user.
+fn credentials(s: &MqttSettings) -> Option<(String, String)> {
+    let password = s.password.as_ref().map(|p| p.0.clone()).unwrap_or_default();
+    s.username.clone().map(|u| (u, password))
+}
+
+/// The MQTT 3.1.1 client's options: manual acks, and packets read up to
+/// the 3.1.1 ceiling whatever `max_packet_bytes` says (the decoder refuses
+/// the payload; a packet the client refused would loop through
+/// redelivery).
+fn v311_options(s: &MqttSettings, will: Option<Will>) -> rumqttc::MqttOptions {
+    let mut o = rumqttc::MqttOptions::new(&s.client_id, &s.host, s.port);
+    o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
+        .set_clean_session(s.clean_session)
+        .set_manual_acks(true)
+        .set_max_packet_size(s.max_packet_bytes.max(V311_READ_CEILING), s.max_packet_bytes)
+        .set_transport(transport(s));
+    if let Some((user, password)) = credentials(s) {
+        o.set_credentials(user, password);
+    }
+    if let Some(w) = will {
+        o.set_last_will(rumqttc::LastWill::new(
+            w.topic,
+            w.payload,
+            rumqttc::QoS::AtLeastOnce,
+            true,
+        ));
+    }
+    o
+}
+
+/// The MQTT 5 client's options: manual acks, the packet limit and the
+/// Receive Maximum announced, the session kept for `session_expiry_s`.
+fn v5_options(s: &MqttSettings, will: Option<Will>) -> rumqttc::v5::MqttOptions {
+    use rumqttc::v5::mqttbytes::v5::LastWill;
+    use rumqttc::v5::mqttbytes::QoS;
+    let mut o = rumqttc::v5::MqttOptions::new(&s.client_id, &s.host, s.port);
+    o.set_keep_alive(Duration::from_secs(s.keep_alive_s.max(5)))
+        .set_clean_start(s.clean_session)
+        .set_manual_acks(true)
+        .set_max_packet_size(Some(s.max_packet_bytes as u32))
+        .set_transport(transport(s));
+    if !s.clean_session {
+        o.set_session_expiry_interval(Some(s.session_expiry_s));
+    }
+    if s.receive_maximum > 0 {
+        o.set_receive_maximum(Some(s.receive_maximum));
+    }
+    if let Some((user, password)) = credentials(s) {
+        o.set_credentials(user, password);
+    }
+    if let Some(w) = will {
+        o.set_last_will(LastWill::new(w.topic, w.payload, QoS::AtLeastOnce, true, None));
+    }
+    o
 }
 
 #[cfg(test)]
@@ -653,6 +665,7 @@ mod tests {
             reconnect_max_ms: 100,
             max_packet_bytes: 1024,
             queue_bytes: 0,
+            receive_maximum: 0,
             sparkplug_host_id: None,
         }
     }
@@ -668,5 +681,43 @@ mod tests {
             .await
             .expect("the loop ends, it does not spin")
             .unwrap();
+    }
+
+    /// MQTT 5: the CONNECT announces the analysis queue's capacity as the
+    /// Receive Maximum, so the broker holds back what the queue could not
+    /// take. Read from the packet a listener of the test's own receives.
+    #[tokio::test]
+    async fn an_mqtt_5_connect_should_announce_the_receive_maximum() {
+        use rumqttc::v5::mqttbytes::v5::Packet;
+        use tokio::io::AsyncReadExt;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let mut s = settings();
+        s.port = listener.local_addr().unwrap().port();
+        s.receive_maximum = 4096;
+        let (tx, _rx) = mpsc::channel(16);
+        let (_stop_tx, stop_rx) = watch::channel(false);
+        let (_publisher, task) = spawn(s, vec![], None, tx, stop_rx);
+        let (mut sock, _) = tokio::time::timeout(Duration::from_secs(5), listener.accept())
+            .await
+            .unwrap()
+            .unwrap();
+        let mut buf = bytes::BytesMut::new();
+        let connect = loop {
+            let mut chunk = [0u8; 512];
+            let n = tokio::time::timeout(Duration::from_secs(5), sock.read(&mut chunk))
+                .await
+                .unwrap()
+                .unwrap();
+            assert!(n > 0, "closed before a whole CONNECT");
+            buf.extend_from_slice(&chunk[..n]);
+            if let Ok(p) = Packet::read(&mut buf.clone(), None) {
+                break p;
+            }
+        };
+        let Packet::Connect(c, ..) = connect else {
+            panic!("not a CONNECT: {connect:?}")
+        };
+        assert_eq!(c.properties.and_then(|p| p.receive_maximum), Some(4096));
+        task.abort();
     }
 }
