@@ -11,6 +11,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const PASSWORD: &str = "acl-test-only";
+const NCMD: &str = "spBv1.0/plant/NCMD/bs951-01";
 
 struct Broker {
     child: std::process::Child,
@@ -166,6 +167,20 @@ fn the_bundled_acl_should_let_only_operators_send_commands_and_each_role_write_i
         ),
         // The gateway cannot listen in on commands either.
         ("gateway", "rotortwin/#", "operator", ack, false),
+        // The daemon reads its own events back (their confirmation).
+        (
+            "rotortwin",
+            "rotortwin/+/alarms/events",
+            "rotortwin",
+            "rotortwin/mill-1/alarms/events",
+            true,
+        ),
+        // Only the daemon, the Sparkplug host, asks the edge node for a
+        // rebirth; the gateway cannot forge the host's commands.
+        ("gateway", "spBv1.0/+/NCMD/#", "rotortwin", NCMD, true),
+        ("gateway", "spBv1.0/+/NCMD/#", "operator", NCMD, false),
+        ("rotortwin", "spBv1.0/#", "gateway", SP_TOPIC, true),
+        ("rotortwin", "spBv1.0/#", "gateway", NCMD, false),
     ];
     for (reader, filter, publisher, topic, allowed) in cases {
         let got = delivered(b.port, reader, filter, publisher, topic);

@@ -68,19 +68,7 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
     );
     let cfg = write_config_twin(dir.path(), &mqtt, mport, "", true);
     // One operator may acknowledge: a key of its own in a private file.
-    let keys = dir.path().join("operators.toml");
-    std::fs::write(
-        &keys,
-        "[operators]\ntest-operator = \"9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08\"\n",
-    )
-    .unwrap();
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&keys, std::fs::Permissions::from_mode(0o600)).unwrap();
-    }
-    let text = std::fs::read_to_string(&cfg).unwrap() + "\n[commands]\nkeys_file = \"operators.toml\"\n";
-    std::fs::write(&cfg, text).unwrap();
+    add_operator_keys(&cfg);
     let settings = config::load(&cfg).unwrap();
     // The model map, computed or loaded once into the shared test cache, so
     // the daemon starts from the cache.
@@ -205,22 +193,12 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
 
     // Acknowledge through the CLI (MQTT command topic), signed with the
     // operator's key from the keys file.
-    let (st, out) = rotortwin(&[
-        "ack",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--asset",
-        "mill-1",
-        "--kind",
+    operator_command(
+        &cfg,
         "clearance",
-        "--severity",
         "danger",
-        "--by",
-        "test-operator",
-        "--comment",
-        "bearing replacement planned",
-    ]);
-    assert!(st.success(), "{out}");
+        &["--comment", "bearing replacement planned"],
+    );
     d.wait_metric(unack, Duration::from_secs(10), |v| v == 0.0);
     assert_eq!(d.metric(danger), 1.0, "acknowledged, still active");
     assert!(d.stop().success());

@@ -106,15 +106,13 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
         Action::AlarmTransition { event, .. } => on_events(std::slice::from_ref(event)),
         Action::Twin(step) => {
             if let Some(sink) = &mut twin_sink {
-                let m = &step.measured;
-                let line = serde_json::json!({"step": step, "speed_rpm": m.speed_rpm,
-                    "features": m.features.values, "noise": m.features.noise});
-                if let Err(e) = sink.write_json(&line) {
-                    tracing::error!(error = %e, "cannot write the twin step");
-                }
+                write_twin_step(sink, step);
             }
         }
-        Action::Publish { .. } | Action::PersistState(_) | Action::Sparkplug { .. } => {}
+        Action::Publish { .. }
+        | Action::PersistState(_)
+        | Action::Sparkplug { .. }
+        | Action::EventEchoed { .. } => {}
     })?;
     for (sink, path) in [(&mut twin_sink, &a.twin_out), (&mut sink, &a.windows_out)] {
         if let Some(sink) = sink {
@@ -143,6 +141,16 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
 /// What the exit code says of a replay that read `r.messages` (at least
 /// one): 0 for a whole session, 5 ([`CliError::Damaged`]) for one damaged
 /// after good data.
+/// One line of `--twin-out`: the step, with its speed and features.
+fn write_twin_step(sink: &mut WindowSink, step: &crate::twin::TwinStep) {
+    let m = &step.measured;
+    let line = serde_json::json!({"step": step, "speed_rpm": m.speed_rpm,
+        "features": m.features.values, "noise": m.features.noise});
+    if let Err(e) = sink.write_json(&line) {
+        tracing::error!(error = %e, "cannot write the twin step");
+    }
+}
+
 fn outcome(path: &std::path::Path, r: &crate::daemon::replay::Replay) -> Result<(), CliError> {
     match &r.error {
         None => Ok(()),

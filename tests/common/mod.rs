@@ -553,6 +553,46 @@ axes = {{ x = "+x", y = "+y" }}
     p
 }
 
+/// The operator of the tests' signed commands, and its key.
+pub const OPERATOR: &str = "test-operator";
+pub const OPERATOR_KEY: &str = "9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08";
+
+/// Gives the config at `cfg` a keys file (`operators.toml` beside it, mode
+/// 600) with [`OPERATOR`]'s key, so that `rotortwin ack` can sign.
+pub fn add_operator_keys(cfg: &Path) {
+    let keys = cfg.with_file_name("operators.toml");
+    std::fs::write(&keys, format!("[operators]\n{OPERATOR} = \"{OPERATOR_KEY}\"\n")).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&keys, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    let text = std::fs::read_to_string(cfg).unwrap() + "\n[commands]\nkeys_file = \"operators.toml\"\n";
+    std::fs::write(cfg, text).unwrap();
+}
+
+/// `rotortwin ack` on mill-1 of the daemon at `cfg`, signed as
+/// [`OPERATOR`], for `kind` and `severity`, with `more` arguments (a
+/// comment, a shelve); asserts that it succeeds.
+pub fn operator_command(cfg: &Path, kind: &str, severity: &str, more: &[&str]) {
+    let mut args = vec![
+        "ack",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--asset",
+        "mill-1",
+        "--kind",
+        kind,
+        "--severity",
+        severity,
+        "--by",
+        OPERATOR,
+    ];
+    args.extend_from_slice(more);
+    let (st, out) = rotortwin(&args);
+    assert!(st.success(), "{out}");
+}
+
 /// Subscribes and returns the first message on `topic` (a retained one
 /// arrives at once), or None after `timeout`.
 pub fn first_message(port: u16, topic: &str, timeout: Duration) -> Option<Vec<u8>> {
@@ -603,23 +643,44 @@ pub fn collect_events(
     std::sync::Arc<std::sync::Mutex<Vec<serde_json::Value>>>,
     std::thread::JoinHandle<()>,
 ) {
+    collect_events_as(port, topic, None)
+}
+
+/// As [`collect_events`]; with a client id, on a kept session (clean
+/// session off) that rides out broker restarts and gets what the broker
+/// queued for it meanwhile, for up to 600 s.
+pub fn collect_events_as(
+    port: u16,
+    topic: &str,
+    kept_session: Option<&str>,
+) -> (
+    std::sync::Arc<std::sync::Mutex<Vec<serde_json::Value>>>,
+    std::thread::JoinHandle<()>,
+) {
     let out = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
     let o2 = out.clone();
     let topic = topic.to_string();
+    let id = kept_session.map_or_else(|| format!("test-events-{}", free_port()), str::to_string);
+    let kept = kept_session.is_some();
+    let lasts_s = if kept { 600 } else { 240 };
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let h = std::thread::spawn(move || {
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
             .unwrap();
         rt.block_on(async move {
-            let mut opts =
-                rumqttc::MqttOptions::new(format!("test-events-{}", free_port()), "127.0.0.1", port);
-            opts.set_keep_alive(Duration::from_secs(30));
+            let mut opts = rumqttc::MqttOptions::new(id, "127.0.0.1", port);
+            opts.set_keep_alive(Duration::from_secs(5))
+                .set_clean_session(!kept);
             let (client, mut el) = rumqttc::AsyncClient::new(opts, 64);
             client.subscribe(&topic, rumqttc::QoS::AtLeastOnce).await.unwrap();
-            let end = tokio::time::Instant::now() + Duration::from_secs(240);
+            let end = tokio::time::Instant::now() + Duration::from_secs(lasts_s);
             while tokio::time::Instant::now() < end {
                 match tokio::time::timeout(Duration::from_secs(1), el.poll()).await {
+                    Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::SubAck(_)))) => {
+                        let _ = ready_tx.send(());
+                    }
                     Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::Publish(p)))) => {
                         if let Ok(v) = serde_json::from_slice(&p.payload) {
                             o2.lock().unwrap().push(v);
@@ -634,5 +695,7 @@ pub fn collect_events(
             }
         });
     });
+    // Subscribed before the test goes on: nothing published after is missed.
+    let _ = ready_rx.recv_timeout(Duration::from_secs(10));
     (out, h)
 }

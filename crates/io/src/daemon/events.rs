@@ -10,7 +10,7 @@ use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, TwinStep};
 use std::fmt::Display;
 
 mod host;
-pub use host::{ClockStepped, RebirthRequested, SparkplugDevice};
+pub use host::{ClockStepped, EventsDelivered, RebirthRequested, SparkplugDevice};
 
 /// A thing that happened: its log line and its metrics.
 pub trait InternalEvent {

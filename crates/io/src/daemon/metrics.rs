@@ -136,6 +136,11 @@ families!(
         "Alarm state transitions by kind, severity and new state."
     ),
     (
+        AlarmEventsTotal,
+        "rotortwin_alarm_events_total",
+        "Alarm events by outcome (journaled; handed to the MQTT client; confirmed: back from the broker; republished: sent again after a crash or a connection without the session; dropped: past the backlog, in the journal only)."
+    ),
+    (
         ClockStepsTotal,
         "rotortwin_clock_steps_total",
         "Steps of the wall clock against the monotonic clock of more than 1 s, seen by the analysis thread (the no-data checks and shelves move with them)."
@@ -176,6 +181,7 @@ families!(
     (TwinReference, "rotortwin_twin_reference", "1 for the reference the twin predicts relative to (reference = commissioned, learning or provisional), 0 for the others."),
     (TwinLagSeconds, "rotortwin_twin_lag_seconds", "The twin's compute time for the last window, on the analysis thread (its lag behind the window's indicators)."),
     (TwinPredictionSeconds, "rotortwin_twin_prediction_seconds", "Compute time of the last window's live model run (0 when the map predicted it)."),
+    (AlarmEventsUnconfirmed, "rotortwin_alarm_events_unconfirmed", "Alarm events handed to the MQTT client and not yet back from the broker."),
     (SparkplugDeviceOnline, "rotortwin_sparkplug_device_online", "1 while a Sparkplug B sensor is born, 0 after its or its edge node's death (or its node's rebirth, until its own)."),
 );
 
@@ -244,6 +250,8 @@ pub const FAMILIES: &[Family] = &[
     Family::Gauge(Gauge::AlarmActive),
     Family::Gauge(Gauge::AlarmUnacknowledged),
     Family::Counter(Counter::AlarmTransitionsTotal),
+    Family::Counter(Counter::AlarmEventsTotal),
+    Family::Gauge(Gauge::AlarmEventsUnconfirmed),
     Family::Gauge(Gauge::TwinLagSeconds),
     Family::Gauge(Gauge::TwinReference),
     Family::Gauge(Gauge::TwinUnexplainedLines),

@@ -1,15 +1,29 @@
-//! Alarm events on their way to the broker. Each event is appended to a
-//! journal (`<state_dir>/events.jsonl`, synced with the group commit), then
-//! handed to the MQTT client in order. An event the client does not take
-//! (its request queue is full, as while the broker is away) waits here and
-//! is handed over at the next commit; nothing is dropped. Before, the event
-//! was dropped with a WARN when the client's 256-slot queue was full.
+//! Alarm events on their way to the broker, and the proof that they got
+//! there.
+//!
+//! Each event is numbered (`event_seq`, one sequence per state folder,
+//! carried on across restarts), appended to a journal
+//! (`<state_dir>/events.jsonl`, synced with the group commit), then handed
+//! to the MQTT client in order, at QoS 1, while connected. An event the
+//! client does not take waits here and is handed over at the next commit.
+//!
+//! **Confirmation.** The daemon subscribes to its own event topics: an
+//! event that comes back from the broker is in the broker's hands, and is
+//! confirmed. The lowest unconfirmed number is kept in
+//! `<state_dir>/events.confirmed`. After a crash, the events of the journal
+//! from that number on (handed to the client, perhaps never sent) are
+//! published again; so are the unconfirmed ones when the broker answers a
+//! reconnection without the session (the client then drops what it held).
+//! A republished event carries its first `event_seq`, so a consumer can
+//! drop the duplicate. Without the file (the broker never let an event come
+//! back, for instance an ACL without read on the events topic) nothing is
+//! republished at a start: the daemon cannot tell what got through.
 //!
 //! The journal is the plant's alarm history: one JSON line per transition
-//! (`{"topic": ..., "event": {...}}`), rotated to `events.jsonl.1` at
-//! [`JOURNAL_MAX_BYTES`].
+//! (`{"seq": n, "topic": ..., "event": {...}}`), rotated to
+//! `events.jsonl.1` at [`JOURNAL_MAX_BYTES`].
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -22,65 +36,212 @@ pub const JOURNAL_MAX_BYTES: u64 = 16_000_000;
 /// and the journal still has them.
 pub const MAX_PENDING: usize = 100_000;
 
+/// At a start, at most this many unconfirmed events of the journal are
+/// published again (the newest).
+pub const MAX_REPUBLISH: usize = 1000;
+
+/// One numbered event, as published.
+#[derive(Debug, Clone, PartialEq)]
+struct Entry {
+    seq: u64,
+    topic: String,
+    payload: Vec<u8>,
+}
+
+/// What became of the events since the last look (for the metrics).
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct Tally {
+    pub journaled: u64,
+    pub handed: u64,
+    pub confirmed: u64,
+    pub republished: u64,
+    pub dropped: u64,
+}
+
 pub struct Outbox {
     path: PathBuf,
     journal: Option<File>,
     journal_bytes: u64,
     unsynced: bool,
-    pending: VecDeque<(String, Vec<u8>)>,
-    dropped: u64,
+    next_seq: u64,
+    /// Not yet handed to the client, oldest first.
+    pending: VecDeque<Entry>,
+    /// Handed to the client, not yet seen back from the broker.
+    handed: BTreeMap<u64, Entry>,
+    /// The lowest unconfirmed number as last saved (None: never saved).
+    saved_mark: Option<u64>,
+    /// Confirmations work here (the mark's file exists, or an event came
+    /// back): the mark is kept.
+    confirming: bool,
+    tally: Tally,
+}
+
+/// A journal line as read back.
+#[derive(serde::Deserialize)]
+struct Line<'a> {
+    #[serde(default)]
+    seq: Option<u64>,
+    #[serde(borrow)]
+    topic: std::borrow::Cow<'a, str>,
+    #[serde(borrow)]
+    event: &'a serde_json::value::RawValue,
+}
+
+/// `{"event_seq":n,` spliced before the event's own fields, which keep
+/// their order.
+fn numbered(seq: u64, event: &impl serde::Serialize) -> Vec<u8> {
+    let body = serde_json::to_vec(event).unwrap_or_default();
+    let mut out = format!("{{\"event_seq\":{seq}").into_bytes();
+    match body.as_slice() {
+        [b'{', b'}'] => out.push(b'}'),
+        [b'{', rest @ ..] => {
+            out.push(b',');
+            out.extend_from_slice(rest);
+        }
+        // Not an object: carried whole.
+        _ => {
+            out.extend_from_slice(b",\"event\":");
+            out.extend_from_slice(&body);
+            out.push(b'}');
+        }
+    }
+    out
+}
+
+/// Reads the journal (the rotated copy first): the next number, and the
+/// entries numbered `from` on (the newest [`MAX_REPUBLISH`]).
+fn read_journal(path: &Path, from: Option<u64>) -> (u64, VecDeque<Entry>) {
+    let mut next = 0;
+    let mut tail = VecDeque::new();
+    for p in [path.with_extension("jsonl.1"), path.to_path_buf()] {
+        let Ok(text) = std::fs::read(&p) else { continue };
+        // A line cut short by a crash (the last) does not parse: skipped.
+        for line in text.split(|&b| b == b'\n').filter(|l| !l.is_empty()) {
+            let Ok(l) = serde_json::from_slice::<Line>(line) else {
+                continue;
+            };
+            let Some(seq) = l.seq else { continue };
+            next = next.max(seq + 1);
+            if from.is_some_and(|f| seq >= f) {
+                if tail.len() == MAX_REPUBLISH {
+                    tail.pop_front();
+                }
+                tail.push_back(Entry {
+                    seq,
+                    topic: l.topic.into_owned(),
+                    payload: l.event.get().as_bytes().to_vec(),
+                });
+            }
+        }
+    }
+    (next, tail)
+}
+
+fn confirmed_file(journal: &Path) -> PathBuf {
+    journal.with_file_name("events.confirmed")
+}
+
+fn read_mark(journal: &Path) -> Option<u64> {
+    let text = std::fs::read(confirmed_file(journal)).ok()?;
+    let v: serde_json::Value = serde_json::from_slice(&text).ok()?;
+    v["first_unconfirmed"].as_u64()
+}
+
+/// Whether the file's last byte is not a newline.
+fn ends_cut(path: &Path) -> bool {
+    use std::os::unix::fs::FileExt;
+    let Ok(f) = File::open(path) else { return false };
+    let len = f.metadata().map_or(0, |m| m.len());
+    let mut last = [b'\n'];
+    len > 0 && f.read_exact_at(&mut last, len - 1).is_ok() && last[0] != b'\n'
+}
+
+fn open_journal(path: &Path) -> Option<File> {
+    let cut = ends_cut(path);
+    let journal = path
+        .parent()
+        .map(std::fs::create_dir_all)
+        .transpose()
+        .and_then(|_| std::fs::OpenOptions::new().create(true).append(true).open(path));
+    match journal {
+        Ok(mut f) => {
+            // A line cut short by a crash ends here, so the next starts on
+            // a line of its own.
+            if cut {
+                let _ = f.write_all(b"\n");
+            }
+            Some(f)
+        }
+        Err(e) => {
+            tracing::error!(error = %e, file = %path.display(), "cannot open the alarm event journal");
+            None
+        }
+    }
 }
 
 impl Outbox {
-    /// Opens (appends to) the journal; without one the events are still
-    /// queued and retried, only not journaled.
+    /// Opens (appends to) the journal, carries on its numbering, and queues
+    /// again what the broker had not confirmed. Without a journal the
+    /// events are still queued and retried, only not journaled.
     pub fn open(path: &Path) -> Outbox {
-        let journal = path
-            .parent()
-            .map(std::fs::create_dir_all)
-            .transpose()
-            .and_then(|_| std::fs::OpenOptions::new().create(true).append(true).open(path));
-        let journal = match journal {
-            Ok(f) => Some(f),
-            Err(e) => {
-                tracing::error!(error = %e, file = %path.display(), "cannot open the alarm event journal");
-                None
-            }
-        };
+        let saved_mark = read_mark(path);
+        let (next_seq, pending) = read_journal(path, saved_mark);
+        let journal = open_journal(path);
         let journal_bytes = journal
             .as_ref()
             .and_then(|f| f.metadata().ok())
             .map_or(0, |m| m.len());
+        let republished = pending.len() as u64;
+        if republished > 0 {
+            tracing::warn!(
+                events = republished,
+                first = pending.front().map(|e| e.seq),
+                "alarm events of an earlier run the broker never confirmed; published again (same event_seq)"
+            );
+        }
         Outbox {
             path: path.to_path_buf(),
             journal,
             journal_bytes,
             unsynced: false,
-            pending: VecDeque::new(),
-            dropped: 0,
+            next_seq,
+            pending,
+            handed: BTreeMap::new(),
+            confirming: saved_mark.is_some(),
+            saved_mark,
+            tally: Tally {
+                republished,
+                ..Tally::default()
+            },
         }
     }
 
-    /// Journals an event and queues it for the client.
+    /// Numbers and journals an event, and queues it for the client.
     pub fn push(&mut self, topic: &str, event: &impl serde::Serialize) {
-        let payload = serde_json::to_vec(event).unwrap_or_default();
-        self.journal_line(topic, &payload);
+        let seq = self.next_seq;
+        self.next_seq += 1;
+        let payload = numbered(seq, event);
+        self.journal_line(seq, topic, &payload);
+        self.tally.journaled += 1;
         if self.pending.len() >= MAX_PENDING {
             self.pending.pop_front();
-            self.dropped += 1;
+            self.tally.dropped += 1;
             tracing::error!(
-                dropped = self.dropped,
+                dropped = self.tally.dropped,
                 "alarm event backlog full; the oldest left to the journal only"
             );
         }
-        self.pending.push_back((topic.to_string(), payload));
+        self.pending.push_back(Entry {
+            seq,
+            topic: topic.to_string(),
+            payload,
+        });
     }
 
-    /// `{"topic": ..., "event": <the payload as published>}`: the event is
-    /// serialised once, for the client and the journal.
-    fn journal_line(&mut self, topic: &str, payload: &[u8]) {
+    /// `{"seq": n, "topic": ..., "event": <the payload as published>}`.
+    fn journal_line(&mut self, seq: u64, topic: &str, payload: &[u8]) {
         let Some(f) = &mut self.journal else { return };
-        let mut line = b"{\"topic\":".to_vec();
+        let mut line = format!("{{\"seq\":{seq},\"topic\":").into_bytes();
         line.extend(serde_json::to_vec(topic).unwrap_or_default());
         line.extend_from_slice(b",\"event\":");
         line.extend_from_slice(payload);
@@ -101,15 +262,14 @@ impl Outbox {
         self.sync();
         let old = self.path.with_extension("jsonl.1");
         if std::fs::rename(&self.path, &old).is_ok() {
-            *self = Outbox {
-                pending: std::mem::take(&mut self.pending),
-                dropped: self.dropped,
-                ..Outbox::open(&self.path)
-            };
+            self.journal = open_journal(&self.path);
+            self.journal_bytes = 0;
         }
     }
 
-    /// Makes the journal durable (with the group commit).
+    /// Makes the journal durable (with the group commit), and saves the
+    /// confirmation mark if it moved (no sync of its own: a mark lost with
+    /// the power only republishes confirmed events).
     pub fn sync(&mut self) {
         if let (true, Some(f)) = (self.unsynced, &self.journal) {
             if let Err(e) = f.sync_data() {
@@ -117,31 +277,95 @@ impl Outbox {
             }
             self.unsynced = false;
         }
+        if self.confirming {
+            let mark = self.first_unconfirmed();
+            if self.saved_mark != Some(mark) {
+                let body = format!("{{\"first_unconfirmed\":{mark}}}");
+                match super::state::write_atomic(&confirmed_file(&self.path), body.as_bytes()) {
+                    Ok(()) => self.saved_mark = Some(mark),
+                    Err(e) => tracing::error!(error = %e, "cannot save the alarm event confirmation mark"),
+                }
+            }
+        }
+    }
+
+    /// The lowest number not yet seen back from the broker.
+    fn first_unconfirmed(&self) -> u64 {
+        let handed = self.handed.keys().next().copied();
+        let pending = self.pending.iter().map(|e| e.seq).min();
+        handed.into_iter().chain(pending).min().unwrap_or(self.next_seq)
     }
 
     /// Hands the waiting events to `publish`, oldest first, until it refuses
     /// one (which stays first in line). Returns how many it took.
     pub fn flush<E>(&mut self, mut publish: impl FnMut(&str, Vec<u8>) -> Result<(), E>) -> usize {
         let mut n = 0;
-        while let Some((topic, payload)) = self.pending.front() {
-            if publish(topic, payload.clone()).is_err() {
+        while let Some(e) = self.pending.front() {
+            if publish(&e.topic, e.payload.clone()).is_err() {
                 break;
             }
-            self.pending.pop_front();
+            let e = self.pending.pop_front().expect("a front");
+            self.handed.insert(e.seq, e);
             n += 1;
         }
+        self.tally.handed += n as u64;
         n
+    }
+
+    /// An event came back from the broker: it is in the broker's hands. An
+    /// echo that is not one of ours (another publisher on the topic, or a
+    /// number already confirmed) changes nothing. Returns whether it was
+    /// ours.
+    pub fn confirm(&mut self, seq: u64, payload: &[u8]) -> bool {
+        let ours = |e: &Entry| e.payload == payload;
+        if self.handed.get(&seq).is_some_and(ours) {
+            self.handed.remove(&seq);
+        } else if let Some(i) = self.pending.iter().position(|e| e.seq == seq && ours(e)) {
+            // A republished event whose first publication comes back late.
+            self.pending.remove(i);
+        } else {
+            return false;
+        }
+        self.tally.confirmed += 1;
+        self.confirming = true;
+        true
+    }
+
+    /// The broker answered a connection without our session: the client
+    /// dropped what it held, so every unconfirmed event goes out again,
+    /// before the waiting ones.
+    pub fn session_lost(&mut self) {
+        let again = std::mem::take(&mut self.handed);
+        self.tally.republished += again.len() as u64;
+        for (_, e) in again.into_iter().rev() {
+            self.pending.push_front(e);
+        }
     }
 
     /// Events waiting for the client.
     pub fn pending(&self) -> usize {
         self.pending.len()
     }
+
+    /// Events handed to the client and not yet confirmed.
+    pub fn unconfirmed(&self) -> usize {
+        self.handed.len()
+    }
+
+    /// What happened since the last call.
+    pub fn take_tally(&mut self) -> Tally {
+        std::mem::take(&mut self.tally)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn seq_of(payload: &[u8]) -> u64 {
+        let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
+        v["event_seq"].as_u64().unwrap()
+    }
 
     #[test]
     fn an_event_the_client_refuses_should_wait_and_go_out_in_order_later() {
@@ -168,7 +392,9 @@ mod tests {
             sent.push(String::from_utf8(b).unwrap());
             Ok::<_, ()>(())
         });
-        let want: Vec<String> = (0..5).map(|i| format!("{{\"i\":{i}}}")).collect();
+        let want: Vec<String> = (0..5)
+            .map(|i| format!("{{\"event_seq\":{i},\"i\":{i}}}"))
+            .collect();
         assert_eq!(sent, want);
         // Every event is in the journal, whole lines.
         o.sync();
@@ -176,6 +402,119 @@ mod tests {
         assert_eq!(text.lines().count(), 5);
         let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
         assert_eq!(first["event"]["i"], 0);
+        assert_eq!(first["seq"], 0);
         assert_eq!(first["topic"], "t");
+    }
+
+    #[test]
+    fn events_handed_over_but_never_seen_back_should_be_published_again_after_a_crash() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("state/events.jsonl");
+        let mut o = Outbox::open(&p);
+        let mut sent = Vec::new();
+        for i in 0..4 {
+            o.push("a/alarms/events", &serde_json::json!({ "i": i }));
+        }
+        o.flush(|_, b| {
+            sent.push(b);
+            Ok::<_, ()>(())
+        });
+        // The broker sends back 0 and 1; a stranger's echo of 2 (other
+        // bytes) is not a confirmation.
+        assert!(o.confirm(0, &sent[0]) && o.confirm(1, &sent[1]));
+        assert!(!o.confirm(2, br#"{"event_seq":2,"i":99}"#));
+        assert!(!o.confirm(1, &sent[1]), "confirmed once");
+        o.sync();
+        // The process dies here: 2 and 3 were handed over, not confirmed.
+        drop(o);
+        let mut o = Outbox::open(&p);
+        assert_eq!(o.take_tally().republished, 2);
+        let mut again = Vec::new();
+        o.flush(|t, b| {
+            again.push((t.to_string(), b));
+            Ok::<_, ()>(())
+        });
+        assert_eq!(again.len(), 2);
+        assert_eq!(again[0], ("a/alarms/events".to_string(), sent[2].clone()));
+        assert_eq!(again[1].1, sent[3], "the same bytes, the same event_seq");
+        // The numbering goes on after the journal's last.
+        o.push("a/alarms/events", &serde_json::json!({ "i": 4 }));
+        let mut next = Vec::new();
+        o.flush(|_, b| {
+            next.push(b);
+            Ok::<_, ()>(())
+        });
+        assert_eq!(seq_of(&next[0]), 4);
+        for (s, b) in [(2, &sent[2]), (3, &sent[3]), (4, &next[0])] {
+            assert!(o.confirm(s, b));
+        }
+        o.sync();
+        drop(o);
+        let mut o = Outbox::open(&p);
+        assert_eq!((o.pending(), o.take_tally().republished), (0, 0), "all confirmed");
+    }
+
+    #[test]
+    fn a_connection_without_the_session_should_send_the_unconfirmed_events_again_first() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut o = Outbox::open(&dir.path().join("events.jsonl"));
+        let mut sent = Vec::new();
+        for i in 0..3 {
+            o.push("t", &serde_json::json!({ "i": i }));
+        }
+        o.flush(|_, b| {
+            sent.push(b);
+            Ok::<_, ()>(())
+        });
+        assert!(o.confirm(0, &sent[0]));
+        o.push("t", &serde_json::json!({ "i": 3 }));
+        o.session_lost();
+        let mut order = Vec::new();
+        o.flush(|_, b| {
+            order.push(seq_of(&b));
+            Ok::<_, ()>(())
+        });
+        assert_eq!(order, [1, 2, 3]);
+        assert_eq!(o.take_tally().republished, 2);
+    }
+
+    #[test]
+    fn without_a_confirmation_ever_nothing_should_be_republished_at_a_start() {
+        // An ACL that never lets the events come back: the daemon cannot
+        // tell what got through, and does not flood the plant with copies.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("events.jsonl");
+        let mut o = Outbox::open(&p);
+        o.push("t", &serde_json::json!({ "i": 0 }));
+        o.flush(|_, _| Ok::<_, ()>(()));
+        o.sync();
+        drop(o);
+        let o = Outbox::open(&p);
+        assert_eq!(o.pending(), 0);
+        assert!(!confirmed_file(&p).exists());
+    }
+
+    #[test]
+    fn a_journal_line_cut_short_by_a_crash_should_be_skipped_and_the_numbering_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("events.jsonl");
+        std::fs::write(
+            &p,
+            "{\"topic\":\"t\",\"event\":{\"old\":true}}\n{\"seq\":7,\"topic\":\"t\",\"event\":{\"event_seq\":7}}\n{\"seq\":8,\"topic\":\"t\",\"ev",
+        )
+        .unwrap();
+        std::fs::write(confirmed_file(&p), r#"{"first_unconfirmed":7}"#).unwrap();
+        let mut o = Outbox::open(&p);
+        assert_eq!(o.pending(), 1, "7 again; the cut line and the unnumbered one not");
+        o.push("t", &serde_json::json!({}));
+        let mut got = Vec::new();
+        o.flush(|_, b| {
+            got.push(String::from_utf8(b).unwrap());
+            Ok::<_, ()>(())
+        });
+        assert_eq!(got, [r#"{"event_seq":7}"#, r#"{"event_seq":8}"#]);
+        o.sync();
+        let (next, _) = read_journal(&p, None);
+        assert_eq!(next, 9, "the line after the cut one reads back");
     }
 }

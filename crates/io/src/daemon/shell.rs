@@ -61,6 +61,9 @@ pub(super) struct Shell {
     outbox: super::outbox::Outbox,
     /// Alarm events are waiting for the MQTT client (said once).
     backlog: bool,
+    /// The MQTT connection is up: alarm events are handed over only then
+    /// (a client reconnecting without its session drops what it holds).
+    connected: bool,
     /// Published (retained) on every connection: a will the broker sent
     /// while the connection was down is put right.
     presence: Vec<super::run::Presence>,
@@ -95,6 +98,7 @@ impl Shell {
             inject: super::faults::Injected::from_env(),
             outbox: super::outbox::Outbox::open(&state_file.with_file_name("events.jsonl")),
             backlog: false,
+            connected: false,
             state_file,
             presence: Vec::new(),
             clock: Default::default(),
@@ -126,11 +130,17 @@ impl Shell {
             Work::Source(SourceEvent::Connected { session_present }) => {
                 self.core.emit(MqttConnected { session_present });
                 super::run::Presence::announce(&self.presence, &self.publisher, true);
+                self.connected = true;
+                if !session_present {
+                    self.outbox.session_lost();
+                }
+                self.flush_outbox();
             }
             Work::Source(SourceEvent::Disconnected { error, retry_in_ms }) => {
                 // What was received stays stored; its acknowledgements belong
                 // to the lost connection (the broker resends those messages).
                 let forgotten = self.store.forget_owed();
+                self.connected = false;
                 self.commit();
                 self.core.emit(AcksSent {
                     sent: 0,
@@ -296,7 +306,15 @@ impl Shell {
     /// does not take waits for the next commit.
     fn flush_outbox(&mut self) {
         let p = &self.publisher;
-        let sent = self.outbox.flush(|t, b| p.try_publish(t, b, false));
+        let sent = if self.connected {
+            self.outbox.flush(|t, b| p.try_publish(t, b, false))
+        } else {
+            0
+        };
+        self.core.emit(super::events::EventsDelivered {
+            tally: self.outbox.take_tally(),
+            unconfirmed: self.outbox.unconfirmed(),
+        });
         match (self.backlog, self.outbox.pending()) {
             (false, 0) | (true, 1..) => {}
             (false, n) => {
@@ -339,6 +357,9 @@ impl Shell {
                     }
                 }
                 Action::PersistState(snaps) => super::state::save(&self.state_file, &snaps),
+                Action::EventEchoed { seq, payload } => {
+                    self.outbox.confirm(seq, &payload);
+                }
                 Action::Sparkplug { topic, payload } => {
                     if let Err(e) = self.publisher.try_publish_at(&topic, payload, false, false) {
                         tracing::warn!(error = %e, "Sparkplug rebirth request not sent; the next gap asks again");

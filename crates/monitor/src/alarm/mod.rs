@@ -239,7 +239,6 @@ impl Alarm {
         })
     }
 
-    /// Shelves until `until_ns`: hidden, back to Normal.
     /// The clock the times are read on stepped by `delta_ns`: a shelve
     /// still ends when it would have (its deadline moves with the clock);
     /// the times of what already happened are history and stay.
@@ -249,6 +248,7 @@ impl Alarm {
         }
     }
 
+    /// Shelves until `until_ns`: hidden, back to Normal.
     pub fn shelve(&mut self, until_ns: i64) -> Transition {
         self.shelved_until_ns = Some(until_ns);
         self.go_normal();

@@ -95,6 +95,29 @@ pub enum Action {
     /// A Sparkplug B command to an edge node (a rebirth request): published
     /// at QoS 0, not retained, as Sparkplug 3.0 requires of an NCMD.
     Sparkplug { topic: String, payload: Vec<u8> },
+    /// An alarm event came back from the broker on an events topic with
+    /// its `event_seq` (the outbox tells whether it is one of ours).
+    EventEchoed { seq: u64, payload: Vec<u8> },
+}
+
+/// Where an asset's alarm events are published (and come back from).
+fn events_topic(prefix: &str, asset: &str) -> String {
+    format!("{prefix}/{asset}/alarms/events")
+}
+
+/// An event back from the broker: its number, if it has one (events of a
+/// daemon before numbering, or a stranger's, are ignored). Retained or
+/// not, it says only that the broker holds it.
+fn event_echo(m: Incoming<'_>) -> Option<Action> {
+    #[derive(serde::Deserialize)]
+    struct Numbered {
+        event_seq: u64,
+    }
+    let n: Numbered = serde_json::from_slice(m.payload).ok()?;
+    Some(Action::EventEchoed {
+        seq: n.event_seq,
+        payload: m.payload.to_vec(),
+    })
 }
 
 /// A typed message body, serialised at the edge ([`Body::to_json`]).
@@ -150,6 +173,9 @@ enum Route {
     Speed(usize),
     /// An operator command for an asset's alarms.
     Command(usize, commands::Verb),
+    /// The asset's own alarm events, back from the broker: the proof that
+    /// the broker has them (the shell's outbox confirms them).
+    EventEcho,
 }
 
 struct SensorState {
@@ -328,6 +354,7 @@ impl Core {
                 Route::Command(ai, verb),
             );
         }
+        routes.insert(events_topic(&s.topic_prefix, &a.name), Route::EventEcho);
         AssetState {
             indicator: IndicatorConfig {
                 group: a.group,
@@ -513,6 +540,10 @@ impl Core {
             }
             Route::Sensor(ai, si) => self.handle_sensor(ai, si, m, out),
             Route::Command(ai, verb) => self.handle_command(ai, verb, m),
+            Route::EventEcho => {
+                out.extend(event_echo(m));
+                Vec::new()
+            }
         }
     }
 
@@ -568,7 +599,7 @@ impl Core {
                 }
             }
             out.push(Action::AlarmTransition {
-                topic: format!("{}/{}/alarms/events", self.topic_prefix, event.asset),
+                topic: events_topic(&self.topic_prefix, &event.asset),
                 event,
             });
         }
@@ -634,7 +665,12 @@ impl Core {
             // node's wildcard); a replay has nothing to do with them.
             return false;
         }
-        !matches!(self.routes.get(topic), Some(Route::Command(..))) || self.last_command_taken
+        match self.routes.get(topic) {
+            // Our own events: in the event journal already.
+            Some(Route::EventEcho) => false,
+            Some(Route::Command(..)) => self.last_command_taken,
+            _ => true,
+        }
     }
 
     /// For a replay: every recorded command was taken live (refused ones are

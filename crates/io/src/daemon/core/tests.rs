@@ -263,12 +263,14 @@ fn a_sparkplug_speed_topic_should_subscribe_to_all_of_its_edge_node() {
     );
     let t = Core::new(&s).topics();
     // The node's wildcard covers the data, birth and death topics, and
-    // the node's own births and deaths.
+    // the node's own births and deaths. The asset's own events come back
+    // to confirm them.
     assert_eq!(
         t,
         [
             "bs951/A302-0017/accel",
             "rotortwin/mill-1/alarms/ack",
+            "rotortwin/mill-1/alarms/events",
             "rotortwin/mill-1/alarms/shelve",
             "spBv1.0/plant/+/edge-1/#"
         ]
@@ -363,4 +365,26 @@ fn a_block_far_ahead_of_its_receipt_should_be_refused_and_the_stream_kept() {
         m.get("rotortwin_ingest_messages_total", &[("outcome", "accepted")]),
         Some(40.0)
     );
+}
+
+/// An alarm event back from the broker is handed to the outbox with its
+/// number, never recorded and never counted as a received message; one
+/// without a number (an older daemon's, a stranger's) is passed over.
+#[test]
+fn an_own_event_back_from_the_broker_should_be_handed_on_for_its_confirmation_and_not_recorded() {
+    let mut core = Core::new(&settings());
+    let topic = "rotortwin/mill-1/alarms/events";
+    let payload = r#"{"event_seq":7,"asset":"mill-1","kind":"iso20816"}"#;
+    assert_eq!(
+        feed(&mut core, topic, payload),
+        [Action::EventEchoed {
+            seq: 7,
+            payload: payload.as_bytes().to_vec()
+        }]
+    );
+    assert!(feed(&mut core, topic, r#"{"asset":"mill-1"}"#).is_empty());
+    assert!(feed(&mut core, topic, "{oops").is_empty());
+    assert!(!core.records(topic));
+    let scrape = core.metrics().render();
+    assert!(!scrape.contains("rotortwin_ingest_messages_total{"), "{scrape}");
 }

@@ -68,3 +68,39 @@ impl InternalEvent for RebirthRequested<'_> {
         );
     }
 }
+
+/// What became of the alarm events since the last look: journaled, handed
+/// to the MQTT client, confirmed (back from the broker), published again,
+/// dropped from a full backlog; and how many wait for their confirmation.
+pub struct EventsDelivered {
+    pub tally: crate::daemon::outbox::Tally,
+    pub unconfirmed: usize,
+}
+
+impl InternalEvent for EventsDelivered {
+    fn emit(self, m: &mut Metrics) {
+        let t = self.tally;
+        for (outcome, n) in [
+            ("journaled", t.journaled),
+            ("handed", t.handed),
+            ("confirmed", t.confirmed),
+            ("republished", t.republished),
+            ("dropped", t.dropped),
+        ] {
+            if n > 0 {
+                m.inc(Counter::AlarmEventsTotal, labels!["outcome" => outcome], n as f64);
+            }
+        }
+        if t.republished > 0 {
+            tracing::info!(
+                events = t.republished,
+                "alarm events the broker had not confirmed go out again"
+            );
+        }
+        m.set(
+            Gauge::AlarmEventsUnconfirmed,
+            Labels::new(),
+            self.unconfirmed as f64,
+        );
+    }
+}
