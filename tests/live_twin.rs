@@ -223,6 +223,25 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
         *events.lock().unwrap(),
         "events.jsonl holds what was published"
     );
+    // The journal (the store, with recording off) keeps the verdict on both
+    // commands: the refused one as a marker with its reason, the taken one
+    // as itself.
+    let mut refused = Vec::new();
+    let mut taken = 0;
+    for f in std::fs::read_dir(dir.path().join("state/journal")).unwrap() {
+        let f = f.unwrap().path();
+        for m in SessionReader::open(&f, ReplayOptions::default()).unwrap() {
+            let m = m.unwrap();
+            if m.topic == rotortwin::daemon::core::COMMAND_REFUSED_TOPIC {
+                refused.push(serde_json::from_slice::<serde_json::Value>(&m.payload).unwrap());
+            }
+            taken += usize::from(m.topic == "rotortwin/mill-1/alarms/ack");
+        }
+    }
+    assert_eq!(refused.len(), 1, "{refused:?}");
+    assert_eq!(refused[0]["reason"], "unauthenticated");
+    assert_eq!(refused[0]["topic"], "rotortwin/mill-1/alarms/ack");
+    assert_eq!(taken, 1, "the signed acknowledgement");
     // The retained state carries the acknowledgement for the audit trail.
     let st = first_message(broker.port, "rotortwin/mill-1/alarms", Duration::from_secs(5)).unwrap();
     let st: serde_json::Value = serde_json::from_slice(&st).unwrap();

@@ -133,6 +133,28 @@ fn a_third_party_sparkplug_edge_node_should_be_read_counted_and_asked_for_rebirt
         "t0 {t0} is not of this session"
     );
 
+    // An offline STATE while the host runs (an old connection's will,
+    // delivered late, or anyone's): the host puts the online one back.
+    let state_topic = format!("spBv1.0/STATE/{HOST_ID}");
+    publish_retained(broker.port, &state_topic, br#"{"online":false,"timestamp":1}"#);
+    let t = std::time::Instant::now();
+    loop {
+        let st = first_message(broker.port, &state_topic, Duration::from_secs(5)).expect("STATE");
+        let st: serde_json::Value = serde_json::from_slice(&st).unwrap();
+        if st["online"] == true {
+            eprintln!(
+                "offline STATE answered with online in {:.2} s",
+                t.elapsed().as_secs_f64()
+            );
+            break;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(5),
+            "the host left its STATE offline: {st}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+
     assert!(d.stop().success());
     let state = first_message(
         broker.port,

@@ -112,7 +112,8 @@ pub fn run(a: &ReplayArgs) -> Result<(), CliError> {
         Action::Publish { .. }
         | Action::PersistState(_)
         | Action::Sparkplug { .. }
-        | Action::EventEchoed { .. } => {}
+        | Action::EventEchoed { .. }
+        | Action::HostStateOffline => {}
     })?;
     for (sink, path) in [(&mut twin_sink, &a.twin_out), (&mut sink, &a.windows_out)] {
         if let Some(sink) = sink {

@@ -593,6 +593,30 @@ pub fn operator_command(cfg: &Path, kind: &str, severity: &str, more: &[&str]) {
     assert!(st.success(), "{out}");
 }
 
+/// Publishes one retained message at QoS 1 and waits for its PUBACK.
+pub fn publish_retained(port: u16, topic: &str, payload: &[u8]) {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let o = rumqttc::MqttOptions::new(format!("test-retain-{}", free_port()), "127.0.0.1", port);
+        let (client, mut el) = rumqttc::AsyncClient::new(o, 4);
+        client
+            .publish(topic, rumqttc::QoS::AtLeastOnce, true, payload.to_vec())
+            .await
+            .unwrap();
+        loop {
+            match tokio::time::timeout(Duration::from_secs(10), el.poll()).await {
+                Ok(Ok(rumqttc::Event::Incoming(rumqttc::Packet::PubAck(_)))) => break,
+                Ok(Ok(_)) => {}
+                other => panic!("retained publish on {topic}: {other:?}"),
+            }
+        }
+        let _ = client.disconnect().await;
+    });
+}
+
 /// Subscribes and returns the first message on `topic` (a retained one
 /// arrives at once), or None after `timeout`.
 pub fn first_message(port: u16, topic: &str, timeout: Duration) -> Option<Vec<u8>> {

@@ -306,6 +306,12 @@ impl Outbox {
             }
             let e = self.pending.pop_front().expect("a front");
             self.handed.insert(e.seq, e);
+            // A broker that never sends the events back (an ACL without
+            // read on the events topic) must not grow this without bound;
+            // the oldest stay in the journal.
+            if self.handed.len() > MAX_PENDING {
+                self.handed.pop_first();
+            }
             n += 1;
         }
         self.tally.handed += n as u64;

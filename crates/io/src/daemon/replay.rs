@@ -63,6 +63,10 @@ pub fn replay_with(
                 std::thread::sleep(wait);
             }
         }
+        if m.topic == super::core::COMMAND_REFUSED_TOPIC {
+            // The live run refused a command here and did nothing with it.
+            continue;
+        }
         if m.topic == super::core::CLOCK_STEP_TOPIC {
             // The live run's clock stepped here: so does the replay's.
             let step = serde_json::from_slice::<serde_json::Value>(&m.payload)

@@ -176,6 +176,14 @@ impl Shell {
                 // acknowledgement either way.
                 if self.core.records(&topic) {
                     self.record(&topic, recv_ns, &payload);
+                } else if let Some(reason) = self.core.refused_command(&topic) {
+                    let verdict = serde_json::json!({
+                        "topic": topic,
+                        "reason": reason,
+                        "bytes": payload.len(),
+                    });
+                    let verdict = verdict.to_string();
+                    self.record(super::core::COMMAND_REFUSED_TOPIC, recv_ns, verdict.as_bytes());
                 }
                 self.carry_out(actions);
                 if let Some(a) = ack {
@@ -360,6 +368,10 @@ impl Shell {
                 Action::EventEchoed { seq, payload } => {
                     self.outbox.confirm(seq, &payload);
                 }
+                Action::HostStateOffline if self.connected => {
+                    super::run::Presence::announce(&self.presence, &self.publisher, true);
+                }
+                Action::HostStateOffline => {}
                 Action::Sparkplug { topic, payload } => {
                     if let Err(e) = self.publisher.try_publish_at(&topic, payload, false, false) {
                         tracing::warn!(error = %e, "Sparkplug rebirth request not sent; the next gap asks again");

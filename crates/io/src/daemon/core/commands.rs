@@ -92,6 +92,7 @@ impl Command {
 impl Core {
     pub(super) fn handle_command(&mut self, ai: usize, verb: Verb, m: Incoming<'_>) -> Vec<AlarmEvent> {
         self.last_command_taken = false;
+        self.last_command_refused = None;
         // A retained command was sent before this subscription, perhaps long
         // ago, and the broker hands it to every new one: applying it would
         // acknowledge or shelve again on every reconnect.

@@ -48,6 +48,11 @@ use std::sync::Arc;
 /// [`Input::ClockStep`].
 pub const CLOCK_STEP_TOPIC: &str = "_rotortwin/clock_step";
 
+/// The recording's marker of a command the core refused (`{"topic",
+/// "reason", "bytes"}`): the recording keeps the verdict on every command,
+/// the taken ones as themselves. A replay passes over it.
+pub const COMMAND_REFUSED_TOPIC: &str = "_rotortwin/command_refused";
+
 /// One message as it arrived.
 #[derive(Debug, Clone, Copy)]
 pub struct Incoming<'a> {
@@ -98,6 +103,10 @@ pub enum Action {
     /// An alarm event came back from the broker on an events topic with
     /// its `event_seq` (the outbox tells whether it is one of ours).
     EventEchoed { seq: u64, payload: Vec<u8> },
+    /// The broker holds an offline STATE for this Sparkplug host while it
+    /// runs (an old connection's will, delivered late): the shell
+    /// publishes the online STATE again, as Sparkplug 3.0 asks of a host.
+    HostStateOffline,
 }
 
 /// Where an asset's alarm events are published (and come back from).
@@ -118,6 +127,16 @@ fn event_echo(m: Incoming<'_>) -> Option<Action> {
         seq: n.event_seq,
         payload: m.payload.to_vec(),
     })
+}
+
+/// Whether a Sparkplug STATE payload (`{"online": bool, "timestamp": ms}`)
+/// says offline.
+fn host_state_offline(payload: &[u8]) -> bool {
+    #[derive(serde::Deserialize)]
+    struct State {
+        online: bool,
+    }
+    serde_json::from_slice::<State>(payload).is_ok_and(|s| !s.online)
 }
 
 /// A typed message body, serialised at the edge ([`Body::to_json`]).
@@ -176,6 +195,8 @@ enum Route {
     /// The asset's own alarm events, back from the broker: the proof that
     /// the broker has them (the shell's outbox confirms them).
     EventEcho,
+    /// The daemon's own Sparkplug host STATE (`mqtt.sparkplug_host_id`).
+    HostState,
 }
 
 struct SensorState {
@@ -231,6 +252,8 @@ pub struct Core {
     commands: commands::Policy,
     /// Whether the last command handled was taken (it is recorded only then).
     last_command_taken: bool,
+    /// Why the last command was refused (None: taken, or none yet).
+    last_command_refused: Option<&'static str>,
     /// The Sparkplug B edge nodes of the streams.
     sparkplug: sparkplug::Host,
 }
@@ -282,6 +305,9 @@ impl Core {
             .enumerate()
             .map(|(ai, a)| Self::asset_state(s, ai, a, &mut routes, &mut streams))
             .collect();
+        if let Some(id) = s.mqtt.as_ref().and_then(|m| m.sparkplug_host_id.as_ref()) {
+            routes.insert(format!("spBv1.0/STATE/{id}"), Route::HostState);
+        }
         let mut metrics = Metrics::new();
         Started {
             version: env!("CARGO_PKG_VERSION"),
@@ -298,6 +324,7 @@ impl Core {
                 s.commands.max_age_s,
             )),
             last_command_taken: false,
+            last_command_refused: None,
             sparkplug: sparkplug::Host::new(&streams),
         }
     }
@@ -544,6 +571,16 @@ impl Core {
                 out.extend(event_echo(m));
                 Vec::new()
             }
+            Route::HostState => {
+                if host_state_offline(m.payload) {
+                    tracing::warn!(
+                        topic = m.topic,
+                        "the broker holds an offline STATE for this host; publishing online again"
+                    );
+                    out.push(Action::HostStateOffline);
+                }
+                Vec::new()
+            }
         }
     }
 
@@ -645,6 +682,9 @@ impl Core {
         reason: &'static str,
         error: Option<&dyn std::fmt::Display>,
     ) {
+        if kind == PayloadKind::Command {
+            self.last_command_refused = Some(reason);
+        }
         PayloadRejected {
             asset: &self.assets[ai].cfg.name,
             topic,
@@ -666,10 +706,20 @@ impl Core {
             return false;
         }
         match self.routes.get(topic) {
-            // Our own events: in the event journal already.
-            Some(Route::EventEcho) => false,
+            // Our own events (in the event journal already) and STATE.
+            Some(Route::EventEcho | Route::HostState) => false,
             Some(Route::Command(..)) => self.last_command_taken,
             _ => true,
+        }
+    }
+
+    /// Why the command just handled on `topic` was refused; None when it
+    /// was taken, or `topic` is not a command topic. The shell records the
+    /// verdict ([`COMMAND_REFUSED_TOPIC`]) where the command would be.
+    pub fn refused_command(&self, topic: &str) -> Option<&'static str> {
+        match self.routes.get(topic) {
+            Some(Route::Command(..)) if !self.last_command_taken => self.last_command_refused,
+            _ => None,
         }
     }
 

@@ -85,7 +85,7 @@ impl Core {
                 Route::Speed(ai) => {
                     let _ = self.assets[ai].speed_decoder.decode(m.topic, m.payload);
                 }
-                Route::Command(..) | Route::EventEcho => {}
+                Route::Command(..) | Route::EventEcho | Route::HostState => {}
             }
         }
     }

@@ -106,17 +106,23 @@ fn a_retained_or_unsigned_command_should_be_counted_and_neither_applied_nor_reco
             auth::sign(&key, &c)
         )
     };
+    // Each refused command leaves its verdict for the recording instead.
     feed_as(&mut core, ack, &signed("01"), true);
     assert_eq!(rejected(&core, "retained"), 1.0);
     assert!(!core.records(ack), "a retained command is not recorded");
+    assert_eq!(core.refused_command(ack), Some("retained"));
     feed_as(&mut core, ack, r#"{"by":"op"}"#, false);
     assert_eq!(rejected(&core, "unauthenticated"), 1.0);
     assert!(!core.records(ack), "an unsigned command is not recorded");
+    assert_eq!(core.refused_command(ack), Some("unauthenticated"));
     feed_as(&mut core, ack, &signed("01"), false);
     assert!(core.records(ack), "a signed live command is taken and recorded");
+    assert_eq!(core.refused_command(ack), None);
     feed_as(&mut core, ack, &signed("01"), false);
     assert_eq!(rejected(&core, "replayed"), 1.0);
     assert!(!core.records(ack));
+    assert_eq!(core.refused_command(ack), Some("replayed"));
+    assert_eq!(core.refused_command("bs951/A302-0017/accel"), None);
     assert!(core.records("plant/mill-1/speed"));
     assert!(core.records("bs951/A302-0017/accel"));
     // Without keys, no command is taken at all.
