@@ -4,8 +4,8 @@
 # at the sizes the issue asks for (20 kills, 20 broker restarts, absences of
 # 60 s, 60 s of HTTP load and of overload, 10^5 mutated payloads), then,
 # with --fuzz, every fuzz target for 10 minutes. CI runs the short form
-# (`cargo test`); this takes about 12 minutes on 2 cores, plus an hour with
-# --fuzz.
+# (`cargo test`); this took 14.5 minutes on 2 cores on 2026-12-17, plus an
+# hour with --fuzz.
 #
 # Needs what .ci/run installs (mosquitto, cargo-fuzz for --fuzz). Each run's
 # figure lines (what the tests print) go to stdout and, whole, to
@@ -32,7 +32,7 @@ run() {
   fi
   # The figure lines the tests print (eprintln), not the daemon's log.
   grep -E "kills|broker restarts|broker down|idle connections|oversized packet|^overload:|^mutated:|journaled" \
-    "$out/$name.log" | grep -vE "^20[0-9]{2}-|INFO|WARN|ERROR" || true
+    "$out/$name.log" | grep -vE "^20[0-9]{2}-|^test |INFO|WARN|ERROR" || true
   echo "   ($(( $(date +%s) - t0 )) s)"
 }
 

@@ -9,15 +9,16 @@
 //!
 //! **Confirmation.** The daemon subscribes to its own event topics: an
 //! event that comes back from the broker is in the broker's hands, and is
-//! confirmed. The lowest unconfirmed number is kept in
-//! `<state_dir>/events.confirmed`. After a crash, the events of the journal
+//! confirmed. The lowest unconfirmed number, and the lowest not yet handed
+//! over, are kept in `<state_dir>/events.confirmed`. After a crash, the events of the journal
 //! from that number on (handed to the client, perhaps never sent) are
 //! published again; so are the unconfirmed ones when the broker answers a
 //! reconnection without the session (the client then drops what it held).
 //! A republished event carries its first `event_seq`, so a consumer can
-//! drop the duplicate. Without the file (the broker never let an event come
-//! back, for instance an ACL without read on the events topic) nothing is
-//! republished at a start: the daemon cannot tell what got through.
+//! drop the duplicate. If no event ever came back (for instance an ACL
+//! without read on the events topic), a start publishes again only the
+//! events never handed over: the daemon cannot tell whether the handed ones
+//! got through.
 //!
 //! The journal is the plant's alarm history: one JSON line per transition
 //! (`{"seq": n, "topic": ..., "event": {...}}`), rotated to
@@ -68,10 +69,10 @@ pub struct Outbox {
     pending: VecDeque<Entry>,
     /// Handed to the client, not yet seen back from the broker.
     handed: BTreeMap<u64, Entry>,
-    /// The lowest unconfirmed number as last saved (None: never saved).
-    saved_mark: Option<u64>,
-    /// Confirmations work here (the mark's file exists, or an event came
-    /// back): the mark is kept.
+    /// The mark as last saved (None: never saved).
+    saved_mark: Option<Mark>,
+    /// Confirmations work here: an event came back, now or in an earlier
+    /// run.
     confirming: bool,
     tally: Tally,
 }
@@ -141,10 +142,32 @@ fn confirmed_file(journal: &Path) -> PathBuf {
     journal.with_file_name("events.confirmed")
 }
 
-fn read_mark(journal: &Path) -> Option<u64> {
+/// Where the events stand, kept in `events.confirmed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+struct Mark {
+    /// The lowest number not seen back from the broker.
+    first_unconfirmed: u64,
+    /// The lowest number not yet handed to the client.
+    first_unhanded: u64,
+    /// Whether any event ever came back (else what was handed may or may
+    /// not have got through, and is not sent again).
+    confirming: bool,
+}
+
+impl Mark {
+    /// From where a start publishes the journal's events again.
+    fn republish_from(self) -> u64 {
+        if self.confirming {
+            self.first_unconfirmed
+        } else {
+            self.first_unhanded
+        }
+    }
+}
+
+fn read_mark(journal: &Path) -> Option<Mark> {
     let text = std::fs::read(confirmed_file(journal)).ok()?;
-    let v: serde_json::Value = serde_json::from_slice(&text).ok()?;
-    v["first_unconfirmed"].as_u64()
+    serde_json::from_slice(&text).ok()
 }
 
 /// Whether the file's last byte is not a newline.
@@ -185,7 +208,7 @@ impl Outbox {
     /// events are still queued and retried, only not journaled.
     pub fn open(path: &Path) -> Outbox {
         let saved_mark = read_mark(path);
-        let (next_seq, pending) = read_journal(path, saved_mark);
+        let (next_seq, pending) = read_journal(path, saved_mark.map(Mark::republish_from));
         let journal = open_journal(path);
         let journal_bytes = journal
             .as_ref()
@@ -196,7 +219,7 @@ impl Outbox {
             tracing::warn!(
                 events = republished,
                 first = pending.front().map(|e| e.seq),
-                "alarm events of an earlier run the broker never confirmed; published again (same event_seq)"
+                "alarm events of an earlier run not yet at the broker; published again (same event_seq)"
             );
         }
         Outbox {
@@ -207,7 +230,7 @@ impl Outbox {
             next_seq,
             pending,
             handed: BTreeMap::new(),
-            confirming: saved_mark.is_some(),
+            confirming: saved_mark.is_some_and(|m| m.confirming),
             saved_mark,
             tally: Tally {
                 republished,
@@ -268,8 +291,7 @@ impl Outbox {
     }
 
     /// Makes the journal durable (with the group commit), and saves the
-    /// confirmation mark if it moved (no sync of its own: a mark lost with
-    /// the power only republishes confirmed events).
+    /// mark if it moved.
     pub fn sync(&mut self) {
         if let (true, Some(f)) = (self.unsynced, &self.journal) {
             if let Err(e) = f.sync_data() {
@@ -277,14 +299,16 @@ impl Outbox {
             }
             self.unsynced = false;
         }
-        if self.confirming {
-            let mark = self.first_unconfirmed();
-            if self.saved_mark != Some(mark) {
-                let body = format!("{{\"first_unconfirmed\":{mark}}}");
-                match super::state::write_atomic(&confirmed_file(&self.path), body.as_bytes()) {
-                    Ok(()) => self.saved_mark = Some(mark),
-                    Err(e) => tracing::error!(error = %e, "cannot save the alarm event confirmation mark"),
-                }
+        let mark = Mark {
+            first_unconfirmed: self.first_unconfirmed(),
+            first_unhanded: self.pending.iter().map(|e| e.seq).min().unwrap_or(self.next_seq),
+            confirming: self.confirming,
+        };
+        if self.saved_mark != Some(mark) {
+            let body = serde_json::to_vec(&mark).unwrap_or_default();
+            match super::state::write_atomic(&confirmed_file(&self.path), &body) {
+                Ok(()) => self.saved_mark = Some(mark),
+                Err(e) => tracing::error!(error = %e, "cannot save the alarm event mark"),
             }
         }
     }
@@ -485,19 +509,26 @@ mod tests {
     }
 
     #[test]
-    fn without_a_confirmation_ever_nothing_should_be_republished_at_a_start() {
+    fn without_a_confirmation_ever_only_the_events_never_handed_over_should_go_out_again() {
         // An ACL that never lets the events come back: the daemon cannot
-        // tell what got through, and does not flood the plant with copies.
+        // tell whether what it handed over got through, and does not flood
+        // the plant with copies; what it never handed over surely did not.
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("events.jsonl");
         let mut o = Outbox::open(&p);
         o.push("t", &serde_json::json!({ "i": 0 }));
         o.flush(|_, _| Ok::<_, ()>(()));
+        // The broker goes away: the next one waits.
+        o.push("t", &serde_json::json!({ "i": 1 }));
         o.sync();
         drop(o);
-        let o = Outbox::open(&p);
-        assert_eq!(o.pending(), 0);
-        assert!(!confirmed_file(&p).exists());
+        let mut o = Outbox::open(&p);
+        let mut again = Vec::new();
+        o.flush(|_, b| {
+            again.push(seq_of(&b));
+            Ok::<_, ()>(())
+        });
+        assert_eq!(again, [1]);
     }
 
     #[test]
@@ -509,7 +540,11 @@ mod tests {
             "{\"topic\":\"t\",\"event\":{\"old\":true}}\n{\"seq\":7,\"topic\":\"t\",\"event\":{\"event_seq\":7}}\n{\"seq\":8,\"topic\":\"t\",\"ev",
         )
         .unwrap();
-        std::fs::write(confirmed_file(&p), r#"{"first_unconfirmed":7}"#).unwrap();
+        std::fs::write(
+            confirmed_file(&p),
+            r#"{"first_unconfirmed":7,"first_unhanded":8,"confirming":true}"#,
+        )
+        .unwrap();
         let mut o = Outbox::open(&p);
         assert_eq!(o.pending(), 1, "7 again; the cut line and the unnumbered one not");
         o.push("t", &serde_json::json!({}));
