@@ -32,13 +32,6 @@ fn blocks(n: u64, healthy: u64, period: u64) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
-fn run_size(var: &str, short: usize) -> usize {
-    std::env::var(var)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(short)
-}
-
 fn twin_config(broker: &Mosquitto, dir: &Path, client_id: &str, mport: u16) -> std::path::PathBuf {
     let mqtt = format!(
         "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"{client_id}\"\nreconnect_initial_ms = 50\nreconnect_max_ms = 500",

@@ -35,15 +35,6 @@ fn recorded_seqs(files: &[&Path]) -> BTreeMap<u64, u32> {
     n
 }
 
-/// A run's size: `short` in CI, or what the long form sets in `var`
-/// (docs/reliability.md).
-fn run_size<T: std::str::FromStr>(var: &str, short: T) -> T {
-    std::env::var(var)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(short)
-}
-
 /// Kills per run: 5 in CI; the long form sets ROTORTWIN_FAULT_ROUNDS=20.
 fn rounds() -> usize {
     run_size("ROTORTWIN_FAULT_ROUNDS", 5)

@@ -16,13 +16,6 @@ use std::time::{Duration, Instant};
 
 const JSON_TOPIC: &str = "bs951/gw-01/A302-0017/accel";
 
-fn env_or(key: &str, default: f64) -> f64 {
-    std::env::var(key)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
 /// Every outcome of `rotortwin_ingest_messages_total` but `command` (the
 /// daemon's own Sparkplug rebirth requests, which come back to it).
 fn accounted(scrape: &str) -> f64 {
@@ -53,7 +46,7 @@ fn five_times_the_sensor_rate_for_a_minute_should_lose_nothing_stay_under_512_mi
     // that. The 40 Hz line grows halfway (ISO 20816 velocity from zone A
     // to D), so alarms are raised under load.
     let rate = 5.0 * FS / BLOCK as f64;
-    let seconds = env_or("ROTORTWIN_OVERLOAD_S", 60.0);
+    let seconds = run_size("ROTORTWIN_OVERLOAD_S", 60.0);
     let n = (rate * seconds) as u64;
     let msgs: Vec<(String, Vec<u8>)> = (0..n)
         .map(|s| {
@@ -192,7 +185,7 @@ fn mutated_payloads_through_mosquitto_should_cause_no_panic_and_each_be_accounte
     );
     let sensor = sparkplug_sensor();
     let cfg = write_config(dir.path(), &mqtt, mport, &sensor);
-    let n = env_or("ROTORTWIN_MUTATED", 10_000.0) as usize;
+    let n = run_size("ROTORTWIN_MUTATED", 10_000.0) as usize;
     let tones = [(600.0, 2.0), (40.0, 0.5)];
     let mut r = Lcg(0x5eed);
     // One good block in ten, in order; the rest mutations of blocks near it.

@@ -553,6 +553,15 @@ axes = {{ x = "+x", y = "+y" }}
     p
 }
 
+/// A run's size: `short` in CI, or what the long form sets in `var`
+/// (docs/reliability.md, tests/fault_campaign_long.sh).
+pub fn run_size<T: std::str::FromStr>(var: &str, short: T) -> T {
+    std::env::var(var)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(short)
+}
+
 /// The operator of the tests' signed commands, and its key.
 pub const OPERATOR: &str = "test-operator";
 pub const OPERATOR_KEY: &str = "9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08";

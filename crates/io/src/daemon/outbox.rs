@@ -65,7 +65,7 @@ pub struct Outbox {
     journal_bytes: u64,
     unsynced: bool,
     next_seq: u64,
-    /// Not yet handed to the client, oldest first.
+    /// Not yet handed to the client, oldest (lowest number) first.
     pending: VecDeque<Entry>,
     /// Handed to the client, not yet seen back from the broker.
     handed: BTreeMap<u64, Entry>,
@@ -301,7 +301,7 @@ impl Outbox {
         }
         let mark = Mark {
             first_unconfirmed: self.first_unconfirmed(),
-            first_unhanded: self.pending.iter().map(|e| e.seq).min().unwrap_or(self.next_seq),
+            first_unhanded: self.pending.front().map_or(self.next_seq, |e| e.seq),
             confirming: self.confirming,
         };
         if self.saved_mark != Some(mark) {
@@ -316,7 +316,7 @@ impl Outbox {
     /// The lowest number not yet seen back from the broker.
     fn first_unconfirmed(&self) -> u64 {
         let handed = self.handed.keys().next().copied();
-        let pending = self.pending.iter().map(|e| e.seq).min();
+        let pending = self.pending.front().map(|e| e.seq);
         handed.into_iter().chain(pending).min().unwrap_or(self.next_seq)
     }
 

@@ -91,7 +91,6 @@ impl Command {
 
 impl Core {
     pub(super) fn handle_command(&mut self, ai: usize, verb: Verb, m: Incoming<'_>) -> Vec<AlarmEvent> {
-        self.last_command_taken = false;
         self.last_command_refused = None;
         // A retained command was sent before this subscription, perhaps long
         // ago, and the broker hands it to every new one: applying it would
@@ -112,7 +111,6 @@ impl Core {
             self.reject(ai, m.topic, PayloadKind::Command, r.reason(), Some(&by));
             return Vec::new();
         }
-        self.last_command_taken = true;
         let events = match verb {
             Verb::Ack => self.acknowledge(ai, &cmd, m.recv_ns),
             Verb::Shelve => self.shelve(ai, &cmd, m),

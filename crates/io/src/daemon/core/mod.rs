@@ -250,9 +250,8 @@ pub struct Core {
     stopwatch: Stopwatch,
     /// How operator commands are checked.
     commands: commands::Policy,
-    /// Whether the last command handled was taken (it is recorded only then).
-    last_command_taken: bool,
-    /// Why the last command was refused (None: taken, or none yet).
+    /// Why the last command handled was refused; None when it was taken
+    /// (it is recorded only then, and the verdict otherwise).
     last_command_refused: Option<&'static str>,
     /// The Sparkplug B edge nodes of the streams.
     sparkplug: sparkplug::Host,
@@ -323,7 +322,6 @@ impl Core {
                 s.commands.keys.0.clone(),
                 s.commands.max_age_s,
             )),
-            last_command_taken: false,
             last_command_refused: None,
             sparkplug: sparkplug::Host::new(&streams),
         }
@@ -708,7 +706,7 @@ impl Core {
         match self.routes.get(topic) {
             // Our own events (in the event journal already) and STATE.
             Some(Route::EventEcho | Route::HostState) => false,
-            Some(Route::Command(..)) => self.last_command_taken,
+            Some(Route::Command(..)) => self.last_command_refused.is_none(),
             _ => true,
         }
     }
@@ -718,13 +716,13 @@ impl Core {
     /// verdict ([`COMMAND_REFUSED_TOPIC`]) where the command would be.
     pub fn refused_command(&self, topic: &str) -> Option<&'static str> {
         match self.routes.get(topic) {
-            Some(Route::Command(..)) if !self.last_command_taken => self.last_command_refused,
+            Some(Route::Command(..)) => self.last_command_refused,
             _ => None,
         }
     }
 
     /// For a replay: every recorded command was taken live (refused ones are
-    /// not recorded), so they are applied without the keys. A recording
+    /// recorded only as their verdict), so they are applied without the keys. A recording
     /// made before commands were authenticated holds the commands that run
     /// applied.
     pub fn trust_recorded_commands(&mut self) {
