@@ -116,10 +116,16 @@ fn report(c: &Commissioned) {
             "  {name:<8} {:+7.1} %  {:5.1} %  {}",
             100.0 * r.offset[i],
             100.0 * r.spread[i],
-            if r.corrected[i] {
-                "yes"
-            } else {
-                "no (not detected)"
+            match (r.corrected[i], r.unresolved[i], r.ceiling[i]) {
+                (true, ..) => "yes".to_string(),
+                (false, Some(n), _) => format!(
+                    "no (not detected; the model far under the bound: compared above the noise, {n:.1e} m/s^2)"
+                ),
+                (false, None, Some(c)) => format!(
+                    "no (not detected; the model scaled down {:.0} % to the bound)",
+                    100.0 * (1.0 - c.exp())
+                ),
+                (false, None, None) => "no (not detected)".to_string(),
             }
         );
     }

@@ -36,6 +36,26 @@ pub struct Correction {
     pub corrected: [bool; N],
     /// The standard error of each offset.
     pub offset_sigma: [f64; N],
+    /// For a feature the baseline did not detect (not `corrected`): the
+    /// median over the baseline's windows of ln(detection bound / model),
+    /// when it is below 0. The model predicted a line the plant did not
+    /// show, so the plant's line is at most at the bound: the prediction
+    /// is scaled down to it (the correction is an upper bound, not a
+    /// measured ratio). None: the model too stayed under the bound.
+    #[serde(default)]
+    pub ceiling: [Option<f64>; N],
+    /// For a feature the baseline did not detect while the model put it
+    /// far under the detection bound (`reference::UNRESOLVED_RATIO`): the
+    /// median noise level under it over the baseline's windows [feature
+    /// units]. The plant's line at the commissioned state lies somewhere
+    /// under it, whatever the model says, so the fit takes the model's
+    /// error of that feature as this much in absolute terms
+    /// (`FitConfig::absolute`): the feature says little while the model
+    /// puts it under the noise (a varying-compliance line in its notch near
+    /// the stated clearance), and counts in full once the line stands well
+    /// above it. None: resolved, or checked by the censoring.
+    #[serde(default)]
+    pub unresolved: [Option<f64>; N],
     /// The healthy baseline's window-to-window spread of that log ratio
     /// about the polynomial.
     pub spread: [f64; N],
@@ -68,6 +88,8 @@ impl Correction {
             if self.corrected[i] {
                 let [b, c] = self.slope[i];
                 o[i] = self.offset[i] + b * de + c * de * de + (b + 2.0 * c * de) * dx;
+            } else if let Some(v) = self.ceiling[i] {
+                o[i] = v.min(0.0);
             }
         }
         o
@@ -103,7 +125,14 @@ impl Correction {
         self.offset
             .iter()
             .chain(&self.offset_sigma)
+            .chain(self.ceiling.iter().flatten())
             .all(|v| v.is_finite())
+            && self.ceiling.iter().flatten().all(|v| v.abs() < 10.0)
+            && self
+                .unresolved
+                .iter()
+                .flatten()
+                .all(|v| v.is_finite() && *v >= 0.0)
             && self
                 .slope
                 .iter()

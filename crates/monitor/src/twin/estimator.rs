@@ -21,30 +21,8 @@ use serde::{Deserialize, Serialize};
 /// censors it and conformance does not check it.
 pub const DETECT_SNR: f64 = 3.0;
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct FitConfig {
-    /// Relative model-form error of each feature (log units).
-    pub floor: [f64; N],
-    /// Log correction added to each predicted feature: the residual a
-    /// commissioning could not explain (0 uncommissioned).
-    pub offset: [f64; N],
-}
-
-impl FitConfig {
-    /// The same model-form error for every feature, no correction.
-    pub fn uniform(model_floor: f64) -> Self {
-        FitConfig {
-            floor: [model_floor; N],
-            offset: [0.0; N],
-        }
-    }
-}
-
-impl Default for FitConfig {
-    fn default() -> Self {
-        FitConfig::uniform(0.05)
-    }
-}
+mod fit_config;
+pub use fit_config::{FitConfig, CENSORED_SIGMA};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fit {
@@ -77,12 +55,13 @@ fn chi2(map: &SensitivityMap, m: &Features, speed: f64, p: Params, cfg: &FitConf
         let (mv, n) = (m.values[i], m.noise[i].max(1e-9));
         let pv = pred.values[i].max(1e-12) * cfg.offset[i].exp();
         let bound = DETECT_SNR * n;
+        let lp = cfg.shifted_ln(i, pv.ln());
         let r = match detected(mv, n) {
             Some(mc) => {
                 let s = (cfg.floor[i].powi(2) + (n / mv).powi(2) + pred.spread[i].powi(2)).sqrt();
-                (mc.ln() - pv.ln()) / s
+                (cfg.shifted_ln(i, mc.ln()) - lp) / s
             }
-            None if pv > bound => (pv.ln() - bound.ln()) / 0.3,
+            None if pv > bound => (lp - cfg.shifted_ln(i, bound.ln())) / CENSORED_SIGMA,
             None => 0.0,
         };
         c += r * r;

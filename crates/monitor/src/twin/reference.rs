@@ -18,7 +18,7 @@
 //!   (docs/twin.md, "Uncommissioned").
 
 use super::commissioned::Correction;
-use super::estimator::{detected, FitConfig};
+use super::estimator::{detected, FitConfig, DETECT_SNR};
 use super::features::{Features, N};
 use super::model::Params;
 use super::settings::TwinSettings;
@@ -93,6 +93,7 @@ impl Reference {
             Some(c) => FitConfig {
                 floor: c.floor_at(speed_rpm, cfg.model_floor, self.speed_floor_per_pct(cfg)),
                 offset: c.offset_at(speed_rpm),
+                absolute: c.unresolved.map(|b| b.unwrap_or(0.0)),
             },
             None => FitConfig::uniform(cfg.model_floor),
         }
@@ -106,30 +107,51 @@ impl Reference {
             Reference::Learning { residuals, needed } => {
                 *needed <= 10_000
                     && residuals.len() <= *needed
-                    && residuals
-                        .iter()
-                        .all(|(s, r)| s.is_finite() && r.iter().flatten().all(|v| v.is_finite()))
+                    && residuals.iter().all(|(s, r, b)| {
+                        s.is_finite()
+                            && r.iter().flatten().all(|v| v.is_finite())
+                            && b.iter()
+                                .flatten()
+                                .all(|c| c.bound_ln.is_finite() && c.predicted_ln.is_finite())
+                    })
             }
         }
     }
 }
 
-/// A window's log residual of each feature against a prediction,
-/// `ln(m_c / p)`, with `m_c` the value corrected for its noise as the fit
-/// corrects it; None where the feature is not detected ([`detected`]).
-pub fn residuals(m: &Features, predicted: &Features) -> [Option<f64>; N] {
-    let mut out = [None; N];
-    for (i, r) in out.iter_mut().enumerate() {
+/// A window's log residual of each feature against a prediction, at its
+/// speed, `ln(m_c / p)`, with `m_c` the value corrected for its noise as
+/// the fit corrects it; None where the feature is not detected
+/// ([`detected`]). Where it is not, the third array holds its detection
+/// bound and the prediction instead ([`Censored`]).
+pub fn residuals(speed_rpm: f64, m: &Features, predicted: &Features) -> Residuals {
+    let (mut ratio, mut censored) = ([None; N], [None; N]);
+    for i in 0..N {
         let (mv, n, pv) = (m.values[i], m.noise[i].max(1e-9), predicted.values[i]);
         if pv > 0.0 {
-            *r = detected(mv, n).map(|mc| (mc / pv).ln());
+            ratio[i] = detected(mv, n).map(|mc| (mc / pv).ln());
+            if ratio[i].is_none() {
+                censored[i] = Some(Censored {
+                    bound_ln: (DETECT_SNR * n).ln(),
+                    predicted_ln: pv.ln(),
+                });
+            }
         }
     }
-    out
+    (speed_rpm, ratio, censored)
 }
 
-/// One baseline window's speed [r/min] and log residuals.
-pub type Residuals = (f64, [Option<f64>; N]);
+/// A feature a window did not detect: ln of its detection bound
+/// ([`DETECT_SNR`] noise levels) and ln of the prediction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Censored {
+    pub bound_ln: f64,
+    pub predicted_ln: f64,
+}
+
+/// One baseline window's speed [r/min], log residuals (where detected) and
+/// detection bounds (where not).
+pub type Residuals = (f64, [Option<f64>; N], [Option<Censored>; N]);
 
 /// The polynomial degree in speed a set of windows supports: 0 over less
 /// than 1 % of speed, 1 under 3 %, else 2; and never more than a quarter
@@ -167,6 +189,44 @@ fn polyfit(ds: &[f64], y: &[f64], deg: usize) -> Option<([f64; 3], f64)> {
         .then_some((c, (ssr / dof).sqrt()))
 }
 
+/// How far below the baseline's detection bound the model's line must be
+/// for the baseline to have checked nothing of its level: a line within
+/// this factor under the bound is checked to within it by the baseline's
+/// not seeing it (the fit's censoring carries that); one further below is
+/// not checked at all (a varying-compliance line in its notch near the
+/// stated clearance: 9-28 x below on the own model and the test plants,
+/// while a band near its bound is 1.4 x below).
+pub const UNRESOLVED_RATIO: f64 = 4.0;
+
+/// What the windows that did not detect a feature say of it, when half
+/// the windows or more are such (each figure the median over them): the
+/// noise level under it [feature units] when the model's line is more than
+/// [`UNRESOLVED_RATIO`] below the detection bound, and the ceiling
+/// ln(bound / model) when below 0 (the model put the line above the bound
+/// where the plant showed none).
+///
+/// Why the noise level and not the bound: averaging the line's power over
+/// the baseline does not resolve a line below it either. On the own
+/// model's baseline and plants A, C and D, the varying-compliance lines'
+/// mean (m / n)^2 is 2.7-3.7 over 51-106 windows, against 2.7-3.2 for
+/// noise alone, a difference of about its own scatter. So the plant's
+/// line at the commissioned state is known only to be somewhere under the
+/// noise, whatever level the model gives it there.
+fn unresolved(windows: &[Residuals], i: usize) -> Option<(Option<f64>, Option<f64>)> {
+    let c: Vec<Censored> = windows.iter().filter_map(|w| w.2[i]).collect();
+    if c.is_empty() || 2 * c.len() < windows.len() {
+        return None;
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let bound = median(c.iter().map(|c| c.bound_ln).collect());
+    let ceiling = median(c.iter().map(|c| c.bound_ln - c.predicted_ln).collect());
+    let unchecked = (ceiling > UNRESOLVED_RATIO.ln()).then_some(bound.exp() / DETECT_SNR);
+    Some((unchecked, (ceiling < 0.0).then_some(ceiling)))
+}
+
 /// The correction of a set of windows' residuals: per feature, a
 /// polynomial in relative speed about the median speed (degree from
 /// [`degree`]), its residual spread and the standard error of its value,
@@ -187,6 +247,8 @@ pub fn correction_from(windows: &[Residuals], state: Params, iso_alert_mm_s: f64
         speed_range_rpm: range,
         corrected: [false; N],
         offset_sigma: [0.0; N],
+        ceiling: [None; N],
+        unresolved: [None; N],
         spread: [0.0; N],
         state,
         iso_alert_mm_s,
@@ -195,9 +257,13 @@ pub fn correction_from(windows: &[Residuals], state: Params, iso_alert_mm_s: f64
     for i in 0..N {
         let (ds, y): (Vec<f64>, Vec<f64>) = windows
             .iter()
-            .filter_map(|(s, r)| r[i].map(|v| (s / speed_ref - 1.0, v)))
+            .filter_map(|(s, r, _)| r[i].map(|v| (s / speed_ref - 1.0, v)))
             .unzip();
         if y.len() < 2 || 2 * y.len() < windows.len() {
+            if let Some((bound, ceiling)) = unresolved(windows, i) {
+                c.unresolved[i] = bound;
+                c.ceiling[i] = ceiling;
+            }
             continue;
         }
         let Some((coef, spread)) = polyfit(&ds, &y, degree(&ds)) else {
@@ -231,7 +297,7 @@ mod tests {
         let p = features([1.0; N], 1e-6);
         let w1 = features([1.1, 1e-7, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0], 1e-6);
         let w2 = features([1.3, 1e-7, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0], 1e-6);
-        let r = [(300.0, residuals(&w1, &p)), (300.0, residuals(&w2, &p))];
+        let r = [residuals(300.0, &w1, &p), residuals(300.0, &w2, &p)];
         assert_eq!(r[0].1[1], None);
         let state = Params {
             clearance_m: 10e-6,
@@ -259,7 +325,7 @@ mod tests {
                 let s = 294.0 + 0.5 * k as f64;
                 let mut v = [1.0; N];
                 v[0] = (0.4 - 0.03 * (s - 300.0)).exp();
-                (s, residuals(&features(v, 1e-6), &p))
+                residuals(s, &features(v, 1e-6), &p)
             })
             .collect();
         let state = Params {
@@ -289,7 +355,57 @@ mod tests {
         // m = 5 n: m_c = sqrt(25 - 1) n.
         let p = features([1.0; N], 0.2);
         let m = features([1.0; N], 0.2);
-        let r = residuals(&m, &p);
+        let r = residuals(300.0, &m, &p).1;
         assert!((r[0].unwrap() - (24f64.sqrt() / 5.0).ln()).abs() < 1e-12);
+    }
+
+    /// Five windows in which feature 2 (noise 1e-3, so a detection bound
+    /// of 3e-3) is never detected, against a model that puts it at `p`.
+    fn unseen(p2: f64) -> Correction {
+        let mut pv = [1.0; N];
+        pv[2] = p2;
+        let mut mv = [1.0; N];
+        mv[2] = 1e-3;
+        let (p, m) = (features(pv, 1e-3), features(mv, 1e-3));
+        let w: Vec<Residuals> = (0..5).map(|_| residuals(300.0, &m, &p)).collect();
+        let state = Params {
+            clearance_m: 10e-6,
+            eccentricity_m: 0.1,
+        };
+        correction_from(&w, state, 2.0, "t".into())
+    }
+
+    #[test]
+    fn a_line_the_model_puts_far_under_the_baseline_bound_should_be_unresolved_at_its_noise() {
+        // 20 x under the bound: the baseline checked nothing of its level.
+        let c = unseen(1.5e-4);
+        assert!(!c.corrected[2]);
+        assert!(
+            (c.unresolved[2].unwrap() - 1e-3).abs() < 1e-12,
+            "{:?}",
+            c.unresolved
+        );
+        assert_eq!(c.ceiling[2], None);
+        assert_eq!(c.offset_at(300.0)[2], 0.0);
+        // Detected features are not unresolved.
+        assert_eq!(c.unresolved[0], None);
+    }
+
+    #[test]
+    fn a_line_the_model_puts_just_under_the_bound_should_be_left_to_the_censoring() {
+        // 2 x under: not detecting it checks the model to within that.
+        let c = unseen(1.5e-3);
+        assert_eq!((c.unresolved[2], c.ceiling[2]), (None, None));
+    }
+
+    #[test]
+    fn a_line_the_model_puts_above_a_bound_the_plant_stayed_under_should_be_scaled_down_to_it() {
+        // The model says 3 x the bound; the plant showed nothing.
+        let c = unseen(9e-3);
+        let want = (3e-3f64 / 9e-3).ln();
+        assert!((c.ceiling[2].unwrap() - want).abs() < 1e-12, "{:?}", c.ceiling);
+        assert!((c.offset_at(310.0)[2] - want).abs() < 1e-12);
+        assert_eq!(c.unresolved[2], None);
+        assert!(c.is_valid());
     }
 }

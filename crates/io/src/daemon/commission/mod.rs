@@ -304,12 +304,7 @@ fn check_state(spec: &MapSpec, p: Params) -> Result<(), Refusal> {
 fn correct(map: &Arc<SensitivityMap>, good: &[&BaselineWindow], state: Params, alert: f64) -> Correction {
     let r: Vec<_> = good
         .iter()
-        .map(|w| {
-            (
-                w.speed_rpm,
-                residuals(&w.features, &map.predict(w.speed_rpm, state)),
-            )
-        })
+        .map(|w| residuals(w.speed_rpm, &w.features, &map.predict(w.speed_rpm, state)))
         .collect();
     correction_from(&r, state, alert, String::new())
 }

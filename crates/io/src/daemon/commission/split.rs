@@ -87,12 +87,7 @@ fn correct(
 ) -> Correction {
     let r: Vec<_> = good
         .iter()
-        .map(|w| {
-            (
-                w.speed_rpm,
-                residuals(&w.features, &map.predict(w.speed_rpm, state)[slot]),
-            )
-        })
+        .map(|w| residuals(w.speed_rpm, &w.features, &map.predict(w.speed_rpm, state)[slot]))
         .collect();
     correction_from(&r, combined, alert, String::new())
 }

@@ -38,10 +38,10 @@ impl AssetTwin {
         if !matches!(self.reference, Reference::Learning { .. }) {
             return false;
         }
-        let r = reference::residuals(m, &self.map.predict(speed_rpm, self.nominal));
+        let r = reference::residuals(speed_rpm, m, &self.map.predict(speed_rpm, self.nominal));
         self.learning_windows += 1;
         let (alert, _) = self.iso_limits_mm_s;
-        self.reference.learn((speed_rpm, r), self.nominal, alert);
+        self.reference.learn(r, self.nominal, alert);
         if let Some(c) = self.reference.correction() {
             tracing::info!(asset = %self.asset, windows = self.learning_windows, offsets = ?c.offset,
                 "uncommissioned: the first windows are the provisional reference (commission the asset for alarms relative to a checked baseline)");

@@ -80,7 +80,7 @@ fn a_correction_too_uncertain_for_the_spec_should_ask_for_more_windows() {
         .map(|k| {
             let mut r = [Some(0.0); N];
             r[0] = Some(if k % 2 == 0 { 0.2 } else { -0.2 });
-            (300.0, r)
+            (300.0, r, [None; N])
         })
         .collect();
     let c = crate::twin::reference::correction_from(&w, state, 2.0, "t".into());
@@ -94,7 +94,8 @@ fn a_correction_too_uncertain_for_the_spec_should_ask_for_more_windows() {
         }
         other => panic!("{other}"),
     }
-    let calm: Vec<crate::twin::reference::Residuals> = (0..25).map(|_| (300.0, [Some(0.01); N])).collect();
+    let calm: Vec<crate::twin::reference::Residuals> =
+        (0..25).map(|_| (300.0, [Some(0.01); N], [None; N])).collect();
     let c = crate::twin::reference::correction_from(&calm, state, 2.0, "t".into());
     assert!(check_correction(&c, 25, &spec).is_ok());
 }

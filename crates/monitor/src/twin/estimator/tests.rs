@@ -127,3 +127,21 @@ fn a_restored_grid_of_other_steps_should_not_be_valid() {
     t.grid.dr_m = 1e-300;
     assert!(!t.is_valid());
 }
+
+#[test]
+fn a_feature_under_its_absolute_error_should_say_nothing_and_one_far_above_it_should_read_as_a_plain_log_ratio(
+) {
+    let mut cfg = FitConfig::uniform(0.05);
+    cfg.absolute[2] = 1e-3;
+    // Both under the absolute error (a line in the model's notch, a plant
+    // line under the noise): a 20-fold ratio (3.0 in log) reads as 0.38.
+    let (m, p) = (5e-4f64, 2.5e-5f64);
+    let r = cfg.shifted_ln(2, m.ln()) - cfg.shifted_ln(2, p.ln());
+    assert!(r.abs() < 0.4 && r < (m / p).ln() / 7.0, "{r}");
+    // Both 100 x above it: the log ratio of 2 within 1 %.
+    let (m, p) = (0.2f64, 0.1f64);
+    let r = cfg.shifted_ln(2, m.ln()) - cfg.shifted_ln(2, p.ln());
+    assert!((r - 2f64.ln()).abs() < 0.01 * 2f64.ln(), "{r}");
+    // No absolute error: ln x itself.
+    assert_eq!(cfg.shifted_ln(0, 0.3f64.ln()), 0.3f64.ln());
+}

@@ -10,7 +10,7 @@
 //! with its features only.
 
 use super::map::Slice;
-use crate::twin::estimator::{detected, FitConfig, DETECT_SNR};
+use crate::twin::estimator::{detected, FitConfig, CENSORED_SIGMA, DETECT_SNR};
 use crate::twin::features::{Features, N};
 
 /// The fit grid's cells: 2.5 um of clearance, 0.125 mm of eccentricity
@@ -88,12 +88,12 @@ impl Grid {
                     for (s, o) in obs.iter().enumerate() {
                         let Some(o) = o else { continue };
                         for k in 0..N {
-                            let lp = node.log[s][k] + cfg[s].offset[k];
+                            let lp = cfg[s].shifted_ln(k, node.log[s][k] + cfg[s].offset[k]);
                             v += match o[k] {
                                 Obs::Detected(lm, rel) => {
                                     (lm - lp).powi(2) / (cfg[s].floor[k].powi(2) + rel + node.var[s][k])
                                 }
-                                Obs::Censored(lb) if lp > lb => ((lp - lb) / 0.3).powi(2),
+                                Obs::Censored(lb) if lp > lb => ((lp - lb) / CENSORED_SIGMA).powi(2),
                                 Obs::Censored(_) => 0.0,
                             };
                         }
@@ -110,7 +110,15 @@ impl Grid {
 /// Fits one window pair (`m[s]`: sensor s's features, bearing 1's first;
 /// None when it has no window) on `grid`. None when no feature is usable.
 pub fn fit(grid: &Grid, slice: &Slice, m: [Option<&Features>; 2], cfg: [&FitConfig; 2]) -> Option<SplitFit> {
-    let obs: [Option<[Obs; N]>; 2] = m.map(|f| f.map(observations));
+    let mut obs: [Option<[Obs; N]>; 2] = m.map(|f| f.map(observations));
+    for (s, o) in obs.iter_mut().enumerate() {
+        for (k, v) in o.iter_mut().flatten().enumerate() {
+            *v = match *v {
+                Obs::Detected(lm, rel) => Obs::Detected(cfg[s].shifted_ln(k, lm), rel),
+                Obs::Censored(lb) => Obs::Censored(cfg[s].shifted_ln(k, lb)),
+            };
+        }
+    }
     let used = obs
         .iter()
         .flatten()

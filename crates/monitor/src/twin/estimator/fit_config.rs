@@ -1,0 +1,57 @@
+//! What the fit takes of the reference: each feature's model-form error,
+//! its log correction and its absolute error.
+
+use crate::twin::features::N;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FitConfig {
+    /// Relative model-form error of each feature (log units).
+    pub floor: [f64; N],
+    /// Log correction added to each predicted feature: the residual a
+    /// commissioning could not explain (0 uncommissioned).
+    pub offset: [f64; N],
+    /// Absolute model-form error of each feature [feature units]: what
+    /// the reference could not resolve (`Correction::unresolved`, 0 where
+    /// it resolved the feature). The fit compares such a feature in
+    /// ln(x + absolute) ([`FitConfig::shifted_ln`]).
+    #[serde(default)]
+    pub absolute: [f64; N],
+}
+
+impl FitConfig {
+    /// The same model-form error for every feature, no correction.
+    pub fn uniform(model_floor: f64) -> Self {
+        FitConfig {
+            floor: [model_floor; N],
+            offset: [0.0; N],
+            absolute: [0.0; N],
+        }
+    }
+}
+
+/// The error of a censored feature's bound (log units).
+pub const CENSORED_SIGMA: f64 = 0.3;
+
+impl FitConfig {
+    /// ln(x + absolute) of feature `i`, from ln x: the fit compares a
+    /// feature with an absolute error so (a shifted log), which reads as
+    /// the plain log ratio where the feature stands well above that error
+    /// and says nothing where both the measurement and the prediction are
+    /// under it. (A variance growing as the prediction falls would reward,
+    /// or with its normalisation punish, wherever the model's line has a
+    /// notch.) ln x itself where there is no absolute error: the fits call
+    /// this at every grid node.
+    pub fn shifted_ln(&self, i: usize, ln_x: f64) -> f64 {
+        match self.absolute[i] {
+            a if a > 0.0 => (ln_x.exp() + a).ln(),
+            _ => ln_x,
+        }
+    }
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        FitConfig::uniform(0.05)
+    }
+}
