@@ -206,10 +206,11 @@ pub const UNRESOLVED_RATIO: f64 = 4.0;
 /// where the plant showed none).
 ///
 /// Why the noise level and not the bound: averaging the line's power over
-/// the baseline does not resolve a line below it either. On the own
-/// model's baseline and plants A, C and D, the varying-compliance lines'
-/// mean (m / n)^2 is 2.7-3.7 over 51-106 windows, against 2.7-3.2 for
-/// noise alone, a difference of about its own scatter. So the plant's
+/// the baseline does not resolve a line below it either. Over the
+/// baselines' 51-106 windows the varying-compliance lines' mean
+/// (m / n)^2 is 2.7-3.2 on the own model (noise alone: its line carries
+/// 2 % of the noise power) and 3.1-3.7 on plants A, C and D, a difference
+/// of about its own scatter (0.3). So the plant's
 /// line at the commissioned state is known only to be somewhere under the
 /// noise, whatever level the model gives it there.
 fn unresolved(windows: &[Residuals], i: usize) -> Option<(Option<f64>, Option<f64>)> {
