@@ -8,6 +8,12 @@
 //! spread^2`, and a feature not above 3 noise levels only as an upper bound.
 //! A window of one sensor alone (the other's missing or faulty) is fitted
 //! with its features only.
+//!
+//! The references' absolute errors (`Correction::unresolved`,
+//! `FitConfig::absolute`) are not taken: this fit tells the bearings apart
+//! by their varying-compliance lines, and compared above the baseline's
+//! noise those lines cost it the own model's bearing-1 danger (the
+//! estimate's sigma rose from 2.7 to 7.9 um; docs/twin.md).
 
 use super::map::Slice;
 use crate::twin::estimator::{detected, FitConfig, CENSORED_SIGMA, DETECT_SNR};
@@ -88,7 +94,7 @@ impl Grid {
                     for (s, o) in obs.iter().enumerate() {
                         let Some(o) = o else { continue };
                         for k in 0..N {
-                            let lp = cfg[s].shifted_ln(k, node.log[s][k] + cfg[s].offset[k]);
+                            let lp = node.log[s][k] + cfg[s].offset[k];
                             v += match o[k] {
                                 Obs::Detected(lm, rel) => {
                                     (lm - lp).powi(2) / (cfg[s].floor[k].powi(2) + rel + node.var[s][k])
@@ -110,15 +116,7 @@ impl Grid {
 /// Fits one window pair (`m[s]`: sensor s's features, bearing 1's first;
 /// None when it has no window) on `grid`. None when no feature is usable.
 pub fn fit(grid: &Grid, slice: &Slice, m: [Option<&Features>; 2], cfg: [&FitConfig; 2]) -> Option<SplitFit> {
-    let mut obs: [Option<[Obs; N]>; 2] = m.map(|f| f.map(observations));
-    for (s, o) in obs.iter_mut().enumerate() {
-        for (k, v) in o.iter_mut().flatten().enumerate() {
-            *v = match *v {
-                Obs::Detected(lm, rel) => Obs::Detected(cfg[s].shifted_ln(k, lm), rel),
-                Obs::Censored(lb) => Obs::Censored(cfg[s].shifted_ln(k, lb)),
-            };
-        }
-    }
+    let obs: [Option<[Obs; N]>; 2] = m.map(|f| f.map(observations));
     let used = obs
         .iter()
         .flatten()

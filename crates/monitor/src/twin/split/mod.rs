@@ -230,17 +230,8 @@ impl BearingSplit {
     }
 
     /// The fit's errors and corrections of sensor `s` at a speed.
-    ///
-    /// Without the references' absolute errors
-    /// (`Correction::unresolved`): the two-bearing fit tells the bearings
-    /// apart by their varying-compliance lines, and taken at the noise
-    /// level those lines cost it the own model's bearing-1 danger (the
-    /// estimate's sigma rose from 2.7 to 7.9 um; docs/twin.md).
     fn fit_config(&self, s: usize, speed_rpm: f64) -> FitConfig {
-        FitConfig {
-            absolute: [0.0; crate::twin::features::N],
-            ..self.state.references[s].fit_config(&self.cfg, speed_rpm)
-        }
+        self.state.references[s].fit_config(&self.cfg, speed_rpm)
     }
 
     /// How fast sensor `s`'s feature errors grow outside its reference's
