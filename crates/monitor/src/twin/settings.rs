@@ -44,6 +44,15 @@ pub struct TwinSettings {
     pub eccentricity_walk_mm: f64,
     /// Relative model-form error of each feature in the fit.
     pub model_floor: f64,
+    /// The one-sensor fit's further model-form error of the support band's
+    /// two features (band_x, band_y), in log units, added to their other
+    /// errors in quadrature (docs/twin.md, "The support band"). The band is
+    /// the response around the support mode, which the commissioning's free
+    /// parameters do not set (pedestal mass, mountings, the gear's inertia),
+    /// and below 20 um it is not a smooth function of clearance: its change
+    /// with the state does not carry from the model to a plant. 0 trusts
+    /// the band as the other features.
+    pub support_band_floor: f64,
     /// Uncommissioned (no commissioning of this asset, docs/twin.md): the
     /// twin's first sound windows are its provisional reference, taken as
     /// the machine file's nominal state,
@@ -115,6 +124,7 @@ impl Default for TwinSettings {
             clearance_rate_change_um: 0.3,
             eccentricity_walk_mm: 0.1,
             model_floor: 0.05,
+            support_band_floor: 1.0,
             uncommissioned_learning_windows: 5,
             uncommissioned_alarm_sigmas: 1.5,
             drift_alarm_sigmas: 0.0,

@@ -6,15 +6,25 @@
 use super::AssetTwin;
 use super::TwinWindow;
 use crate::twin::estimator::FitConfig;
-use crate::twin::features::Features;
+use crate::twin::features::{Feature, Features};
 use crate::twin::lines;
 use crate::twin::reference::{self, Reference};
 
 impl AssetTwin {
-    /// The fit's feature errors and corrections (see
-    /// [`Reference::fit_config`]).
+    /// The one-sensor fit's feature errors and corrections: the
+    /// reference's ([`Reference::fit_config`]), with the support band's
+    /// further error (`support_band_floor`) added in quadrature.
+    ///
+    /// The two-bearing fit (`split`) takes the references' own: there the
+    /// band is what tells the bearings apart, and with this error plant C's
+    /// bearing-1 wear read 46 um for 75 and raised no danger alarm.
     pub(super) fn fit_config(&self, speed_rpm: f64) -> FitConfig {
-        self.reference.fit_config(&self.cfg, speed_rpm)
+        let mut cfg = self.reference.fit_config(&self.cfg, speed_rpm);
+        for f in [Feature::BandX, Feature::BandY] {
+            let i = f.index();
+            cfg.floor[i] = cfg.floor[i].hypot(self.cfg.support_band_floor);
+        }
+        cfg
     }
 
     /// How fast a feature's error grows outside the reference's speeds.

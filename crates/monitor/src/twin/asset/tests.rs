@@ -141,3 +141,22 @@ fn a_clock_step_of_an_hour_should_neither_raise_nor_hide_a_sensor_alarm() {
     assert!(back.on_time(100 * s + no_data - s).is_empty());
     assert!(sensor_raised(&back.on_time(100 * s + no_data + s)));
 }
+
+#[test]
+fn the_one_sensor_fit_should_take_the_support_band_with_its_further_error_and_the_rest_as_the_reference_has_them(
+) {
+    use crate::twin::features::Feature;
+    let t = twin();
+    let (own, reference) = (t.fit_config(300.0), t.reference.fit_config(&t.cfg, 300.0));
+    let band = t.cfg.support_band_floor;
+    assert!(band > 0.0);
+    for f in Feature::ALL {
+        let i = f.index();
+        let want = match f {
+            Feature::BandX | Feature::BandY => reference.floor[i].hypot(band),
+            _ => reference.floor[i],
+        };
+        assert_eq!(own.floor[i], want, "{}", f.name());
+        assert_eq!(own.offset[i], reference.offset[i]);
+    }
+}

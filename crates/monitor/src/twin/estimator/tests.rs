@@ -145,3 +145,67 @@ fn a_feature_under_its_absolute_error_should_say_nothing_and_one_far_above_it_sh
     // No absolute error: ln x itself.
     assert_eq!(cfg.shifted_ln(0, 0.3f64.ln()), 0.3f64.ln());
 }
+
+/// A map over 0-120 um whose features are each exp(a + b c) in clearance
+/// (c in um): linear in log, so its interpolation is exact and its
+/// roughness zero. The support band's two features change fastest.
+fn log_linear_map() -> SensitivityMap {
+    use crate::twin::features::Feature;
+    use crate::twin::map::MapSpec;
+    let mut spec = MapSpec::default_for(300.0, 2, true);
+    spec.speed_rpm = vec![300.0];
+    spec.clearance_um = vec![0.0, 40.0, 80.0, 120.0];
+    spec.eccentricity_m = vec![0.0995, 0.1015];
+    let points = spec
+        .clearance_um
+        .iter()
+        .flat_map(|&c| {
+            let mut values = [0.0; N];
+            for f in Feature::ALL {
+                let b = match f {
+                    Feature::BandX | Feature::BandY => 0.05,
+                    Feature::VcX | Feature::VcY => 0.04,
+                    _ => 0.01,
+                };
+                values[f.index()] = 1e-2 * (b * c).exp();
+            }
+            let f = Features {
+                values,
+                ..Default::default()
+            };
+            [f, f]
+        })
+        .collect();
+    SensitivityMap::assemble("log-linear".into(), spec, points)
+}
+
+/// A plant at 10 um whose support band stands 1.8 times the model's (its
+/// pedestal differs): with the band trusted as the other features, the fit
+/// reads the clearance the band alone says (10 + ln 1.8 / 0.05 = 21.8 um)
+/// more than the truth. Weighted by hand: the band's two features carry 2
+/// of 3.4 units of weight (each 1 um of clearance sigma, against 1.25 um
+/// for the VC lines and 5 um for the rest), so the fit reads about 17 um.
+/// With the band's further error of 1 (20 um of clearance), about 10.
+#[test]
+fn a_support_band_that_differs_from_the_models_should_not_carry_the_fit_with_its_own_error() {
+    use crate::twin::features::Feature;
+    let map = log_linear_map();
+    let p = Params {
+        clearance_m: 10e-6,
+        eccentricity_m: 0.1,
+    };
+    let mut m = map.predict(300.0, p);
+    for f in [Feature::BandX, Feature::BandY] {
+        m.values[f.index()] *= 1.8;
+    }
+    m.noise = [1e-9; N];
+    let trusted = FitConfig::uniform(0.05);
+    let mut banded = trusted;
+    for f in [Feature::BandX, Feature::BandY] {
+        banded.floor[f.index()] = 0.05f64.hypot(1.0);
+    }
+    let c = |cfg: &FitConfig| fit(&map, &m, 300.0, cfg, None).unwrap().params.clearance_m * 1e6;
+    let (c_trusted, c_banded) = (c(&trusted), c(&banded));
+    assert!((c_trusted - 16.9).abs() < 1.5, "{c_trusted}");
+    assert!((c_banded - 10.0).abs() < 0.5, "{c_banded}");
+}
