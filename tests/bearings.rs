@@ -4,7 +4,9 @@
 
 mod common;
 
-use common::sessions::{crossing, generate, raised, replay_summary, root, rotortwin, scenario};
+use common::sessions::{
+    commission_cli, crossing, generate, raised, replay_summary, root, rotortwin, scenario,
+};
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::config;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
@@ -232,15 +234,7 @@ fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bea
     let cfg = config_in(dir.path());
     let cfg = cfg.to_str().unwrap();
     let base = root().join("replay/foreign/plant-a-baseline-two-sensors.mcap");
-    let out = rotortwin(&[
-        "commission",
-        "--config",
-        cfg,
-        "--asset",
-        "mill-1",
-        base.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    commission_cli(cfg, "mill-1", &base);
     let doc: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("state/commissioning/mill-1.json")).unwrap())
             .unwrap();

@@ -14,7 +14,9 @@
 mod common;
 
 use common::plants::{session, PLANTS};
-use common::sessions::{config_text, crossing, generate, raised, replay_summary, root, rotortwin};
+use common::sessions::{
+    commission_cli, config_text, crossing, generate, raised, replay_summary, root, rotortwin,
+};
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::commission::commission;
 use rotortwin::daemon::config::{self, Commissioning};
@@ -160,23 +162,29 @@ fn commissioning_on_a_foreign_plant_should_make_its_alarms_mean_something() {
                 // Within 8 captures of the crossing, either side: an estimate
                 // that reads a few um high raises a danger on a ramp early.
                 assert!(
-                    lat.abs() <= latency_bound(p.name, kind, kind_, sev),
+                    lat.abs() <= LATENCY_BOUND,
                     "plant {} {kind}: {kind_} {sev} latency {lat}",
                     p.name
                 );
             }
             let e_err = (o.eccentricity_m.0 - last.eccentricity_m).abs();
             assert!(
-                e_err <= eccentricity_bound_m(p.name, kind),
+                e_err <= ECCENTRICITY_BOUND_M,
                 "plant {} {kind}: eccentricity off by {e_err} m",
                 p.name
             );
             let c_err = (o.clearance_um.0 - last.clearance_um).abs();
-            let bound = clearance_bound(p.name, kind, last.clearance_um);
+            let bound = clearance_bound(last.clearance_um);
             assert!(
                 c_err <= bound,
                 "plant {} {kind}: clearance off by {c_err:.1} um (bound {bound:.1})",
                 p.name
+            );
+            assert!(
+                c_err <= 2.0 * o.clearance_um.1,
+                "plant {} {kind}: clearance off by {c_err:.1} um, more than 2 sigma ({:.1})",
+                p.name,
+                o.clearance_um.1
             );
             if kind == "healthy" {
                 assert!(
@@ -191,36 +199,16 @@ fn commissioning_on_a_foreign_plant_should_make_its_alarms_mean_something() {
 }
 
 /// The final eccentricity's allowed error [m]: the acceptance's 0.2 mm.
-fn eccentricity_bound_m(_plant: &str, _kind: &str) -> f64 {
-    0.2e-3
-}
+const ECCENTRICITY_BOUND_M: f64 = 0.2e-3;
 
 /// The final clearance's allowed error [um]: the acceptance's max(10 %,
-/// 3 um), except for the known deviations (docs/twin.md, "Known
-/// deviations"), kept at their measured size so that they cannot grow
-/// unnoticed. An eccentricity step leaks into clearance: plant C's and D's
-/// eccentricity sessions read 16.1 and 18.1 um for 10. Plant D's wear reads
-/// 95.6 um for 85 (+12.5 %).
-fn clearance_bound(plant: &str, kind: &str, truth_um: f64) -> f64 {
-    match (plant, kind) {
-        ("c", "ecc") => 6.5,
-        ("d", "ecc") => 8.5,
-        ("d", "wear") => 0.13 * truth_um,
-        _ => (0.1 * truth_um).max(3.0),
-    }
+/// 3 um).
+fn clearance_bound(truth_um: f64) -> f64 {
+    (0.1 * truth_um).max(3.0)
 }
 
-/// The alarms' allowed latency [captures]: the acceptance's 8, except plant
-/// D's clearance alert on its wear, 9 captures late since the
-/// varying-compliance lines are compared above the baseline's noise
-/// (`Correction::unresolved`; it was 8.0 before). Kept at its measured
-/// size, as the clearance bounds are.
-fn latency_bound(plant: &str, kind: &str, kind_: &str, severity: &str) -> f64 {
-    match (plant, kind, kind_, severity) {
-        ("d", "wear", "clearance", "alert") => 9.0,
-        _ => 8.0,
-    }
-}
+/// The alarms' allowed latency [captures]: the acceptance's 8.
+const LATENCY_BOUND: f64 = 8.0;
 
 #[test]
 fn an_uncommissioned_twin_on_a_healthy_foreign_plant_should_raise_no_drift_alarm() {
@@ -263,16 +251,8 @@ fn the_commission_command_should_write_a_file_that_run_replay_and_check_use_unti
     let cfg = config_in(dir.path(), &machine);
     let cfg = cfg.to_str().unwrap();
     let baseline = root().join("replay/foreign/plant-a-baseline.mcap");
-    let out = rotortwin(&[
-        "commission",
-        "--config",
-        cfg,
-        "--asset",
-        "mill-1",
-        baseline.to_str().unwrap(),
-    ]);
+    let out = commission_cli(cfg, "mill-1", &baseline);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     println!("{stdout}");
     assert!(stdout.contains("singular values"), "{stdout}");
     let file = dir.path().join("state/commissioning/mill-1.json");
@@ -331,6 +311,47 @@ fn the_commission_command_should_write_a_file_that_run_replay_and_check_use_unti
         stdout.contains("is not used") && stdout.contains("another machine file"),
         "{stdout}"
     );
+}
+
+/// Plant A's bundled sessions, commissioned on its bundled baseline: each
+/// raises its expected alarms, and the clearance at 10 um reads within the
+/// acceptance's 3 um and 2 sigma. Plant A's eccentricity step reads 0.69 mm
+/// of the 1 mm (docs/twin.md, "Results on foreign plants"): the acceptance's
+/// 0.2 mm is not met, and the bound is kept at its measured size.
+#[test]
+fn plant_as_bundled_sessions_should_read_their_truth_after_commissioning_on_its_baseline() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_in(dir.path(), &root().join("configs/szlh420.toml"));
+    let cfg = cfg.to_str().unwrap();
+    let foreign = root().join("replay/foreign");
+    let baseline = foreign.join("plant-a-baseline.mcap");
+    commission_cli(cfg, "mill-1", &baseline);
+    // (session, expected alarms, truth: clearance [um], eccentricity [m], allowed eccentricity error [m])
+    let cases: [(&str, &[&str], f64, f64, f64); 2] = [
+        ("eccentricity", &["eccentricity alert"], 10.0, 0.101, 0.35e-3),
+        ("speed-change", &[], 10.0, 0.100, ECCENTRICITY_BOUND_M),
+    ];
+    for (session, alarms, c_um, e_m, e_bound) in cases {
+        let path = foreign.join(format!("plant-a-{session}.mcap"));
+        let s = replay_summary(&["--config", cfg, path.to_str().unwrap()]);
+        let (c, sc) = (
+            s["estimates"]["clearance_um"]["value"].as_f64().unwrap(),
+            s["estimates"]["clearance_um"]["sigma"].as_f64().unwrap(),
+        );
+        let e = s["estimates"]["eccentricity_m"]["value"].as_f64().unwrap();
+        println!(
+            "plant A {session}: raised {:?}; clearance {c:.1} +- {sc:.1} um, eccentricity {e:.5} m",
+            raised(&s)
+        );
+        assert_eq!(s["commissioning"]["reference"], "commissioned");
+        assert_eq!(raised(&s), alarms, "plant A {session}");
+        let c_err = (c - c_um).abs();
+        assert!(
+            c_err <= clearance_bound(c_um) && c_err <= 2.0 * sc,
+            "plant A {session}: clearance {c} +- {sc}"
+        );
+        assert!((e - e_m).abs() <= e_bound, "plant A {session}: eccentricity {e}");
+    }
 }
 
 #[test]

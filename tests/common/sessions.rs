@@ -75,6 +75,21 @@ pub fn rotortwin(args: &[&str]) -> std::process::Output {
         .expect("the binary runs")
 }
 
+/// `rotortwin commission --config CONFIG --asset ASSET SESSION`, checked to
+/// succeed.
+pub fn commission_cli(config: &str, asset: &str, session: &Path) -> std::process::Output {
+    let out = rotortwin(&[
+        "commission",
+        "--config",
+        config,
+        "--asset",
+        asset,
+        session.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    out
+}
+
 /// `rotortwin replay ... --json`'s summary (the last line).
 pub fn replay_summary(args: &[&str]) -> serde_json::Value {
     let mut a = vec!["replay", "--json"];
