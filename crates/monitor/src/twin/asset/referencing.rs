@@ -15,9 +15,12 @@ impl AssetTwin {
     /// reference's ([`Reference::fit_config`]), with the support band's
     /// further error (`support_band_floor`) added in quadrature.
     ///
-    /// The two-bearing fit (`split`) takes the references' own: there the
-    /// band is what tells the bearings apart, and with this error plant C's
-    /// bearing-1 wear read 46 um for 75 and raised no danger alarm.
+    /// The two-bearing fit (`split`) takes the references' own. With this
+    /// error there (measured 2026-12-17) plant C's bearing-1 wear read
+    /// 46.0 um for 75 and raised no danger alarm at all (45.0 um and a
+    /// danger 13 captures early without it), while plant D read 85.9 um
+    /// (88.0), plant A 72.0 (72.3) and the own model 82.4 (83.3): a missed
+    /// danger weighs more than those.
     pub(super) fn fit_config(&self, speed_rpm: f64) -> FitConfig {
         let mut cfg = self.reference.fit_config(&self.cfg, speed_rpm);
         for f in [Feature::BandX, Feature::BandY] {
