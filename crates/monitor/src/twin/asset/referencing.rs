@@ -6,7 +6,7 @@
 use super::AssetTwin;
 use super::TwinWindow;
 use crate::twin::estimator::FitConfig;
-use crate::twin::features::{Feature, Features};
+use crate::twin::features::Features;
 use crate::twin::lines;
 use crate::twin::reference::{self, Reference};
 
@@ -22,12 +22,9 @@ impl AssetTwin {
     /// (88.0), plant A 72.0 (72.3) and the own model 82.4 (83.3): a missed
     /// danger weighs more than those.
     pub(super) fn fit_config(&self, speed_rpm: f64) -> FitConfig {
-        let mut cfg = self.reference.fit_config(&self.cfg, speed_rpm);
-        for f in [Feature::BandX, Feature::BandY] {
-            let i = f.index();
-            cfg.floor[i] = cfg.floor[i].hypot(self.cfg.support_band_floor);
-        }
-        cfg
+        self.reference
+            .fit_config(&self.cfg, speed_rpm)
+            .with_support_band_floor(self.cfg.support_band_floor)
     }
 
     /// How fast a feature's error grows outside the reference's speeds.

@@ -1,7 +1,7 @@
 //! What the fit takes of the reference: each feature's model-form error,
 //! its log correction and its absolute error.
 
-use crate::twin::features::N;
+use crate::twin::features::{Feature, N};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -27,6 +27,19 @@ impl FitConfig {
             offset: [0.0; N],
             absolute: [0.0; N],
         }
+    }
+}
+
+impl FitConfig {
+    /// This config with `floor` (log units) added in quadrature to the
+    /// support band's two features' errors (`support_band_floor`,
+    /// docs/twin.md "The support band").
+    pub fn with_support_band_floor(mut self, floor: f64) -> Self {
+        for f in [Feature::BandX, Feature::BandY] {
+            let i = f.index();
+            self.floor[i] = self.floor[i].hypot(floor);
+        }
+        self
     }
 }
 

@@ -200,10 +200,7 @@ fn a_support_band_that_differs_from_the_models_should_not_carry_the_fit_with_its
     }
     m.noise = [1e-9; N];
     let trusted = FitConfig::uniform(0.05);
-    let mut banded = trusted;
-    for f in [Feature::BandX, Feature::BandY] {
-        banded.floor[f.index()] = 0.05f64.hypot(1.0);
-    }
+    let banded = trusted.with_support_band_floor(1.0);
     let c = |cfg: &FitConfig| fit(&map, &m, 300.0, cfg, None).unwrap().params.clearance_m * 1e6;
     let (c_trusted, c_banded) = (c(&trusted), c(&banded));
     assert!((c_trusted - 16.9).abs() < 1.5, "{c_trusted}");
