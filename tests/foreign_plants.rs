@@ -316,8 +316,9 @@ fn the_commission_command_should_write_a_file_that_run_replay_and_check_use_unti
 /// Plant A's bundled sessions, commissioned on its bundled baseline: each
 /// raises its expected alarms, and the clearance at 10 um reads within the
 /// acceptance's 3 um and 2 sigma. Plant A's eccentricity step reads 0.69 mm
-/// of the 1 mm (docs/twin.md, "Results on foreign plants"): the acceptance's
-/// 0.2 mm is not met, and the bound is kept at its measured size.
+/// of the 1 mm (docs/twin.md, "Results on foreign plants"): the 0.2 mm the
+/// acceptance asks of the generated plants is not met here, and the bound
+/// is kept at its measured size.
 #[test]
 fn plant_as_bundled_sessions_should_read_their_truth_after_commissioning_on_its_baseline() {
     let dir = tempfile::tempdir().unwrap();
