@@ -10,13 +10,23 @@
 //!   direction whose singular value is below `rcond` times the largest (or
 //!   zero) is not identifiable; every parameter with a component of at least
 //!   [`NAMED_COMPONENT`] in it is named. (An SVD of J_u itself, padded with
-//!   zero rows when there are fewer targets than parameters.)
+//!   zero rows when there are fewer targets than parameters.) When every
+//!   free parameter has a prior, a direction is also identifiable when the
+//!   targets' information along it is at least the priors' (`s >= |J_p v|`:
+//!   the data at least halve its prior variance), however much stronger
+//!   another direction is. The relative test alone is a test of scale: one
+//!   very sensitive parameter (a pedestal stiffness that tunes a support
+//!   mode) pushed three parameters the data determined to 2-5 % below 1e-2
+//!   of the largest and refused a commissioning (docs/twin.md,
+//!   "Identifiability").
 //! - **Covariance**: `C_u = (J_uᵀ J_u)⁺ × max(1, chi²/dof)` over all rows,
 //!   priors included, with `dof = targets + priors - free parameters`; with no
 //!   residual degrees of freedom (dof <= 0) the factor is 1: the covariance
 //!   then follows from the stated uncertainties alone. The pseudo-inverse
-//!   leaves out the same weak directions, and parameters in them get no
-//!   standard error. `C_x = S C_u S`.
+//!   leaves out the same weak directions (below rcond^2 of the largest
+//!   eigenvalue and, with a prior on every free parameter, under twice the
+//!   priors' part of it), and parameters in them get no standard error.
+//!   `C_x = S C_u S`.
 //! - A parameter at a bound is held there: it is left out of both (its
 //!   column removed) and reported as at the bound, without a standard error.
 
@@ -91,7 +101,12 @@ pub fn statistics(
         1.0
     };
     let data = ju.rows(0, data_rows).into_owned();
-    let directions = singular_directions(&data, &free, n, rcond);
+    let prior = ju.rows(data_rows, priors).into_owned();
+    // The absolute test needs a prior on every free parameter.
+    let prior = (0..free.len())
+        .all(|k| prior.column(k).iter().any(|v| *v != 0.0))
+        .then_some(&prior);
+    let directions = singular_directions(&data, (&free, n), prior, rcond);
     let mut identifiable = vec![true; n];
     for d in directions.iter().filter(|d| !d.identifiable) {
         for j in 0..n {
@@ -100,7 +115,8 @@ pub fn statistics(
             }
         }
     }
-    let (cov, weak) = pseudo_inverse(&(ju.transpose() * &ju), rcond);
+    let prior_part = prior.map(|p| p.transpose() * p);
+    let (cov, weak) = pseudo_inverse(&(ju.transpose() * &ju), prior_part.as_ref(), rcond);
     let mut se = vec![None; n];
     for (k, &j) in free.iter().enumerate() {
         if !weak[k] && cov[(k, k)] > 0.0 {
@@ -138,8 +154,16 @@ fn eigen_descending(a: &DMatrix<f64>) -> (Vec<f64>, DMatrix<f64>) {
 
 /// The singular directions of `j` (columns = the free parameters), spread
 /// back over all `n` parameters. A Jacobian with fewer rows than columns is
-/// padded with zero rows, so that its null directions come out too.
-fn singular_directions(j: &DMatrix<f64>, free: &[usize], n: usize, rcond: f64) -> Vec<Direction> {
+/// padded with zero rows, so that its null directions come out too. With
+/// `prior` (the priors' rows, one on every free parameter), a direction is
+/// identifiable too when its singular value is at least the priors' norm
+/// along it.
+fn singular_directions(
+    j: &DMatrix<f64>,
+    (free, n): (&[usize], usize),
+    prior: Option<&DMatrix<f64>>,
+    rcond: f64,
+) -> Vec<Direction> {
     let k = free.len();
     if k == 0 {
         return vec![];
@@ -159,10 +183,12 @@ fn singular_directions(j: &DMatrix<f64>, free: &[usize], n: usize, rcond: f64) -
             for (i, &jf) in free.iter().enumerate() {
                 vector[jf] = vt[(c, i)];
             }
+            let v = vt.row(c).transpose();
+            let over_prior = prior.is_some_and(|p| s > 0.0 && s >= (p * &v).norm());
             Direction {
                 singular_value: s,
                 relative: if top > 0.0 { s / top } else { 0.0 },
-                identifiable: top > 0.0 && s > rcond * top,
+                identifiable: (top > 0.0 && s > rcond * top) || over_prior,
                 vector,
             }
         })
@@ -170,9 +196,15 @@ fn singular_directions(j: &DMatrix<f64>, free: &[usize], n: usize, rcond: f64) -
 }
 
 /// The pseudo-inverse of a symmetric positive semi-definite `a`, leaving out
-/// eigenvalues at or below rcond² times the largest; and which variables have
-/// a component of at least [`NAMED_COMPONENT`] in a left-out direction.
-fn pseudo_inverse(a: &DMatrix<f64>, rcond: f64) -> (DMatrix<f64>, Vec<bool>) {
+/// eigenvalues at or below rcond² times the largest (unless, with
+/// `prior_part` (the priors' share of `a`), the rest of the eigenvalue is at
+/// least the priors' part of it); and which variables have a component of
+/// at least [`NAMED_COMPONENT`] in a left-out direction.
+fn pseudo_inverse(
+    a: &DMatrix<f64>,
+    prior_part: Option<&DMatrix<f64>>,
+    rcond: f64,
+) -> (DMatrix<f64>, Vec<bool>) {
     let n = a.nrows();
     let mut inv = DMatrix::zeros(n, n);
     let mut weak = vec![false; n];
@@ -183,7 +215,11 @@ fn pseudo_inverse(a: &DMatrix<f64>, rcond: f64) -> (DMatrix<f64>, Vec<bool>) {
     let top = values[0];
     for (c, &l) in values.iter().enumerate() {
         let v = vectors.column(c);
-        if top > 0.0 && l > rcond * rcond * top {
+        let over_prior = prior_part.is_some_and(|p| {
+            let q = (v.transpose() * p * v)[(0, 0)];
+            l > 0.0 && l >= 2.0 * q
+        });
+        if (top > 0.0 && l > rcond * rcond * top) || over_prior {
             inv += (v * v.transpose()) / l;
         } else {
             for k in 0..n {

@@ -180,6 +180,51 @@ fn calibrate_stats_should_name_two_parameters_that_enter_only_as_a_sum() {
     assert!(st.standard_error[0].is_some() && st.standard_error[1].is_none());
 }
 
+/// Three parameters, each seen by its own target row: one very sensitive
+/// (1e4 sigmas per 100 %), one the data determine well (50, i.e. 2 %), one
+/// they hardly see (0.5, 200 %); with priors of 0.3 (3.3 sigmas per 100 %)
+/// on every one, as the commissioning has them.
+fn scaled_three(priors: bool) -> (DMatrix<f64>, usize) {
+    let data = [1e4, 50.0, 0.5];
+    let rows = if priors { 6 } else { 3 };
+    let a = DMatrix::from_fn(rows, 3, |i, j| match i {
+        i if i < 3 && i == j => data[j],
+        i if i >= 3 && i - 3 == j => 1.0 / 0.3,
+        _ => 0.0,
+    });
+    (a, 3)
+}
+
+#[test]
+fn calibrate_stats_with_a_prior_on_every_parameter_should_call_identifiable_what_the_data_determine_better_than_the_prior(
+) {
+    let ps = [state(1.0), state(1.0), state(1.0)];
+    // Without priors the relative test alone: 50 is 5e-3 of 1e4, below
+    // rcond 1e-2, so the well-determined parameter is named too.
+    let (a, data) = scaled_three(false);
+    let st = statistics(&a, &[0.0; 3], data, &ps, 1e-2);
+    assert_eq!(st.identifiable, vec![true, false, false]);
+    // With a prior on every parameter: 50 >= 3.3 (the data at least halve
+    // the prior variance) is identifiable however strong the first is;
+    // 0.5 < 3.3 is not.
+    let (a, data) = scaled_three(true);
+    let st = statistics(&a, &[0.0; 6], data, &ps, 1e-2);
+    assert_eq!(st.identifiable, vec![true, true, false]);
+    // Its standard error is the posterior's, 1 / sqrt(50^2 + 3.3^2); the
+    // one the data hardly see gets none.
+    let se = st.standard_error[1].expect("a standard error");
+    let expected = 1.0 / (50.0f64.powi(2) + (1.0f64 / 0.3).powi(2)).sqrt();
+    assert!(
+        (se - expected).abs() < 1e-12 * expected.max(1.0),
+        "{se} vs {expected}"
+    );
+    assert!(st.standard_error[2].is_none(), "{:?}", st.standard_error);
+    assert_eq!(
+        st.directions.iter().map(|d| d.identifiable).collect::<Vec<_>>(),
+        [true, true, false]
+    );
+}
+
 #[test]
 fn calibrate_mac_should_tell_forward_from_backward_and_ignore_scale() {
     let i = Complex::new(0.0, 1.0);
