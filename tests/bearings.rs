@@ -319,3 +319,60 @@ fn on_generated_foreign_plants_with_two_sensors_bearing_2_should_stay_while_bear
         }
     }
 }
+
+/// Plant C's effects with both pedestals the machine file's
+/// (`PLANT_C_EVEN_PEDESTALS`), on its 120-capture two-sensor baseline:
+/// - the commissioning is not refused, and every parameter of the default
+///   set has a standard error. Its pedestal stiffness is so sensitive (a
+///   singular value 470 times the others') that the relative test alone
+///   named the three others unidentifiable, which the data determine to
+///   3-6 % (measured gains +-0.031 and +-0.050, transmission error
+///   +-1.5 um);
+/// - the bearing-1-only wear reads within the acceptance's max(10 %, 5 um)
+///   of its 75 um, bearing 2 within 5 um, with the clearance alert and
+///   danger and nothing else (measured 82.2 and 11.0 um). Plant C itself,
+///   whose bearing 2 pedestal is 15 % softer, reads 45 um (the test above):
+///   the two-bearing fit's error on plant C is its other pedestal's.
+#[test]
+fn on_plant_c_with_even_pedestals_two_sensors_should_commission_and_read_bearing_1_within_the_acceptance() {
+    let _serial = one_at_a_time();
+    use common::plants::{session, PLANT_C_EVEN_PEDESTALS as P};
+    use rotortwin::daemon::commission::commission;
+    use rotortwin::daemon::config::Commissioning;
+    let dir = tempfile::tempdir().unwrap();
+    let base = settings(&dir.path().join("state"));
+    let baseline = generate(&session(&P, "baseline-two-sensors", 10), dir.path());
+    let c = commission(&base, "mill-1", &baseline, (None, None), &Quiet).unwrap();
+    let k = &c.calibration;
+    println!(
+        "plant {}: calibrated {:?}, singular values {:?}",
+        P.name,
+        k.parameters
+            .iter()
+            .map(|f| (f.key.as_str(), f.value, f.sigma))
+            .collect::<Vec<_>>(),
+        k.singular_relative
+    );
+    assert!(
+        k.parameters.iter().all(|f| f.identifiable && f.sigma.is_some()),
+        "{:?}",
+        k.parameters
+    );
+    let mut s = base.clone();
+    s.assets[0].commissioning = Commissioning::Active(Box::new(c.active));
+    let o = replay(&s, &generate(&session(&P, "bearing-1-wear", 11), dir.path()));
+    println!(
+        "plant {} bearing-1 wear: bearings {:?}, e {:.5}, raised {:?}",
+        P.name, o.bearings, o.eccentricity_m, o.raised
+    );
+    let (b1, b2) = (o.bearings[0].1, o.bearings[1].1);
+    assert!((b1 - 75.0).abs() <= 7.5, "bearing 1 {b1}");
+    assert!((b2 - 10.0).abs() <= 5.0, "bearing 2 {b2}");
+    assert_eq!(o.kinds(), CLEARANCE_ALARMS, "{:?}", o.raised);
+    for ((_, _, t), limit) in o.raised.iter().zip([40.0, 70.0]) {
+        println!(
+            "latency at {limit} um: {:.1} captures",
+            latency(&o.truth, limit, *t)
+        );
+    }
+}

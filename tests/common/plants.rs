@@ -13,16 +13,20 @@ pub struct Plant {
     pub seed: u64,
 }
 
+/// Plant C's overrides; its softer pedestal 2 last (`PLANT_C_EVEN_PEDESTALS`
+/// takes the others).
+const C_SET: [&str; 5] = [
+    "gear.transmission_error_amplitude_um=26.4",
+    "gear.mesh_damping_ns_per_m=234",
+    "die.process_damping_ns_per_m=3e3",
+    "die.plateau_pressure_mpa=40",
+    "bearings.2.stiffness_n_per_m=7.65e8",
+];
+
 pub const PLANTS: [Plant; 2] = [
     Plant {
         name: "c",
-        set: &[
-            "gear.transmission_error_amplitude_um=26.4",
-            "gear.mesh_damping_ns_per_m=234",
-            "bearings.2.stiffness_n_per_m=7.65e8",
-            "die.process_damping_ns_per_m=3e3",
-            "die.plateau_pressure_mpa=40",
-        ],
+        set: &C_SET,
         gain: (0.96, 1.05),
         resonance: (470.0, 25.0),
         seed: 5100,
@@ -42,6 +46,20 @@ pub const PLANTS: [Plant; 2] = [
         seed: 6200,
     },
 ];
+
+/// Plant C with both pedestals the machine file's (bearing 2's not 15 %
+/// softer); the rest of its effects, its gains and its seeds are plant C's.
+/// Its two-sensor baseline was refused as unidentifiable before the
+/// statistics took the priors into account (docs/twin.md,
+/// "Identifiability"), and its bearing-1 wear shows what bearing 2's
+/// pedestal does to the two-bearing fit (`tests/bearings.rs`).
+pub const PLANT_C_EVEN_PEDESTALS: Plant = Plant {
+    name: "c-even",
+    set: C_SET.split_at(4).0,
+    gain: (0.96, 1.05),
+    resonance: (470.0, 25.0),
+    seed: 5100,
+};
 
 /// A session of a plant: its healthy baseline, a healthy session, wear to
 /// 85 um, or a 1 mm eccentricity step.
