@@ -16,7 +16,7 @@
 //!   the data at least halve its prior variance), however much stronger
 //!   another direction is. The relative test alone is a test of scale: one
 //!   very sensitive parameter (a pedestal stiffness that tunes a support
-//!   mode) pushed three parameters the data determined to 2-5 % below 1e-2
+//!   mode) pushed three parameters the data determined to 3-6 % below 1e-2
 //!   of the largest and refused a commissioning (docs/twin.md,
 //!   "Identifiability").
 //! - **Covariance**: `C_u = (J_uᵀ J_u)⁺ × max(1, chi²/dof)` over all rows,
