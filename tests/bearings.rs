@@ -330,7 +330,8 @@ fn on_generated_foreign_plants_with_two_sensors_bearing_2_should_stay_while_bear
 ///   +-1.5 um);
 /// - the bearing-1-only wear reads within the acceptance's max(10 %, 5 um)
 ///   of its 75 um, bearing 2 within 5 um, with the clearance alert and
-///   danger and nothing else (measured 82.2 and 11.0 um). Plant C itself,
+///   danger and nothing else (measured 82.2 and 11.0 um: bearing 1 only
+///   0.3 um inside its bound, so a change that moves it shows). Plant C itself,
 ///   whose bearing 2 pedestal is 15 % softer, reads 45 um (the test above):
 ///   the two-bearing fit's error on plant C is its other pedestal's.
 #[test]
