@@ -271,6 +271,35 @@ fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bea
     assert_eq!(raised(&s), ["clearance alert", "clearance danger"]);
 }
 
+/// A generated plant's 120-capture two-sensor baseline commissions the
+/// twin (the library's `commission`, checked to give two-sensor
+/// references), and its bearing-1-only wear is replayed: the calibration
+/// and the outcome, printed.
+fn bearing_1_wear_commissioned(
+    p: &common::plants::Plant,
+    base: &Settings,
+    dir: &Path,
+) -> (rotortwin::twin::commission::Calibration, Outcome) {
+    use common::plants::session;
+    use rotortwin::daemon::commission::commission;
+    use rotortwin::daemon::config::Commissioning;
+    let baseline = generate(&session(p, "baseline-two-sensors", 10), dir);
+    let c = commission(base, "mill-1", &baseline, (None, None), &Quiet).unwrap();
+    assert!(
+        c.active.split.is_some(),
+        "plant {}: two-sensor references",
+        p.name
+    );
+    let mut s = base.clone();
+    s.assets[0].commissioning = Commissioning::Active(Box::new(c.active));
+    let o = replay(&s, &generate(&session(p, "bearing-1-wear", 11), dir));
+    println!(
+        "plant {} bearing-1 wear: bearings {:?}, e {:.5}, raised {:?}",
+        p.name, o.bearings, o.eccentricity_m, o.raised
+    );
+    (c.calibration, o)
+}
+
 /// Generated foreign plants C and D (tests/common/plants.rs: not bundled)
 /// with a sensor at each bearing, commissioned on a 120-capture two-sensor
 /// baseline (the library's `commission`), then a wear of bearing 1 alone to
@@ -282,30 +311,13 @@ fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bea
 #[test]
 fn on_generated_foreign_plants_with_two_sensors_bearing_2_should_stay_while_bearing_1_wears() {
     let _serial = one_at_a_time();
-    use common::plants::{session, PLANTS};
-    use rotortwin::daemon::commission::commission;
-    use rotortwin::daemon::config::Commissioning;
+    use common::plants::PLANTS;
     let dir = tempfile::tempdir().unwrap();
     let base = settings(&dir.path().join("state"));
-    let mut outcomes = Vec::new();
-    for p in &PLANTS {
-        let baseline = generate(&session(p, "baseline-two-sensors", 10), dir.path());
-        let c = commission(&base, "mill-1", &baseline, (None, None), &Quiet).unwrap();
-        assert!(
-            c.active.split.is_some(),
-            "plant {}: two-sensor references",
-            p.name
-        );
-        let mut s = base.clone();
-        s.assets[0].commissioning = Commissioning::Active(Box::new(c.active));
-        let wear = generate(&session(p, "bearing-1-wear", 11), dir.path());
-        let o = replay(&s, &wear);
-        println!(
-            "plant {} bearing-1 wear: bearings {:?}, e {:.5}, raised {:?}",
-            p.name, o.bearings, o.eccentricity_m, o.raised
-        );
-        outcomes.push((p, o));
-    }
+    let outcomes: Vec<_> = PLANTS
+        .iter()
+        .map(|p| (p, bearing_1_wear_commissioned(p, &base, dir.path()).1))
+        .collect();
     for (p, o) in outcomes {
         let (b1, b2) = (o.bearings[0].1, o.bearings[1].1);
         assert!((b2 - 10.0).abs() <= 5.0, "plant {}: bearing 2 {b2}", p.name);
@@ -337,14 +349,10 @@ fn on_generated_foreign_plants_with_two_sensors_bearing_2_should_stay_while_bear
 #[test]
 fn on_plant_c_with_even_pedestals_two_sensors_should_commission_and_read_bearing_1_within_the_acceptance() {
     let _serial = one_at_a_time();
-    use common::plants::{session, PLANT_C_EVEN_PEDESTALS as P};
-    use rotortwin::daemon::commission::commission;
-    use rotortwin::daemon::config::Commissioning;
+    use common::plants::PLANT_C_EVEN_PEDESTALS as P;
     let dir = tempfile::tempdir().unwrap();
     let base = settings(&dir.path().join("state"));
-    let baseline = generate(&session(&P, "baseline-two-sensors", 10), dir.path());
-    let c = commission(&base, "mill-1", &baseline, (None, None), &Quiet).unwrap();
-    let k = &c.calibration;
+    let (k, o) = bearing_1_wear_commissioned(&P, &base, dir.path());
     println!(
         "plant {}: calibrated {:?}, singular values {:?}",
         P.name,
@@ -358,13 +366,6 @@ fn on_plant_c_with_even_pedestals_two_sensors_should_commission_and_read_bearing
         k.parameters.iter().all(|f| f.identifiable && f.sigma.is_some()),
         "{:?}",
         k.parameters
-    );
-    let mut s = base.clone();
-    s.assets[0].commissioning = Commissioning::Active(Box::new(c.active));
-    let o = replay(&s, &generate(&session(&P, "bearing-1-wear", 11), dir.path()));
-    println!(
-        "plant {} bearing-1 wear: bearings {:?}, e {:.5}, raised {:?}",
-        P.name, o.bearings, o.eccentricity_m, o.raised
     );
     let (b1, b2) = (o.bearings[0].1, o.bearings[1].1);
     assert!((b1 - 75.0).abs() <= 7.5, "bearing 1 {b1}");
