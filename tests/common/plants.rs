@@ -56,9 +56,7 @@ pub const PLANTS: [Plant; 2] = [
 pub const PLANT_C_EVEN_PEDESTALS: Plant = Plant {
     name: "c-even",
     set: C_SET.split_at(4).0,
-    gain: (0.96, 1.05),
-    resonance: (470.0, 25.0),
-    seed: 5100,
+    ..PLANTS[0]
 };
 
 /// A session of a plant: its healthy baseline, a healthy session, wear to
