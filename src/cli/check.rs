@@ -127,16 +127,27 @@ fn commissioning_line(a: &crate::daemon::config::Asset) -> String {
         Commissioning::Unusable { file, reason } => {
             format!("uncommissioned: {} is not used: {reason}", file.display())
         }
-        Commissioning::Active(c) => format!(
-            "commissioned by {} (id {:.16}), state {:.1} um / {:.5} m, ISO alert {:.2} mm/s",
-            c.file
-                .as_ref()
-                .map_or("this process".into(), |f| f.display().to_string()),
-            c.correction.id,
-            c.correction.state.clearance_m * 1e6,
-            c.correction.state.eccentricity_m,
-            c.correction.iso_alert_mm_s
-        ),
+        Commissioning::Active(c) => {
+            let hypotheses: Vec<String> = c
+                .split
+                .iter()
+                .flat_map(|sc| sc.hypotheses.iter().map(|h| h.pedestal.label()))
+                .collect();
+            let weighed = match hypotheses.is_empty() {
+                true => String::new(),
+                false => format!("; pedestal hypotheses weighed: {}", hypotheses.join(", ")),
+            };
+            format!(
+                "commissioned by {} (id {:.16}), state {:.1} um / {:.5} m, ISO alert {:.2} mm/s{weighed}",
+                c.file
+                    .as_ref()
+                    .map_or("this process".into(), |f| f.display().to_string()),
+                c.correction.id,
+                c.correction.state.clearance_m * 1e6,
+                c.correction.state.eccentricity_m,
+                c.correction.iso_alert_mm_s
+            )
+        }
     }
 }
 

@@ -139,6 +139,14 @@ fn report(c: &Commissioned) {
             };
             println!("  {name:<8} {} / {}", cell(a), cell(b));
         }
+        for h in &sp.hypotheses {
+            println!(
+                "hypothesis       {}: calibration chi^2 {:.2} ({})",
+                h.pedestal.label(),
+                h.calibration_chi2,
+                h.overrides.join(", ")
+            );
+        }
     }
     println!(
         "ISO alert        {:.2} mm/s (baseline + 0.25 x zone B)",

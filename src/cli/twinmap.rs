@@ -22,7 +22,7 @@ pub fn run(a: &TwinMapArgs) -> Result<(), CliError> {
     let maps = crate::daemon::twin::maps(&s, &super::Bar::new("model runs"))?;
     let splits = crate::daemon::twin::split_maps(&s, &super::Bar::new("model runs"))?;
     for (asset, split) in s.assets.iter().zip(&splits) {
-        if let Some(m) = split {
+        if let Some(m) = split.as_ref().map(|m| &m.base) {
             println!(
                 "{}: two-bearing map (sensors at nodes {} and {}) {} points, key {}",
                 asset.name,

@@ -365,6 +365,14 @@ impl InternalEvent for TwinGauges<'_> {
             m.set(Gauge::Estimate, l.clone(), b.clearance_um.value * 1e-6);
             m.set(Gauge::EstimateSigma, l, b.clearance_um.sigma * 1e-6);
         }
+        for h in &est.pedestals {
+            let (n, f) = (
+                h.bearing.map_or("none".into(), |b| b.to_string()),
+                format!("{:.2}", h.factor),
+            );
+            let l = labels!["asset" => asset, "bearing" => n.as_str(), "factor" => f.as_str()];
+            m.set(Gauge::TwinPedestalWeight, l, h.weight);
+        }
         let unexplained = t.last_step().map_or(0, |s| s.unexplained_lines.len());
         m.set(
             Gauge::TwinUnexplainedLines,

@@ -96,18 +96,47 @@ pub fn split_spec_for(s: &Settings, ai: usize) -> Option<SplitSpec> {
     Some(spec)
 }
 
-/// Every asset's two-sensor map (None without a sensor at each bearing),
-/// of the machine file its twin runs.
+/// An asset's two-sensor maps: its twin's machine file's, and each
+/// commissioned pedestal hypothesis's, in the commissioning's order (None
+/// for one whose machine file no longer builds).
+#[derive(Debug, Clone)]
+pub struct SplitMaps {
+    pub base: Arc<SplitMap>,
+    pub hypotheses: Vec<Option<Arc<SplitMap>>>,
+}
+
+/// Every asset's two-sensor maps (None without a sensor at each bearing),
+/// of the machine files its twin runs.
 pub fn split_maps(
     s: &Settings,
     progress: &dyn Progress,
-) -> Result<Vec<Option<Arc<SplitMap>>>, super::DaemonError> {
+) -> Result<Vec<Option<SplitMaps>>, super::DaemonError> {
     (0..s.assets.len())
         .map(|ai| match split_spec_for(s, ai) {
             None => Ok(None),
             Some(spec) => {
-                let (machine, sha) = s.assets[ai].twin_machine();
-                split_map_of(s, ai, machine, sha, spec, progress).map(Some)
+                let a = &s.assets[ai];
+                let (machine, sha) = a.twin_machine();
+                let base = split_map_of(s, ai, machine, sha, spec.clone(), progress)?;
+                let commissioned = match &a.commissioning {
+                    super::config::Commissioning::Active(c) => c.split.as_ref().map(|sc| sc.hypotheses.as_slice()),
+                    _ => None,
+                };
+                let mut hypotheses = Vec::new();
+                for h in commissioned.unwrap_or_default() {
+                    let file = match super::commission::calibrated(&a.machine.file, &h.overrides) {
+                        Ok(f) => f,
+                        Err(why) => {
+                            tracing::warn!(asset = %a.name, hypothesis = %h.pedestal.label(), %why, "a pedestal hypothesis's machine file does not build; it is left out");
+                            hypotheses.push(None);
+                            continue;
+                        }
+                    };
+                    let key = super::commission::machine_key(&a.machine.source_sha256, &h.overrides);
+                    let spec = split::hypothesis::map_spec(&spec);
+                    hypotheses.push(Some(split_map_of(s, ai, &file, &key, spec, progress)?));
+                }
+                Ok(Some(SplitMaps { base, hypotheses }))
             }
         })
         .collect()

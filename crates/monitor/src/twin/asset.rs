@@ -18,7 +18,7 @@ use super::reference::Reference;
 use super::sensor::window_fault;
 use super::settings::TwinSettings;
 use super::snapshot::Snapshot;
-use super::split::BearingClearance;
+use super::split::{BearingClearance, PedestalWeight};
 use super::vocabulary::{AlarmEvent, Kind, Severity};
 use crate::alarm::Alarm;
 use rotortwin_model::analysis::Spectrum;
@@ -44,6 +44,10 @@ pub struct Estimates {
     /// Each bearing's clearance, with a sensor at each bearing (empty with
     /// one sensor).
     pub bearings: Vec<BearingClearance>,
+    /// With a sensor at each bearing, commissioned with pedestal
+    /// hypotheses: each hypothesis's weight, the machine file's first
+    /// (empty otherwise).
+    pub pedestals: Vec<PedestalWeight>,
 }
 
 /// What one window did.

@@ -73,12 +73,12 @@ fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 /// The cache identity of a calibrated machine file.
-fn machine_key(source_sha256: &str, overrides: &[String]) -> String {
+pub(crate) fn machine_key(source_sha256: &str, overrides: &[String]) -> String {
     sha256_hex(format!("{source_sha256}\n{}", overrides.join("\n")).as_bytes())
 }
 
 /// The calibrated machine file of a base one and its overrides.
-fn calibrated(base: &MachineFile, overrides: &[String]) -> Result<MachineFile, String> {
+pub(crate) fn calibrated(base: &MachineFile, overrides: &[String]) -> Result<MachineFile, String> {
     with_sets(base, Path::new("machine file"), overrides).map_err(|e| e.to_string())
 }
 
@@ -176,7 +176,8 @@ pub fn commission(
     let nominal = nominals(&a.machine.file, &free).map_err(refused)?;
     let setup = setup(s, ai, si, &spec, state, &free, nominal);
     let good: Vec<&BaselineWindow> = baseline.good.iter().map(|&i| &windows[i]).collect();
-    let calibration = commission::calibrate(&setup, &targets(&good), cs, progress).map_err(refused)?;
+    let targets = targets(&good);
+    let calibration = commission::calibrate(&setup, &targets, cs, progress).map_err(refused)?;
     let overrides = calibration.overrides();
     let machine = calibrated(&a.machine.file, &overrides).map_err(|e| refused(Refusal::Model(e)))?;
     let key = machine_key(&a.machine.source_sha256, &overrides);
@@ -190,6 +191,7 @@ pub fn commission(
         own: (&windows, &baseline),
         limits: (rpm, (iso[1], iso[2])),
         alert,
+        calibration: (&setup, &targets),
     };
     let split = split::commission_split(s, ai, session, inputs, progress)?;
     let (json, correction, split) = document(
@@ -348,6 +350,12 @@ fn document(
             c.id = id.clone();
             doc["split"]["corrections"][k]["id"] = Value::String(id.clone());
         }
+        for (h, hc) in sp.hypotheses.iter_mut().enumerate() {
+            for (k, c) in hc.corrections.iter_mut().enumerate() {
+                c.id = id.clone();
+                doc["split"]["hypotheses"][h]["corrections"][k]["id"] = Value::String(id.clone());
+            }
+        }
     }
     (doc, correction, split)
 }
@@ -404,7 +412,8 @@ pub fn read(s: &Settings, ai: usize, path: &Path) -> Result<ActiveCommissioning,
         Some(v) => {
             let sp: SplitCommissioning =
                 serde_json::from_value(v.clone()).map_err(|e| format!("bad `split`: {e}"))?;
-            if !sp.corrections.iter().all(Correction::is_valid) {
+            let hypotheses = sp.hypotheses.iter().flat_map(|h| h.corrections.iter());
+            if !sp.corrections.iter().chain(hypotheses).all(Correction::is_valid) {
                 return Err("its two-bearing corrections hold numbers out of range".into());
             }
             Some(sp)

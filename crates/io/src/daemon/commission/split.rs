@@ -3,16 +3,24 @@
 //! map at the stated state give that sensor's correction, as the one-sensor
 //! commissioning's does (`correct`). The calibration itself is the twin
 //! sensor's (`commission`): it is one machine file for both.
+//!
+//! Each pedestal hypothesis (`[asset.commissioning] pedestal_factors`, per
+//! bearing) is commissioned on the same baseline: the pedestal pinned at
+//! its factor, the calibration redone, its own two-sensor map, and each
+//! sensor's correction against that map
+//! (`rotortwin_monitor::twin::split::hypothesis`).
 
-use super::{baseline_windows, CommissionError};
-use crate::daemon::config::{Settings, SplitCommissioning};
+use super::{baseline_windows, calibrated, machine_key, nominal_in, nominals, tree_of, CommissionError};
+use crate::daemon::config::{HypothesisCommissioning, Settings, SplitCommissioning};
 use crate::daemon::twin::{split_map_of, split_spec_for};
 use rotortwin_model::machine::MachineFile;
 use rotortwin_model::progress::Progress;
+use rotortwin_monitor::twin::commission::calibrate::{Setup, Target};
 use rotortwin_monitor::twin::commission::{self, Baseline, BaselineWindow};
 use rotortwin_monitor::twin::commissioned::Correction;
 use rotortwin_monitor::twin::model::Params;
 use rotortwin_monitor::twin::reference::{correction_from, residuals};
+use rotortwin_monitor::twin::split::hypothesis::{self, PedestalHypothesis};
 use rotortwin_monitor::twin::split::map::{SplitMap, SplitParams};
 use std::path::Path;
 
@@ -26,6 +34,9 @@ pub(super) struct SplitInputs<'a> {
     /// The map's speed range and the ISO group's B/C and C/D [mm/s].
     pub limits: ((f64, f64), (f64, f64)),
     pub alert: f64,
+    /// The machine file's calibration (each hypothesis's replaces its
+    /// machine file, free set and nominal values) and its targets.
+    pub calibration: (&'a Setup<'a>, &'a [Target]),
 }
 
 /// The two-bearing references of asset `ai` (None without a sensor at each
@@ -73,7 +84,106 @@ pub(super) fn commission_split(
         corrections.push(c);
     }
     let corrections: [Correction; 2] = [corrections.remove(0), corrections.remove(0)];
-    Ok(Some(SplitCommissioning { corrections, state }))
+    let slots = if own_slot == 0 {
+        [&sets[0], &sets[1]]
+    } else {
+        [&sets[1], &sets[0]]
+    };
+    let mut hypotheses = Vec::new();
+    for bearing in a.machine.file.bearings.ordered().iter().take(2).map(|(n, _)| *n) {
+        for &factor in &cs.pedestal_factors {
+            let h = PedestalHypothesis { bearing, factor };
+            let on = HypothesisOn {
+                map: &map,
+                slots,
+                state: (state, inputs.state),
+            };
+            if let Some(c) = commission_hypothesis(s, ai, h, &inputs, on, progress)? {
+                hypotheses.push(c);
+            }
+        }
+    }
+    Ok(Some(SplitCommissioning {
+        corrections,
+        state,
+        hypotheses,
+    }))
+}
+
+/// What a hypothesis is commissioned against: the machine file's
+/// two-sensor map, each slot's good windows and the state.
+struct HypothesisOn<'a> {
+    map: &'a SplitMap,
+    slots: [&'a Vec<BaselineWindow>; 2],
+    state: (SplitParams, Params),
+}
+
+/// Commissions one pedestal hypothesis on the baseline. None (with a
+/// warning) when the baseline cannot serve it: the data refuse the
+/// hypothesis, not the commissioning.
+fn commission_hypothesis(
+    s: &Settings,
+    ai: usize,
+    h: PedestalHypothesis,
+    inputs: &SplitInputs<'_>,
+    on: HypothesisOn<'_>,
+    progress: &dyn Progress,
+) -> Result<Option<HypothesisCommissioning>, CommissionError> {
+    let a = &s.assets[ai];
+    let skip = |why: String| {
+        tracing::warn!(asset = %a.name, hypothesis = %h.label(), %why, "pedestal hypothesis not commissioned");
+        Ok(None)
+    };
+    let key = h.key();
+    let Ok(k) = nominal_in(&tree_of(&a.machine.file), &key) else {
+        return skip(format!("the machine file has no `{key}`"));
+    };
+    let pin = format!("{key}={}", k * h.factor);
+    let file = match calibrated(&a.machine.file, std::slice::from_ref(&pin)) {
+        Ok(f) => f,
+        Err(e) => return skip(e),
+    };
+    let (base, targets) = inputs.calibration;
+    let free: Vec<_> = base.free.iter().filter(|p| p.key != key).cloned().collect();
+    let nominal = match nominals(&file, &free) {
+        Ok(n) => n,
+        Err(e) => return skip(e.to_string()),
+    };
+    let setup = Setup {
+        machine: &file,
+        state: base.state,
+        probe: base.probe,
+        run: base.run,
+        free: &free,
+        nominal,
+    };
+    let cal = match commission::calibrate(&setup, targets, &a.commissioning_spec, progress) {
+        Ok(c) => c,
+        Err(e) => return skip(e.to_string()),
+    };
+    let mut overrides = vec![pin];
+    overrides.extend(cal.overrides());
+    let machine = match calibrated(&a.machine.file, &overrides) {
+        Ok(m) => m,
+        Err(e) => return skip(e),
+    };
+    let mkey = machine_key(&a.machine.source_sha256, &overrides);
+    let spec = hypothesis::map_spec(&on.map.spec);
+    let map = split_map_of(s, ai, &machine, &mkey, spec, progress)?;
+    let mut corrections = Vec::with_capacity(2);
+    for (slot, set) in on.slots.iter().enumerate() {
+        let c = correct(&map, set, slot, on.state, inputs.alert);
+        if let Err(e) = commission::baseline::check_correction(&c, set.len(), &a.commissioning_spec) {
+            return skip(e.to_string());
+        }
+        corrections.push(c);
+    }
+    Ok(Some(HypothesisCommissioning {
+        pedestal: h,
+        overrides,
+        calibration_chi2: cal.chi2,
+        corrections: [corrections.remove(0), corrections.remove(0)],
+    }))
 }
 
 /// Sensor `slot`'s correction (0: bearing 1's) of its good windows against

@@ -266,6 +266,26 @@ pub struct SplitCommissioning {
     /// Bearing 1's sensor's, then bearing 2's.
     pub corrections: [Correction; 2],
     pub state: rotortwin_monitor::twin::split::map::SplitParams,
+    /// The pedestal hypotheses commissioned beside the machine file's
+    /// (docs/twin.md, "Pedestal hypotheses"); none in a file of before them.
+    #[serde(default)]
+    pub hypotheses: Vec<HypothesisCommissioning>,
+}
+
+/// One commissioned pedestal hypothesis.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HypothesisCommissioning {
+    pub pedestal: rotortwin_monitor::twin::split::hypothesis::PedestalHypothesis,
+    /// Its machine file: the pinned pedestal, then its calibration's
+    /// overrides.
+    pub overrides: Vec<String>,
+    /// Its calibration's chi^2 on the baseline (the machine file's is the
+    /// commissioning's `calibration.chi2`).
+    pub calibration_chi2: f64,
+    /// Each sensor's correction against its map (the two-sensor map of
+    /// its machine file, cached as any map).
+    pub corrections: [Correction; 2],
 }
 
 impl Asset {

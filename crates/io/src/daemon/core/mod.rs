@@ -16,6 +16,8 @@ mod commands;
 pub use commands::Command;
 pub mod health;
 mod sensor;
+mod split;
+use split::split_of;
 mod sparkplug;
 #[cfg(test)]
 pub(crate) mod tests;
@@ -23,6 +25,7 @@ pub(crate) mod tests;
 use super::config::{Asset, Commissioning, Sensor, Settings};
 use super::events::{AlarmTransitioned, InternalEvent, PayloadKind, PayloadRejected, Started, TwinGauges};
 use super::metrics::Metrics;
+use super::twin::SplitMaps;
 use crate::clock::Stopwatch;
 use crate::ingest::{DecodeLimits, Decoder, SpeedSample};
 use health::{AlarmState, AssetHealth};
@@ -36,8 +39,6 @@ use rotortwin_monitor::twin::live::LivePredictor;
 use rotortwin_monitor::twin::map::SensitivityMap;
 use rotortwin_monitor::twin::model::{Probe, RunSpec};
 use rotortwin_monitor::twin::settings::Prediction;
-use rotortwin_monitor::twin::split::map::{SplitMap, SplitParams};
-use rotortwin_monitor::twin::split::{BearingSplit, SplitSetup};
 use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, Snapshot, TwinStep};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -257,42 +258,6 @@ pub struct Core {
     sparkplug: sparkplug::Host,
 }
 
-/// The two-bearing fit of an asset with a sensor at each bearing: at the
-/// machine file's state uncommissioned, at the commissioning's (and with
-/// its references) when commissioned with both sensors.
-fn split_of(a: &crate::daemon::config::Asset, map: Arc<SplitMap>) -> BearingSplit {
-    let (machine, _) = a.twin_machine();
-    let bearings = machine.bearings.ordered();
-    let nominal = SplitParams {
-        clearance_m: [
-            bearings[0].1.clearance_um * 1e-6,
-            bearings[1].1.clearance_um * 1e-6,
-        ],
-        eccentricity_m: machine.die.eccentricity_m,
-    };
-    let rpm = map.spec.nominal_rpm();
-    let lines = map
-        .spec
-        .nodes
-        .map(|node| rotortwin_monitor::twin::map::lines_at(machine, node, rpm));
-    let b = rotortwin_monitor::monitor::iso::boundaries_mm_per_s(a.group, a.foundation);
-    let setup = SplitSetup {
-        numbers: [bearings[0].0, bearings[1].0],
-        nominal,
-        lines,
-        window_s: a.pipeline.window_samples as f64 / map.spec.fs_hz,
-        iso_alert_mm_s: b[1],
-    };
-    let split = BearingSplit::new(map, setup, a.twin.clone());
-    match &a.commissioning {
-        Commissioning::Active(c) => match &c.split {
-            Some(sc) => split.commissioned(sc.corrections.clone(), sc.state),
-            None => split,
-        },
-        _ => split,
-    }
-}
-
 impl Core {
     /// A core without twins, timing its work with the monotonic clock.
     pub fn new(s: &Settings) -> Self {
@@ -451,7 +416,7 @@ impl Core {
     /// Gives each twin whose asset has a sensor at each bearing its
     /// two-bearing fit, with that asset's two-sensor map (`splits`, in
     /// asset order; `twin::split_maps`).
-    pub fn with_splits(mut self, s: &Settings, splits: Vec<Option<Arc<SplitMap>>>) -> Self {
+    pub fn with_splits(mut self, s: &Settings, splits: Vec<Option<SplitMaps>>) -> Self {
         for (ai, (a, map)) in s.assets.iter().zip(splits).enumerate() {
             let (Some(map), Some(pair), Some(own)) = (map, a.split_sensors, a.twin_sensor) else {
                 continue;

@@ -139,10 +139,12 @@ impl AssetTwin {
             },
             clearance_of: COMBINED,
             bearings: Vec::new(),
+            pedestals: Vec::new(),
         };
         if let Some(link) = &self.split {
             let sp = &link.split;
             e.bearings = sp.bearings();
+            e.pedestals = sp.pedestals();
             e.clearance_of = LARGEST;
             e.clearance_um = e.bearings[sp.largest()].clearance_um;
             let (sigma_e, p) = (sp.sigma().1, sp.params());

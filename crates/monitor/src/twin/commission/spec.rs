@@ -34,6 +34,16 @@ impl FreeParameter {
     }
 }
 
+/// The default pedestal hypotheses: each pedestal 10 % softer than the
+/// machine file's. On the foreign plants C and D, whose soft pedestals
+/// are 15 % soft (not on the grid), the true side's member won and read
+/// bearing 1 within 4 % (docs/twin.md, "Pedestal hypotheses").
+pub const DEFAULT_PEDESTAL_FACTORS: [f64; 1] = [0.9];
+
+/// The most pedestal factors a commissioning takes (each costs a
+/// calibration and a small map, and a fit per window pair in replay).
+pub const MAX_PEDESTAL_FACTORS: usize = 4;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CommissioningSpec {
@@ -53,6 +63,13 @@ pub struct CommissioningSpec {
     /// A singular value below this share of the largest names a direction
     /// the baseline cannot see.
     pub rcond: f64,
+    /// With a sensor at each bearing: the pedestal hypotheses, as factors
+    /// on each bearing's pedestal stiffness in the machine file. Each is
+    /// commissioned on the baseline as the machine file is, and the
+    /// two-bearing fit weighs them by their evidence over the running
+    /// windows (docs/twin.md, "Pedestal hypotheses"). Default
+    /// [`DEFAULT_PEDESTAL_FACTORS`]; empty: none.
+    pub pedestal_factors: Vec<f64>,
 }
 
 impl Default for CommissioningSpec {
@@ -64,6 +81,7 @@ impl Default for CommissioningSpec {
             max_fault_share: 0.05,
             max_iterations: 60,
             rcond: 0.01,
+            pedestal_factors: DEFAULT_PEDESTAL_FACTORS.to_vec(),
         }
     }
 }
@@ -140,6 +158,25 @@ impl CommissioningSpec {
         ] {
             if !(v.is_finite() && v > 0.0 && v < 1.0) {
                 push(k, format!("{v} is not between 0 and 1"), "use the default");
+            }
+        }
+        if self.pedestal_factors.len() > MAX_PEDESTAL_FACTORS {
+            push(
+                "pedestal_factors",
+                format!(
+                    "{} factors; at most {MAX_PEDESTAL_FACTORS}",
+                    self.pedestal_factors.len()
+                ),
+                "keep the ones that bracket the plant's likely pedestals, e.g. [0.9]",
+            );
+        }
+        for (i, f) in self.pedestal_factors.iter().enumerate() {
+            if !(f.is_finite() && *f >= 0.25 && *f <= 4.0 && (f - 1.0).abs() > 0.01) {
+                push(
+                    &format!("pedestal_factors[{i}]"),
+                    format!("{f} is not a factor between 0.25 and 4 other than 1"),
+                    "e.g. 0.9 (10 % softer); the machine file's own pedestals are always weighed",
+                );
             }
         }
         if self.max_iterations == 0 {

@@ -99,3 +99,18 @@ fn a_correction_too_uncertain_for_the_spec_should_ask_for_more_windows() {
     let c = crate::twin::reference::correction_from(&calm, state, 2.0, "t".into());
     assert!(check_correction(&c, 25, &spec).is_ok());
 }
+
+/// A pedestal factor of 1, out of range or one too many is reported with
+/// its key; the default set passes.
+#[test]
+fn pedestal_factors_should_be_checked_with_their_keys() {
+    let mut spec = CommissioningSpec::default();
+    assert_eq!(spec.pedestal_factors, spec::DEFAULT_PEDESTAL_FACTORS);
+    assert!(spec.check().is_empty(), "{:?}", spec.check());
+    spec.pedestal_factors = vec![0.9, 1.0, 5.0];
+    let keys: Vec<String> = spec.check().into_iter().map(|(k, _, _)| k).collect();
+    assert_eq!(keys, ["pedestal_factors[1]", "pedestal_factors[2]"]);
+    spec.pedestal_factors = vec![0.8; spec::MAX_PEDESTAL_FACTORS + 1];
+    let keys: Vec<String> = spec.check().into_iter().map(|(k, _, _)| k).collect();
+    assert_eq!(keys, ["pedestal_factors"]);
+}

@@ -34,6 +34,8 @@ pub struct SplitFit {
     pub chi2: f64,
     /// Features that took part uncensored, both sensors.
     pub used: usize,
+    /// The Birge ratio `lik` is tempered by: chi^2 / used, at least 1.
+    pub birge: f64,
 }
 
 /// A measured feature as the fit reads it.
@@ -133,5 +135,6 @@ pub fn fit(grid: &Grid, slice: &Slice, m: [Option<&Features>; 2], cfg: [&FitConf
         lik,
         chi2: best,
         used,
+        birge,
     })
 }

@@ -22,8 +22,15 @@
 //! Each sensor has its own reference ([`Reference`]): commissioned (its
 //! correction from the commissioning's baseline) or learnt from its first
 //! sound windows, as the one-sensor twin's.
+//!
+//! Commissioned with pedestal hypotheses ([`hypothesis`]), the fit runs a
+//! member per hypothesis besides the machine file's: each has its map,
+//! references and joint belief, every window is fitted by each, and the
+//! members are weighed by their evidence. The estimates are the members'
+//! marginals mixed by the weights.
 
 pub mod fit;
+pub mod hypothesis;
 pub mod joint;
 pub mod map;
 
@@ -34,8 +41,10 @@ use super::model::Params;
 use super::reference::{self, Reference};
 use super::settings::TwinSettings;
 use fit::{fit, Grid, SplitFit};
+use hypothesis::{Hypothesis, PedestalHypothesis};
 use joint::JointBelief;
 use map::{SplitMap, SplitParams};
+use rayon::prelude::*;
 use rotortwin_model::analysis::Spectrum;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -63,16 +72,44 @@ pub struct BearingClearance {
     pub clearance_um: super::asset::Estimate,
 }
 
-/// The two-bearing state: the references, the filters and the windows
-/// waiting for their partners.
+/// One member of the fit: the references and the belief under one
+/// pedestal hypothesis ([`hypothesis`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Member {
+    pub references: [Reference; 2],
+    /// The belief over both clearances and the eccentricity ([`joint`]).
+    pub joint: JointBelief,
+}
+
+/// A pedestal hypothesis's weight as users read it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PedestalWeight {
+    /// The bearing whose pedestal the hypothesis changes (None: the
+    /// machine file's pedestals).
+    pub bearing: Option<usize>,
+    /// Its factor on that pedestal's stiffness (1: the machine file's).
+    pub factor: f64,
+    pub weight: f64,
+}
+
+/// The two-bearing state: the members and their weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SplitState {
-    pub references: [Reference; 2],
-    /// The belief over both clearances and the eccentricity ([`joint`]):
-    /// the estimates are its marginals.
-    pub joint: JointBelief,
+    /// The machine file's pedestals first, then each commissioned pedestal
+    /// hypothesis in the commissioning's order.
+    pub members: Vec<Member>,
+    /// Each member's probability (they sum to 1): the estimates are the
+    /// members' marginals mixed by them.
+    pub weights: Vec<f64>,
     /// Window pairs (or lone windows) fitted.
     pub fitted: u64,
+}
+
+impl SplitState {
+    /// The machine file's member.
+    pub fn first(&self) -> &Member {
+        &self.members[0]
+    }
 }
 
 /// What a split is set up with.
@@ -92,7 +129,10 @@ pub struct SplitSetup {
 }
 
 pub struct BearingSplit {
-    map: Arc<SplitMap>,
+    /// Each member's map: the machine file's, then each hypothesis's.
+    maps: Vec<Arc<SplitMap>>,
+    /// Each member's hypothesis (None: the machine file's pedestals).
+    hypotheses: Vec<Option<PedestalHypothesis>>,
     /// The fit's grid over the map's range.
     grid: Grid,
     nominal: SplitParams,
@@ -118,9 +158,10 @@ impl BearingSplit {
         };
         let nominal = setup.nominal;
         let grid = Grid::over(&map.spec.clearance_um, &map.spec.eccentricity_m);
-        let state = Self::fresh(&grid, [learning(), learning()], nominal);
+        let state = Self::fresh(&grid, vec![[learning(), learning()]], nominal);
         BearingSplit {
-            map,
+            maps: vec![map],
+            hypotheses: vec![None],
             grid,
             nominal,
             numbers: setup.numbers,
@@ -137,7 +178,7 @@ impl BearingSplit {
     /// speed (its lines scale with the speed from the map's nominal).
     pub fn features(&self, s: usize, spectra: [&Spectrum; 2], speed_rpm: f64) -> Features {
         let l = self.lines[s.min(1)];
-        let r = speed_rpm / self.map.spec.nominal_rpm();
+        let r = speed_rpm / self.maps[0].spec.nominal_rpm();
         features::from_spectra(
             spectra,
             Lines {
@@ -147,31 +188,96 @@ impl BearingSplit {
         )
     }
 
-    /// The filters at their priors about `start`.
-    fn fresh(grid: &Grid, references: [Reference; 2], start: SplitParams) -> SplitState {
+    /// A member per set of references, each at its prior about `start`,
+    /// weighed alike.
+    fn fresh(grid: &Grid, references: Vec<[Reference; 2]>, start: SplitParams) -> SplitState {
         let c = [0, 1].map(|k| (start.clearance_m[k], PRIOR_SIGMA_M[0]));
         let e = (start.eccentricity_m, PRIOR_SIGMA_M[1]);
+        let joint = JointBelief::new([&grid.cs, &grid.cs, &grid.es], [c[0], c[1], e]);
+        let n = references.len();
         SplitState {
-            references,
-            joint: JointBelief::new([&grid.cs, &grid.cs, &grid.es], [c[0], c[1], e]),
+            members: references
+                .into_iter()
+                .map(|references| Member {
+                    references,
+                    joint: joint.clone(),
+                })
+                .collect(),
+            weights: vec![1.0 / n as f64; n],
             fitted: 0,
         }
     }
 
     /// Commissioned: each sensor's correction from the baseline, the
-    /// filters started at the state at installation.
-    pub fn commissioned(mut self, corrections: [Correction; 2], state: SplitParams) -> Self {
+    /// filters started at the state at installation; with a member per
+    /// commissioned pedestal hypothesis besides the machine file's (a
+    /// hypothesis whose map is not of this grid is left out, with a
+    /// warning).
+    pub fn commissioned(
+        mut self,
+        corrections: [Correction; 2],
+        state: SplitParams,
+        hypotheses: Vec<Hypothesis>,
+    ) -> Self {
         self.nominal = state;
-        self.state = Self::fresh(&self.grid, corrections.map(Reference::Commissioned), state);
+        self.maps.truncate(1);
+        self.hypotheses.truncate(1);
+        let mut references = vec![corrections.map(Reference::Commissioned)];
+        for h in hypotheses {
+            if !hypothesis::fits_beside(&self.maps[0].spec, &h.map.spec) {
+                tracing::warn!(hypothesis = %h.pedestal.label(), "a pedestal hypothesis's map is of another grid; it is left out");
+                continue;
+            }
+            self.maps.push(h.map);
+            self.hypotheses.push(Some(h.pedestal));
+            references.push(h.corrections.map(Reference::Commissioned));
+        }
+        self.state = Self::fresh(&self.grid, references, state);
         self
     }
 
+    /// The member the estimates lean on most.
+    fn leader(&self) -> usize {
+        let w = &self.state.weights;
+        (0..w.len()).fold(0, |best, i| if w[i] > w[best] { i } else { best })
+    }
+
+    /// The leading member's map.
     pub fn map(&self) -> &SplitMap {
-        &self.map
+        &self.maps[self.leader()]
+    }
+
+    /// Each member's hypothesis (None: the machine file's pedestals) and
+    /// weight.
+    pub fn hypotheses(&self) -> Vec<(Option<PedestalHypothesis>, f64)> {
+        self.hypotheses
+            .iter()
+            .copied()
+            .zip(self.state.weights.iter().copied())
+            .collect()
+    }
+
+    /// The hypotheses' weights as users read them (empty with none).
+    pub fn pedestals(&self) -> Vec<PedestalWeight> {
+        if self.maps.len() < 2 {
+            return Vec::new();
+        }
+        self.hypotheses()
+            .into_iter()
+            .map(|(h, weight)| PedestalWeight {
+                bearing: h.map(|h| h.bearing),
+                factor: h.map_or(1.0, |h| h.factor),
+                weight,
+            })
+            .collect()
     }
 
     pub fn is_commissioned(&self) -> bool {
-        self.state.references.iter().all(Reference::is_commissioned)
+        self.state
+            .first()
+            .references
+            .iter()
+            .all(Reference::is_commissioned)
     }
 
     /// A window has been fitted: the estimates mean something. (A sensor
@@ -216,81 +322,119 @@ impl BearingSplit {
     /// Uncommissioned and still learning this sensor's reference: adds the
     /// window. True while learning (this window included).
     fn learn(&mut self, s: usize, w: &Pending) -> bool {
-        if !matches!(self.state.references[s], Reference::Learning { .. }) {
+        if !matches!(self.state.first().references[s], Reference::Learning { .. }) {
             return false;
         }
         let nominal = self.nominal;
-        let p = self.map.predict(w.speed_rpm, nominal)[s];
+        let p = self.maps[0].predict(w.speed_rpm, nominal)[s];
         let state = Params {
             clearance_m: nominal.clearance_m[0].max(nominal.clearance_m[1]),
             eccentricity_m: nominal.eccentricity_m,
         };
         let window = reference::residuals(w.speed_rpm, &w.features, &p);
-        self.state.references[s].learn(window, state, self.iso_alert_mm_s)
+        self.state.members[0].references[s].learn(window, state, self.iso_alert_mm_s)
     }
 
-    /// The fit's errors and corrections of sensor `s` at a speed.
-    fn fit_config(&self, s: usize, speed_rpm: f64) -> FitConfig {
-        self.state.references[s].fit_config(&self.cfg, speed_rpm)
+    /// The fit's errors and corrections of member `i`'s sensor `s` at a
+    /// speed.
+    fn fit_config(&self, i: usize, s: usize, speed_rpm: f64) -> FitConfig {
+        self.state.members[i].references[s].fit_config(&self.cfg, speed_rpm)
     }
 
     /// How fast sensor `s`'s feature errors grow outside its reference's
-    /// speeds.
+    /// speeds (the leading member's).
     pub fn speed_floor_per_pct(&self, s: usize) -> f64 {
-        self.state.references[s.min(1)].speed_floor_per_pct(&self.cfg)
+        self.state.members[self.leader()].references[s.min(1)].speed_floor_per_pct(&self.cfg)
     }
 
-    /// The correction of sensor `s` (None while it learns).
+    /// The correction of sensor `s` (None while it learns): the leading
+    /// member's.
     pub fn correction(&self, s: usize) -> Option<&Correction> {
-        self.state.references[s.min(1)].correction()
+        self.state.members[self.leader()].references[s.min(1)].correction()
     }
 
-    /// Fits windows (sensor, window) and moves the filters. A window whose
-    /// sensor's reference is still learning is left out (false when that
-    /// leaves none).
+    /// Fits windows (sensor, window) with every member and moves the
+    /// filters and the weights. A window whose sensor's reference is still
+    /// learning is left out (false when that leaves none).
     fn step(&mut self, windows: [(usize, Option<Pending>); 2]) -> bool {
         let mut m: [Option<Features>; 2] = [None, None];
         let mut speed = None;
         for (s, w) in windows {
-            if let Some(w) = w.filter(|_| self.state.references[s].correction().is_some()) {
+            if let Some(w) = w.filter(|_| self.state.first().references[s].correction().is_some()) {
                 m[s] = Some(w.features);
                 speed.get_or_insert(w.speed_rpm);
             }
         }
         let Some(speed) = speed else { return false };
-        let cfg = [self.fit_config(0, speed), self.fit_config(1, speed)];
-        let slice = self.map.slice(speed);
-        let Some(f) = fit(
-            &self.grid,
-            &slice,
-            [m[0].as_ref(), m[1].as_ref()],
-            [&cfg[0], &cfg[1]],
-        ) else {
+        // The members' fits in parallel: each is a chi^2 over the whole
+        // grid, the replay's main cost (docs/performance.md).
+        let fits: Vec<Option<SplitFit>> = (0..self.maps.len())
+            .into_par_iter()
+            .map(|i| {
+                let cfg = [self.fit_config(i, 0, speed), self.fit_config(i, 1, speed)];
+                let slice = self.maps[i].slice(speed);
+                fit(
+                    &self.grid,
+                    &slice,
+                    [m[0].as_ref(), m[1].as_ref()],
+                    [&cfg[0], &cfg[1]],
+                )
+            })
+            .collect();
+        if fits.iter().all(Option::is_none) {
             return false;
-        };
-        tracing::trace!(chi2 = f.chi2, used = f.used, "two-bearing fit");
-        self.update(&f);
+        }
+        tracing::trace!(chi2 = ?fits.iter().map(|f| f.as_ref().map(|f| f.chi2)).collect::<Vec<_>>(), "two-bearing fit");
+        self.update(&fits);
         true
     }
 
-    /// Moves the filters one window on and takes the fit in.
-    fn update(&mut self, f: &SplitFit) {
+    /// Moves every member's filter one window on, weighs the members by
+    /// their evidence and takes each one's fit in.
+    fn update(&mut self, fits: &[Option<SplitFit>]) {
         let c = JOINT_WALK_C_M / self.grid.dc;
         let walk = [c, c, self.cfg.eccentricity_walk_m() / self.grid.de];
-        self.state.joint.predict(walk);
-        self.state.joint.update(&f.lik);
+        for m in &mut self.state.members {
+            m.joint.predict(walk);
+        }
+        if self.state.members.len() > 1 {
+            let priors: Vec<&[f64]> = self.state.members.iter().map(|m| m.joint.p.as_slice()).collect();
+            let evidence = hypothesis::log_evidence(&priors, fits);
+            hypothesis::reweigh(&mut self.state.weights, &evidence);
+        }
+        for (m, f) in self.state.members.iter_mut().zip(fits) {
+            if let Some(f) = f {
+                m.joint.update(&f.lik);
+            }
+        }
         self.state.fitted += 1;
     }
 
-    /// The joint belief's marginals (mean, variance) of each bearing's
-    /// clearance and of the eccentricity [m, m^2].
+    /// The marginals (mean, variance) of each bearing's clearance and of
+    /// the eccentricity [m, m^2]: each member's, mixed by the weights.
     fn marginals(&self) -> [(f64, f64); 3] {
-        let j = &self.state.joint;
-        [
-            j.marginal(0, &self.grid.cs),
-            j.marginal(1, &self.grid.cs),
-            j.marginal(2, &self.grid.es),
-        ]
+        let axes = [&self.grid.cs, &self.grid.cs, &self.grid.es];
+        std::array::from_fn(|axis| {
+            let each: Vec<(f64, (f64, f64))> = self
+                .state
+                .members
+                .iter()
+                .zip(&self.state.weights)
+                .map(|(m, w)| (*w, m.joint.marginal(axis, axes[axis])))
+                .collect();
+            let mean: f64 = each.iter().map(|(w, (m, _))| w * m).sum();
+            let var = each.iter().map(|(w, (m, v))| w * (v + (m - mean).powi(2))).sum();
+            (mean, var)
+        })
+    }
+
+    /// Member `i`'s own estimates (its marginals' means).
+    pub fn member_params(&self, i: usize) -> Option<SplitParams> {
+        let j = &self.state.members.get(i)?.joint;
+        Some(SplitParams {
+            clearance_m: [j.marginal(0, &self.grid.cs).0, j.marginal(1, &self.grid.cs).0],
+            eccentricity_m: j.marginal(2, &self.grid.es).0,
+        })
     }
 
     /// The estimates: each bearing's clearance and the eccentricity.
@@ -333,20 +477,28 @@ impl BearingSplit {
     /// commissioning's references).
     pub fn restore(&mut self, s: SplitState) {
         let fresh = &self.state;
-        let usable = s.joint.is_valid(fresh.joint.n) && s.references.iter().all(Reference::is_valid);
+        let n = fresh.first().joint.n;
+        let usable = s.members.len() == fresh.members.len()
+            && s.weights.len() == s.members.len()
+            && s.weights.iter().all(|w| w.is_finite() && *w >= 0.0)
+            && s.weights.iter().sum::<f64>() > 0.0
+            && s.members
+                .iter()
+                .all(|m| m.joint.is_valid(n) && m.references.iter().all(Reference::is_valid));
         if !usable {
             tracing::warn!(
                 "the saved two-bearing state is of another version or malformed; it starts afresh"
             );
             return;
         }
-        let commissioned = self.is_commissioned();
-        let references = if commissioned {
-            self.state.references.clone()
-        } else {
-            s.references
-        };
-        self.state = SplitState { references, ..s };
+        let mut s = s;
+        if self.is_commissioned() {
+            for (m, now) in s.members.iter_mut().zip(&self.state.members) {
+                m.references = now.references.clone();
+            }
+        }
+        crate::twin::estimator::normalise(&mut s.weights);
+        self.state = s;
     }
 }
 

@@ -1,3 +1,4 @@
+use super::hypothesis::{Hypothesis, PedestalHypothesis};
 use super::map::{SplitMap, SplitSpec};
 use super::*;
 use crate::twin::features::N;
@@ -177,6 +178,145 @@ fn a_constant_model_form_difference_should_be_learnt_away_not_read_as_drift() {
     );
 }
 
+/// A plant whose even features move half as fast again with bearing 1's
+/// clearance as the analytic map's (another pedestal would change how the
+/// lines move with the clearance, not only their level): ln of its
+/// features over the map's.
+fn rival_log(s: usize, k: usize, c_um: [f64; 2]) -> f64 {
+    let (a, _, _) = coefficients(s, k);
+    if k.is_multiple_of(2) {
+        0.5 * a * (c_um[0] - 10.0)
+    } else {
+        0.0
+    }
+}
+
+fn rival_window(s: usize, t0_ns: i64, c_um: [f64; 2], e_m: f64) -> Pending {
+    let mut w = window(s, t0_ns, c_um, e_m);
+    for k in 0..N {
+        let r = rival_log(s, k, c_um).exp();
+        w.features.values[k] *= r;
+        w.features.noise[k] *= r;
+    }
+    w
+}
+
+/// The rival plant's map, of the analytic map's grid.
+fn rival_map() -> SplitMap {
+    let mut m = analytic_map();
+    let spec = m.spec.clone();
+    let mut i = 0;
+    for _ in &spec.speed_rpm {
+        for &c1 in &spec.clearance_um {
+            for &c2 in &spec.clearance_um {
+                for _ in &spec.eccentricity_m {
+                    for (s, f) in m.points[i].iter_mut().enumerate() {
+                        for k in 0..N {
+                            f.values[k] *= rival_log(s, k, [c1, c2]).exp();
+                        }
+                    }
+                    i += 1;
+                }
+            }
+        }
+    }
+    SplitMap::assemble("rival".into(), spec, m.points)
+}
+
+/// A split commissioned at 10/10 um, e = 0.1 on five baseline pairs of the
+/// plant (`rival` or the map's own), with the rival as a hypothesis when
+/// `with_rival`.
+fn commissioned(rival: bool, with_rival: bool) -> BearingSplit {
+    let base = Arc::new(analytic_map());
+    let other = Arc::new(rival_map());
+    let at = SplitParams {
+        clearance_m: [10e-6, 10e-6],
+        eccentricity_m: 0.1,
+    };
+    let state = Params {
+        clearance_m: 10e-6,
+        eccentricity_m: 0.1,
+    };
+    let corrections = |m: &SplitMap| {
+        [0, 1].map(|s| {
+            let r: Vec<_> = (0..5)
+                .map(|i| {
+                    let w = if rival {
+                        rival_window(s, i, [10.0, 10.0], 0.1)
+                    } else {
+                        window(s, i, [10.0, 10.0], 0.1)
+                    };
+                    reference::residuals(300.0, &w.features, &m.predict(300.0, at)[s])
+                })
+                .collect();
+            reference::correction_from(&r, state, 4.5, "t".into())
+        })
+    };
+    let hypotheses = if with_rival {
+        vec![Hypothesis {
+            pedestal: PedestalHypothesis {
+                bearing: 2,
+                factor: 0.9,
+            },
+            corrections: corrections(&other),
+            map: other,
+        }]
+    } else {
+        Vec::new()
+    };
+    split().commissioned(corrections(&base), at, hypotheses)
+}
+
+/// Wears bearing 1 from 10 to 50 um over 21 pairs of the plant.
+fn wear(sp: &mut BearingSplit, rival: bool) {
+    for i in 0..=20 {
+        let c = [10.0 + 2.0 * i as f64, 10.0];
+        let t = (i as i64 + 10) * 10 * S;
+        let w = |s| {
+            if rival {
+                rival_window(s, t, c, 0.1)
+            } else {
+                window(s, t, c, 0.1)
+            }
+        };
+        sp.on_window(0, w(0));
+        sp.on_window(1, w(1));
+    }
+}
+
+/// The premise: the map alone misreads the rival plant's wear (its even
+/// features say more wear than its odd ones). With the rival as a
+/// hypothesis the evidence finds it (weight above 0.95) and bearing 1
+/// reads within 3 um of its 50; on the map's own plant the map's member
+/// keeps the weight and the same reading.
+#[test]
+fn a_pedestal_hypothesis_should_win_on_its_plant_and_lose_on_the_machine_files() {
+    let mut alone = commissioned(true, false);
+    wear(&mut alone, true);
+    let misread = alone.bearings()[0].clearance_um.value;
+    println!("the map alone reads the rival's bearing 1 at {misread:.1} um for 50");
+    assert!(
+        (misread - 50.0).abs() > 5.0,
+        "the map alone reads the rival's wear: {misread}"
+    );
+    let mut both = commissioned(true, true);
+    wear(&mut both, true);
+    let h = both.hypotheses();
+    assert!(h[0].0.is_none() && h[1].0.is_some() && h[1].1 > 0.95, "{h:?}");
+    let b = both.bearings();
+    assert!(
+        (b[0].clearance_um.value - 50.0).abs() < 3.0,
+        "{b:?} (alone {misread})"
+    );
+    assert!((b[1].clearance_um.value - 10.0).abs() < 2.0, "{b:?}");
+    let mut own = commissioned(false, true);
+    wear(&mut own, false);
+    let h = own.hypotheses();
+    assert!(h[0].1 > 0.95, "{h:?}");
+    let b = own.bearings();
+    assert!((b[0].clearance_um.value - 50.0).abs() < 3.0, "{b:?}");
+}
+
 /// A saved state comes back; one with another grid is refused.
 #[test]
 fn a_restored_state_should_carry_on_and_a_malformed_one_should_be_refused() {
@@ -200,7 +340,7 @@ fn a_restored_state_should_carry_on_and_a_malformed_one_should_be_refused() {
     assert!((a.eccentricity_m / b.eccentricity_m - 1.0).abs() < 1e-12);
     assert_eq!(back.state.fitted, sp.state.fitted);
     let mut bad = saved;
-    bad.joint.p.pop();
+    bad.members[0].joint.p.pop();
     let mut fresh = split();
     fresh.restore(bad);
     assert_eq!(fresh.state.fitted, 0);
