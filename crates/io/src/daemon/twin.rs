@@ -122,6 +122,7 @@ pub fn split_maps(
                     super::config::Commissioning::Active(c) => c.split.as_ref().map(|sc| sc.hypotheses.as_slice()),
                     _ => None,
                 };
+                let hypothesis_spec = split::hypothesis::map_spec(&spec);
                 let mut hypotheses = Vec::new();
                 for h in commissioned.unwrap_or_default() {
                     let file = match super::commission::calibrated(&a.machine.file, &h.overrides) {
@@ -133,8 +134,7 @@ pub fn split_maps(
                         }
                     };
                     let key = super::commission::machine_key(&a.machine.source_sha256, &h.overrides);
-                    let spec = split::hypothesis::map_spec(&spec);
-                    hypotheses.push(Some(split_map_of(s, ai, &file, &key, spec, progress)?));
+                    hypotheses.push(Some(split_map_of(s, ai, &file, &key, hypothesis_spec.clone(), progress)?));
                 }
                 Ok(Some(SplitMaps { base, hypotheses }))
             }

@@ -75,20 +75,13 @@ pub(super) fn commission_split(
     };
     let (own_windows, own_baseline) = inputs.own;
     let sets = [good(own_windows, own_baseline), good(&windows, &baseline)];
-    let own_slot = usize::from(pair[1] == own_si);
-    let mut corrections = Vec::with_capacity(2);
-    for slot in 0..2 {
-        let set = if slot == own_slot { &sets[0] } else { &sets[1] };
-        let c = correct(&map, set, slot, (state, inputs.state), inputs.alert);
-        commission::baseline::check_correction(&c, set.len(), cs).map_err(refused)?;
-        corrections.push(c);
-    }
-    let corrections: [Correction; 2] = [corrections.remove(0), corrections.remove(0)];
-    let slots = if own_slot == 0 {
-        [&sets[0], &sets[1]]
-    } else {
+    // Bearing 1's sensor's windows, then bearing 2's.
+    let slots = if pair[1] == own_si {
         [&sets[1], &sets[0]]
+    } else {
+        [&sets[0], &sets[1]]
     };
+    let corrections = corrections(&map, slots, (state, inputs.state), inputs.alert, cs).map_err(refused)?;
     let mut hypotheses = Vec::new();
     for bearing in a.machine.file.bearings.ordered().iter().take(2).map(|(n, _)| *n) {
         for &factor in &cs.pedestal_factors {
@@ -170,20 +163,33 @@ fn commission_hypothesis(
     let mkey = machine_key(&a.machine.source_sha256, &overrides);
     let spec = hypothesis::map_spec(&on.map.spec);
     let map = split_map_of(s, ai, &machine, &mkey, spec, progress)?;
-    let mut corrections = Vec::with_capacity(2);
-    for (slot, set) in on.slots.iter().enumerate() {
-        let c = correct(&map, set, slot, on.state, inputs.alert);
-        if let Err(e) = commission::baseline::check_correction(&c, set.len(), &a.commissioning_spec) {
-            return skip(e.to_string());
-        }
-        corrections.push(c);
-    }
+    let corrections = match corrections(&map, on.slots, on.state, inputs.alert, &a.commissioning_spec) {
+        Ok(c) => c,
+        Err(e) => return skip(e.to_string()),
+    };
     Ok(Some(HypothesisCommissioning {
         pedestal: h,
         overrides,
         calibration_chi2: cal.chi2,
-        corrections: [corrections.remove(0), corrections.remove(0)],
+        corrections,
     }))
+}
+
+/// Both sensors' corrections (bearing 1's first) of their good windows
+/// (`slots`) against a two-sensor map, each checked against the spec's
+/// bounds.
+fn corrections(
+    map: &SplitMap,
+    slots: [&Vec<BaselineWindow>; 2],
+    state: (SplitParams, Params),
+    alert: f64,
+    cs: &commission::CommissioningSpec,
+) -> Result<[Correction; 2], commission::Refusal> {
+    let out = [0, 1].map(|slot| correct(map, slots[slot], slot, state, alert));
+    for (c, set) in out.iter().zip(slots) {
+        commission::baseline::check_correction(c, set.len(), cs)?;
+    }
+    Ok(out)
 }
 
 /// Sensor `slot`'s correction (0: bearing 1's) of its good windows against

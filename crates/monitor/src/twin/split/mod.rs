@@ -247,24 +247,16 @@ impl BearingSplit {
         &self.maps[self.leader()]
     }
 
-    /// Each member's hypothesis (None: the machine file's pedestals) and
-    /// weight.
-    pub fn hypotheses(&self) -> Vec<(Option<PedestalHypothesis>, f64)> {
-        self.hypotheses
-            .iter()
-            .copied()
-            .zip(self.state.weights.iter().copied())
-            .collect()
-    }
-
-    /// The hypotheses' weights as users read them (empty with none).
+    /// Each member's hypothesis and weight as users read them, the
+    /// machine file's first (empty with no hypothesis).
     pub fn pedestals(&self) -> Vec<PedestalWeight> {
         if self.maps.len() < 2 {
             return Vec::new();
         }
-        self.hypotheses()
-            .into_iter()
-            .map(|(h, weight)| PedestalWeight {
+        self.hypotheses
+            .iter()
+            .zip(&self.state.weights)
+            .map(|(h, &weight)| PedestalWeight {
                 bearing: h.map(|h| h.bearing),
                 factor: h.map_or(1.0, |h| h.factor),
                 weight,
@@ -425,15 +417,6 @@ impl BearingSplit {
             let mean: f64 = each.iter().map(|(w, (m, _))| w * m).sum();
             let var = each.iter().map(|(w, (m, v))| w * (v + (m - mean).powi(2))).sum();
             (mean, var)
-        })
-    }
-
-    /// Member `i`'s own estimates (its marginals' means).
-    pub fn member_params(&self, i: usize) -> Option<SplitParams> {
-        let j = &self.state.members.get(i)?.joint;
-        Some(SplitParams {
-            clearance_m: [j.marginal(0, &self.grid.cs).0, j.marginal(1, &self.grid.cs).0],
-            eccentricity_m: j.marginal(2, &self.grid.es).0,
         })
     }
 

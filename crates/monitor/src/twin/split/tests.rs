@@ -301,8 +301,11 @@ fn a_pedestal_hypothesis_should_win_on_its_plant_and_lose_on_the_machine_files()
     );
     let mut both = commissioned(true, true);
     wear(&mut both, true);
-    let h = both.hypotheses();
-    assert!(h[0].0.is_none() && h[1].0.is_some() && h[1].1 > 0.95, "{h:?}");
+    let h = both.pedestals();
+    assert!(
+        h[0].bearing.is_none() && h[1].bearing.is_some() && h[1].weight > 0.95,
+        "{h:?}"
+    );
     let b = both.bearings();
     assert!(
         (b[0].clearance_um.value - 50.0).abs() < 3.0,
@@ -311,8 +314,8 @@ fn a_pedestal_hypothesis_should_win_on_its_plant_and_lose_on_the_machine_files()
     assert!((b[1].clearance_um.value - 10.0).abs() < 2.0, "{b:?}");
     let mut own = commissioned(false, true);
     wear(&mut own, false);
-    let h = own.hypotheses();
-    assert!(h[0].1 > 0.95, "{h:?}");
+    let h = own.pedestals();
+    assert!(h[0].weight > 0.95, "{h:?}");
     let b = own.bearings();
     assert!((b[0].clearance_um.value - 50.0).abs() < 3.0, "{b:?}");
 }
