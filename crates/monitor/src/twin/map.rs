@@ -55,6 +55,32 @@ impl MapSpec {
         }
     }
 
+    /// The smallest grid with this one's nominal speed and ranges: the
+    /// nominal speed and the speed range's ends, by the clearance and
+    /// eccentricity ranges' ends (12 model runs, against 805 for the
+    /// default grid). For a replay that keeps only what the twin measured
+    /// (the baseline's windows, in commissioning): the measured features
+    /// come from the window's spectra and the machine file's lines at the
+    /// nominal speed, never from the map (`AssetTwin::on_window`), so the
+    /// map's other runs would be computed for nothing.
+    pub fn for_measuring(&self) -> MapSpec {
+        let ends = |v: &[f64]| match v.len() {
+            0..=2 => v.to_vec(),
+            n => vec![v[0], v[n - 1]],
+        };
+        let s = &self.speed_rpm;
+        let speed_rpm = match s.len() {
+            0..=3 => s.clone(),
+            n => vec![s[0], self.nominal_rpm(), s[n - 1]],
+        };
+        MapSpec {
+            speed_rpm,
+            clearance_um: ends(&self.clearance_um),
+            eccentricity_m: ends(&self.eccentricity_m),
+            ..self.clone()
+        }
+    }
+
     /// The speed the grid is centred on: the asset's nominal speed [r/min].
     pub fn nominal_rpm(&self) -> f64 {
         self.speed_rpm[self.speed_rpm.len() / 2]
@@ -394,6 +420,29 @@ impl SensitivityMap {
 mod tests {
     use super::super::features::Feature;
     use super::*;
+
+    #[test]
+    fn the_measuring_grid_should_keep_the_nominal_speed_and_the_ranges_in_twelve_points() {
+        let full = MapSpec::default_for(300.0, 2, true);
+        let m = full.for_measuring();
+        assert_eq!(m.points(), 12);
+        assert_eq!(full.points(), 805);
+        assert_eq!(m.nominal_rpm(), full.nominal_rpm());
+        let ends = |v: &[f64]| (v[0], v[v.len() - 1]);
+        assert_eq!(ends(&m.speed_rpm), ends(&full.speed_rpm));
+        assert_eq!(ends(&m.clearance_um), ends(&full.clearance_um));
+        assert_eq!(ends(&m.eccentricity_m), ends(&full.eccentricity_m));
+        // Everything else, the sensor and the runs, is the full map's.
+        let same = MapSpec {
+            speed_rpm: full.speed_rpm.clone(),
+            clearance_um: full.clearance_um.clone(),
+            eccentricity_m: full.eccentricity_m.clone(),
+            ..m.clone()
+        };
+        assert_eq!(same, full);
+        // A grid already that small is kept.
+        assert_eq!(m.for_measuring(), m);
+    }
 
     /// A small map whose x mesh line is exp(a speed + b clearance) (smooth,
     /// linear in log) and whose y mesh line alternates between two values

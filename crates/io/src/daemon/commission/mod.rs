@@ -25,6 +25,7 @@ use rotortwin_monitor::twin::commissioned::{iso_alert_mm_s, Correction};
 use rotortwin_monitor::twin::map::{MapSpec, SensitivityMap};
 use rotortwin_monitor::twin::model::{Params, Probe, RunSpec};
 use rotortwin_monitor::twin::reference::{correction_from, residuals};
+use rotortwin_monitor::twin::settings::Prediction;
 use serde_json::{json, Value};
 use sha2::Digest;
 use std::path::{Path, PathBuf};
@@ -83,7 +84,9 @@ pub(crate) fn calibrated(base: &MachineFile, overrides: &[String]) -> Result<Mac
 }
 
 /// The baseline's windows of the asset's twin sensor, replayed through the
-/// daemon's pipeline (uncommissioned; the features do not depend on it).
+/// daemon's pipeline: uncommissioned, on the smallest map and with the
+/// map's prediction, since what the twin measured depends on neither
+/// (`MapSpec::for_measuring`).
 pub(super) fn baseline_windows(
     s: &Settings,
     ai: usize,
@@ -92,8 +95,8 @@ pub(super) fn baseline_windows(
 ) -> Result<Vec<BaselineWindow>, CommissionError> {
     let mut s = s.clone();
     s.assets[ai].commissioning = Commissioning::None;
-    // Only this asset's twin (the machine file's map); the others' windows
-    // are not needed.
+    s.assets[ai].twin.prediction = Prediction::Map;
+    // Only this asset's twin; the others' windows are not needed.
     let mut maps = vec![None; s.assets.len()];
     if let Some(spec) = spec_for(&s, ai) {
         let a = &s.assets[ai];
@@ -102,7 +105,7 @@ pub(super) fn baseline_windows(
             ai,
             &a.machine.file,
             &a.machine.source_sha256,
-            spec,
+            spec.for_measuring(),
             progress,
         )?);
     }

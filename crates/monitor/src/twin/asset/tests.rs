@@ -7,11 +7,17 @@ fn twin() -> AssetTwin {
     spec.speed_rpm = vec![300.0];
     spec.clearance_um = vec![0.0, 60.0, 120.0];
     spec.eccentricity_m = vec![0.0995, 0.1015];
+    twin_on(spec, 1e-3)
+}
+
+/// A twin over a flat map of `spec`, every feature `value`.
+fn twin_on(spec: MapSpec, value: f64) -> AssetTwin {
     let f = Features {
-        values: [1e-3; features::N],
+        values: [value; features::N],
         ..Default::default()
     };
-    let map = SensitivityMap::assemble("k".into(), spec, vec![f; 6]);
+    let n = spec.points();
+    let map = SensitivityMap::assemble("k".into(), spec, vec![f; n]);
     let lines = Lines {
         mesh_hz: 600.0,
         vc_hz: 40.0,
@@ -159,4 +165,77 @@ fn the_one_sensor_fit_should_take_the_support_band_with_its_further_error_and_th
         assert_eq!(own.floor[i], want, "{}", f.name());
         assert_eq!(own.offset[i], reference.offset[i]);
     }
+}
+
+/// Commissioning replays its baseline on the smallest map
+/// (`MapSpec::for_measuring`): that is only sound while what the twin
+/// measured does not depend on its map. Two twins on maps of other grids
+/// and values, with the same nominal speed, fed the same windows (a mesh
+/// and a varying-compliance line, a little noise, at two speeds), must
+/// measure the same, while their estimates differ.
+#[test]
+fn what_the_twin_measured_should_not_depend_on_its_map() {
+    use rotortwin_model::analysis::spectrum::{amplitude_spectrum, Window};
+    let mut small = MapSpec::default_for(300.0, 2, true);
+    small.speed_rpm = vec![300.0];
+    small.clearance_um = vec![0.0, 60.0, 120.0];
+    small.eccentricity_m = vec![0.0995, 0.1015];
+    let full = MapSpec::default_for(300.0, 2, true);
+    let mut twins = [twin_on(small, 1e-3), twin_on(full, 5e-3)];
+    let (fs, n) = (2560.0, 4096);
+    let mut seen: [Vec<BaselineWindow>; 2] = Default::default();
+    for w in 0..30u32 {
+        let speed = if w < 15 { 300.0 } else { 297.0 };
+        let r = speed / 300.0;
+        let signal = |phase: f64| -> Vec<f64> {
+            (0..n)
+                .map(|i| {
+                    let t = (w as f64 * n as f64 + i as f64) / fs;
+                    let noise = ((i as f64 * 12.9898 + w as f64 * 78.233).sin() * 43758.5453).fract() - 0.5;
+                    0.3 * (std::f64::consts::TAU * 600.0 * r * t + phase).sin()
+                        + 0.05 * (std::f64::consts::TAU * 40.0 * r * t).sin()
+                        + 0.01 * noise
+                })
+                .collect()
+        };
+        let (x, y) = (signal(0.0), signal(1.0));
+        let (sx, sy) = (
+            amplitude_spectrum(&x, fs, Window::Hann),
+            amplitude_spectrum(&y, fs, Window::Hann),
+        );
+        let t0 = w as i64 * 1_600_000_000;
+        for (k, t) in twins.iter_mut().enumerate() {
+            let step = t.on_window(TwinWindow {
+                t0_ns: t0,
+                x: Axis {
+                    samples: &x,
+                    spectrum: &sx,
+                    rms_m_per_s2: 0.2,
+                },
+                y: Axis {
+                    samples: &y,
+                    spectrum: &sy,
+                    rms_m_per_s2: 0.2,
+                },
+                fs_hz: fs,
+                speed_rpm: speed,
+                velocity_rms_m_per_s: 1e-3,
+                lost_blocks: 0,
+                received_blocks: 16,
+                recv_ns: t0 + 1_600_000_000,
+            });
+            seen[k].push(step.measured);
+        }
+    }
+    assert!(seen[0]
+        .iter()
+        .all(|m| m.sensor_fault.is_none() && m.features.values[0] > 0.0));
+    assert_eq!(seen[0], seen[1]);
+    let est = twins
+        .each_ref()
+        .map(|t| t.last_step.as_ref().map(|s| format!("{:?}", s.estimates)));
+    assert_ne!(
+        est[0], est[1],
+        "the two maps should give the twins different estimates"
+    );
 }
