@@ -3,11 +3,16 @@ use crate::twin::map::MapSpec;
 
 /// A twin over a flat map (the features do not matter here).
 fn twin() -> AssetTwin {
+    twin_on(small_spec(), 1e-3)
+}
+
+/// A 6-point grid at 300 r/min.
+fn small_spec() -> MapSpec {
     let mut spec = MapSpec::default_for(300.0, 2, true);
     spec.speed_rpm = vec![300.0];
     spec.clearance_um = vec![0.0, 60.0, 120.0];
     spec.eccentricity_m = vec![0.0995, 0.1015];
-    twin_on(spec, 1e-3)
+    spec
 }
 
 /// A twin over a flat map of `spec`, every feature `value`.
@@ -176,12 +181,8 @@ fn the_one_sensor_fit_should_take_the_support_band_with_its_further_error_and_th
 #[test]
 fn what_the_twin_measured_should_not_depend_on_its_map() {
     use rotortwin_model::analysis::spectrum::{amplitude_spectrum, Window};
-    let mut small = MapSpec::default_for(300.0, 2, true);
-    small.speed_rpm = vec![300.0];
-    small.clearance_um = vec![0.0, 60.0, 120.0];
-    small.eccentricity_m = vec![0.0995, 0.1015];
     let full = MapSpec::default_for(300.0, 2, true);
-    let mut twins = [twin_on(small, 1e-3), twin_on(full, 5e-3)];
+    let mut twins = [twin_on(small_spec(), 1e-3), twin_on(full, 5e-3)];
     let (fs, n) = (2560.0, 4096);
     let mut seen: [Vec<BaselineWindow>; 2] = Default::default();
     for w in 0..30u32 {
