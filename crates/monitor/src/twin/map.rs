@@ -266,12 +266,19 @@ pub(crate) fn loo(g: &[f64], at: usize, f: &dyn Fn(usize) -> f64) -> f64 {
     (f(at) - interp).powi(2)
 }
 
-/// The features of a run of two consecutive windows (`n` samples each):
+/// The features of a run of two windows (`n` samples each, the second
+/// starting `hop` samples after the first: `n` for consecutive windows):
 /// the mean of their logs, and their difference as the model's own
 /// window-to-window spread.
-pub(crate) fn two_windows(x: &[f64], y: &[f64], n: usize, fs_hz: f64, lines: Lines) -> Features {
+pub(crate) fn two_windows(
+    x: &[f64],
+    y: &[f64],
+    (n, hop): (usize, usize),
+    fs_hz: f64,
+    lines: Lines,
+) -> Features {
     let a = features(&x[..n], &y[..n], fs_hz, lines);
-    let b = features(&x[n..2 * n], &y[n..2 * n], fs_hz, lines);
+    let b = features(&x[hop..hop + n], &y[hop..hop + n], fs_hz, lines);
     let mut m = a;
     for k in 0..N {
         let (la, lb) = (a.values[k].max(1e-12).ln(), b.values[k].max(1e-12).ln());
@@ -324,7 +331,13 @@ impl SensitivityMap {
                 let (x, y) = sensor_accel(f, p, speed, probe, &run)?;
                 progress();
                 let lines = lines_at(f, spec.node, speed);
-                Ok(two_windows(&x, &y, spec.samples, spec.fs_hz, lines))
+                Ok(two_windows(
+                    &x,
+                    &y,
+                    (spec.samples, spec.samples),
+                    spec.fs_hz,
+                    lines,
+                ))
             })
             .collect::<Result<Vec<_>, SolveError>>()?;
         Ok(SensitivityMap::assemble(key(machine_sha256, &spec), spec, points))
@@ -420,6 +433,40 @@ impl SensitivityMap {
 mod tests {
     use super::super::features::Feature;
     use super::*;
+
+    /// A 600 Hz line of amplitude 1 over the first window and 3 after it:
+    /// with the second window half a window on, it holds half of each, so
+    /// its line reads (1 + 3) / 2 = 2 (the Hann window weighs its halves
+    /// alike), the node's value sqrt(1 x 2) and its spread ln 2 / sqrt 2.
+    /// Consecutive windows would read 3 for the second.
+    #[test]
+    fn a_second_window_a_hop_on_should_start_a_hop_after_the_first() {
+        let (fs, n) = (2560.0, 4096);
+        let lines = Lines {
+            mesh_hz: 600.0,
+            vc_hz: 40.0,
+        };
+        let tone = |len: usize| -> Vec<f64> {
+            (0..len)
+                .map(|i| {
+                    let a = if i < n { 1.0 } else { 3.0 };
+                    a * (2.0 * std::f64::consts::PI * 600.0 * i as f64 / fs).sin()
+                })
+                .collect()
+        };
+        let x = tone(n + n / 2);
+        let half = two_windows(&x, &x, (n, n / 2), fs, lines);
+        let mesh = half.value(Feature::MeshX);
+        assert!((mesh - 2f64.sqrt()).abs() < 0.02 * 2f64.sqrt(), "{mesh}");
+        let spread = half.spread_of(Feature::MeshX);
+        assert!((spread - 2f64.ln() / 2f64.sqrt()).abs() < 0.03, "{spread}");
+        let x = tone(2 * n);
+        let consecutive = two_windows(&x, &x, (n, n), fs, lines).value(Feature::MeshX);
+        assert!(
+            (consecutive - 3f64.sqrt()).abs() < 0.02 * 3f64.sqrt(),
+            "{consecutive}"
+        );
+    }
 
     #[test]
     fn the_measuring_grid_should_keep_the_nominal_speed_and_the_ranges_in_twelve_points() {

@@ -30,6 +30,11 @@ pub struct SplitSpec {
     pub eccentricity_m: Vec<f64>,
     pub fs_hz: f64,
     pub samples: usize,
+    /// Samples from the first window's start to the second's (each node's
+    /// run records two windows: their mean is the node's value, their
+    /// difference its window-to-window spread). `samples / 2`: the windows
+    /// overlap by half, as the pipeline's consecutive windows do.
+    pub hop: usize,
     pub settle_s: f64,
     pub oversample: usize,
     pub fast_integrator: bool,
@@ -46,6 +51,15 @@ impl SplitSpec {
     /// would be 23 x 23). Steps of 15 um above 40 um let a bearing-1 wear
     /// that stopped at 75 um run on to 90 um: the interpolation there was
     /// too coarse to hold it.
+    ///
+    /// Each run settles 0.3 s and records two windows half a window apart:
+    /// 2.7 s of model time against the one-sensor map's 3.8 s (0.6 s and
+    /// two disjoint windows). On 200 nodes of this grid
+    /// (`docs/twin.md`, "The two-sensor map's runs") that moved the nodes'
+    /// features by a median of 1e-4 and at most 0.034 in log against the
+    /// longer runs, inside the 0.05 model floor the fit adds to every
+    /// feature; at 0.2 s the settling's transient starts to show in the
+    /// windows' spread.
     pub fn default_for(speed_rpm: f64, nodes: [usize; 2], pedestal: bool) -> Self {
         SplitSpec {
             speed_rpm: (-3..=3).map(|k| speed_rpm * (1.0 + 0.0125 * k as f64)).collect(),
@@ -55,7 +69,8 @@ impl SplitSpec {
             eccentricity_m: vec![0.0995, 0.1000, 0.1005, 0.1010, 0.1015],
             fs_hz: 2560.0,
             samples: 4096,
-            settle_s: 0.6,
+            hop: 2048,
+            settle_s: 0.3,
             oversample: 4,
             fast_integrator: true,
             nodes,
@@ -93,9 +108,12 @@ impl SplitSpec {
     }
 
     fn is_valid(&self) -> bool {
-        [&self.speed_rpm, &self.clearance_um, &self.eccentricity_m]
-            .iter()
-            .all(|g| !g.is_empty() && g.iter().all(|v| v.is_finite()) && g.windows(2).all(|w| w[1] > w[0]))
+        (1..=self.samples).contains(&self.hop)
+            && [&self.speed_rpm, &self.clearance_um, &self.eccentricity_m]
+                .iter()
+                .all(|g| {
+                    !g.is_empty() && g.iter().all(|v| v.is_finite()) && g.windows(2).all(|w| w[1] > w[0])
+                })
     }
 }
 
@@ -147,7 +165,7 @@ pub fn key(machine_sha256: &str, spec: &SplitSpec) -> String {
     h.update(machine_sha256.as_bytes());
     h.update(serde_json::to_vec(spec).unwrap_or_default());
     h.update(env!("CARGO_PKG_VERSION").as_bytes());
-    h.update(b"rotortwin-split-map-format-1");
+    h.update(b"rotortwin-split-map-format-2");
     h.update(rotortwin_model::MODEL_REVISION.to_le_bytes());
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
@@ -236,7 +254,7 @@ impl SplitMap {
     ) -> Result<Self, SolveError> {
         let run = RunSpec {
             fs_hz: spec.fs_hz,
-            samples: 2 * spec.samples,
+            samples: spec.hop + spec.samples,
             settle_s: spec.settle_s,
             oversample: spec.oversample,
             fast_integrator: spec.fast_integrator,
@@ -254,7 +272,7 @@ impl SplitMap {
                 let mut out = [Features::default(); 2];
                 for (s, (x, y)) in runs.iter().enumerate().take(2) {
                     let lines = lines_at(f, spec.nodes[s], speed);
-                    out[s] = two_windows(x, y, spec.samples, spec.fs_hz, lines);
+                    out[s] = two_windows(x, y, (spec.samples, spec.hop), spec.fs_hz, lines);
                 }
                 Ok(out)
             })
