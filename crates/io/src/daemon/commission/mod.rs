@@ -32,6 +32,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 mod split;
+#[cfg(test)]
+mod tests;
 
 /// The file format's name and version.
 pub const FORMAT: &str = "rotortwin-commissioning";
@@ -110,8 +112,10 @@ pub(super) fn baseline_windows(
         )?);
     }
     let mut out = Vec::new();
+    // Its uncommissioned twin may fail conformance on the healthy baseline
+    // of a plant that is not its model: that raises nothing.
     replay_with(
-        Core::with_twins(&s, maps),
+        Core::with_twins(&s, maps).measuring_only(),
         session,
         &ReplaySettings::default(),
         |a, _| {

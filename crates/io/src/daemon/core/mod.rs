@@ -256,6 +256,8 @@ pub struct Core {
     last_command_refused: Option<&'static str>,
     /// The Sparkplug B edge nodes of the streams.
     sparkplug: sparkplug::Host,
+    /// Carry out no alarm transition ([`Core::measuring_only`]).
+    measuring_only: bool,
 }
 
 impl Core {
@@ -289,7 +291,18 @@ impl Core {
             )),
             last_command_refused: None,
             sparkplug: sparkplug::Host::new(&streams),
+            measuring_only: false,
         }
+    }
+
+    /// A core that only measures, for a replay whose windows are all it is
+    /// for (commissioning's baseline, replayed by an uncommissioned twin):
+    /// its alarms' transitions are carried out nowhere: not logged,
+    /// counted, published or persisted. The twins run as in any core,
+    /// alarm state machines included, so what they measure is the same.
+    pub fn measuring_only(mut self) -> Self {
+        self.measuring_only = true;
+        self
     }
 
     /// An asset's state; its routes go into `routes`, and those of its
@@ -586,7 +599,7 @@ impl Core {
     /// The actions for alarm transitions: each published, the retained
     /// state of each asset concerned, then the state to persist.
     fn alarm_actions(&mut self, events: Vec<AlarmEvent>, now_ns: i64) -> Vec<Action> {
-        if events.is_empty() {
+        if events.is_empty() || self.measuring_only {
             return Vec::new();
         }
         let mut out = Vec::new();
