@@ -33,7 +33,8 @@ pub struct SplitSpec {
     /// Samples from the first window's start to the second's (each node's
     /// run records two windows: their mean is the node's value, their
     /// difference its window-to-window spread). `samples / 2`: the windows
-    /// overlap by half, as the pipeline's consecutive windows do.
+    /// overlap by half, as the pipeline's consecutive windows do by default
+    /// (`overlap = 0.5`).
     pub hop: usize,
     pub settle_s: f64,
     pub oversample: usize,
