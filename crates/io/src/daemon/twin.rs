@@ -92,7 +92,6 @@ pub fn split_spec_for(s: &Settings, ai: usize) -> Option<SplitSpec> {
     let nodes = [a.sensors[s1].node, a.sensors[s2].node];
     let mut spec = SplitSpec::default_for(a.fixed_rpm, nodes, true);
     spec.samples = one.samples;
-    spec.hop = one.samples.div_ceil(2);
     spec.fs_hz = one.fs_hz;
     Some(spec)
 }

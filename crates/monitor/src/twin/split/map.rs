@@ -30,12 +30,6 @@ pub struct SplitSpec {
     pub eccentricity_m: Vec<f64>,
     pub fs_hz: f64,
     pub samples: usize,
-    /// Samples from the first window's start to the second's (each node's
-    /// run records two windows: their mean is the node's value, their
-    /// difference its window-to-window spread). `samples / 2`: the windows
-    /// overlap by half, as the pipeline's consecutive windows do by default
-    /// (`overlap = 0.5`).
-    pub hop: usize,
     pub settle_s: f64,
     pub oversample: usize,
     pub fast_integrator: bool,
@@ -70,7 +64,6 @@ impl SplitSpec {
             eccentricity_m: vec![0.0995, 0.1000, 0.1005, 0.1010, 0.1015],
             fs_hz: 2560.0,
             samples: 4096,
-            hop: 2048,
             settle_s: 0.3,
             oversample: 4,
             fast_integrator: true,
@@ -81,6 +74,15 @@ impl SplitSpec {
 
     pub fn nominal_rpm(&self) -> f64 {
         self.speed_rpm[self.speed_rpm.len() / 2]
+    }
+
+    /// Samples from the first window's start to the second's (each node's
+    /// run records two windows: their mean is the node's value, their
+    /// difference its window-to-window spread): half a window, so they
+    /// overlap by half, as the pipeline's consecutive windows do by default
+    /// (`overlap = 0.5`).
+    pub fn hop(&self) -> usize {
+        self.samples.div_ceil(2)
     }
 
     pub fn points(&self) -> usize {
@@ -109,12 +111,9 @@ impl SplitSpec {
     }
 
     fn is_valid(&self) -> bool {
-        (1..=self.samples).contains(&self.hop)
-            && [&self.speed_rpm, &self.clearance_um, &self.eccentricity_m]
-                .iter()
-                .all(|g| {
-                    !g.is_empty() && g.iter().all(|v| v.is_finite()) && g.windows(2).all(|w| w[1] > w[0])
-                })
+        [&self.speed_rpm, &self.clearance_um, &self.eccentricity_m]
+            .iter()
+            .all(|g| !g.is_empty() && g.iter().all(|v| v.is_finite()) && g.windows(2).all(|w| w[1] > w[0]))
     }
 }
 
@@ -255,7 +254,7 @@ impl SplitMap {
     ) -> Result<Self, SolveError> {
         let run = RunSpec {
             fs_hz: spec.fs_hz,
-            samples: spec.hop + spec.samples,
+            samples: spec.hop() + spec.samples,
             settle_s: spec.settle_s,
             oversample: spec.oversample,
             fast_integrator: spec.fast_integrator,
@@ -273,7 +272,7 @@ impl SplitMap {
                 let mut out = [Features::default(); 2];
                 for (s, (x, y)) in runs.iter().enumerate().take(2) {
                     let lines = lines_at(f, spec.nodes[s], speed);
-                    out[s] = two_windows(x, y, (spec.samples, spec.hop), spec.fs_hz, lines);
+                    out[s] = two_windows(x, y, (spec.samples, spec.hop()), spec.fs_hz, lines);
                 }
                 Ok(out)
             })
