@@ -390,10 +390,21 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     drain(work_tx).await;
     Presence::announce(&presence, &publisher, false);
     let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
-    // Give the event loop a moment to send what is queued, then stop it.
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    // The event loop ends by itself once it has written the DISCONNECT,
+    // and so everything queued before it (the final health among them).
+    // A fixed pause here lost the final health under load (a clean-clone
+    // CI run of 2026-12-18: the broker kept the first health, 0 windows).
+    // A broker that is away never takes the DISCONNECT: stop the loop
+    // after a bound.
+    let mut mqtt_task = mqtt_task;
+    if tokio::time::timeout(Duration::from_secs(3), &mut mqtt_task)
+        .await
+        .is_err()
+    {
+        let _ = stop_tx.send(true);
+        let _ = tokio::time::timeout(Duration::from_secs(5), mqtt_task).await;
+    }
     let _ = stop_tx.send(true);
-    let _ = tokio::time::timeout(Duration::from_secs(5), mqtt_task).await;
     drop(publisher);
     let _ = tokio::time::timeout(Duration::from_secs(5), forwarder).await;
     let summary = tokio::task::spawn_blocking(move || analysis.join())
