@@ -329,6 +329,27 @@ async fn drain(work: mpsc::Sender<Work>) {
     }
 }
 
+/// Disconnects from the broker and waits for the MQTT event loop to end by
+/// itself, which it does once it has written the DISCONNECT, and so
+/// everything queued before it (the final health among them). A fixed
+/// pause here lost the final health under load (a clean-clone CI run of
+/// 2026-12-18: the broker kept the first health, 0 windows). A broker that
+/// is away never takes the DISCONNECT: the loop is stopped after a bound.
+async fn disconnect(
+    publisher: &mqtt::Publisher,
+    mut mqtt_task: tokio::task::JoinHandle<()>,
+    stop: &watch::Sender<bool>,
+) {
+    let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
+    if tokio::time::timeout(Duration::from_secs(3), &mut mqtt_task)
+        .await
+        .is_err()
+    {
+        let _ = stop.send(true);
+        let _ = tokio::time::timeout(Duration::from_secs(5), mqtt_task).await;
+    }
+}
+
 /// Runs the daemon until a signal or the duration ends.
 pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonError> {
     let Some(mut mqtt_settings) = s.mqtt.clone() else {
@@ -389,21 +410,7 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let _ = tokio::time::timeout(Duration::from_secs(10), drained_rx).await;
     drain(work_tx).await;
     Presence::announce(&presence, &publisher, false);
-    let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
-    // The event loop ends by itself once it has written the DISCONNECT,
-    // and so everything queued before it (the final health among them).
-    // A fixed pause here lost the final health under load (a clean-clone
-    // CI run of 2026-12-18: the broker kept the first health, 0 windows).
-    // A broker that is away never takes the DISCONNECT: stop the loop
-    // after a bound.
-    let mut mqtt_task = mqtt_task;
-    if tokio::time::timeout(Duration::from_secs(3), &mut mqtt_task)
-        .await
-        .is_err()
-    {
-        let _ = stop_tx.send(true);
-        let _ = tokio::time::timeout(Duration::from_secs(5), mqtt_task).await;
-    }
+    disconnect(&publisher, mqtt_task, &stop_tx).await;
     let _ = stop_tx.send(true);
     drop(publisher);
     let _ = tokio::time::timeout(Duration::from_secs(5), forwarder).await;
