@@ -177,7 +177,7 @@ async fn send(
     verb: &'static str,
 ) -> Result<(), String> {
     let (tx, mut rx) = tokio::sync::mpsc::channel(16);
-    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let (publisher, task) = mqtt::spawn(m, vec![], None, tx, stop_rx);
     let connected = tokio::time::timeout(Duration::from_secs(10), async {
         while let Some(ev) = rx.recv().await {
@@ -196,9 +196,7 @@ async fn send(
         .publish(&topic, payload, false)
         .await
         .map_err(|e| e.to_string())?;
-    tokio::time::sleep(Duration::from_millis(500)).await;
-    publisher.disconnect().await;
-    let _ = tokio::time::timeout(Duration::from_secs(2), task).await;
+    mqtt::close(&publisher, task, &stop_tx).await;
     println!("sent {verb} to {topic}");
     Ok(())
 }

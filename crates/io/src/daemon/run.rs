@@ -329,27 +329,6 @@ async fn drain(work: mpsc::Sender<Work>) {
     }
 }
 
-/// Disconnects from the broker and waits for the MQTT event loop to end by
-/// itself, which it does once it has written the DISCONNECT, and so
-/// everything queued before it (the final health among them). A fixed
-/// pause here lost the final health under load (a clean-clone CI run of
-/// 2026-12-18: the broker kept the first health, 0 windows). A broker that
-/// is away never takes the DISCONNECT: the loop is stopped after a bound.
-async fn disconnect(
-    publisher: &mqtt::Publisher,
-    mut mqtt_task: tokio::task::JoinHandle<()>,
-    stop: &watch::Sender<bool>,
-) {
-    let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
-    if tokio::time::timeout(Duration::from_secs(3), &mut mqtt_task)
-        .await
-        .is_err()
-    {
-        let _ = stop.send(true);
-        let _ = tokio::time::timeout(Duration::from_secs(5), mqtt_task).await;
-    }
-}
-
 /// Runs the daemon until a signal or the duration ends.
 pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonError> {
     let Some(mut mqtt_settings) = s.mqtt.clone() else {
@@ -410,7 +389,9 @@ pub async fn run(s: Settings, opts: RunOptions) -> Result<RunSummary, DaemonErro
     let _ = tokio::time::timeout(Duration::from_secs(10), drained_rx).await;
     drain(work_tx).await;
     Presence::announce(&presence, &publisher, false);
-    disconnect(&publisher, mqtt_task, &stop_tx).await;
+    // The final health among what the client still holds: a fixed pause
+    // here lost it under load (a clean-clone CI run of 2026-12-18).
+    mqtt::close(&publisher, mqtt_task, &stop_tx).await;
     let _ = stop_tx.send(true);
     drop(publisher);
     let _ = tokio::time::timeout(Duration::from_secs(5), forwarder).await;

@@ -285,6 +285,22 @@ impl Publisher {
     }
 }
 
+/// Disconnects and waits for the client's event loop (`task`, from
+/// [`spawn`]) to end by itself, which it does once it has written the
+/// DISCONNECT, and so everything queued before it. A broker that is away
+/// never takes the DISCONNECT: after 3 s the loop is stopped through
+/// `stop` (the receiver given to [`spawn`]).
+pub async fn close(publisher: &Publisher, mut task: tokio::task::JoinHandle<()>, stop: &watch::Sender<bool>) {
+    let _ = tokio::time::timeout(Duration::from_secs(3), publisher.disconnect()).await;
+    if tokio::time::timeout(Duration::from_secs(3), &mut task)
+        .await
+        .is_err()
+    {
+        let _ = stop.send(true);
+        let _ = tokio::time::timeout(Duration::from_secs(5), task).await;
+    }
+}
+
 /// Installs the process-wide rustls crypto provider (ring) once; without it
 /// rustls' `ClientConfig::builder()` panics.
 ///
