@@ -462,7 +462,7 @@ pub struct Tracker {
 /// The clearance grid: 0.5 um steps up to the map's largest clearance,
 /// wear rates of -1 to +6 um per window in 0.25 um steps.
 const GRID_DC_M: f64 = 0.5e-6;
-const GRID_RATE: (f64, f64, f64) = (-1e-6, 6e-6, 0.25e-6);
+pub const GRID_RATE: (f64, f64, f64) = (-1e-6, 6e-6, 0.25e-6);
 /// The most clearance cells a restored grid may have (5 mm at 0.5 um).
 const MAX_GRID_CELLS_C: usize = 10_001;
 /// The drift filters' prior standard deviations of (clearance,

@@ -15,11 +15,29 @@
 //! go), and each window's likelihood multiplied in. The estimates are its
 //! marginals. With it, plant A's bearing-1 wear reads 72 um and the
 //! eccentricity 0.10029 m (docs/twin.md, "Clearance per bearing").
+//!
+//! Each bearing's clearance also has a wear rate, as the one-sensor
+//! filter's (`estimator::ClearanceGrid`): a belief over the same rate
+//! nodes (-1 to +6 um per window), kept beside the joint one rather than
+//! as two more axes of it (49 x 49 x 17 nodes times 29 x 29 rates would be
+//! 34 million). The prediction moves each clearance axis by the rate
+//! belief's mixture of shifts before its random walk; the update weighs
+//! each rate by how well the previous window's marginal, moved by that
+//! rate, predicts this window's (the update's ratio of posterior to
+//! predicted marginal: the window's likelihood of that clearance, with
+//! the other axes' beliefs taken in). This is the first-order generalised
+//! pseudo-Bayes filter (GPB1) of a rate that switches slowly. Without it
+//! the belief lagged a 1.55 um-a-window wear by about 10 um in its middle,
+//! on the own model too (docs/twin.md, "Why plant D's alert is late").
 
 use serde::{Deserialize, Serialize};
 
 /// The share of the belief spread uniformly at each prediction.
 const FLOOR: f64 = 1e-4;
+
+/// The rate nodes: -1 to +6 um per window in steps of 0.25 um, the
+/// one-sensor filter's (`estimator::GRID_RATE`).
+const RATE: (f64, f64, f64) = crate::twin::estimator::GRID_RATE;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JointBelief {
@@ -28,6 +46,97 @@ pub struct JointBelief {
     pub n: [usize; 3],
     /// Probabilities, the last axis fastest; they sum to 1.
     pub p: Vec<f64>,
+    /// Each bearing's wear-rate belief over the [`RATE`] nodes (they sum
+    /// to 1). A state saved before the rates is not restored.
+    #[serde(default)]
+    pub rates: Vec<Vec<f64>>,
+    /// The last prediction, until its update (the rates' update compares
+    /// the window against the marginal before it, moved by each rate). Not
+    /// saved: a restored belief's first update leaves the rates as they
+    /// are.
+    #[serde(skip)]
+    pending: Option<Prediction>,
+}
+
+/// The rate of rate node `j` [m per window].
+fn rate_m(j: usize) -> f64 {
+    RATE.0 + j as f64 * RATE.2
+}
+
+/// The number of rate nodes.
+fn rate_nodes() -> usize {
+    ((RATE.1 - RATE.0) / RATE.2).round() as usize + 1
+}
+
+/// The moves of one prediction along a clearance axis: the rate belief's
+/// mixture of shifts by `rate / dc` cells (each split between the two
+/// cells it falls between), as weights of the offsets `lo..lo + w.len()`.
+struct Moves {
+    lo: isize,
+    w: Vec<f64>,
+}
+
+impl Moves {
+    fn of(rates: &[f64], dc_m: f64) -> Self {
+        let shifts = |j: usize| rate_m(j) / dc_m;
+        let lo = shifts(0).floor() as isize;
+        let hi = shifts(rates.len().saturating_sub(1)).floor() as isize + 1;
+        let mut w = vec![0.0; (hi - lo + 1).max(1) as usize];
+        for (j, p) in rates.iter().enumerate() {
+            let s = shifts(j);
+            let (whole, frac) = (s.floor(), s - s.floor());
+            let at = (whole as isize - lo) as usize;
+            w[at] += p * (1.0 - frac);
+            w[at + 1] += p * frac;
+        }
+        Moves { lo, w }
+    }
+
+    /// One rate's shift alone.
+    fn one(rate: f64, dc_m: f64) -> Self {
+        let s = rate / dc_m;
+        let (whole, frac) = (s.floor(), s - s.floor());
+        Moves {
+            lo: whole as isize,
+            w: vec![1.0 - frac, frac],
+        }
+    }
+}
+
+/// Moves `line` by `moves` into `out`: the mass at cell j goes to j + lo +
+/// k with weight w[k], kept within the line at its ends.
+fn shift(line: &[f64], moves: &Moves, out: &mut [f64]) {
+    out.iter_mut().for_each(|v| *v = 0.0);
+    let last = line.len() as isize - 1;
+    for (j, v) in line.iter().enumerate() {
+        if *v == 0.0 {
+            continue;
+        }
+        for (k, w) in moves.w.iter().enumerate() {
+            let to = (j as isize + moves.lo + k as isize).clamp(0, last) as usize;
+            out[to] += v * w;
+        }
+    }
+}
+
+/// Applies `f` to every line of `p` (dims `dims`, the last fastest) along
+/// `axis`: f(line, out), out written back.
+fn along(p: &mut [f64], dims: [usize; 3], axis: usize, mut f: impl FnMut(&[f64], &mut [f64])) {
+    let n = dims[axis];
+    let stride: usize = dims[axis + 1..].iter().product();
+    let lines = p.len() / n;
+    let (mut line, mut out) = (vec![0.0; n], vec![0.0; n]);
+    for l in 0..lines {
+        // The first element of line l along `axis`.
+        let base = (l / stride) * stride * n + l % stride;
+        for (i, v) in line.iter_mut().enumerate() {
+            *v = p[base + i * stride];
+        }
+        f(&line, &mut out);
+        for (i, v) in out.iter().enumerate() {
+            p[base + i * stride] = *v;
+        }
+    }
 }
 
 fn gauss(x: f64, m: f64, s: f64) -> f64 {
@@ -38,29 +147,37 @@ fn gauss(x: f64, m: f64, s: f64) -> f64 {
 /// (the last fastest), renormalised at the ends (mass does not leave the
 /// grid).
 fn blur(p: &mut [f64], dims: [usize; 3], axis: usize, sigma: f64) {
-    let n = dims[axis];
-    if sigma < 1e-3 || n < 2 {
+    if sigma < 1e-3 || dims[axis] < 2 {
         return;
     }
-    let kernel = crate::twin::estimator::gaussian_kernel(sigma, n);
-    let stride: usize = dims[axis + 1..].iter().product();
-    let lines = p.len() / n;
-    let (mut line, mut out) = (vec![0.0; n], vec![0.0; n]);
-    for l in 0..lines {
-        // The first element of line l along `axis`.
-        let base = (l / stride) * stride * n + l % stride;
-        for (i, v) in line.iter_mut().enumerate() {
-            *v = p[base + i * stride];
-        }
-        crate::twin::estimator::blur_line(&line, &kernel, &mut out);
-        for (i, v) in out.iter().enumerate() {
-            p[base + i * stride] = *v;
-        }
-    }
+    let kernel = crate::twin::estimator::gaussian_kernel(sigma, dims[axis]);
+    along(p, dims, axis, |line, out| {
+        crate::twin::estimator::blur_line(line, &kernel, out)
+    });
+}
+
+/// The rate belief's prior: centred on no wear, with a standard deviation
+/// of a tenth of the clearance prior's per window (3 um), the one-sensor
+/// filter's (`estimator::ClearanceGrid::standard`).
+const RATE_PRIOR_SIGMA_M: f64 = crate::twin::estimator::PRIOR_SIGMA_M[0] / 10.0;
+
+/// The share of each rate belief spread uniformly at each prediction (the
+/// one-sensor filter's `JUMP`).
+const RATE_FLOOR: f64 = crate::twin::estimator::JUMP;
+
+/// What the last prediction did, for the rates' update.
+#[derive(Debug, Clone, PartialEq)]
+struct Prediction {
+    /// Each bearing's clearance marginal before it.
+    before: [Vec<f64>; 2],
+    /// The clearance cell [m] and each bearing's walk [cells].
+    dc_m: f64,
+    walk: [f64; 2],
 }
 
 impl JointBelief {
-    /// A Gaussian prior (mean, sigma) on each axis, whose nodes are `axes`.
+    /// A Gaussian prior (mean, sigma) on each axis, whose nodes are `axes`;
+    /// each bearing's wear rate about none.
     pub fn new(axes: [&[f64]; 3], prior: [(f64, f64); 3]) -> Self {
         let n = axes.map(<[f64]>::len);
         let mut p = Vec::with_capacity(n.iter().product());
@@ -75,7 +192,16 @@ impl JointBelief {
                 }
             }
         }
-        let mut b = JointBelief { n, p };
+        let mut rate: Vec<f64> = (0..rate_nodes())
+            .map(|j| gauss(rate_m(j), 0.0, RATE_PRIOR_SIGMA_M))
+            .collect();
+        crate::twin::estimator::normalise(&mut rate);
+        let mut b = JointBelief {
+            n,
+            p,
+            rates: vec![rate.clone(), rate],
+            pending: None,
+        };
         b.normalise();
         b
     }
@@ -84,42 +210,125 @@ impl JointBelief {
         crate::twin::estimator::normalise(&mut self.p);
     }
 
-    /// Of this grid's size, finite, non-negative and not empty.
+    /// Of this grid's size and this version's rates, finite, non-negative
+    /// and not empty.
     pub fn is_valid(&self, n: [usize; 3]) -> bool {
+        let sound = |p: &[f64]| p.iter().all(|v| v.is_finite() && *v >= 0.0) && p.iter().sum::<f64>() > 0.0;
         self.n == n
             && self.p.len() == n.iter().product::<usize>()
-            && self.p.iter().all(|v| v.is_finite() && *v >= 0.0)
-            && self.p.iter().sum::<f64>() > 0.0
+            && sound(&self.p)
+            && self.rates.len() == 2
+            && self.rates.iter().all(|r| r.len() == rate_nodes() && sound(r))
     }
 
-    /// One window's random walk: the walks' standard deviations in cells,
-    /// per axis.
-    pub fn predict(&mut self, walk_cells: [f64; 3]) {
+    /// One window's prediction: each bearing's clearance moved by its wear
+    /// rate's belief (rates changing by `q_rate_m` [m per window^2]), then
+    /// a random walk of `walk_cells` standard deviations per axis. `dc_m`
+    /// is the clearance axes' cell [m].
+    pub fn predict(&mut self, walk_cells: [f64; 3], dc_m: f64, q_rate_m: f64) {
+        let rated = self.rates.len() == 2;
+        let before = rated.then(|| [self.marginal_of(0), self.marginal_of(1)]);
+        if rated {
+            let kernel = crate::twin::estimator::gaussian_kernel((q_rate_m / RATE.2).max(1e-9), rate_nodes());
+            for r in &mut self.rates {
+                let old = r.clone();
+                crate::twin::estimator::blur_line(&old, &kernel, r);
+                crate::twin::estimator::normalise_with_floor(r, RATE_FLOOR);
+            }
+            for axis in 0..2 {
+                let moves = Moves::of(&self.rates[axis], dc_m);
+                along(&mut self.p, self.n, axis, |line, out| shift(line, &moves, out));
+            }
+        }
         for (axis, w) in walk_cells.into_iter().enumerate() {
             blur(&mut self.p, self.n, axis, w);
         }
         crate::twin::estimator::normalise_with_floor(&mut self.p, FLOOR);
+        self.pending = before.map(|before| Prediction {
+            before,
+            dc_m,
+            walk: [walk_cells[0], walk_cells[1]],
+        });
     }
 
-    /// Multiplies a window's likelihood in.
+    /// Multiplies a window's likelihood in, and weighs each bearing's wear
+    /// rates by how well each would have predicted it.
     pub fn update(&mut self, lik: &[f64]) {
+        let pending = self.pending.take();
+        let predicted = pending
+            .as_ref()
+            .map(|_| [self.marginal_of(0), self.marginal_of(1)]);
         for (p, l) in self.p.iter_mut().zip(lik) {
             *p *= l;
         }
         self.normalise();
+        if let (Some(pr), Some(predicted)) = (pending, predicted) {
+            for (axis, predicted) in predicted.iter().enumerate() {
+                let post = self.marginal_of(axis);
+                // The window's likelihood of this bearing's clearance, the
+                // other axes' beliefs taken in.
+                let l: Vec<f64> = post
+                    .iter()
+                    .zip(predicted)
+                    .map(|(a, b)| if *b > 1e-300 { a / b } else { 0.0 })
+                    .collect();
+                let each = rate_likelihoods(&pr.before[axis], &l, pr.dc_m, pr.walk[axis]);
+                for (r, e) in self.rates[axis].iter_mut().zip(each) {
+                    *r *= e;
+                }
+                crate::twin::estimator::normalise(&mut self.rates[axis]);
+            }
+        }
     }
 
-    /// The marginal mean and variance along `axis`, whose nodes are `nodes`.
-    pub fn marginal(&self, axis: usize, nodes: &[f64]) -> (f64, f64) {
+    /// The marginal probabilities along `axis`.
+    fn marginal_of(&self, axis: usize) -> Vec<f64> {
         let stride: usize = self.n[axis + 1..].iter().product();
         let mut m = vec![0.0; self.n[axis]];
         for (at, p) in self.p.iter().enumerate() {
             m[(at / stride) % self.n[axis]] += p;
         }
+        m
+    }
+
+    /// The marginal mean and variance along `axis`, whose nodes are `nodes`.
+    pub fn marginal(&self, axis: usize, nodes: &[f64]) -> (f64, f64) {
+        let m = self.marginal_of(axis);
         let mean: f64 = m.iter().zip(nodes).map(|(w, x)| w * x).sum();
         let var: f64 = m.iter().zip(nodes).map(|(w, x)| w * (x - mean).powi(2)).sum();
         (mean, var)
     }
+
+    /// Each bearing's mean wear rate [m per window].
+    pub fn rate(&self, bearing: usize) -> f64 {
+        self.rates
+            .get(bearing)
+            .map_or(0.0, |r| r.iter().enumerate().map(|(j, p)| p * rate_m(j)).sum())
+    }
+}
+
+/// The chance of a window at each rate node: the marginal `before` the
+/// prediction, moved by that rate alone and walked by `walk` cells (with
+/// the belief's floor), against the window's likelihood `l` of each
+/// clearance node.
+fn rate_likelihoods(before: &[f64], l: &[f64], dc_m: f64, walk: f64) -> Vec<f64> {
+    let n = before.len();
+    let kernel = (walk >= 1e-3).then(|| crate::twin::estimator::gaussian_kernel(walk, n));
+    let (mut moved, mut walked) = (vec![0.0; n], vec![0.0; n]);
+    (0..rate_nodes())
+        .map(|j| {
+            shift(before, &Moves::one(rate_m(j), dc_m), &mut moved);
+            match &kernel {
+                Some(k) => crate::twin::estimator::blur_line(&moved, k, &mut walked),
+                None => walked.copy_from_slice(&moved),
+            }
+            let u = FLOOR / n as f64;
+            l.iter()
+                .zip(&walked)
+                .map(|(l, m)| l * ((1.0 - FLOOR) * m + u))
+                .sum()
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -134,7 +343,9 @@ mod tests {
     fn a_blur_should_keep_the_mass_and_spread_a_point_by_its_sigma() {
         let (cs, es) = (nodes(41, 1.0), nodes(9, 1.0));
         let mut b = JointBelief::new([&cs, &cs, &es], [(20.0, 1e-6), (20.0, 1e-6), (4.0, 1e-6)]);
-        b.predict([2.0, 2.0, 0.0]);
+        // The walk alone: no wear rate moves the point.
+        b.rates.clear();
+        b.predict([2.0, 2.0, 0.0], 1.0, 0.0);
         let total: f64 = b.p.iter().sum();
         assert!((total - 1.0).abs() < 1e-12, "{total}");
         // The c1 marginal's variance: the kernel's (a Gaussian of sigma 2
@@ -192,5 +403,95 @@ mod tests {
         let b = JointBelief::new([&cs, &cs, &es], [(2.0, 1.0), (2.0, 1.0), (2.0, 0.3)]);
         let (m, v) = b.marginal(2, &es);
         assert!((m - 2.0).abs() < 1e-9 && (v - 0.09).abs() < 1e-4, "{m} {v}");
+    }
+
+    /// The mixture of shifts: rates of 0.5 and 1.25 cells, half each, move
+    /// a point to its own cell, the next and the one after (0.5 + 0.25,
+    /// 0.25 + 0.375 ... ): the weights are the two rates' splits added.
+    #[test]
+    fn the_moves_should_split_each_rates_shift_between_its_two_cells() {
+        let mut rates = vec![0.0; rate_nodes()];
+        let dc = 2.5e-6;
+        // Rate nodes of 1.25 and 3.125 um: 0.5 and 1.25 cells of 2.5 um.
+        let j = |r: f64| ((r - RATE.0) / RATE.2).round() as usize;
+        rates[j(1.25e-6)] = 0.5;
+        rates[j(3.125e-6).min(rate_nodes() - 1)] = 0.0;
+        rates[j(3.0e-6)] = 0.5; // 1.2 cells
+        let m = Moves::of(&rates, dc);
+        let mut line = vec![0.0; 9];
+        line[4] = 1.0;
+        let mut out = vec![0.0; 9];
+        shift(&line, &m, &mut out);
+        let want = [(4, 0.25), (5, 0.25 + 0.4), (6, 0.1)];
+        for (at, w) in want {
+            assert!((out[at] - w).abs() < 1e-12, "{out:?}");
+        }
+        assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        // At the line's end the mass stays on its last cell.
+        let mut end = vec![0.0; 9];
+        end[8] = 1.0;
+        shift(&end, &m, &mut out);
+        assert!((out[8] - 1.0).abs() < 1e-12, "{out:?}");
+    }
+
+    /// A wear of 0.6 cells a window seen through a broad likelihood (sigma
+    /// 3 cells) on bearing 1's axis. Without the rate the belief is a
+    /// random walk of 1 cell, which in the steady state is a constant-gain
+    /// filter: the predicted variance x solves x = 1 + 9 x / (x + 9), so x =
+    /// (1 + sqrt 37) / 2 = 3.54, the gain K = x / (x + 9) = 0.282, and a
+    /// ramp of r a window is followed r (1 - K) / K = 1.52 cells behind.
+    /// With the rate, the belief learns the 1.5 um a window (0.6 cells of
+    /// 2.5 um) and follows within a third of a cell. Tolerances: 0.15 cells
+    /// on the hand calculation (the grid's floor and discreteness), the
+    /// rate within two of its 0.25 um nodes.
+    #[test]
+    fn a_steady_wear_should_be_followed_behind_by_the_walk_and_learnt_by_the_rate() {
+        let (cs, es) = (nodes(81, 1.0), nodes(3, 1.0));
+        let dc = 2.5e-6;
+        let run = |rated: bool| {
+            let mut b = JointBelief::new([&cs, &cs, &es], [(10.0, 3.0), (10.0, 3.0), (1.0, 1.0)]);
+            if !rated {
+                b.rates.clear();
+            }
+            let mut lag = 0.0;
+            for t in 1..=60 {
+                let truth = 10.0 + 0.6 * t as f64;
+                b.predict([1.0, 1.0, 0.0], dc, 0.3e-6);
+                let lik: Vec<f64> = (0..81 * 81 * 3)
+                    .map(|at| gauss((at / (81 * 3)) as f64, truth, 3.0))
+                    .collect();
+                b.update(&lik);
+                lag = truth - b.marginal(0, &cs).0;
+            }
+            (lag, b.rate(0))
+        };
+        let (walk_lag, _) = run(false);
+        assert!((walk_lag - 1.525).abs() < 0.15, "{walk_lag}");
+        let (lag, rate) = run(true);
+        assert!(lag.abs() < 0.33, "{lag}");
+        assert!((rate - 1.5e-6).abs() < 0.5e-6, "{rate}");
+    }
+
+    /// A bearing whose clearance stays put learns no wear: after 40
+    /// windows of a likelihood fixed at cell 20, its rate is within a
+    /// quarter of a micrometre a window of none (its prior's mean, 1.5 um
+    /// a window on the -1..6 nodes, is forgotten), and its clearance sits
+    /// on the truth.
+    #[test]
+    fn a_steady_clearance_should_learn_no_wear_rate() {
+        let (cs, es) = (nodes(41, 1.0), nodes(3, 1.0));
+        let mut b = JointBelief::new([&cs, &cs, &es], [(20.0, 3.0), (20.0, 3.0), (1.0, 1.0)]);
+        let prior = b.rate(1);
+        assert!(prior > 1e-6, "{prior}");
+        for _ in 0..40 {
+            b.predict([1.0, 1.0, 0.0], 2.5e-6, 0.3e-6);
+            let lik: Vec<f64> = (0..41 * 41 * 3)
+                .map(|at| gauss(((at / 3) % 41) as f64, 20.0, 2.0))
+                .collect();
+            b.update(&lik);
+        }
+        let (m, _) = b.marginal(1, &cs);
+        assert!(b.rate(1).abs() < 0.25e-6, "{}", b.rate(1));
+        assert!((m - 20.0).abs() < 0.3, "{m}");
     }
 }

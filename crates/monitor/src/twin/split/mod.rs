@@ -15,7 +15,8 @@
 //! each other) is fitted together; a window whose partner does not come
 //! before that sensor's next one is fitted alone. The two clearances and the
 //! eccentricity share one belief on the fit's grid ([`joint::JointBelief`]):
-//! a random walk on each, and every window's likelihood multiplied in. It
+//! a wear rate for each clearance and a random walk on each axis, and
+//! every window's likelihood multiplied in. It
 //! keeps their correlation, which separate filters for each lost (the
 //! module docs of [`joint`] give the figures).
 //!
@@ -49,11 +50,10 @@ use rotortwin_model::analysis::Spectrum;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// The joint belief's clearance walk per window [m]: one fit cell. The
-/// bundled wear sessions wear about 1 um per window, which it follows a
-/// window or two behind; 1 um read plant A's wear at 62 um (75 true), the
-/// belief too sure of its past, and 4 um changed no figure by more than
-/// 0.6 um.
+/// The joint belief's clearance walk per window [m]: one fit cell, beside
+/// each bearing's wear rate ([`joint`]). Chosen before the rates: 1 um read
+/// plant A's wear at 62 um (75 true), the belief too sure of its past, and
+/// 4 um changed no figure by more than 0.6 um.
 const JOINT_WALK_C_M: f64 = 2.5e-6;
 
 /// One sensor's window as the split keeps it until its partner comes.
@@ -387,7 +387,8 @@ impl BearingSplit {
         let c = JOINT_WALK_C_M / self.grid.dc;
         let walk = [c, c, self.cfg.eccentricity_walk_m() / self.grid.de];
         for m in &mut self.state.members {
-            m.joint.predict(walk);
+            m.joint
+                .predict(walk, self.grid.dc, self.cfg.clearance_rate_change_m());
         }
         if self.state.members.len() > 1 {
             let priors: Vec<&[f64]> = self.state.members.iter().map(|m| m.joint.p.as_slice()).collect();
