@@ -335,10 +335,13 @@ fn bearing_1_wear_commissioned(
 /// hypotheses), then a wear of bearing 1 alone to 75 um. The acceptance:
 /// bearing 1 within max(10 %, 5 um) of its 75 um, bearing 2 within 5 um of
 /// its 10 um, the clearance alert and danger and nothing else, each within
-/// 8 captures of the truth's crossing (not met by plant D's alert: 13).
-/// The member of the plant's soft pedestal's side must lead: plant C's is
-/// bearing 2's, plant D's bearing 1's (measured 72.4 and 76.4 um, 45.0 and
-/// 88.0 without the hypotheses; docs/twin.md, "Pedestal hypotheses").
+/// 8 captures of the truth's crossing. The member of the plant's soft
+/// pedestal's side must lead: plant C's is bearing 2's, plant D's bearing
+/// 1's. Measured on 2026-12-24: bearing 1 76.9 and 73.4 um (45.0 and 88.0
+/// without the hypotheses), bearing 2 11.0 and 10.2 um; plant C's alert 6
+/// and danger 5 captures late, plant D's 3 and 4 (its alert was 13 before
+/// the joint belief's wear rate and the hypotheses' maps at every speed;
+/// docs/twin.md, "Why plant D's alert is late").
 #[test]
 fn on_generated_foreign_plants_with_two_sensors_the_pedestal_hypotheses_should_read_each_bearing() {
     let _serial = one_at_a_time();
@@ -368,16 +371,7 @@ fn on_generated_foreign_plants_with_two_sensors_the_pedestal_hypotheses_should_r
         assert_eq!(o.kinds(), CLEARANCE_ALARMS, "plant {}: {:?}", p.name, o.raised);
         for ((_, _, t), limit) in o.raised.iter().zip([40.0, 70.0]) {
             let l = latency(&o.truth, limit, *t);
-            // Plant D's alert comes 13 captures late (measured): its
-            // winning member (bearing 1's pedestal x0.9) reads the mid-wear
-            // 15 % low (docs/twin.md, "Pedestal hypotheses"). The bound is
-            // kept there; the acceptance's 8 holds for the rest.
-            let bound = if p.name == "d" && limit < 50.0 { 13.0 } else { 8.0 };
-            assert!(
-                l.abs() <= bound,
-                "plant {}: latency at {limit} um: {l:.1}",
-                p.name
-            );
+            assert!(l.abs() <= 8.0, "plant {}: latency at {limit} um: {l:.1}", p.name);
         }
     }
 }

@@ -18,8 +18,8 @@
 //! model average with a small chance of a switch each window, so a member
 //! that lost early can come back).
 //!
-//! Each hypothesis has its own two-sensor map over the whole grid (6 860
-//! runs, as the machine file's). Cheaper maps were tried and dropped: the
+//! Each hypothesis has its own two-sensor map over the whole grid, the
+//! machine file's (4 900 runs). Cheaper maps were tried and dropped: the
 //! ratio of a hypothesis's features to the machine file's, taken at the
 //! nominal speed (196 runs) or at every speed at one eccentricity (1 372),
 //! and applied to the machine file's map elsewhere, read plant C's
@@ -77,18 +77,14 @@ pub struct Hypothesis {
     pub corrections: [Correction; 2],
 }
 
-/// A hypothesis's map grid: the machine file's map's, at three of its
-/// speeds (both ends and the nominal) for seven: 2 940 runs for 6 860.
+/// A hypothesis's map grid: the machine file's map's own. Every member's
+/// map has the same nodes, so the same interpolation error: with a
+/// hypothesis's map at 3 of the machine file's 7 speeds, its roughness
+/// (the fit's variance for interpolation) was the larger, its fits the
+/// broader, and its evidence the better for it (docs/twin.md, "Why plant
+/// D's alert is late").
 pub fn map_spec(base: &SplitSpec) -> SplitSpec {
-    let s = &base.speed_rpm;
-    let speed_rpm = match s.len() {
-        0..=3 => s.clone(),
-        n => vec![s[0], s[n / 2], s[n - 1]],
-    };
-    SplitSpec {
-        speed_rpm,
-        ..base.clone()
-    }
+    base.clone()
 }
 
 /// Whether a hypothesis's map can serve beside the machine file's: the

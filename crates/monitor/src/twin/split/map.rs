@@ -39,11 +39,16 @@ pub struct SplitSpec {
 }
 
 impl SplitSpec {
-    /// The default grid: the one-sensor map's speeds and eccentricities,
-    /// and 14 clearances a bearing (every 5 um to 20 um, then every 10 um
-    /// to 100 um, and 120 um): 7 x 14 x 14 x 5 = 6 860 runs, the cost of
-    /// two sensors' coupling (the one-sensor map's 2 um steps below 20 um
-    /// would be 23 x 23). Steps of 15 um above 40 um let a bearing-1 wear
+    /// The default grid: 5 speeds over the one-sensor map's range (+-3.75 %
+    /// in steps of 1.875 %, where the one-sensor map has 7 in steps of
+    /// 1.25 %), its 5 eccentricities, and 14 clearances a bearing (every
+    /// 5 um to 20 um, then every 10 um to 100 um, and 120 um): 5 x 14 x 14
+    /// x 5 = 4 900 runs, the cost of two sensors' coupling (the one-sensor
+    /// map's 2 um steps below 20 um would be 23 x 23). Five speeds, not
+    /// seven: every pedestal hypothesis has a map of this grid too
+    /// ([`super::hypothesis::map_spec`]), and three maps of 4 900 runs keep
+    /// a two-sensor commissioning within 5 minutes on 2 cores, where three
+    /// of 6 860 would not (docs/performance.md). Steps of 15 um above 40 um let a bearing-1 wear
     /// that stopped at 75 um run on to 90 um: the interpolation there was
     /// too coarse to hold it.
     ///
@@ -57,7 +62,7 @@ impl SplitSpec {
     /// windows' spread.
     pub fn default_for(speed_rpm: f64, nodes: [usize; 2], pedestal: bool) -> Self {
         SplitSpec {
-            speed_rpm: (-3..=3).map(|k| speed_rpm * (1.0 + 0.0125 * k as f64)).collect(),
+            speed_rpm: (-2..=2).map(|k| speed_rpm * (1.0 + 0.01875 * k as f64)).collect(),
             clearance_um: vec![
                 0.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 120.0,
             ],
