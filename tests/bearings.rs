@@ -130,10 +130,11 @@ fn second_sensor() -> OtherSensor {
 /// twin): uncommissioned, an alarm waits for the estimate less 1.5 sigma,
 /// and the speed wanders to 309 r/min, 3 % above the first windows' that
 /// the provisional reference was learnt at; the bound is kept at 14.
-/// Bearing 1's final estimate is above the truth (this seed: 83.3 um for
-/// 75, +11 %; docs/twin.md "Clearance per bearing"): its bound is kept at
-/// that size, 9 um, not the acceptance's 7.5, so that it cannot grow
-/// unnoticed.
+/// Bearing 1's final estimate is above the truth (this seed: 80.6 um for
+/// 75, +7.5 %, on 2026-12-24 with the joint belief's wear rate; 83.3 um
+/// before it; docs/twin.md "Clearance per bearing"): its bound is the
+/// acceptance's max(10 %, 5 um), 7.5 um, though the acceptance asks it of
+/// a commissioned twin.
 #[test]
 fn with_a_sensor_at_each_bearing_wear_at_bearing_1_should_raise_bearing_1_and_leave_bearing_2() {
     let _serial = one_at_a_time();
@@ -169,7 +170,7 @@ fn with_a_sensor_at_each_bearing_wear_at_bearing_1_should_raise_bearing_1_and_le
     assert_eq!(o.bearings.iter().map(|b| b.0).collect::<Vec<_>>(), [1, 2]);
     let (b1, b2) = (o.bearings[0].1, o.bearings[1].1);
     assert!((b2 - 10.0).abs() <= 5.0, "bearing 2 {b2}");
-    assert!((b1 - 75.0).abs() <= 9.0, "bearing 1 {b1}");
+    assert!((b1 - 75.0).abs() <= 7.5, "bearing 1 {b1}");
     assert_eq!(o.clearance_um, b1, "the combined value is the larger bearing's");
     assert!(o.clearance_of.contains("larger"), "{}", o.clearance_of);
     // The eccentricity drifts up with bearing 1 (this seed: 0.10016 m),
@@ -192,7 +193,8 @@ fn with_a_sensor_at_each_bearing_wear_at_bearing_1_should_raise_bearing_1_and_le
 /// A configured sensor at bearing 2 that never sends: the twin fits the
 /// first sensor's windows alone and still alarms on a wear of both
 /// bearings (replay/clearance-wear.mcap has one sensor); both bearings read
-/// high (measured 80.2 and 76.8 um for 80).
+/// high (measured 87.0 and 82.2 um for 80 on 2026-12-24, with the joint
+/// belief's wear rate; 80.2 and 76.8 before it).
 #[test]
 fn a_second_sensor_that_never_sends_should_leave_the_twin_alarming_on_the_first() {
     let _serial = one_at_a_time();
@@ -386,10 +388,12 @@ fn on_generated_foreign_plants_with_two_sensors_the_pedestal_hypotheses_should_r
 ///   +-1.5 um);
 /// - the bearing-1-only wear reads within the acceptance's max(10 %, 5 um)
 ///   of its 75 um, bearing 2 within 5 um, with the clearance alert and
-///   danger and nothing else (measured 82.2 and 11.0 um: bearing 1 only
-///   0.3 um inside its bound, so a change that moves it shows). Plant C itself,
-///   whose bearing 2 pedestal is 15 % softer, reads 45 um (the test above):
-///   the two-bearing fit's error on plant C is its other pedestal's.
+///   danger and nothing else (measured 77.1 and 11.9 um on 2026-12-24,
+///   alert 8 and danger 5 captures late; 82.2 and 11.0 before the joint
+///   belief's wear rate and the equal maps). Plant C itself,
+///   whose bearing 2 pedestal is 15 % softer, read 45 um without the
+///   pedestal hypotheses (76.9 with them, the test above): the two-bearing
+///   fit's error on plant C was its other pedestal's.
 #[test]
 fn on_plant_c_with_even_pedestals_two_sensors_should_commission_and_read_bearing_1_within_the_acceptance() {
     let _serial = one_at_a_time();
