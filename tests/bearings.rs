@@ -234,8 +234,10 @@ fn bearings(s: &serde_json::Value) -> Vec<(u64, f64)> {
 /// `commission` on its two-sensor baseline writes both sensors' references,
 /// `check` reports them, the baseline replays healthy with both bearings
 /// near 10 um, and the bearing-1-only wear leaves bearing 2 within 5 um of
-/// its 10 um, bearing 1 within 10 % of its 75 um (measured 72.3), and the
-/// clearance alert and danger, nothing else, are raised.
+/// its 10 um, bearing 1 within 10 % of its 75 um (measured 78.9), and the
+/// clearance alert and danger, nothing else, are raised. The same file
+/// without its maps' speeds (as written before 2026-12-24) is not used for
+/// the two-bearing fit, and `check` says so.
 #[test]
 fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bearings_apart() {
     let _serial = one_at_a_time();
@@ -297,9 +299,28 @@ fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bea
         "{weights:?}"
     );
     assert!((b[1].1 - 10.0).abs() <= 5.0, "bearing 2 {b:?}");
-    // Within the acceptance's 10 % of 75 um (measured 72.3).
+    // Within the acceptance's 10 % of 75 um (measured 78.9 on 2026-12-24).
     assert!(b[0].1 > 67.5 && b[0].1 < 82.5, "bearing 1 {b:?}");
     assert_eq!(raised(&s), ["clearance alert", "clearance danger"]);
+
+    // The same file as a rotortwin of before 2026-12-24 wrote it (no
+    // `map_speeds_rpm`: its corrections were taken against maps of other
+    // speeds): `check` says the two-sensor references are learnt again,
+    // and the replay's two-bearing fit runs without the commissioning's
+    // references or hypotheses (no pedestal weights).
+    let file = dir.path().join("state/commissioning/mill-1.json");
+    let mut old = doc.clone();
+    old["split"].as_object_mut().unwrap().remove("map_speeds_rpm");
+    std::fs::write(&file, serde_json::to_vec_pretty(&old).unwrap()).unwrap();
+    let check = rotortwin(&["check", "--config", cfg]);
+    let text = String::from_utf8_lossy(&check.stdout);
+    assert!(
+        text.contains("references learnt from the first windows (the commissioning's two-sensor references were taken against maps of other speeds"),
+        "{text}"
+    );
+    let s = replay_summary(&["--config", cfg, wear.to_str().unwrap()]);
+    let weighed = s["estimates"]["pedestals"].as_array().map_or(0, Vec::len);
+    assert_eq!(weighed, 0, "{}", s["estimates"]["pedestals"]);
 }
 
 /// A generated plant's 120-capture two-sensor baseline commissions the

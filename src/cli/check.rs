@@ -55,7 +55,7 @@ fn check_config(path: &std::path::Path) -> Result<(), CliError> {
             s.commands.max_age_s
         );
     }
-    for a in &s.assets {
+    for (ai, a) in s.assets.iter().enumerate() {
         println!(
             "  asset {:<10} machine {} (sha256 {}), speed {}",
             a.name,
@@ -90,23 +90,30 @@ fn check_config(path: &std::path::Path) -> Result<(), CliError> {
             );
         }
         println!("    twin           {}", commissioning_line(a));
-        println!("    clearance      {}", clearance_line(a));
+        println!("    clearance      {}", clearance_line(&s, ai));
     }
     Ok(())
 }
 
 /// Whether the twin estimates clearance per bearing (a sensor at each) or
 /// one combined value.
-fn clearance_line(a: &crate::daemon::config::Asset) -> String {
+fn clearance_line(s: &crate::daemon::config::Settings, ai: usize) -> String {
     use crate::daemon::config::Commissioning;
+    let a = &s.assets[ai];
+    let speeds = crate::daemon::twin::split_spec_for(s, ai).map(|sp| sp.speed_rpm);
     match a.split_sensors {
         None => "one value for both bearings (no x/y pedestal sensor at each bearing)".into(),
         Some([s1, s2]) => {
             let refs = match &a.commissioning {
-                Commissioning::Active(c) if c.split.is_some() => "commissioned references",
-                Commissioning::Active(_) => {
-                    "references learnt from the first windows (the commissioning was made with one sensor)"
-                }
+                Commissioning::Active(c) => match (&c.split, &speeds) {
+                    (Some(sc), Some(sp)) if !sc.is_of(sp) => {
+                        "references learnt from the first windows (the commissioning's two-sensor references were taken against maps of other speeds, by an older rotortwin: commission the asset again)"
+                    }
+                    (Some(_), _) => "commissioned references",
+                    (None, _) => {
+                        "references learnt from the first windows (the commissioning was made with one sensor)"
+                    }
+                },
                 _ => "references learnt from the first windows",
             };
             format!(

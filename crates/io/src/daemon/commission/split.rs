@@ -100,6 +100,7 @@ pub(super) fn commission_split(
         corrections,
         state,
         hypotheses,
+        map_speeds_rpm: map.spec.speed_rpm.clone(),
     }))
 }
 

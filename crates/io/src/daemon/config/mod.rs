@@ -270,6 +270,26 @@ pub struct SplitCommissioning {
     /// (docs/twin.md, "Pedestal hypotheses"); none in a file of before them.
     #[serde(default)]
     pub hypotheses: Vec<HypothesisCommissioning>,
+    /// The speeds of the two-sensor maps the corrections were taken against
+    /// [r/min] (empty in a file of before 2026-12-24, whose maps had 7 and
+    /// 3 speeds). A commissioning of other speeds does not serve the
+    /// two-bearing fit: it learns its references from the first windows,
+    /// with a warning, and `rotortwin check` says so.
+    #[serde(default)]
+    pub map_speeds_rpm: Vec<f64>,
+}
+
+impl SplitCommissioning {
+    /// Whether its corrections were taken against a two-sensor map of
+    /// these speeds [r/min].
+    pub fn is_of(&self, speeds_rpm: &[f64]) -> bool {
+        self.map_speeds_rpm.len() == speeds_rpm.len()
+            && self
+                .map_speeds_rpm
+                .iter()
+                .zip(speeds_rpm)
+                .all(|(a, b)| (a - b).abs() <= 1e-9 * b.abs().max(1.0))
+    }
 }
 
 /// One commissioned pedestal hypothesis.

@@ -226,7 +226,9 @@ impl JointBelief {
     /// a random walk of `walk_cells` standard deviations per axis. `dc_m`
     /// is the clearance axes' cell [m].
     pub fn predict(&mut self, walk_cells: [f64; 3], dc_m: f64, q_rate_m: f64) {
-        let rated = self.rates.len() == 2;
+        // A cell under a nanometre would make the moves' kernel thousands of
+        // cells long: no grid of the maps' is near it.
+        let rated = self.rates.len() == 2 && dc_m.is_finite() && dc_m >= 1e-9;
         let before = rated.then(|| [self.marginal_of(0), self.marginal_of(1)]);
         if rated {
             let kernel = crate::twin::estimator::gaussian_kernel((q_rate_m / RATE.2).max(1e-9), rate_nodes());
