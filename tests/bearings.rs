@@ -318,6 +318,7 @@ fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bea
         text.contains("references learnt from the first windows (the commissioning's two-sensor references were taken against maps of other speeds"),
         "{text}"
     );
+    assert!(!text.contains("pedestal hypotheses weighed"), "{text}");
     let s = replay_summary(&["--config", cfg, wear.to_str().unwrap()]);
     let weighed = s["estimates"]["pedestals"].as_array().map_or(0, Vec::len);
     assert_eq!(weighed, 0, "{}", s["estimates"]["pedestals"]);

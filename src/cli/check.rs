@@ -89,7 +89,7 @@ fn check_config(path: &std::path::Path) -> Result<(), CliError> {
                 axes.join(" ")
             );
         }
-        println!("    twin           {}", commissioning_line(a));
+        println!("    twin           {}", commissioning_line(&s, ai));
         println!("    clearance      {}", clearance_line(&s, ai));
     }
     Ok(())
@@ -125,8 +125,10 @@ fn clearance_line(s: &crate::daemon::config::Settings, ai: usize) -> String {
 }
 
 /// What the asset's twin runs on: its commissioning, or why none.
-fn commissioning_line(a: &crate::daemon::config::Asset) -> String {
+fn commissioning_line(s: &crate::daemon::config::Settings, ai: usize) -> String {
     use crate::daemon::config::Commissioning;
+    let a = &s.assets[ai];
+    let speeds = crate::daemon::twin::split_spec_for(s, ai).map(|sp| sp.speed_rpm);
     match &a.commissioning {
         Commissioning::None => {
             "uncommissioned (no commissioning file; `rotortwin commission` makes one)".to_string()
@@ -138,6 +140,7 @@ fn commissioning_line(a: &crate::daemon::config::Asset) -> String {
             let hypotheses: Vec<String> = c
                 .split
                 .iter()
+                .filter(|sc| speeds.as_ref().is_none_or(|sp| sc.is_of(sp)))
                 .flat_map(|sc| sc.hypotheses.iter().map(|h| h.pedestal.label()))
                 .collect();
             let weighed = match hypotheses.is_empty() {

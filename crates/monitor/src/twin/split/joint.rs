@@ -52,8 +52,8 @@ pub struct JointBelief {
     pub rates: Vec<Vec<f64>>,
     /// The last prediction, until its update (the rates' update compares
     /// the window against the marginal before it, moved by each rate). Not
-    /// saved: a restored belief's first update leaves the rates as they
-    /// are.
+    /// saved: a window's prediction and update come in one step, so no
+    /// saved state lies between them.
     #[serde(skip)]
     pending: Option<Prediction>,
 }
@@ -144,8 +144,10 @@ fn gauss(x: f64, m: f64, s: f64) -> f64 {
 }
 
 /// A Gaussian blur of `sigma` cells along one axis of an array of `dims`
-/// (the last fastest), renormalised at the ends (mass does not leave the
-/// grid).
+/// (the last fastest): each cell the weighted mean of its neighbours over
+/// the part of the kernel inside the grid (`estimator::blur_line`). It does
+/// not keep the mass exactly near the ends (a point on the last cell keeps
+/// 0.89 of it at sigma 1); the prediction renormalises after it.
 fn blur(p: &mut [f64], dims: [usize; 3], axis: usize, sigma: f64) {
     if sigma < 1e-3 || dims[axis] < 2 {
         return;
@@ -156,9 +158,13 @@ fn blur(p: &mut [f64], dims: [usize; 3], axis: usize, sigma: f64) {
     });
 }
 
-/// The rate belief's prior: centred on no wear, with a standard deviation
-/// of a tenth of the clearance prior's per window (3 um), the one-sensor
-/// filter's (`estimator::ClearanceGrid::standard`).
+/// The rate belief's prior: a Gaussian centred on no wear, with a standard
+/// deviation of a tenth of the clearance prior's per window (3 um), the
+/// one-sensor filter's (`estimator::ClearanceGrid::standard`). Cut to the
+/// -1..+6 um nodes its mean is +1.6 um a window, so a fresh belief drifts
+/// up until the windows have taught it the rate (a few windows: the test
+/// `a_steady_clearance_should_learn_no_wear_rate`), as the one-sensor
+/// filter does.
 const RATE_PRIOR_SIGMA_M: f64 = crate::twin::estimator::PRIOR_SIGMA_M[0] / 10.0;
 
 /// The share of each rate belief spread uniformly at each prediction (the
@@ -177,7 +183,7 @@ struct Prediction {
 
 impl JointBelief {
     /// A Gaussian prior (mean, sigma) on each axis, whose nodes are `axes`;
-    /// each bearing's wear rate about none.
+    /// each bearing's wear rate at its prior ([`RATE_PRIOR_SIGMA_M`]).
     pub fn new(axes: [&[f64]; 3], prior: [(f64, f64); 3]) -> Self {
         let n = axes.map(<[f64]>::len);
         let mut p = Vec::with_capacity(n.iter().product());
@@ -407,48 +413,106 @@ mod tests {
         assert!((m - 2.0).abs() < 1e-9 && (v - 0.09).abs() < 1e-4, "{m} {v}");
     }
 
-    /// The mixture of shifts: rates of 0.5 and 1.25 cells, half each, move
-    /// a point to its own cell, the next and the one after (0.5 + 0.25,
-    /// 0.25 + 0.375 ... ): the weights are the two rates' splits added.
+    /// The mixture of shifts: rates of 1.25 and 3 um, half each, are 0.5
+    /// and 1.2 cells of 2.5 um. A point moves half of a half to its own
+    /// cell and to the next (0.25 each), and of the other half 0.8 to the
+    /// next and 0.2 to the one after: 0.25, 0.65, 0.1. A rate of -1 um
+    /// (-0.4 cells) moves 0.4 of it a cell down and keeps 0.6. At either
+    /// end of the line the mass stays on the end cell.
     #[test]
     fn the_moves_should_split_each_rates_shift_between_its_two_cells() {
-        let mut rates = vec![0.0; rate_nodes()];
         let dc = 2.5e-6;
-        // Rate nodes of 1.25 and 3.125 um: 0.5 and 1.25 cells of 2.5 um.
         let j = |r: f64| ((r - RATE.0) / RATE.2).round() as usize;
+        let mut rates = vec![0.0; rate_nodes()];
         rates[j(1.25e-6)] = 0.5;
-        rates[j(3.125e-6).min(rate_nodes() - 1)] = 0.0;
-        rates[j(3.0e-6)] = 0.5; // 1.2 cells
-        let m = Moves::of(&rates, dc);
-        let mut line = vec![0.0; 9];
-        line[4] = 1.0;
+        rates[j(3.0e-6)] = 0.5;
+        let point = |at: usize| {
+            let mut line = vec![0.0; 9];
+            line[at] = 1.0;
+            line
+        };
         let mut out = vec![0.0; 9];
-        shift(&line, &m, &mut out);
-        let want = [(4, 0.25), (5, 0.25 + 0.4), (6, 0.1)];
-        for (at, w) in want {
+        shift(&point(4), &Moves::of(&rates, dc), &mut out);
+        for (at, w) in [(4, 0.25), (5, 0.65), (6, 0.1)] {
             assert!((out[at] - w).abs() < 1e-12, "{out:?}");
         }
         assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-        // At the line's end the mass stays on its last cell.
-        let mut end = vec![0.0; 9];
-        end[8] = 1.0;
-        shift(&end, &m, &mut out);
+        shift(&point(8), &Moves::of(&rates, dc), &mut out);
         assert!((out[8] - 1.0).abs() < 1e-12, "{out:?}");
+        let mut down = vec![0.0; rate_nodes()];
+        down[j(-1e-6)] = 1.0;
+        shift(&point(4), &Moves::of(&down, dc), &mut out);
+        assert!(
+            (out[3] - 0.4).abs() < 1e-12 && (out[4] - 0.6).abs() < 1e-12,
+            "{out:?}"
+        );
+        shift(&point(0), &Moves::of(&down, dc), &mut out);
+        assert!((out[0] - 1.0).abs() < 1e-12, "{out:?}");
+        // One rate alone is the mixture of that rate only.
+        let one = Moves::one(-1e-6, dc);
+        shift(&point(4), &one, &mut out);
+        assert!(
+            (out[3] - 0.4).abs() < 1e-12 && (out[4] - 0.6).abs() < 1e-12,
+            "{out:?}"
+        );
     }
 
-    /// A wear of 0.6 cells a window seen through a broad likelihood (sigma
-    /// 3 cells) on bearing 1's axis. Without the rate the belief is a
-    /// random walk of 1 cell, which in the steady state is a constant-gain
-    /// filter: the predicted variance x solves x = 1 + 9 x / (x + 9), so x =
-    /// (1 + sqrt 37) / 2 = 3.54, the gain K = x / (x + 9) = 0.282, and a
-    /// ramp of r a window is followed r (1 - K) / K = 1.52 cells behind.
-    /// With the rate, the belief learns the 1.5 um a window (0.6 cells of
-    /// 2.5 um) and follows within a third of a cell. Tolerances: 0.15 cells
-    /// on the hand calculation (the grid's floor and discreteness), the
-    /// rate within two of its 0.25 um nodes.
+    /// The rates' likelihoods are the prediction taken apart: for any
+    /// likelihood l of the clearance, the sum over the rates of each rate's
+    /// weight times its likelihood is the predicted marginal's sum of l
+    /// (the prediction is the rate mixture of the same moves and walk), to
+    /// rounding, away from the grid's ends where the blur keeps the mass.
+    #[test]
+    fn the_rates_likelihoods_should_add_up_to_the_predictions() {
+        let (cs, es) = (nodes(61, 1.0), nodes(3, 1.0));
+        let mut b = JointBelief::new([&cs, &cs, &es], [(20.0, 2.0), (30.0, 2.0), (1.0, 1.0)]);
+        b.predict([1.0, 1.0, 0.0], 2.5e-6, 0.3e-6);
+        let pr = b.pending.clone().unwrap();
+        for axis in 0..2 {
+            let pred = b.marginal_of(axis);
+            let l: Vec<f64> = (0..61).map(|i| gauss(i as f64, 24.0, 4.0) + 0.1).collect();
+            let each = rate_likelihoods(&pr.before[axis], &l, pr.dc_m, pr.walk[axis]);
+            let mixed: f64 = b.rates[axis].iter().zip(&each).map(|(r, e)| r * e).sum();
+            let want: f64 = l.iter().zip(&pred).map(|(l, p)| l * p).sum();
+            assert!((mixed - want).abs() < 1e-9 * want, "{axis}: {mixed} {want}");
+        }
+    }
+
+    /// A saved belief without rates (of before them), with a rate vector
+    /// of another length, or with a rate that is not a number, is not
+    /// restored.
+    #[test]
+    fn a_belief_with_missing_or_malformed_rates_should_not_be_valid() {
+        let (cs, es) = (nodes(9, 1.0), nodes(3, 1.0));
+        let b = JointBelief::new([&cs, &cs, &es], [(4.0, 2.0), (4.0, 2.0), (1.0, 1.0)]);
+        let n = b.n;
+        assert!(b.is_valid(n));
+        let mut none = b.clone();
+        none.rates.clear();
+        let mut short = b.clone();
+        short.rates[0].pop();
+        let mut nan = b.clone();
+        nan.rates[1][3] = f64::NAN;
+        for bad in [none, short, nan] {
+            assert!(!bad.is_valid(n), "{:?}", bad.rates);
+        }
+    }
+
+    /// A wear of 1.6 cells a window (4 um of 2.5 um cells) seen through a
+    /// broad likelihood (sigma 3 cells) on bearing 1's axis. Without the
+    /// rate the belief is a random walk of 1 cell, which in the steady
+    /// state is a constant-gain filter: the predicted variance x solves x =
+    /// 1 + 9 x / (x + 9), so x = (1 + sqrt 37) / 2 = 3.541, the gain K = x /
+    /// (x + 9) = 0.2824, and a ramp of r a window is followed r (1 - K) / K
+    /// = 4.07 cells behind. With the rate the belief learns the 4 um a
+    /// window (its prior's mean is 1.6) and follows the ramp with no lag in
+    /// theory (a constant-rate model tracks a ramp exactly). Tolerances:
+    /// 0.15 cells on the hand calculation (the grid's floor and
+    /// discreteness); a third of a cell of lag and two rate nodes (0.5 um)
+    /// for the rate's grid and its changes of 0.3 um a window.
     #[test]
     fn a_steady_wear_should_be_followed_behind_by_the_walk_and_learnt_by_the_rate() {
-        let (cs, es) = (nodes(81, 1.0), nodes(3, 1.0));
+        let (cs, es) = (nodes(121, 1.0), nodes(3, 1.0));
         let dc = 2.5e-6;
         let run = |rated: bool| {
             let mut b = JointBelief::new([&cs, &cs, &es], [(10.0, 3.0), (10.0, 3.0), (1.0, 1.0)]);
@@ -457,10 +521,10 @@ mod tests {
             }
             let mut lag = 0.0;
             for t in 1..=60 {
-                let truth = 10.0 + 0.6 * t as f64;
+                let truth = 10.0 + 1.6 * t as f64;
                 b.predict([1.0, 1.0, 0.0], dc, 0.3e-6);
-                let lik: Vec<f64> = (0..81 * 81 * 3)
-                    .map(|at| gauss((at / (81 * 3)) as f64, truth, 3.0))
+                let lik: Vec<f64> = (0..121 * 121 * 3)
+                    .map(|at| gauss((at / (121 * 3)) as f64, truth, 3.0))
                     .collect();
                 b.update(&lik);
                 lag = truth - b.marginal(0, &cs).0;
@@ -468,15 +532,15 @@ mod tests {
             (lag, b.rate(0))
         };
         let (walk_lag, _) = run(false);
-        assert!((walk_lag - 1.525).abs() < 0.15, "{walk_lag}");
+        assert!((walk_lag - 4.066).abs() < 0.15, "{walk_lag}");
         let (lag, rate) = run(true);
         assert!(lag.abs() < 0.33, "{lag}");
-        assert!((rate - 1.5e-6).abs() < 0.5e-6, "{rate}");
+        assert!((rate - 4e-6).abs() < 0.5e-6, "{rate}");
     }
 
     /// A bearing whose clearance stays put learns no wear: after 40
     /// windows of a likelihood fixed at cell 20, its rate is within a
-    /// quarter of a micrometre a window of none (its prior's mean, 1.5 um
+    /// quarter of a micrometre a window of none (its prior's mean, 1.6 um
     /// a window on the -1..6 nodes, is forgotten), and its clearance sits
     /// on the truth.
     #[test]

@@ -457,12 +457,19 @@ impl BearingSplit {
     }
 
     /// Restores a saved state when it is usable: a belief of this grid and
-    /// references of the same kind (a commissioned split keeps its
-    /// commissioning's references).
+    /// sound references (a commissioned split keeps its commissioning's
+    /// references; an uncommissioned one takes no commissioned references,
+    /// such as those of a commissioning no longer used).
     pub fn restore(&mut self, s: SplitState) {
         let fresh = &self.state;
         let n = fresh.first().joint.n;
-        let usable = s.members.len() == fresh.members.len()
+        let kind_ok = self.is_commissioned()
+            || !s
+                .members
+                .iter()
+                .any(|m| m.references.iter().any(Reference::is_commissioned));
+        let usable = kind_ok
+            && s.members.len() == fresh.members.len()
             && s.weights.len() == s.members.len()
             && s.weights.iter().all(|w| w.is_finite() && *w >= 0.0)
             && s.weights.iter().sum::<f64>() > 0.0
