@@ -55,7 +55,7 @@ fn check_config(path: &std::path::Path) -> Result<(), CliError> {
             s.commands.max_age_s
         );
     }
-    for (ai, a) in s.assets.iter().enumerate() {
+    for a in &s.assets {
         println!(
             "  asset {:<10} machine {} (sha256 {}), speed {}",
             a.name,
@@ -89,32 +89,28 @@ fn check_config(path: &std::path::Path) -> Result<(), CliError> {
                 axes.join(" ")
             );
         }
-        println!("    twin           {}", commissioning_line(&s, ai));
-        println!("    clearance      {}", clearance_line(&s, ai));
+        println!("    twin           {}", commissioning_line(a));
+        println!("    clearance      {}", clearance_line(a));
     }
     Ok(())
 }
 
 /// Whether the twin estimates clearance per bearing (a sensor at each) or
 /// one combined value.
-fn clearance_line(s: &crate::daemon::config::Settings, ai: usize) -> String {
+fn clearance_line(a: &crate::daemon::config::Asset) -> String {
     use crate::daemon::config::Commissioning;
-    let a = &s.assets[ai];
-    let speeds = crate::daemon::twin::split_spec_for(s, ai).map(|sp| sp.speed_rpm);
     match a.split_sensors {
         None => "one value for both bearings (no x/y pedestal sensor at each bearing)".into(),
         Some([s1, s2]) => {
             let refs = match &a.commissioning {
-                Commissioning::Active(c) => match (&c.split, &speeds) {
-                    (Some(sc), Some(sp)) if !sc.is_of(sp) => {
-                        "references learnt from the first windows (the commissioning's two-sensor references were taken against maps of other speeds, by an older rotortwin: commission the asset again)"
-                    }
-                    (Some(_), _) => "commissioned references",
-                    (None, _) => {
-                        "references learnt from the first windows (the commissioning was made with one sensor)"
-                    }
-                },
-                _ => "references learnt from the first windows",
+                Commissioning::Active(c) if c.split.is_some() => "commissioned references".to_string(),
+                Commissioning::Active(c) => format!(
+                    "references learnt from the first windows ({})",
+                    c.split_unused
+                        .as_deref()
+                        .unwrap_or("the commissioning was made with one sensor")
+                ),
+                _ => "references learnt from the first windows".to_string(),
             };
             format!(
                 "per bearing, from {} (node {}) and {} (node {}); {refs}",
@@ -125,10 +121,8 @@ fn clearance_line(s: &crate::daemon::config::Settings, ai: usize) -> String {
 }
 
 /// What the asset's twin runs on: its commissioning, or why none.
-fn commissioning_line(s: &crate::daemon::config::Settings, ai: usize) -> String {
+fn commissioning_line(a: &crate::daemon::config::Asset) -> String {
     use crate::daemon::config::Commissioning;
-    let a = &s.assets[ai];
-    let speeds = crate::daemon::twin::split_spec_for(s, ai).map(|sp| sp.speed_rpm);
     match &a.commissioning {
         Commissioning::None => {
             "uncommissioned (no commissioning file; `rotortwin commission` makes one)".to_string()
@@ -140,7 +134,6 @@ fn commissioning_line(s: &crate::daemon::config::Settings, ai: usize) -> String 
             let hypotheses: Vec<String> = c
                 .split
                 .iter()
-                .filter(|sc| speeds.as_ref().is_none_or(|sp| sc.is_of(sp)))
                 .flat_map(|sc| sc.hypotheses.iter().map(|h| h.pedestal.label()))
                 .collect();
             let weighed = match hypotheses.is_empty() {

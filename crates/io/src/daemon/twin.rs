@@ -119,13 +119,7 @@ pub fn split_maps(
                 let (machine, sha) = a.twin_machine();
                 let base = split_map_of(s, ai, machine, sha, spec.clone(), progress)?;
                 let commissioned = match &a.commissioning {
-                    // A commissioning of other maps' speeds is not used
-                    // (`core::split`): no maps for its hypotheses.
-                    super::config::Commissioning::Active(c) => c
-                        .split
-                        .as_ref()
-                        .filter(|sc| sc.is_of(&spec.speed_rpm))
-                        .map(|sc| sc.hypotheses.as_slice()),
+                    super::config::Commissioning::Active(c) => c.split.as_ref().map(|sc| sc.hypotheses.as_slice()),
                     _ => None,
                 };
                 let hypothesis_spec = split::hypothesis::map_spec(&spec);

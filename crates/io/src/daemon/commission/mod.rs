@@ -217,6 +217,7 @@ pub fn commission(
             machine,
             machine_key: key,
             split,
+            split_unused: None,
         },
         baseline,
         calibration,
@@ -426,12 +427,23 @@ pub fn read(s: &Settings, ai: usize, path: &Path) -> Result<ActiveCommissioning,
             Some(sp)
         }
     };
+    // Its corrections are offsets against the two-sensor maps: against
+    // maps of other speeds (an older rotortwin's) they do not hold.
+    let speeds = crate::daemon::twin::split_spec_for(s, ai).map(|spec| spec.speed_rpm);
+    let (split, split_unused) = match (split, speeds) {
+        (Some(sp), Some(speeds)) if !sp.is_of(&speeds) => (
+            None,
+            Some("the commissioning's two-sensor references were taken against maps of other speeds, by an older rotortwin: commission the asset again".to_string()),
+        ),
+        (split, _) => (split, None),
+    };
     Ok(ActiveCommissioning {
         file: Some(path.to_path_buf()),
         correction,
         machine,
         machine_key: machine_key(&a.machine.source_sha256, &overrides),
         split,
+        split_unused,
     })
 }
 
@@ -445,6 +457,9 @@ pub fn attach(s: &mut Settings) {
         s.assets[ai].commissioning = match read(s, ai, &path) {
             Ok(a) => {
                 tracing::info!(asset = %s.assets[ai].name, file = %path.display(), id = %a.correction.id, "twin commissioned");
+                if let Some(why) = &a.split_unused {
+                    tracing::warn!(asset = %s.assets[ai].name, file = %path.display(), %why, "the two-bearing fit learns its references from the first windows");
+                }
                 Commissioning::Active(Box::new(a))
             }
             Err(reason) => {

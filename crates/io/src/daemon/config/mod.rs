@@ -257,6 +257,10 @@ pub struct ActiveCommissioning {
     /// state at installation, for the two-bearing fit (None: commissioned
     /// with one sensor; the two-bearing fit then learns its own).
     pub split: Option<SplitCommissioning>,
+    /// Why the file's two-sensor references are not used (None: they are,
+    /// or it has none): the two-bearing fit learns its own, and `rotortwin
+    /// check` says why.
+    pub split_unused: Option<String>,
 }
 
 /// A commissioning's references for the two-bearing fit.
@@ -273,8 +277,9 @@ pub struct SplitCommissioning {
     /// The speeds of the two-sensor maps the corrections were taken against
     /// [r/min] (empty in a file of before 2026-12-24, whose maps had 7 and
     /// 3 speeds). A commissioning of other speeds does not serve the
-    /// two-bearing fit: it learns its references from the first windows,
-    /// with a warning, and `rotortwin check` says so.
+    /// two-bearing fit (`commission::read` leaves it out): it learns its
+    /// references from the first windows, with a warning, and `rotortwin
+    /// check` says so.
     #[serde(default)]
     pub map_speeds_rpm: Vec<f64>,
 }

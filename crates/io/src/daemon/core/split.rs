@@ -38,10 +38,6 @@ pub(super) fn split_of(a: &Asset, maps: SplitMaps) -> BearingSplit {
     let split = BearingSplit::new(map.clone(), setup, a.twin.clone());
     match &a.commissioning {
         Commissioning::Active(c) => match &c.split {
-            Some(sc) if !sc.is_of(&map.spec.speed_rpm) => {
-                tracing::warn!(asset = %a.name, commissioned_rpm = ?sc.map_speeds_rpm, map_rpm = ?map.spec.speed_rpm, "the two-sensor commissioning was taken against two-sensor maps of other speeds (an older rotortwin); the two-bearing fit learns its references from the first windows: commission the asset again");
-                split
-            }
             Some(sc) => {
                 let hypotheses = hypotheses_of(a, &maps.hypotheses, sc);
                 split.commissioned(sc.corrections.clone(), sc.state, hypotheses)
