@@ -16,6 +16,18 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     write_replacing(path, bytes, None)
 }
 
+/// A temporary file's name beside `path`, unique to this process and this
+/// write: two processes (or threads) writing the same file at once each
+/// write their own, and the last rename wins whole.
+fn temporary_for(path: &Path) -> std::path::PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static WRITES: AtomicU64 = AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, Ordering::Relaxed);
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".{}.{n}.tmp", std::process::id()));
+    path.with_file_name(name)
+}
+
 /// As [`write_atomic`]; with `keep`, the old file is first renamed to it
 /// (between the two renames only `keep` exists, which [`load`] reads).
 fn write_replacing(path: &Path, bytes: &[u8], keep: Option<&Path>) -> std::io::Result<()> {
@@ -24,11 +36,14 @@ fn write_replacing(path: &Path, bytes: &[u8], keep: Option<&Path>) -> std::io::R
     if let Some(d) = dir {
         std::fs::create_dir_all(d)?;
     }
-    let tmp = path.with_extension("tmp");
-    {
-        let mut f = std::fs::File::create(&tmp)?;
+    let tmp = temporary_for(path);
+    let written = std::fs::File::create(&tmp).and_then(|mut f| {
         f.write_all(bytes)?;
-        f.sync_all()?;
+        f.sync_all()
+    });
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
     }
     if let Some(keep) = keep.filter(|_| path.exists()) {
         std::fs::rename(path, keep)?;
@@ -113,7 +128,12 @@ mod tests {
         save(&p, &snaps("mill-1"));
         save(&p, &snaps("mill-2"));
         assert_eq!(load(&p).unwrap()[0].0, "mill-2");
-        assert!(!p.with_extension("tmp").exists());
+        let left: Vec<_> = std::fs::read_dir(p.parent().unwrap())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+            .collect();
+        assert!(left.is_empty(), "{left:?}");
         // The previous copy is kept.
         assert!(backup_of(&p).exists());
         // Other files (the map cache, a commissioning) keep no copy.
@@ -122,6 +142,26 @@ mod tests {
         write_atomic(&other, b"2").unwrap();
         assert_eq!(std::fs::read(&other).unwrap(), b"2");
         assert!(!backup_of(&other).exists());
+    }
+
+    #[test]
+    fn writers_of_one_file_at_once_should_each_use_their_own_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cache/map.json");
+        let a = temporary_for(&p);
+        let b = temporary_for(&p);
+        assert_ne!(a, b);
+        assert_eq!(a.parent(), p.parent());
+        // Eight threads writing the same file: each rename lands whole.
+        let bodies: Vec<Vec<u8>> = (0..8u8).map(|k| vec![b'a' + k; 100_000]).collect();
+        std::thread::scope(|s| {
+            for b in &bodies {
+                let p = &p;
+                s.spawn(move || write_atomic(p, b).unwrap());
+            }
+        });
+        let got = std::fs::read(&p).unwrap();
+        assert!(bodies.contains(&got), "a torn file of {} bytes", got.len());
     }
 
     #[test]

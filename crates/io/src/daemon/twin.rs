@@ -63,8 +63,7 @@ pub fn map_of(
     let n = spec.points();
     let path = cache_path(&s.cache_dir, &k);
     cached(
-        s,
-        ai,
+        &s.assets[ai].name,
         (&path, &k, n, "twin map"),
         |m: &SensitivityMap| &m.key,
         progress,
@@ -155,8 +154,7 @@ pub fn split_map_of(
     let n = spec.points();
     let path = s.cache_dir.join(format!("split-map-{}.json", &k[..16]));
     cached(
-        s,
-        ai,
+        &s.assets[ai].name,
         (&path, &k, n, "two-bearing map"),
         |m: &SplitMap| &m.key,
         progress,
@@ -166,34 +164,37 @@ pub fn split_map_of(
 
 /// A map from its cache file when that holds the key, else computed (with
 /// `points` ticks of progress) and cached.
+///
+/// Several processes may want the same map at once (the daemon and a
+/// `commission`, or the test binaries of a run, which share one cache): a
+/// lock file per content key (`<file>.lock`, an advisory lock of the whole
+/// file) lets one compute while the others wait, then read what it wrote.
+/// A lock that cannot be had (a read-only cache folder) is logged and the
+/// map computed without it: the write is atomic under a unique temporary
+/// name, so the worst case is the work done twice.
 fn cached<T: serde::Serialize + serde::de::DeserializeOwned>(
-    s: &Settings,
-    ai: usize,
+    asset: &str,
     (path, k, points, what): (&Path, &str, usize, &str),
     key_of: fn(&T) -> &String,
     progress: &dyn Progress,
     compute: impl FnOnce(&(dyn Fn() + Sync)) -> Result<T, rotortwin_model::solve::SolveError>,
 ) -> Result<Arc<T>, super::DaemonError> {
-    let a = &s.assets[ai];
-    if let Ok(bytes) = std::fs::read(path) {
-        match serde_json::from_slice::<T>(&bytes) {
-            Ok(m) if key_of(&m) == k => {
-                tracing::info!(asset = %a.name, file = %path.display(), "{what} from cache");
-                return Ok(Arc::new(m));
-            }
-            Ok(_) => tracing::warn!(file = %path.display(), "stale {what} cache (other key); recomputing"),
-            Err(e) => {
-                tracing::warn!(error = %e, file = %path.display(), "unreadable {what} cache; recomputing")
-            }
-        }
+    if let Some(m) = from_cache(path, k, key_of, what, false) {
+        tracing::info!(asset = %asset, file = %path.display(), "{what} from cache");
+        return Ok(Arc::new(m));
     }
-    tracing::info!(asset = %a.name, points, "computing the twin's {what} (cached afterwards)");
-    progress.start(&format!("{what} for {}", a.name), points as u64);
+    let _lock = lock_for(path, what);
+    if let Some(m) = from_cache(path, k, key_of, what, true) {
+        tracing::info!(asset = %asset, file = %path.display(), "{what} from cache (computed by another process)");
+        return Ok(Arc::new(m));
+    }
+    tracing::info!(asset = %asset, points, "computing the twin's {what} (cached afterwards)");
+    progress.start(&format!("{what} for {asset}"), points as u64);
     let tick = || progress.tick();
     let m = compute(&tick);
     progress.finish();
     let m = m.map_err(|source| super::DaemonError::Map {
-        asset: a.name.clone(),
+        asset: asset.to_string(),
         source,
     })?;
     let written = serde_json::to_vec(&m)
@@ -203,4 +204,133 @@ fn cached<T: serde::Serialize + serde::de::DeserializeOwned>(
         tracing::warn!(error = %e, file = %path.display(), "cannot cache the {what}");
     }
     Ok(Arc::new(m))
+}
+
+/// The cached map at `path` if it holds key `k` (`quiet`: a missing file
+/// is not worth a line; a stale or damaged one is always logged).
+fn from_cache<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    k: &str,
+    key_of: fn(&T) -> &String,
+    what: &str,
+    quiet: bool,
+) -> Option<T> {
+    let bytes = std::fs::read(path).ok()?;
+    match serde_json::from_slice::<T>(&bytes) {
+        Ok(m) if key_of(&m) == k => Some(m),
+        Ok(_) if !quiet => {
+            tracing::warn!(file = %path.display(), "stale {what} cache (other key); recomputing");
+            None
+        }
+        Err(e) if !quiet => {
+            tracing::warn!(error = %e, file = %path.display(), "unreadable {what} cache; recomputing");
+            None
+        }
+        _ => None,
+    }
+}
+
+/// The exclusive lock of a cache file's computation, held until dropped
+/// (None, logged, when the lock file cannot be opened or locked).
+fn lock_for(path: &Path, what: &str) -> Option<std::fs::File> {
+    let mut name = path.file_name()?.to_os_string();
+    name.push(".lock");
+    let lock_path = path.with_file_name(name);
+    let locked = lock_path
+        .parent()
+        .map_or(Ok(()), std::fs::create_dir_all)
+        .and_then(|_| {
+            std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(&lock_path)
+        })
+        .and_then(|f| {
+            if f.try_lock().is_err() {
+                tracing::info!(file = %lock_path.display(), "another process is computing the {what}; waiting for it");
+                f.lock()?;
+            }
+            Ok(f)
+        });
+    match locked {
+        Ok(f) => Some(f),
+        Err(e) => {
+            tracing::warn!(error = %e, file = %lock_path.display(), "cannot lock the {what} cache; computing without the lock");
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(serde::Serialize, serde::Deserialize)]
+    struct Doc {
+        key: String,
+        value: u32,
+    }
+
+    fn key_of(d: &Doc) -> &String {
+        &d.key
+    }
+
+    /// Another process's computation, held by its lock: a second caller
+    /// waits for it and reads what it wrote, computing nothing.
+    #[test]
+    fn a_map_being_computed_elsewhere_should_be_waited_for_and_read_not_computed_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cache/map-1.json");
+        let held = lock_for(&path, "test map").expect("the lock");
+        let computed = std::sync::atomic::AtomicBool::new(false);
+        let got = std::thread::scope(|sc| {
+            let waiter = sc.spawn(|| {
+                cached("mill-1", (&path, "k1", 1, "test map"), key_of, &Quiet, |_| {
+                    computed.store(true, std::sync::atomic::Ordering::SeqCst);
+                    Ok(Doc {
+                        key: "k1".into(),
+                        value: 2,
+                    })
+                })
+                .unwrap()
+            });
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            assert!(!waiter.is_finished(), "the second caller waits for the lock");
+            let doc = serde_json::to_vec(&Doc {
+                key: "k1".into(),
+                value: 1,
+            })
+            .unwrap();
+            crate::daemon::state::write_atomic(&path, &doc).unwrap();
+            drop(held);
+            waiter.join().unwrap()
+        });
+        assert_eq!(got.value, 1, "read the other's map");
+        assert!(!computed.load(std::sync::atomic::Ordering::SeqCst));
+    }
+
+    /// A cache of another key (a changed machine file) is computed again,
+    /// under the lock, and replaced.
+    #[test]
+    fn a_stale_cache_should_be_computed_again_and_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("map-2.json");
+        let doc = serde_json::to_vec(&Doc {
+            key: "old".into(),
+            value: 1,
+        })
+        .unwrap();
+        crate::daemon::state::write_atomic(&path, &doc).unwrap();
+        let got = cached("mill-1", (&path, "new", 1, "test map"), key_of, &Quiet, |_| {
+            Ok(Doc {
+                key: "new".into(),
+                value: 3,
+            })
+        })
+        .unwrap();
+        assert_eq!(got.value, 3);
+        let back: Doc = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        assert_eq!((back.key.as_str(), back.value), ("new", 3));
+    }
 }
