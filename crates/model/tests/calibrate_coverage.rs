@@ -378,10 +378,16 @@ fn calibrate_should_flag_two_parameters_that_enter_only_as_a_product() {
 }
 
 /// The standard errors at the truth for three finite-difference steps, from
-/// central differences (diagnostic: they agree to 0.1 %).
+/// central differences. The calibrator's default step (1e-3, `fd_step`)
+/// and ten times it agree within 5 % (measured 2026-12-25: 0.3 % for the
+/// two gains, 0.4 % and 2.7 % for the others): the truncation error of a
+/// central difference is second order in the step. At 1e-4 they scatter
+/// by up to 23 % (the 1e-12 m Newton tolerance of the runs, divided by a
+/// smaller step), which is why the default is not smaller. It runs in the
+/// validation tier (docs/testing.md): 24 model evaluations.
 #[test]
-#[ignore]
-fn calibrate_diagnose_standard_errors_by_fd_step() {
+#[ignore = "validation tier (docs/testing.md): the finite-difference step's effect on the standard errors"]
+fn calibrate_standard_errors_should_not_depend_on_the_default_fd_step() {
     use nalgebra::DMatrix;
     let (_spec, problem) = prepared();
     let truth = truth(&problem);
@@ -403,6 +409,7 @@ fn calibrate_diagnose_standard_errors_by_fd_step() {
             }
         })
         .collect();
+    let mut by_step = Vec::new();
     for h in [1e-2, 1e-3, 1e-4] {
         let mut j = DMatrix::zeros(sig.len(), truth.len());
         for k in 0..truth.len() {
@@ -421,5 +428,9 @@ fn calibrate_diagnose_standard_errors_by_fd_step() {
             "h {h:e}: relative standard errors {se:?}, correlation k1-k2 {:.4}",
             cov[(0, 1)] / (se[0] * se[1])
         );
+        by_step.push(se);
+    }
+    for (a, b) in by_step[0].iter().zip(&by_step[1]) {
+        assert!((a / b - 1.0).abs() < 0.05, "steps 1e-2 and 1e-3: {by_step:?}");
     }
 }
