@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The fault campaign's long form (docs/reliability.md, "Fault campaign"):
-# every run of tests/faults.rs, tests/alarm_faults.rs and tests/overload.rs
+# every run of tests/it/faults.rs, tests/it/alarm_faults.rs and tests/it/overload.rs
 # at the sizes the issue asks for (20 kills, 20 broker restarts, absences of
 # 60 s, 60 s of HTTP load and of overload, 10^5 mutated payloads), then,
 # with --fuzz, every fuzz target for 10 minutes. CI runs the short form
@@ -23,8 +23,8 @@ run() {
   shift 3
   local t0
   t0=$(date +%s)
-  echo "== $name: $* cargo test --release --test $test $filter"
-  if ! env "$@" cargo test --release --test "$test" "$filter" -- --nocapture --test-threads=1 \
+  echo "== $name: $* cargo test --release --test it $test::$filter"
+  if ! env "$@" cargo test --release --test it "$test::$filter" -- --nocapture --test-threads=1 \
     >"$out/$name.log" 2>&1; then
     tail -60 "$out/$name.log"
     echo "FAILED: $name (log: $out/$name.log)"

@@ -3,7 +3,7 @@
 
 Prints one JSON object: message count per topic, the schema and message
 encodings of each channel, the metadata records and the attachments (name,
-size). Used by tests/mcap_python.rs; `pip install mcap==1.6.0` (.ci/run does).
+size). Used by tests/it/mcap_python.rs; `pip install mcap==1.6.0` (.ci/run does).
 """
 import json
 import sys

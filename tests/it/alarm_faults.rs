@@ -7,9 +7,7 @@
 //!   journaled event reaches a subscriber with a kept session, and every
 //!   event is confirmed (seen back from the broker) by the daemon.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::time::{Duration, Instant};

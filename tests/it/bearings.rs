@@ -2,9 +2,7 @@
 //! (docs/twin.md, "Clearance per bearing"): `configs/two-sensors.toml`, the
 //! two-bearing fit, its commissioning and its output.
 
-mod common;
-
-use common::sessions::{
+use crate::common::sessions::{
     commission_cli, crossing, generate, raised, replay_summary, root, rotortwin, scenario,
 };
 use rotortwin::alarm::Transition;
@@ -31,9 +29,12 @@ fn two_sensor_text(state_dir: &Path) -> String {
     )
 }
 
-/// The tests here run one at a time: each needs two-sensor maps (2 min of
-/// both cores apiece), and two tests computing the same one at once would
-/// each compute it.
+/// The tests here run one at a time under `cargo test`: each needs
+/// two-sensor maps (a minute of both cores apiece), and two at once would
+/// only share the cores. Correctness does not rest on it: under
+/// cargo-nextest (a process per test) the mutex serialises nothing, and
+/// the cache's lock per map (`daemon::twin`) makes a second process that
+/// needs the same map wait for the first and read it.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
@@ -136,6 +137,7 @@ fn second_sensor() -> OtherSensor {
 /// acceptance's max(10 %, 5 um), 7.5 um, though the acceptance asks it of
 /// a commissioned twin.
 #[test]
+#[ignore = "validation tier (docs/testing.md): a two-sensor accuracy run at full size"]
 fn with_a_sensor_at_each_bearing_wear_at_bearing_1_should_raise_bearing_1_and_leave_bearing_2() {
     let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
@@ -239,6 +241,7 @@ fn bearings(s: &serde_json::Value) -> Vec<(u64, f64)> {
 /// without its maps' speeds (as written before 2026-12-24) is not used for
 /// the two-bearing fit, and `check` says so.
 #[test]
+#[ignore = "validation tier (docs/testing.md): a two-sensor accuracy run at full size"]
 fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bearings_apart() {
     let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
@@ -329,11 +332,11 @@ fn the_bundled_foreign_plant_should_commission_with_two_sensors_and_tell_the_bea
 /// references), and its bearing-1-only wear is replayed: the calibration
 /// and the outcome, printed.
 fn bearing_1_wear_commissioned(
-    p: &common::plants::Plant,
+    p: &crate::common::plants::Plant,
     base: &Settings,
     dir: &Path,
 ) -> (rotortwin::twin::commission::Calibration, Outcome) {
-    use common::plants::session;
+    use crate::common::plants::session;
     use rotortwin::daemon::commission::commission;
     use rotortwin::daemon::config::Commissioning;
     let baseline = generate(&session(p, "baseline-two-sensors", 10), dir);
@@ -353,7 +356,7 @@ fn bearing_1_wear_commissioned(
     (c.calibration, o)
 }
 
-/// Generated foreign plants C and D (tests/common/plants.rs: not bundled)
+/// Generated foreign plants C and D (tests/it/common/plants.rs: not bundled)
 /// with a sensor at each bearing, commissioned on a 120-capture two-sensor
 /// baseline (the library's `commission`, with the default pedestal
 /// hypotheses), then a wear of bearing 1 alone to 75 um. The acceptance:
@@ -367,9 +370,10 @@ fn bearing_1_wear_commissioned(
 /// the joint belief's wear rate and the hypotheses' maps at every speed;
 /// docs/twin.md, "Why plant D's alert is late").
 #[test]
+#[ignore = "validation tier (docs/testing.md): a two-sensor accuracy run at full size"]
 fn on_generated_foreign_plants_with_two_sensors_the_pedestal_hypotheses_should_read_each_bearing() {
     let _serial = one_at_a_time();
-    use common::plants::PLANTS;
+    use crate::common::plants::PLANTS;
     let dir = tempfile::tempdir().unwrap();
     let base = settings(&dir.path().join("state"));
     let outcomes: Vec<_> = PLANTS
@@ -417,9 +421,10 @@ fn on_generated_foreign_plants_with_two_sensors_the_pedestal_hypotheses_should_r
 ///   pedestal hypotheses (76.9 with them, the test above): the two-bearing
 ///   fit's error on plant C was its other pedestal's.
 #[test]
+#[ignore = "validation tier (docs/testing.md): a two-sensor accuracy run at full size"]
 fn on_plant_c_with_even_pedestals_two_sensors_should_commission_and_read_bearing_1_within_the_acceptance() {
     let _serial = one_at_a_time();
-    use common::plants::PLANT_C_EVEN_PEDESTALS as P;
+    use crate::common::plants::PLANT_C_EVEN_PEDESTALS as P;
     let dir = tempfile::tempdir().unwrap();
     let base = settings(&dir.path().join("state"));
     let (k, o) = bearing_1_wear_commissioned(&P, &base, dir.path());

@@ -3,9 +3,7 @@
 //! can, and neither can write the sensors' or the daemon's topics for the
 //! other. Checked against a real broker with a password file.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

@@ -3,9 +3,7 @@
 //! alarmed within `no_data_s` + 10 s, live and through a restart
 //! (issue 14's fault campaign; figures in docs/reliability.md).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
 use rotortwin::daemon::{config, Action, Core};
 use rotortwin::ingest::{ReplayOptions, SessionReader};

@@ -1,11 +1,9 @@
 //! End-to-end tests of the daemon against a real Mosquitto broker on
 //! loopback: windows, spectra and metrics from published blocks; bad input
 //! counted; record then replay identical; broker restart; TLS with a
-//! password. See tests/common/mod.rs for how the broker is found.
+//! password. See tests/it/common/mod.rs for how the broker is found.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::f64::consts::PI;
 use std::path::Path;
 use std::time::Duration;

@@ -1,11 +1,9 @@
 //! The fault campaign's short form (docs/reliability.md): the daemon against
 //! a real Mosquitto broker, faults injected, and every message the broker
-//! counted as delivered accounted for. See tests/common/mod.rs for how the
+//! counted as delivered accounted for. See tests/it/common/mod.rs for how the
 //! broker is found.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;

@@ -11,10 +11,8 @@
 //! point-mass gear and heavier pedestal. The fit cannot recover those by
 //! construction.
 
-mod common;
-
-use common::plants::{session, PLANTS};
-use common::sessions::{
+use crate::common::plants::{session, PLANTS};
+use crate::common::sessions::{
     commission_cli, config_text, crossing, generate, raised, replay_summary, root, rotortwin,
 };
 use rotortwin::alarm::Transition;
@@ -87,6 +85,7 @@ fn latency(truth: &[Truth], f: impl Fn(&Truth) -> f64, limit: f64, raised_ns: i6
 }
 
 #[test]
+#[ignore = "validation tier (docs/testing.md): a foreign-plant accuracy run at full size"]
 fn commissioning_on_a_foreign_plant_should_make_its_alarms_mean_something() {
     let dir = tempfile::tempdir().unwrap();
     let base = settings();
@@ -211,6 +210,7 @@ fn clearance_bound(truth_um: f64) -> f64 {
 const LATENCY_BOUND: f64 = 8.0;
 
 #[test]
+#[ignore = "validation tier (docs/testing.md): a foreign-plant accuracy run at full size"]
 fn an_uncommissioned_twin_on_a_healthy_foreign_plant_should_raise_no_drift_alarm() {
     let dir = tempfile::tempdir().unwrap();
     let s = settings();
@@ -320,6 +320,7 @@ fn the_commission_command_should_write_a_file_that_run_replay_and_check_use_unti
 /// acceptance asks of the generated plants is not met here, and the bound
 /// is kept at its measured size.
 #[test]
+#[ignore = "validation tier (docs/testing.md): a foreign-plant accuracy run at full size"]
 fn plant_as_bundled_sessions_should_read_their_truth_after_commissioning_on_its_baseline() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config_in(dir.path(), &root().join("configs/szlh420.toml"));

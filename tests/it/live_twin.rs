@@ -4,9 +4,7 @@
 //! the daemon mid-session keeps the active alarms; acknowledgement works
 //! through the CLI and the MQTT command topic.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
 use rotortwin::daemon::{config, Action, Core};

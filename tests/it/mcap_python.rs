@@ -60,7 +60,7 @@ fn a_recording_should_open_in_the_python_mcap_reader_with_its_channels_metadata_
         r.write(topic, 1_000 + i, &payload).unwrap();
     }
     r.finish().unwrap();
-    // `ROTORTWIN_FUZZ_SEEDS=fuzz/corpus cargo test --test mcap_python` refreshes
+    // `ROTORTWIN_FUZZ_SEEDS=fuzz/corpus cargo test --test it mcap_python::` refreshes
     // the fuzzers' seed inputs from this recording.
     if let Some(seeds) = std::env::var_os("ROTORTWIN_FUZZ_SEEDS") {
         let seeds = Path::new(&seeds);

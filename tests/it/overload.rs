@@ -7,9 +7,7 @@
 //!   form): JSON v1 and Sparkplug B blocks with bytes flipped, cut, doubled
 //!   and spliced; no panic, and every message accounted for.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
 use rotortwin::daemon::{config, Action, Core};
 use std::time::{Duration, Instant};

@@ -5,9 +5,7 @@
 //! requests answered, and a session without `t0_ns`: the windows and
 //! indicators come out right and every control message is counted.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;

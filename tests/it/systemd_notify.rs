@@ -4,9 +4,7 @@
 //! is ready. CI has no systemd as PID 1; a NOTIFY_SOCKET of the test's own
 //! stands in for it.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use std::os::unix::net::UnixDatagram;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

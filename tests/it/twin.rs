@@ -4,9 +4,7 @@
 //! (the same path as `rotortwin replay`); the model map is computed once per
 //! test binary and cached under target/tmp.
 
-mod common;
-
-use common::sessions::{config_text, crossing, generate, scenario};
+use crate::common::sessions::{config_text, crossing, generate, scenario};
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
 use rotortwin::daemon::{config, Action, Core, Settings};
@@ -17,7 +15,7 @@ use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
 
-use common::sessions::root;
+use crate::common::sessions::root;
 
 fn settings() -> Settings {
     let text = config_text(&Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-state"));
@@ -238,32 +236,46 @@ fn clearance_tolerance(name: &str, truth_um: f64) -> (f64, f64) {
     }
 }
 
+/// The four bundled sessions through the twin as the bundled config runs
+/// it, uncommissioned ([`bundled_sessions`]).
 #[test]
 fn the_bundled_sessions_should_raise_exactly_their_expected_alarms() {
-    for commissioned in [false, true] {
-        for name in ["baseline", "clearance-wear", "eccentricity-drift", "sensor-fault"] {
-            let o = replay_as(&root().join(format!("replay/{name}.mcap")), commissioned);
-            check(&o, name);
-            if name == "baseline" {
-                assert!(o.pass_ratio > 0.9, "baseline conformance {}", o.pass_ratio);
-                // The synthesiser adds a drive-motor line at 24.75 Hz (0.01
-                // m/s^2) that the model has no part for: it is reported on
-                // both axes as unexplained, steady, and raises nothing.
-                println!("baseline: unexplained lines {:?}", o.unexplained);
-                for axis in ["x", "y"] {
-                    let motor = o
-                        .unexplained
-                        .iter()
-                        .find(|l| l.0 == axis && (l.1 - 24.75).abs() < 0.7)
-                        .unwrap_or_else(|| panic!("the motor line on {axis}: {:?}", o.unexplained));
-                    assert!((motor.2 - 1.0).abs() < 0.3, "steady: {motor:?}");
-                }
+    bundled_sessions(false);
+}
+
+/// The same, commissioned on replay/baseline.mcap.
+#[test]
+#[ignore = "validation tier (docs/testing.md): the commissioned twin on the bundled sessions"]
+fn the_bundled_sessions_should_raise_exactly_their_expected_alarms_when_commissioned() {
+    bundled_sessions(true);
+}
+
+/// Each bundled session raises exactly its expected alarms (`check`); the
+/// baseline passes conformance and reports the synthesiser's motor line.
+fn bundled_sessions(commissioned: bool) {
+    for name in ["baseline", "clearance-wear", "eccentricity-drift", "sensor-fault"] {
+        let o = replay_as(&root().join(format!("replay/{name}.mcap")), commissioned);
+        check(&o, name);
+        if name == "baseline" {
+            assert!(o.pass_ratio > 0.9, "baseline conformance {}", o.pass_ratio);
+            // The synthesiser adds a drive-motor line at 24.75 Hz (0.01
+            // m/s^2) that the model has no part for: it is reported on
+            // both axes as unexplained, steady, and raises nothing.
+            println!("baseline: unexplained lines {:?}", o.unexplained);
+            for axis in ["x", "y"] {
+                let motor = o
+                    .unexplained
+                    .iter()
+                    .find(|l| l.0 == axis && (l.1 - 24.75).abs() < 0.7)
+                    .unwrap_or_else(|| panic!("the motor line on {axis}: {:?}", o.unexplained));
+                assert!((motor.2 - 1.0).abs() < 0.3, "steady: {motor:?}");
             }
         }
     }
 }
 
 #[test]
+#[ignore = "validation tier (docs/testing.md): the commissioned twin on unseen sessions"]
 fn unseen_sessions_with_other_seeds_shapes_and_speeds_should_behave_the_same() {
     let dir = tempfile::tempdir().unwrap();
     // Faster wear, an earlier start and a hold, at 294 r/min, 40 captures.

@@ -1,6 +1,6 @@
 """A Sparkplug B 3.0 edge node written on a third-party client (pysparkplug
 0.6.1, PyPI; .ci/run installs it), to drive rotortwin in
-tests/sparkplug_host.rs. Everything on the wire is pysparkplug's encoding;
+tests/it/sparkplug_host.rs. Everything on the wire is pysparkplug's encoding;
 only the order of events is ours.
 
 Usage: edge_node.py PORT HOST_ID REPORT.json

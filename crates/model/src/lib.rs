@@ -1,7 +1,7 @@
 //! # rotortwin-model
 //!
 //! The rotor model of rotortwin, pure computation: no async runtime, network
-//! or clock (the crate does not depend on tokio, and `tests/layering.rs` at
+//! or clock (the crate does not depend on tokio, and `tests/it/layering.rs` at
 //! the workspace root checks it).
 //! - [`machine`]: the machine file, its schema, validation and `--set` overrides;
 //! - [`model`]: finite elements (Timoshenko shaft, rigid disk, bearings, gear

@@ -52,7 +52,7 @@ pub const PLANTS: [Plant; 2] = [
 /// Its two-sensor baseline was refused as unidentifiable before the
 /// statistics took the priors into account (docs/twin.md,
 /// "Identifiability"), and its bearing-1 wear shows what bearing 2's
-/// pedestal does to the two-bearing fit (`tests/bearings.rs`).
+/// pedestal does to the two-bearing fit (`tests/it/bearings.rs`).
 pub const PLANT_C_EVEN_PEDESTALS: Plant = Plant {
     name: "c-even",
     set: C_SET.split_at(4).0,

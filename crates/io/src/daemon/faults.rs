@@ -1,5 +1,5 @@
 //! The daemon's own faults: a panic anywhere ends the process, and faults
-//! the fault campaign injects (tests/faults.rs, docs/reliability.md).
+//! the fault campaign injects (tests/it/faults.rs, docs/reliability.md).
 //!
 //! A panic on the analysis thread used to end that thread only: the metrics
 //! endpoint and the MQTT client lived on, so the daemon looked up while it
