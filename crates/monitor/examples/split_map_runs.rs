@@ -12,7 +12,7 @@
 //! (the one-sensor map's).
 //!
 //! ```sh
-//! cargo run --release -p rotortwin-monitor --example split_map_runs -- 200
+//! cargo run --release -p rotortwin-monitor --features studies --example split_map_runs -- 200
 //! ```
 //!
 //! The figures and the choice they led to (0.3 s, windows half a window
