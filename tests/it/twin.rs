@@ -2,7 +2,7 @@
 //! replay/ and sessions generated here with other seeds, drift shapes and
 //! speeds. Replay runs in-process through the daemon's core with the twin
 //! (the same path as `rotortwin replay`); the model map is computed once per
-//! test binary and cached under target/tmp.
+//! test process and cached under target/tmp.
 
 use crate::common::sessions::{config_text, crossing, generate, scenario};
 use rotortwin::alarm::Transition;
@@ -24,7 +24,7 @@ fn settings() -> Settings {
 
 /// The settings and maps of the twin as the bundled config runs it
 /// (uncommissioned), or commissioned on replay/baseline.mcap (computed
-/// once per test binary).
+/// once per test process).
 fn twin(commissioned: bool) -> (Settings, Vec<Option<Arc<SensitivityMap>>>) {
     type Twin = (Settings, Vec<Option<Arc<SensitivityMap>>>);
     static TWINS: [OnceLock<Twin>; 2] = [OnceLock::new(), OnceLock::new()];
