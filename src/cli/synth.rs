@@ -24,11 +24,55 @@ pub struct SynthArgs {
     /// Override the scenario's seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Replace the scenario's `[plant]` table and noise density with a
+    /// plant drawn from this seed (the distributions of docs/twin.md,
+    /// "Foreign plants drawn at random"), drawn again until its baseline is
+    /// in ISO 20816-3 zone A or B. Every session of one seed gets the same
+    /// plant; the session's scenario attachment is the effective scenario.
+    #[arg(long, value_name = "SEED")]
+    pub draw_plant: Option<u64>,
+    /// The zone B/C boundary a drawn plant's baseline must stay below
+    /// [mm/s RMS] (default: 2.8, group 2 on a rigid foundation, the
+    /// SZLH420's).
+    #[arg(long, value_name = "MM_S", default_value_t = 2.8, requires = "draw_plant")]
+    pub zone_b_mm_s: f64,
 }
+
+/// Draws at most this many plants for `--draw-plant` before giving up.
+const MAX_DRAWS: usize = 20;
 
 pub fn run(a: &SynthArgs) -> Result<(), CliError> {
     let m = a.machine.load()?;
-    let (text, sc) = load_scenario(a)?;
+    let (mut text, mut sc) = load_scenario(a)?;
+    if let Some(seed) = a.draw_plant {
+        let d = crate::synth::draw::Distributions::default();
+        let p = crate::synth::draw::draw_healthy(&m.file, &sc, &d, seed, a.zone_b_mm_s, MAX_DRAWS).map_err(
+            |e| CliError::Argument {
+                arg: "--draw-plant",
+                message: e.to_string(),
+            },
+        )?;
+        sc = p.draw.apply(&sc);
+        eprintln!(
+            "drawn plant {seed}: baseline {:.3} mm/s, {} redraws, noise {:.1} ug/sqrt(Hz), gains {:.3}/{:.3}, {}",
+            p.baseline_velocity_mm_s,
+            p.redraws,
+            p.draw.noise_ug_per_sqrt_hz,
+            sc.plant.gain_x,
+            sc.plant.gain_y,
+            sc.plant.set.join(", ")
+        );
+        text = format!(
+            "# {} with the plant drawn from seed {seed} (`rotortwin synth --draw-plant {seed}`: {} redraws, baseline {:.3} mm/s)\n{}",
+            sc.name,
+            p.redraws,
+            p.baseline_velocity_mm_s,
+            toml::to_string(&sc).map_err(|e| CliError::Argument {
+                arg: "--draw-plant",
+                message: e.to_string(),
+            })?
+        );
+    }
     let n = sc.session.captures as u64;
     let bar = super::progress_bar(n, "captures", format!("synth {}", sc.name));
     let tick = || {

@@ -17,6 +17,7 @@ mod calibrate;
 mod cli;
 mod clock_and_silence;
 mod daemon;
+mod drawn_plants;
 mod faults;
 mod foreign_plants;
 mod layering;

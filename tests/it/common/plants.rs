@@ -111,3 +111,13 @@ pub fn session(p: &Plant, kind: &str, k: u64) -> Scenario {
         }
     })
 }
+
+/// The drawn plants of the plant-time acceptance (docs/twin.md, "Foreign
+/// plants drawn at random"), fixed here on 2026-12-25 before any of them
+/// was drawn or run: 38 001 to 38 020, in order, with no seed dropped. The
+/// validation tier's five are the first five; all twenty run in the long
+/// command.
+pub const DRAWN_PLANT_SEEDS: [u64; 20] = [
+    38_001, 38_002, 38_003, 38_004, 38_005, 38_006, 38_007, 38_008, 38_009, 38_010, 38_011, 38_012, 38_013,
+    38_014, 38_015, 38_016, 38_017, 38_018, 38_019, 38_020,
+];

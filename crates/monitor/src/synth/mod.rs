@@ -559,6 +559,7 @@ fn apply_fault(kind: &str, target: &mut [f64]) {
 }
 
 mod blocks;
+pub mod draw;
 mod drift;
 mod plant;
 #[cfg(test)]

@@ -26,6 +26,11 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::path::Path;
 
+/// The highest mounting resonance as a share of the sample rate: the
+/// prewarped bilinear biquad below is exact at f0, and its frequency
+/// warping grows without bound as f0 nears the Nyquist frequency.
+pub const RESONANCE_CAP: f64 = 0.45;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantSpec {
@@ -72,10 +77,11 @@ impl PlantSpec {
             }
         }
         if let Some(r) = self.resonance {
-            if !(r.frequency_hz.is_finite() && r.frequency_hz > 0.0 && r.frequency_hz < 0.45 * fs_hz) {
+            if !(r.frequency_hz.is_finite() && r.frequency_hz > 0.0 && r.frequency_hz < RESONANCE_CAP * fs_hz)
+            {
                 errs.push(format!(
-                    "plant.resonance.frequency_hz: between 0 and 0.45 x the sample rate ({:.0} Hz)",
-                    0.45 * fs_hz
+                    "plant.resonance.frequency_hz: between 0 and {RESONANCE_CAP} x the sample rate ({:.0} Hz)",
+                    RESONANCE_CAP * fs_hz
                 ));
             }
             if !(r.q.is_finite() && r.q >= 0.5) {
