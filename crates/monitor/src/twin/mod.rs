@@ -31,6 +31,8 @@ pub mod bank;
 pub mod commission;
 pub mod commissioned;
 pub mod conformance;
+#[cfg(test)]
+mod constants_table;
 pub mod estimator;
 pub mod features;
 pub mod lines;
