@@ -29,14 +29,28 @@ fn sources(dir: &Path, base: &Path, out: &mut Vec<(String, String)>) {
     }
 }
 
-/// `(file, NAME)` of every `const` of a source, up to its test module.
+/// `(file, NAME)` of every `const` of a source outside its inline test
+/// module (skipped by its braces).
 fn consts_of(file: &str, text: &str) -> Vec<(String, String)> {
     let mut out = Vec::new();
     let lines: Vec<&str> = text.lines().collect();
+    let mut depth: Option<i64> = None;
     for (i, l) in lines.iter().enumerate() {
         let t = l.trim_start();
-        if t.starts_with("#[cfg(test)]") && lines.get(i + 1).is_some_and(|n| n.contains("mod tests")) {
-            break;
+        if let Some(d) = depth.as_mut() {
+            *d += l.matches('{').count() as i64 - l.matches('}').count() as i64;
+            if *d <= 0 {
+                depth = None;
+            }
+            continue;
+        }
+        if t.starts_with("#[cfg(test)]")
+            && lines
+                .get(i + 1)
+                .is_some_and(|n| n.trim_end().ends_with("mod tests {"))
+        {
+            depth = Some(0);
+            continue;
         }
         let rest = ["pub const ", "pub(crate) const ", "pub(super) const ", "const "]
             .iter()
@@ -121,11 +135,11 @@ fn every_twin_constant_and_setting_should_have_a_row_with_its_source_in_docs_twi
     );
 }
 
-/// The scan itself: a const after a test module is not counted, an
-/// associated const is, and a lower-case `const fn` is not.
+/// The scan itself: a const inside a test module is not counted, one
+/// after it is, an associated const is, and a lower-case `const fn` is not.
 #[test]
 fn the_scan_should_find_module_and_associated_consts_and_skip_tests() {
-    let text = "pub const A_B: f64 = 1.0;\nimpl X {\n    pub const ALL: [u8; 2] = [1, 2];\n    pub const fn name() {}\n}\nconst C: u8 = 3;\n#[cfg(test)]\nmod tests {\n    const D: u8 = 4;\n}\n";
+    let text = "pub const A_B: f64 = 1.0;\nimpl X {\n    pub const ALL: [u8; 2] = [1, 2];\n    pub const fn name() {}\n}\nconst C: u8 = 3;\n#[cfg(test)]\nmod tests {\n    const D: u8 = 4;\n    fn f() {\n    }\n}\nconst E: u8 = 5;\n";
     let got: Vec<String> = consts_of("x.rs", text).into_iter().map(|(_, n)| n).collect();
-    assert_eq!(got, ["A_B", "ALL", "C"]);
+    assert_eq!(got, ["A_B", "ALL", "C", "E"]);
 }
