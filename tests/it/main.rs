@@ -16,6 +16,7 @@ mod broker_acl;
 mod calibrate;
 mod cli;
 mod clock_and_silence;
+mod constants_table;
 mod daemon;
 mod drawn_plants;
 mod faults;

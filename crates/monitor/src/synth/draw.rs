@@ -339,7 +339,8 @@ mod tests {
         let g = &f.gear;
         let k1 = |x: &Draw| value(x, "bearings.1.stiffness_n_per_m") / b1.stiffness_n_per_m;
         let k2 = |x: &Draw| value(x, "bearings.2.stiffness_n_per_m") / b2.stiffness_n_per_m;
-        let cases: Vec<(&str, Law, Box<dyn Fn(&Draw) -> f64>)> = vec![
+        type Get<'a> = Box<dyn Fn(&Draw) -> f64 + 'a>;
+        let cases: Vec<(&str, Law, Get)> = vec![
             ("stiffness 1", d.pedestal_stiffness, Box::new(k1)),
             ("stiffness 2", d.pedestal_stiffness, Box::new(k2)),
             (
@@ -384,7 +385,7 @@ mod tests {
                 *law
             };
             let (lo, hi) = law.bounds();
-            let v: Vec<f64> = draws.iter().map(|x| get(x)).collect();
+            let v: Vec<f64> = draws.iter().map(get).collect();
             // The set's 7 significant digits.
             let tol = 1e-6 * hi;
             assert!(

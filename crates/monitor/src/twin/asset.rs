@@ -15,6 +15,7 @@ use super::live::{LivePredictor, LiveStats};
 use super::map::SensitivityMap;
 use super::model::Params;
 use super::reference::Reference;
+use super::schedule::{Schedule, ScheduleConfig};
 use super::sensor::window_fault;
 use super::settings::TwinSettings;
 use super::snapshot::Snapshot;
@@ -192,6 +193,11 @@ pub struct AssetTwin {
     resuming: bool,
     /// When the twin came back from a snapshot (UTC ns).
     resumed_ns: Option<i64>,
+    /// The twin sensor's capture schedule: when its silence is alarmed.
+    schedule: Schedule,
+    /// The sensor alarm's condition is the sensor's silence (not a window
+    /// fault): the next window ends it.
+    silent: bool,
     last_step: Option<TwinStep>,
     live: Option<LivePredictor>,
     clock: Option<Clock>,
@@ -218,6 +224,7 @@ impl AssetTwin {
         let q = [cfg.clearance_rate_change_m(), cfg.eccentricity_walk_m()];
         let tracker = Tracker::new(nominal, PRIOR_SIGMA_M, q, map.range().0 .1);
         let needed = cfg_learning(&cfg);
+        let schedule = Schedule::new(ScheduleConfig::default(), cfg.no_data_s);
         AssetTwin {
             asset: asset.to_string(),
             cfg,
@@ -233,6 +240,8 @@ impl AssetTwin {
             last_window_ns: None,
             resuming: false,
             resumed_ns: None,
+            schedule,
+            silent: false,
             last_step: None,
             live: None,
             clock: None,
@@ -314,8 +323,22 @@ impl AssetTwin {
         // No-data is judged on the receiving clock, so an offset sensor
         // clock cannot fake it.
         self.last_window_ns = Some(w.recv_ns);
+        let duration_s = w.x.samples.len() as f64 / w.fs_hz;
+        let missed = self.schedule.on_window(w.recv_ns, duration_s);
+        if missed > 0 {
+            tracing::info!(asset = %self.asset, missed, interval_s = ?self.schedule.interval_s(),
+                "captures missed before this window (a data-quality event: no alarm)");
+        }
         let fault = window_fault(&self.cfg, &w);
-        let mut events = self.alarms.evaluate(Kind::Sensor, flag(fault.is_some()), now);
+        // A window ends a silence: the sensor alarm it raised clears at
+        // once and this window is judged on its own; a window fault's
+        // alarm keeps its persistence.
+        let mut events = match std::mem::take(&mut self.silent) {
+            true => self
+                .alarms
+                .evaluate_persisted(Kind::Sensor, flag(fault.is_some()), now),
+            false => self.alarms.evaluate(Kind::Sensor, flag(fault.is_some()), now),
+        };
         let faulty = fault.is_some() || self.alarms.condition(Kind::Sensor);
         events.extend(self.alarms.suppress_machine(faulty, now));
         let mut measured = BaselineWindow {
@@ -426,47 +449,6 @@ impl AssetTwin {
         }
     }
 
-    /// Time passing without windows (no data is a sensor fault).
-    /// The daemon's clock stepped by `delta_ns` (an NTP step, an operator's
-    /// `date`): the times the no-data check and the shelves measure from
-    /// move with it, so the step itself is no silence (+) and hides none
-    /// (-).
-    pub fn shift_clock(&mut self, delta_ns: i64) {
-        for t in [&mut self.last_window_ns, &mut self.resumed_ns]
-            .into_iter()
-            .flatten()
-        {
-            *t = t.saturating_add(delta_ns);
-        }
-        self.alarms.shift_clock(delta_ns);
-    }
-
-    pub fn on_time(&mut self, now_ns: i64) -> Vec<AlarmEvent> {
-        let mut events = Vec::new();
-        if std::mem::take(&mut self.resuming) {
-            self.resumed_ns = Some(now_ns);
-        }
-        if let Some(last) = self.last_window_ns {
-            // After a restart the sensor gets RESUME_GRACE_NS to be heard
-            // from (a kept session's backlog arrives in that time): a daemon
-            // that was away is not a silent sensor. One silent through the
-            // restart is alarmed at most that grace after its no_data_s.
-            let resumed = self.resumed_ns.filter(|&r| r > last);
-            let since = match resumed {
-                Some(r) => (now_ns.saturating_sub(last) as f64 - self.cfg.no_data_ns())
-                    .min(now_ns.saturating_sub(r) as f64 - RESUME_GRACE_NS),
-                None => now_ns.saturating_sub(last) as f64 - self.cfg.no_data_ns(),
-            };
-            if since > 0.0 {
-                // The silence has lasted no_data_s: persisted already,
-                // whatever the sensor alarm's count in windows.
-                events = self.alarms.evaluate_persisted(Kind::Sensor, 1.0, now_ns);
-                events.extend(self.alarms.suppress_machine(true, now_ns));
-            }
-        }
-        events
-    }
-
     /// Operator acknowledgement of the alarms of a kind and severity (None:
     /// any), or all.
     pub fn acknowledge(
@@ -506,6 +488,8 @@ impl AssetTwin {
             reference_id: Some(self.reference_id()),
             split: self.split.as_ref().map(|l| l.split.state.clone()),
             last_window_ns: self.last_window_ns,
+            schedule: Some(self.schedule.clone()),
+            silent: self.silent,
         }
     }
 
@@ -556,6 +540,12 @@ impl AssetTwin {
             self.last_window_ns = s.last_window_ns;
             self.resuming = true;
         }
+        // The learnt gaps and the missed count, under today's keys.
+        if let Some(sch) = s.schedule {
+            let (cfg, floor) = (self.schedule.config(), self.cfg.no_data_s);
+            self.schedule = sch.with_config(cfg, floor);
+        }
+        self.silent = s.silent;
         self.windows = s.windows;
         self.passes = s.passes;
         self.evaluated = s.evaluated;
@@ -565,6 +555,7 @@ impl AssetTwin {
 mod bearings;
 mod predicting;
 mod referencing;
+mod silence;
 
 pub use bearings::{COMBINED, LARGEST};
 

@@ -31,8 +31,6 @@ pub mod bank;
 pub mod commission;
 pub mod commissioned;
 pub mod conformance;
-#[cfg(test)]
-mod constants_table;
 pub mod estimator;
 pub mod features;
 pub mod lines;
@@ -40,6 +38,7 @@ pub mod live;
 pub mod map;
 pub mod model;
 pub mod reference;
+pub mod schedule;
 pub mod sensitivity;
 pub mod sensor;
 pub mod settings;

@@ -39,6 +39,12 @@ pub struct Snapshot {
     /// through a restart is still alarmed (None in older files).
     #[serde(default)]
     pub last_window_ns: Option<i64>,
+    /// The twin sensor's learnt schedule (None in older files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<super::schedule::Schedule>,
+    /// Whether the sensor alarm's condition is the sensor's silence.
+    #[serde(default)]
+    pub silent: bool,
 }
 
 fn lenient_split<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<SplitState>, D::Error> {

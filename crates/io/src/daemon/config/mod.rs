@@ -35,6 +35,7 @@ use rotortwin_monitor::monitor::mounting::{AxisMap, Location};
 use rotortwin_monitor::monitor::{Foundation, MachineGroup, PipelineConfig};
 use rotortwin_monitor::twin::commission::CommissioningSpec;
 use rotortwin_monitor::twin::commissioned::Correction;
+use rotortwin_monitor::twin::schedule::ScheduleConfig;
 use rotortwin_monitor::twin::TwinSettings;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -179,6 +180,29 @@ pub struct SensorSection {
     pub location: Location,
     /// Sensor axis (`x`, `y`, `z`) -> rotor direction (`+x`, `-x`, `+y`, `-y`, `axial`).
     pub axes: BTreeMap<String, String>,
+    /// The gateway's interval between captures [s] (absent: learnt from
+    /// the captures; docs/twin.md, "Plant time").
+    #[serde(default)]
+    pub capture_interval_s: Option<f64>,
+    /// Silent after this many intervals without a window (default 3).
+    #[serde(default)]
+    pub overdue_factor: Option<f64>,
+    /// Silent after this long without a window while the interval is
+    /// unknown [s] (default a week).
+    #[serde(default)]
+    pub max_interval_s: Option<f64>,
+}
+
+impl SensorSection {
+    /// Its schedule keys, with the defaults for those left out.
+    pub fn schedule(&self) -> ScheduleConfig {
+        let d = ScheduleConfig::default();
+        ScheduleConfig {
+            capture_interval_s: self.capture_interval_s,
+            overdue_factor: self.overdue_factor.unwrap_or(d.overdue_factor),
+            max_interval_s: self.max_interval_s.unwrap_or(d.max_interval_s),
+        }
+    }
 }
 
 fn default_format() -> PayloadFormat {
@@ -197,6 +221,8 @@ pub struct Sensor {
     pub node: usize,
     pub location: Location,
     pub axes: Vec<AxisMap>,
+    /// When its silence is alarmed (`[[asset.sensor]]`'s schedule keys).
+    pub schedule: ScheduleConfig,
 }
 
 #[derive(Debug, Clone)]

@@ -270,5 +270,6 @@ fn sensor(sc: &SensorSection) -> Sensor {
         node: sc.node,
         location: sc.location,
         axes: sc.axis_maps(&mut Checks::new("", &mut unused)),
+        schedule: sc.schedule(),
     }
 }

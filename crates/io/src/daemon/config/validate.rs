@@ -348,6 +348,9 @@ impl SensorSection {
         if self.format == PayloadFormat::SparkplugB {
             self.validate_sparkplug_topic(issues);
         }
+        for (key, problem, fix) in self.schedule().problems() {
+            issues.push(key, problem, fix);
+        }
     }
 
     fn validate_sparkplug_topic(&self, issues: &mut Checks) {

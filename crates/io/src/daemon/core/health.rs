@@ -6,6 +6,7 @@ use super::{Core, WindowReport};
 use crate::daemon::config::{Asset, Commissioning};
 use rotortwin_monitor::alarm::{Acknowledgement, State};
 use rotortwin_monitor::twin::lines::UnexplainedLine;
+use rotortwin_monitor::twin::schedule::{ScheduleReport, Standing};
 use rotortwin_monitor::twin::AssetTwin;
 use rotortwin_monitor::twin::{Estimates, Kind, Severity};
 use serde::Serialize;
@@ -27,8 +28,13 @@ pub struct AssetHealth {
 pub struct SensorHealth {
     pub sensor: String,
     pub node: usize,
-    /// "ok", "no_data" (nothing yet) or "stale" (nothing for 3 windows).
+    /// "no_data" (nothing yet), "ok", "late" (a capture did not come:
+    /// silent for 1.5 of its schedule's longest gaps) or "stale" (silent
+    /// past its schedule's overdue limit; docs/twin.md, "Plant time").
     pub status: &'static str,
+    /// Its capture schedule: the interval, learnt or configured, when it
+    /// goes stale, and the captures missed.
+    pub schedule: ScheduleReport,
     pub last_recv_ns: Option<i64>,
     pub lag_s: Option<f64>,
     /// Sparkplug B: true after the device's birth, false after its (or its
@@ -160,11 +166,7 @@ impl Core {
                     time_ns: now_ns,
                     speed_rpm,
                     speed_source,
-                    sensors: a
-                        .sensors
-                        .iter()
-                        .map(|s| sensor_health(s, a.cfg.pipeline.window_samples, now_ns))
-                        .collect(),
+                    sensors: a.sensors.iter().map(|s| sensor_health(s, now_ns)).collect(),
                     twin: self.alarm_state(ai, now_ns),
                 }
             })
@@ -172,18 +174,16 @@ impl Core {
     }
 }
 
-fn sensor_health(s: &super::SensorState, window_samples: usize, now_ns: i64) -> SensorHealth {
+fn sensor_health(s: &super::SensorState, now_ns: i64) -> SensorHealth {
     let c = s.pipeline.counters;
-    // Stale: nothing for three windows at the sensor's own rate (and at
-    // least 3 s).
-    let window_ns = match s.pipeline.fs_hz() {
-        fs if fs > 0.0 => (window_samples as f64 / fs * 1e9) as i64,
-        _ => 0,
-    };
-    let status = match s.last_recv_ns {
-        None => "no_data",
-        Some(t) if now_ns.saturating_sub(t) > 3 * window_ns.max(1_000_000_000) => "stale",
-        Some(_) => "ok",
+    // Blocks but no window yet: judged from the blocks, as the schedule
+    // judges windows (stale after no_data_s of nothing).
+    let status = match (s.schedule.standing(now_ns), s.last_recv_ns) {
+        (_, None) => "no_data",
+        (Standing::NoData, Some(_)) => "ok",
+        (Standing::OnTime, _) => "ok",
+        (Standing::Late, _) => "late",
+        (Standing::Silent, _) => "stale",
     };
     SensorHealth {
         sensor: s.cfg.id.clone(),
@@ -195,6 +195,7 @@ fn sensor_health(s: &super::SensorState, window_samples: usize, now_ns: i64) -> 
             .zip(s.last_sample_ns)
             .map(|(r, t)| (r - t) as f64 * 1e-9),
         online: s.online,
+        schedule: s.schedule.report(),
         blocks: c.blocks,
         windows: c.windows,
         missing_blocks: c.missing_blocks,

@@ -38,6 +38,7 @@ use rotortwin_monitor::monitor::pipeline::SensorPipeline;
 use rotortwin_monitor::twin::live::LivePredictor;
 use rotortwin_monitor::twin::map::SensitivityMap;
 use rotortwin_monitor::twin::model::{Probe, RunSpec};
+use rotortwin_monitor::twin::schedule::Schedule;
 use rotortwin_monitor::twin::settings::Prediction;
 use rotortwin_monitor::twin::{AlarmEvent, AssetTwin, Snapshot, TwinStep};
 use serde::Serialize;
@@ -213,6 +214,8 @@ struct SensorState {
     online: Option<bool>,
     /// (missing, blocks) counters at the previous window, for per-window loss.
     at_last_window: (u64, u64),
+    /// Its capture schedule (the health's `late` and `stale`).
+    schedule: Schedule,
     last_window: Option<WindowReport>,
 }
 
@@ -339,6 +342,7 @@ impl Core {
                     last_sample_ns: None,
                     online: None,
                     at_last_window: (0, 0),
+                    schedule: Schedule::new(sc.schedule, a.twin.no_data_s),
                     last_window: None,
                 }
             })
@@ -410,7 +414,8 @@ impl Core {
                 lines,
                 rotortwin_monitor::twin::model::nominal(&a.machine.file),
                 (b[1], b[2]),
-            );
+            )
+            .with_schedule(sensor.schedule);
             if let Commissioning::Active(c) = &a.commissioning {
                 twin = twin.commissioned(c.correction.clone());
             }

@@ -240,7 +240,11 @@ impl Core {
             cpu_s,
         }
         .emit(&mut self.metrics);
-        self.assets[ai].sensors[si].last_window = Some(analysed.report.clone());
+        let sensor = &mut self.assets[ai].sensors[si];
+        sensor.last_window = Some(analysed.report.clone());
+        let samples = w.axes.iter().flatten().map(Vec::len).max().unwrap_or(0);
+        let duration_s = samples as f64 / w.fs_hz.max(f64::MIN_POSITIVE);
+        sensor.schedule.on_window(recv_ns, duration_s);
         let mut events = Vec::new();
         if let Some(step) = self.step_twin(ai, si, w, &analysed, recv_ns) {
             events = step.events.clone();

@@ -86,6 +86,15 @@ fn a_shelve_should_be_positive_and_at_most_thirty_days() {
     assert!(AssetTwin::shelve_until(i64::MAX - 10, MAX_SHELVE_S).is_some());
 }
 
+/// A twin whose sensor streams a window every 10 s (configured): its
+/// silence is alarmed after no_data_s, the schedule's floor.
+fn streaming() -> AssetTwin {
+    twin().with_schedule(ScheduleConfig {
+        capture_interval_s: Some(10.0),
+        ..ScheduleConfig::default()
+    })
+}
+
 /// A sensor silent through a restart: the restored twin alarms it when its
 /// silence passes no_data_s, or 10 s after the restart if that is later (a
 /// daemon that was away is not a silent sensor; its kept session's backlog
@@ -98,13 +107,13 @@ fn a_sensor_silent_through_a_restart_should_still_be_alarmed() {
         ev.iter()
             .any(|e| e.kind == Kind::Sensor && e.transition == crate::alarm::Transition::Raised)
     };
-    let mut before = twin();
+    let mut before = streaming();
     before.last_window_ns = Some(100 * s);
     let snap = before.snapshot();
     assert_eq!(snap.last_window_ns, Some(100 * s));
     let snap: Snapshot = serde_json::from_str(&serde_json::to_string(&snap).unwrap()).unwrap();
     // Restarted 5 s after the last window: alarmed at no_data_s, not before.
-    let mut after = twin();
+    let mut after = streaming();
     after.restore(snap.clone());
     let restart = 105 * s;
     assert!(after.on_time(restart).is_empty());
@@ -112,7 +121,7 @@ fn a_sensor_silent_through_a_restart_should_still_be_alarmed() {
     assert!(after.on_time(due - s).is_empty());
     assert!(sensor_raised(&after.on_time(due + s)));
     // Restarted long after (the daemon was away): 10 s of grace first.
-    let mut late = twin();
+    let mut late = streaming();
     late.restore(snap);
     let restart = 100 * s + (3.0 * no_data * 1e9) as i64;
     assert!(late.on_time(restart).is_empty());
@@ -135,10 +144,10 @@ fn a_clock_step_of_an_hour_should_neither_raise_nor_hide_a_sensor_alarm() {
             .any(|e| e.kind == Kind::Sensor && e.transition == crate::alarm::Transition::Raised)
     };
     // Unshifted, the forward step would read as an hour of silence.
-    let mut unshifted = twin();
+    let mut unshifted = streaming();
     unshifted.last_window_ns = Some(100 * s);
     assert!(sensor_raised(&unshifted.on_time(101 * s + h)));
-    let mut t = twin();
+    let mut t = streaming();
     t.last_window_ns = Some(100 * s);
     t.shift_clock(h);
     assert!(t.on_time(101 * s + h).is_empty(), "a step forward is no silence");
@@ -146,7 +155,7 @@ fn a_clock_step_of_an_hour_should_neither_raise_nor_hide_a_sensor_alarm() {
     assert!(t.on_time(102 * s).is_empty());
     // Stepped back without the shift, a silence would go unseen for an
     // hour; shifted, it is alarmed at no_data_s.
-    let mut back = twin();
+    let mut back = streaming();
     back.last_window_ns = Some(100 * s + h);
     back.shift_clock(-h);
     assert!(back.on_time(100 * s + no_data - s).is_empty());
@@ -239,4 +248,84 @@ fn what_the_twin_measured_should_not_depend_on_its_map() {
         est[0], est[1],
         "the two maps should give the twins different estimates"
     );
+}
+
+/// A sound window of a 600 Hz line, received at `recv_ns`.
+fn sound_window(recv_ns: i64, run: impl FnOnce(TwinWindow<'_>)) {
+    use rotortwin_model::analysis::spectrum::{amplitude_spectrum, Window};
+    let (fs, n) = (2560.0, 4096);
+    let x: Vec<f64> = (0..n)
+        .map(|i| 0.3 * (std::f64::consts::TAU * 600.0 * i as f64 / fs).sin())
+        .collect();
+    let sx = amplitude_spectrum(&x, fs, Window::Hann);
+    let axis = Axis {
+        samples: &x,
+        spectrum: &sx,
+        rms_m_per_s2: 0.2,
+    };
+    run(TwinWindow {
+        t0_ns: recv_ns - 1_600_000_000,
+        x: axis,
+        y: axis,
+        fs_hz: fs,
+        speed_rpm: 300.0,
+        velocity_rms_m_per_s: 1e-3,
+        lost_blocks: 0,
+        received_blocks: 16,
+        recv_ns,
+    });
+}
+
+/// The plant-time issue's first finding: a gateway sending a capture every
+/// 12 h raised the sensor alarm at its second capture (no_data_s = 60 s),
+/// and the alarm suppressed everything after. With the schedule learnt,
+/// six captures 12 h apart, looked at every hour, raise nothing and every
+/// window is fitted; a silence of three intervals raises the sensor alarm
+/// and suppresses the machine alarms; the next window clears it at once
+/// and is judged on its own.
+#[test]
+fn a_capture_every_twelve_hours_should_raise_no_sensor_alarm_and_a_silence_of_three_should() {
+    use crate::alarm::Transition;
+    let h = 3_600_000_000_000i64;
+    let sensor =
+        |ev: &[AlarmEvent], tr: Transition| ev.iter().any(|e| e.kind == Kind::Sensor && e.transition == tr);
+    let mut t = twin();
+    let mut last = 0;
+    for k in 0..6 {
+        let at = 100 * h + k * 12 * h;
+        sound_window(at, |w| {
+            let step = t.on_window(w);
+            assert!(
+                step.measured.sensor_fault.is_none(),
+                "capture {k}: {:?}",
+                step.measured.sensor_fault
+            );
+            assert!(!sensor(&step.events, Transition::Raised));
+        });
+        for hour in 1..12 {
+            assert!(t.on_time(at + hour * h).is_empty(), "capture {k}, hour {hour}");
+        }
+        last = at;
+    }
+    let r = t.schedule();
+    assert_eq!(r.interval_source, crate::twin::schedule::IntervalSource::Learnt);
+    assert!((r.interval_s.unwrap() - 43_200.0).abs() < 2.0, "{r:?}");
+    assert_eq!(r.missed_captures, 0);
+    assert!(
+        t.on_time(last + 35 * h).is_empty(),
+        "two intervals missed: late, not silent"
+    );
+    let raised = t.on_time(last + 37 * h);
+    assert!(sensor(&raised, Transition::Raised), "{raised:?}");
+    assert!(raised.iter().any(|e| e.transition == Transition::Suppressed));
+    sound_window(last + 48 * h, |w| {
+        let step = t.on_window(w);
+        assert!(sensor(&step.events, Transition::Cleared), "{:?}", step.events);
+        assert!(
+            step.measured.sensor_fault.is_none(),
+            "{:?}",
+            step.measured.sensor_fault
+        );
+    });
+    assert_eq!(t.schedule().missed_captures, 3);
 }

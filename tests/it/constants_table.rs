@@ -1,12 +1,14 @@
 //! The check that docs/twin.md's table of constants is whole (the
 //! plant-time issue, item 4): every `TwinSettings` field and every `const`
 //! under `crates/monitor/src/twin` (outside tests) has a row there with its
-//! source, and every row names something that exists.
+//! source, and every row names something that exists. (Here, not in the
+//! monitor crate: a pure crate reads no file, even in its tests.)
 
+use crate::common::sessions::root;
 use std::path::{Path, PathBuf};
 
 fn twin_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("src/twin")
+    root().join("crates/monitor/src/twin")
 }
 
 /// Every source file under `dir`, recursively, with its path relative to
@@ -23,7 +25,7 @@ fn sources(dir: &Path, base: &Path, out: &mut Vec<(String, String)>) {
             if p.file_name().is_some_and(|n| n != "tests") {
                 sources(&p, base, out);
             }
-        } else if rel.ends_with(".rs") && !rel.ends_with("tests.rs") && !rel.ends_with("constants_table.rs") {
+        } else if rel.ends_with(".rs") && !rel.ends_with("tests.rs") {
             out.push((rel, std::fs::read_to_string(&p).unwrap()));
         }
     }
@@ -88,8 +90,7 @@ fn settings_fields(text: &str) -> Vec<String> {
 
 /// docs/twin.md's section "Constants and their sources".
 fn table() -> String {
-    let doc =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/twin.md")).unwrap();
+    let doc = std::fs::read_to_string(root().join("docs/twin.md")).unwrap();
     let start = doc
         .find("\n## Constants and their sources")
         .expect("docs/twin.md has a section \"Constants and their sources\"");
