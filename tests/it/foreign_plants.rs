@@ -13,7 +13,7 @@
 
 use crate::common::plants::{session, PLANTS};
 use crate::common::sessions::{
-    commission_cli, config_text, crossing, generate, raised, replay_summary, root, rotortwin,
+    commission_cli, config_in, config_text, crossing, generate, raised, replay_summary, root, rotortwin,
 };
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::commission::commission;
@@ -233,17 +233,6 @@ fn an_uncommissioned_twin_on_a_healthy_foreign_plant_should_raise_no_drift_alarm
 
 /// A copy of the bundled config in `dir` whose state is there, machine file
 /// `machine`, and maps in the tests' shared cache.
-fn config_in(dir: &Path, machine: &Path) -> std::path::PathBuf {
-    let text = config_text(&dir.join("state")).replacen(
-        "machine = \"szlh420.toml\"",
-        &format!("machine = \"{}\"", machine.display()),
-        1,
-    );
-    let path = dir.join("rotortwin.toml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
 #[test]
 fn the_commission_command_should_write_a_file_that_run_replay_and_check_use_until_the_machine_file_changes() {
     let dir = tempfile::tempdir().unwrap();

@@ -25,6 +25,7 @@ mod layering;
 mod live_twin;
 mod mcap_python;
 mod overload;
+mod plant_time;
 mod sparkplug_host;
 mod systemd_notify;
 mod twin;

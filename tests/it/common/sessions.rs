@@ -28,6 +28,20 @@ pub fn config_text(state_dir: &Path) -> String {
     )
 }
 
+/// [`config_text`] written to `dir/rotortwin.toml`, its state in
+/// `dir/state`, its machine file `machine` (the bundled config names it
+/// relative to configs/).
+pub fn config_in(dir: &Path, machine: &Path) -> PathBuf {
+    let text = config_text(&dir.join("state")).replacen(
+        "machine = \"szlh420.toml\"",
+        &format!("machine = \"{}\"", machine.display()),
+        1,
+    );
+    let path = dir.join("rotortwin.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 /// The first capture time at which the truth crosses `limit` (by `f`).
 pub fn crossing(truth: &[Truth], f: impl Fn(&Truth) -> f64, limit: f64) -> Option<i64> {
     truth.iter().find(|t| f(t) >= limit).map(|t| t.t_ns)
