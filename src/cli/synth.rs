@@ -138,10 +138,10 @@ fn session_header(m: &Machine, sc: &Scenario, text: String, truth: &[Truth]) -> 
     md.insert("seed".to_string(), sc.seed.to_string());
     md.insert("machine_sha256".to_string(), m.source_sha256.clone());
     md.insert(
-        "time_compression".to_string(),
+        "capture_interval_s".to_string(),
         format!(
-            "each capture ({} samples at {} Hz) stands for {} h of plant operation; captures are {} s apart in session time",
-            sc.session.capture_samples, sc.session.fs_hz, sc.session.plant_hours_per_capture, sc.session.capture_interval_s
+            "{} (plant time between the starts of two captures of {} samples at {} Hz)",
+            sc.session.capture_interval_s, sc.session.capture_samples, sc.session.fs_hz
         ),
     );
     md.insert(

@@ -1,67 +1,96 @@
-//! The twin in plant time (docs/twin.md, "Plant time"): the same data with
-//! its captures hours apart, as a gateway on a schedule sends them.
+//! The twin in plant time (docs/twin.md, "Plant time"): the same wear seen
+//! by captures on other schedules, with one config.
 
 use crate::common::sessions::{config_in, generate, replay_summary, root, scenario};
+use std::path::Path;
 
-/// The bundled wear session with its captures 12 h apart (the scenario's
-/// own plant time, `plant_hours_per_capture = 12`) reads and alarms as the
-/// bundled session 10 s apart does, with the bundled config unchanged: the
-/// same estimate within a thousandth of its sigma (it differed by 3e-5 um
-/// of 83.6 +- 4.3 on 2026-12-25: the bundled file is of an earlier build),
-/// the clearance alert and danger at the same capture, and no sensor alarm. Before the schedule, the second capture's
-/// 12 h "silence" raised the sensor alarm, which suppressed the rest and
-/// left the estimate at its prior (27.8 +- 20.0 um).
+/// The alarm of `kind` and `severity` a summary lists: when it was raised
+/// [ns], None when it was not.
+fn raised_ns(s: &serde_json::Value, kind: &str, severity: &str) -> Option<i64> {
+    s["alarms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["kind"] == kind && a["severity"] == severity)
+        .and_then(|a| a["raised_ns"].as_i64())
+}
+
+fn clearance(s: &serde_json::Value) -> (f64, f64) {
+    let c = &s["estimates"]["clearance_um"];
+    (c["value"].as_f64().unwrap(), c["sigma"].as_f64().unwrap())
+}
+
+/// The day the truth first reaches `um` (the ramp's days, from the
+/// scenario's fractions and its span).
+fn truth_day(sc: &rotortwin::synth::Scenario, um: f64) -> f64 {
+    let c = &sc.drift.clearance_um;
+    let span_days = (sc.session.captures - 1) as f64 * sc.session.capture_interval_s / 86_400.0;
+    let to = c.to.unwrap();
+    (c.start + (um - c.from) / (to - c.from) * (c.end - c.start)) * span_days
+}
+
+/// The bundled wear session (a capture every 12 h, 10 to 80 um between
+/// days 3 and 24 of its 30) and the same course with a capture every 6 h,
+/// replayed with the bundled config unchanged (uncommissioned): both raise
+/// the clearance alert and danger and no sensor alarm; neither alarm comes
+/// before the truth reaches its limit less the 3 um deadband, and the
+/// alert comes before the truth reaches the danger limit; both end within
+/// one sigma of each other. The filters' rates and walks are in days, so
+/// one config serves both schedules. (The 6 h schedule raises its alarms
+/// earlier, 1.75 days for the alert on 2026-12-25: its windows count as
+/// twice the evidence a day and its 3-window persistence is half as long,
+/// both still per window; docs/twin.md, "Plant time".)
 #[test]
-fn the_bundled_wear_in_plant_time_should_read_and_alarm_as_it_does_in_compressed_time() {
+fn the_bundled_wear_every_12_h_and_every_6_h_should_read_and_alarm_alike() {
     let dir = tempfile::tempdir().unwrap();
-    let sc = scenario("clearance-wear", |s| {
-        s.name = "clearance-wear-12h".into();
-        s.session.capture_interval_s = 43_200.0;
+    let every_6_h = scenario("clearance-wear", |s| {
+        s.name = "clearance-wear-6h".into();
+        s.session.capture_interval_s = 21_600.0;
+        s.session.captures = 2 * s.session.captures - 1;
     });
-    let plant_time = generate(&sc, dir.path());
-    let compressed = root().join("replay/clearance-wear.mcap");
-    let summary = |session: &std::path::Path, state: &str| {
+    let six = generate(&every_6_h, dir.path());
+    let twelve = root().join("replay/clearance-wear.mcap");
+    let summary = |session: &Path, state: &str| {
         let d = dir.path().join(state);
         std::fs::create_dir_all(&d).unwrap();
         let cfg = config_in(&d, &root().join("configs/szlh420.toml"));
         replay_summary(&["--config", cfg.to_str().unwrap(), session.to_str().unwrap()])
     };
-    let (p, c) = (
-        summary(&plant_time, "plant-time"),
-        summary(&compressed, "compressed"),
-    );
-    let capture = |s: &serde_json::Value, interval_s: f64, kind: &str, severity: &str| {
-        let start = sc.session.start_ns;
-        let a = s["alarms"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|a| a["kind"] == kind && a["severity"] == severity);
-        a.map(|a| ((a["raised_ns"].as_i64().unwrap() - start) as f64 * 1e-9 / interval_s).floor() as i64)
-    };
-    for sev in ["alert", "danger"] {
-        let (pc, cc) = (
-            capture(&p, 43_200.0, "clearance", sev),
-            capture(&c, 10.0, "clearance", sev),
-        );
+    let (a, b) = (summary(&twelve, "12h"), summary(&six, "6h"));
+    let day = |t: i64| (t - every_6_h.session.start_ns) as f64 / 86_400e9;
+    for (s, name) in [(&a, "every 12 h"), (&b, "every 6 h")] {
         assert!(
-            pc.is_some() && pc == cc,
-            "clearance {sev}: capture {pc:?} in plant time, {cc:?} compressed"
+            raised_ns(s, "sensor", "alert").is_none(),
+            "{name}: {}",
+            s["alarms"]
         );
+        for (sev, limit) in [("alert", 40.0), ("danger", 70.0)] {
+            let Some(t) = raised_ns(s, "clearance", sev) else {
+                panic!("{name}: no clearance {sev}: {}", s["alarms"]);
+            };
+            let d = day(t);
+            println!(
+                "{name}: clearance {sev} on day {d:.2}, the truth at {limit} um on day {:.2}",
+                truth_day(&every_6_h, limit)
+            );
+            assert!(
+                d >= truth_day(&every_6_h, limit - 3.0),
+                "{name}: {sev} early, day {d:.2}"
+            );
+            if sev == "alert" {
+                assert!(
+                    d < truth_day(&every_6_h, 70.0),
+                    "{name}: alert only on day {d:.2}"
+                );
+            }
+        }
     }
-    let kinds: Vec<&str> = p["alarms"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|a| a["kind"].as_str().unwrap())
-        .collect();
-    assert!(!kinds.contains(&"sensor"), "{kinds:?}");
-    let est = |s: &serde_json::Value, k: &str| s["estimates"]["clearance_um"][k].as_f64().unwrap();
-    let (ep, ec) = (est(&p, "value"), est(&c, "value"));
-    assert!((ep - ec).abs() < 1e-3 * est(&c, "sigma"), "{ep} against {ec}");
+    let ((ca, sa), (cb, sb)) = (clearance(&a), clearance(&b));
+    println!("every 12 h: {ca:.1} +- {sa:.1} um; every 6 h: {cb:.1} +- {sb:.1} um");
+    assert!((ca - cb).abs() < sa.max(sb), "{ca} +- {sa} against {cb} +- {sb}");
     assert!(
-        p["session_s"].as_f64().unwrap() > 29.0 * 86_400.0,
+        a["session_s"].as_f64().unwrap() > 29.0 * 86_400.0,
         "{}",
-        p["session_s"]
+        a["session_s"]
     );
 }

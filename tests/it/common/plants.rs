@@ -88,9 +88,11 @@ pub fn session(p: &Plant, kind: &str, k: u64) -> Scenario {
             s.drift.clearance_um.to = Some(85.0);
         }
         // A baseline that spans the speeds the mill runs at (docs/twin.md,
-        // "Recording a baseline"): 120 captures of the random walk.
+        // "Recording a baseline"): 120 captures of the random walk, an hour
+        // apart (five days at commissioning).
         if kind == "baseline" || kind == "baseline-two-sensors" {
             s.session.captures = 120;
+            s.session.capture_interval_s = 3600.0;
         }
         if kind == "baseline-two-sensors" || kind == "bearing-1-wear" {
             s.other_sensor = vec![OtherSensor {

@@ -6,8 +6,10 @@
 //! The session is a series of captures (a monitor records a snapshot on a
 //! schedule, not a continuous stream): capture k at
 //! `start + k * capture_interval_s`, of `capture_samples` samples, cut into
-//! blocks. Time is compressed: each capture stands for
-//! `plant_hours_per_capture` of plant operation (stated in the metadata).
+//! blocks. The interval is plant time: the bundled sessions' captures come
+//! every 12 h, as a gateway on a schedule sends them (docs/twin.md, "Plant
+//! time"); a test may compress it, and the twin then sees the time it is
+//! given.
 //! Every capture is a full nonlinear Newmark run of the reference integrator
 //! (the full band model) at its own parameters and speed. The twin's map
 //! runs the fast integrator, which is the same recurrence in modal
@@ -67,7 +69,6 @@ pub struct SessionSpec {
     pub capture_samples: usize,
     pub fs_hz: f64,
     pub block_samples: usize,
-    pub plant_hours_per_capture: f64,
     /// Simulated time before each capture, discarded (transient) [s].
     #[serde(default = "default_settle")]
     pub settle_s: f64,

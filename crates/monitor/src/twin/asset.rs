@@ -8,7 +8,7 @@ use super::bank::AlarmBank;
 use super::commission::BaselineWindow;
 use super::commissioned::Correction;
 use super::conformance::{conformance, Compared, Conformance};
-use super::estimator::{fit, FitConfig, Tracker, PRIOR_SIGMA_M};
+use super::estimator::{days_between, fit, FitConfig, Tracker, PRIOR_SIGMA_M};
 use super::features::{self, Features, Lines};
 use super::lines::{LineTracker, UnexplainedLine};
 use super::live::{LivePredictor, LiveStats};
@@ -198,6 +198,9 @@ pub struct AssetTwin {
     /// The sensor alarm's condition is the sensor's silence (not a window
     /// fault): the next window ends it.
     silent: bool,
+    /// When the last window the filters took started (data time): the
+    /// next one's time step.
+    last_fit_t0_ns: Option<i64>,
     last_step: Option<TwinStep>,
     live: Option<LivePredictor>,
     clock: Option<Clock>,
@@ -221,7 +224,7 @@ impl AssetTwin {
         iso_limits_mm_s: (f64, f64),
     ) -> Self {
         let alarms = AlarmBank::new(asset, cfg.alarms(iso_limits_mm_s));
-        let q = [cfg.clearance_rate_change_m(), cfg.eccentricity_walk_m()];
+        let q = [cfg.wear_rate_walk_m_per_day(), cfg.eccentricity_walk_m_per_day()];
         let tracker = Tracker::new(nominal, PRIOR_SIGMA_M, q, map.range().0 .1);
         let needed = cfg_learning(&cfg);
         let schedule = Schedule::new(ScheduleConfig::default(), cfg.no_data_s);
@@ -242,6 +245,7 @@ impl AssetTwin {
             resumed_ns: None,
             schedule,
             silent: false,
+            last_fit_t0_ns: None,
             last_step: None,
             live: None,
             clock: None,
@@ -262,7 +266,10 @@ impl AssetTwin {
     pub fn commissioned(mut self, c: Correction) -> Self {
         let alert = c.iso_alert_mm_s.min(self.iso_limits_mm_s.1);
         self.alarms = AlarmBank::new(&self.asset, self.cfg.alarms((alert, self.iso_limits_mm_s.1)));
-        let q = [self.cfg.clearance_rate_change_m(), self.cfg.eccentricity_walk_m()];
+        let q = [
+            self.cfg.wear_rate_walk_m_per_day(),
+            self.cfg.eccentricity_walk_m_per_day(),
+        ];
         self.tracker = Tracker::new(c.state, PRIOR_SIGMA_M, q, self.map.range().0 .1);
         self.nominal = c.state;
         self.reference = Reference::Commissioned(c);
@@ -387,7 +394,7 @@ impl AssetTwin {
         // The reference as it stands after this window's learning, at its speed.
         let cfg = self.fit_config(speed_rpm);
         if !learning {
-            self.track(&m, speed_rpm, &cfg);
+            self.track(&m, speed_rpm, &cfg, w.t0_ns);
         }
         self.split_window(w.t0_ns, speed_rpm, &m);
         let est = self.tracker.params();
@@ -440,12 +447,16 @@ impl AssetTwin {
         scaled_lines(self.lines, speed_rpm / self.map.spec.nominal_rpm())
     }
 
-    /// Fits a window's features and updates the drift filters with the fit.
-    fn track(&mut self, m: &Features, speed_rpm: f64, cfg: &FitConfig) {
+    /// Fits a window's features and updates the drift filters with the fit,
+    /// over the plant time since the last fitted window (its start `t0_ns`,
+    /// data time).
+    fn track(&mut self, m: &Features, speed_rpm: f64, cfg: &FitConfig, t0_ns: i64) {
         tracing::trace!(values = ?m.values, noise = ?m.noise, speed_rpm, "twin features");
-        if let Some(f) = fit(&self.map, m, speed_rpm, cfg, Some(self.tracker.e_belief())) {
+        let dt = days_between(self.last_fit_t0_ns, t0_ns);
+        if let Some(f) = fit(&self.map, m, speed_rpm, cfg, Some(self.tracker.e_belief(dt))) {
             tracing::trace!(fit = ?f, "twin fit");
-            self.tracker.update(&f);
+            self.tracker.update(&f, dt);
+            self.last_fit_t0_ns = Some(self.last_fit_t0_ns.map_or(t0_ns, |l| l.max(t0_ns)));
         }
     }
 
@@ -490,6 +501,7 @@ impl AssetTwin {
             last_window_ns: self.last_window_ns,
             schedule: Some(self.schedule.clone()),
             silent: self.silent,
+            last_fit_t0_ns: self.last_fit_t0_ns,
         }
     }
 
@@ -546,6 +558,9 @@ impl AssetTwin {
             self.schedule = sch.with_config(cfg, floor);
         }
         self.silent = s.silent;
+        if same {
+            self.last_fit_t0_ns = s.last_fit_t0_ns;
+        }
         self.windows = s.windows;
         self.passes = s.passes;
         self.evaluated = s.evaluated;

@@ -22,7 +22,9 @@ use serde::{Deserialize, Serialize};
 pub const DETECT_SNR: f64 = 3.0;
 
 mod fit_config;
+mod time;
 pub use fit_config::{FitConfig, CENSORED_SIGMA};
+pub use time::{days_between, spread_over, DAY_S};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fit {
@@ -316,14 +318,16 @@ pub struct ClearanceGrid {
     pub p: Vec<f64>,
 }
 
-/// Share of the probability spread uniformly at each prediction.
-pub const JUMP: f64 = 1e-6;
+/// Share of the probability spread uniformly a day ([`spread_over`]): 1e-6
+/// a window at the bundled sessions' 12 h a capture, where it was chosen.
+pub const JUMP: f64 = 2e-6;
+
 /// Floor of a window's log-likelihood.
 pub const LOGLIK_FLOOR: f64 = -8.0;
 
 impl ClearanceGrid {
     /// Clearance `0..=c_max_m` in steps of `dc_m`, rate `r_min..=r_max`
-    /// [m per window] in steps of `dr_m`; Gaussian prior.
+    /// [m per day] in steps of `dr_m`; Gaussian prior.
     pub fn new(
         c_max_m: f64,
         dc_m: f64,
@@ -368,14 +372,19 @@ impl ClearanceGrid {
         self.r0_m + j as f64 * self.dr_m
     }
 
-    /// One window of wear, with rate changes of `q_rate` [m/window^2].
-    pub fn predict(&mut self, q_rate: f64) {
+    /// `dt_days` of wear: each cell moves by its rate times the time, the
+    /// rate walks by `q_rate` [m/day over a day] times sqrt(dt), and
+    /// [`JUMP`] a day is spread uniformly. No time, no change.
+    pub fn predict(&mut self, q_rate: f64, dt_days: f64) {
+        if dt_days <= 0.0 {
+            return;
+        }
         let (nc, nr) = (self.nc, self.nr);
         let mut moved = vec![0.0; nc * nr];
         // Move each rate's column by its rate (mass split between the two
         // cells it lands between; kept within the grid at its ends).
         for j in 0..nr {
-            let shift = self.rate(j) / self.dc_m;
+            let shift = self.rate(j) * dt_days / self.dc_m;
             let (whole, frac) = (shift.floor(), shift - shift.floor());
             for i in 0..nc {
                 let v = self.p[i * nr + j];
@@ -391,7 +400,7 @@ impl ClearanceGrid {
         }
         // Rate diffusion: a Gaussian kernel over the rate cells, renormalised
         // at the grid's ends.
-        let kernel = gaussian_kernel((q_rate / self.dr_m).max(1e-9), nr);
+        let kernel = gaussian_kernel((q_rate * dt_days.sqrt() / self.dr_m).max(1e-9), nr);
         for i in 0..nc {
             blur_line(
                 &moved[i * nr..(i + 1) * nr],
@@ -399,7 +408,7 @@ impl ClearanceGrid {
                 &mut self.p[i * nr..(i + 1) * nr],
             );
         }
-        normalise_with_floor(&mut self.p, JUMP);
+        normalise_with_floor(&mut self.p, spread_over(JUMP, dt_days));
     }
 
     /// Weights each cell by a window's likelihood of its clearance.
@@ -442,10 +451,12 @@ impl ClearanceGrid {
     }
 }
 
-/// The drift filters: clearance on a grid ([`ClearanceGrid`]) with a
-/// constant-rate (wear) model and white rate changes of `q[0]` per
-/// window^2; eccentricity with a Kalman filter, a random walk of `q[1]` per
-/// window (it moves in steps, when a roller is reset or worn), which takes
+/// The drift filters, in plant time (the windows' own timestamps): clearance
+/// on a grid ([`ClearanceGrid`]) with a constant-rate (wear) model whose
+/// rate walks by `q[0]` [m/day] over a day; eccentricity with a Kalman
+/// filter, a random walk of `q[1]` [m] over a day (it moves in steps, when
+/// a roller is reset or worn), both growing with the square root of the
+/// time between windows; the eccentricity filter takes
 /// the fit's marginal variance and down-weights a fit more than 5 sigma from
 /// its prediction. Eccentricity's fits are tight and near Gaussian, which
 /// clearance's are not.
@@ -455,14 +466,21 @@ pub struct Tracker {
     /// Eccentricity [m] and its variance.
     pub e: f64,
     pub pe: f64,
-    /// (rate-change std [m/window^2], eccentricity walk std [m/window]).
+    /// (the wear rate's walk over a day [m/day], the eccentricity's walk
+    /// over a day [m]).
     pub q: [f64; 2],
 }
 
 /// The clearance grid: 0.5 um steps up to the map's largest clearance,
-/// wear rates of -1 to +6 um per window in 0.25 um steps.
+/// wear rates of -2 to +12 um a day in 0.5 um a day steps (the -1 to +6 um
+/// a window of the bundled sessions' 12 h a capture, where they were
+/// chosen; +12 um a day wears 10 to 85 um in under a week).
 const GRID_DC_M: f64 = 0.5e-6;
-pub const GRID_RATE: (f64, f64, f64) = (-1e-6, 6e-6, 0.25e-6);
+pub const GRID_RATE: (f64, f64, f64) = (-2e-6, 12e-6, 0.5e-6);
+
+/// The wear rate's prior sigma as a share of the clearance prior's a day:
+/// the clearance prior's sigma over 5 days (a tenth of it a window at 12 h).
+pub const RATE_PRIOR_PER_DAY: f64 = 1.0 / 5.0;
 /// The most clearance cells a restored grid may have (5 mm at 0.5 um).
 const MAX_GRID_CELLS_C: usize = 10_001;
 /// The drift filters' prior standard deviations of (clearance,
@@ -472,9 +490,15 @@ pub const PRIOR_SIGMA_M: [f64; 2] = [30e-6, 1e-3];
 impl ClearanceGrid {
     /// The drift filters' grid ([`GRID_DC_M`], [`GRID_RATE`]) up to
     /// `c_max_m`, with a Gaussian prior of clearance (mean, sigma) and of
-    /// the wear rate a tenth of its sigma per window.
+    /// the wear rate ([`RATE_PRIOR_PER_DAY`] of its sigma a day).
     pub fn standard(c_max_m: f64, prior_c: (f64, f64)) -> Self {
-        ClearanceGrid::new(c_max_m, GRID_DC_M, GRID_RATE, prior_c, prior_c.1 / 10.0)
+        ClearanceGrid::new(
+            c_max_m,
+            GRID_DC_M,
+            GRID_RATE,
+            prior_c,
+            prior_c.1 * RATE_PRIOR_PER_DAY,
+        )
     }
 
     /// Whether a restored grid can be used: this version's steps and rate
@@ -497,7 +521,7 @@ impl ClearanceGrid {
     }
 }
 
-/// One step of the eccentricity filter, a random walk of `q` per window:
+/// One step of the eccentricity filter, a random walk of `q` since the last:
 /// from (e, its variance) and a fit (z, its variance r), the new (e,
 /// variance). A fit more than 5 sigma from the prediction is down-weighted
 /// (its variance raised to put it at 5 sigma).
@@ -514,7 +538,7 @@ pub fn walk_update((e, pe): (f64, f64), (z, r): (f64, f64), q: f64) -> (f64, f64
 
 impl Tracker {
     /// `sigma0`: prior standard deviations of (clearance, eccentricity);
-    /// the wear rate's prior is a tenth of clearance's per window.
+    /// the wear rate's prior is [`RATE_PRIOR_PER_DAY`] of clearance's a day.
     /// `c_max_m`: the largest clearance the filter may reach (the map's
     /// upper end: beyond it a window's likelihood is not known).
     pub fn new(start: Params, sigma0: [f64; 2], q: [f64; 2], c_max_m: f64) -> Self {
@@ -547,25 +571,29 @@ impl Tracker {
                 .all(|v| v.is_finite())
     }
 
-    /// The eccentricity filter's prediction for the next window (mean,
-    /// sigma) [m].
-    pub fn e_belief(&self) -> (f64, f64) {
-        (self.e, (self.pe + self.q[1] * self.q[1]).sqrt())
+    /// The eccentricity filter's prediction for a window `dt_days` after
+    /// the last (mean, sigma) [m].
+    pub fn e_belief(&self, dt_days: f64) -> (f64, f64) {
+        (
+            self.e,
+            (self.pe + self.q[1] * self.q[1] * dt_days.max(0.0)).sqrt(),
+        )
     }
 
-    /// The clearance filter's mean wear rate [m per window].
+    /// The clearance filter's mean wear rate [m per day].
     pub fn rate(&self) -> f64 {
         self.grid.moments().2
     }
 
-    pub fn update(&mut self, z: &Fit) {
-        self.grid.predict(self.q[0]);
+    /// A window's fit, `dt_days` after the last one's.
+    pub fn update(&mut self, z: &Fit, dt_days: f64) {
+        self.grid.predict(self.q[0], dt_days);
         self.grid.update(&z.clearance_loglik, z.c0_m, z.dc_m);
         // Eccentricity: random walk.
         (self.e, self.pe) = walk_update(
             (self.e, self.pe),
             (z.params.eccentricity_m, z.cov[1][1]),
-            self.q[1],
+            self.q[1] * dt_days.max(0.0).sqrt(),
         );
     }
 }

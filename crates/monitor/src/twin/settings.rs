@@ -38,10 +38,12 @@ pub struct TwinSettings {
     pub max_loss_ratio: f64,
     /// No window for this long is a sensor fault [s].
     pub no_data_s: f64,
-    /// Drift filters: change of the clearance wear rate per window^2, and
-    /// the eccentricity random walk per window.
-    pub clearance_rate_change_um: f64,
-    pub eccentricity_walk_mm: f64,
+    /// Drift filters, in plant time (docs/twin.md, "Plant time"): how far
+    /// the clearance wear rate [um/day] walks over one day (1 sigma; over t
+    /// days sqrt(t) times it), and how far the eccentricity walks over one
+    /// day [mm].
+    pub wear_rate_walk_um_per_day: f64,
+    pub eccentricity_walk_mm_per_day: f64,
     /// Relative model-form error of each feature in the fit.
     pub model_floor: f64,
     /// The one-sensor fit's further model-form error of the support band's
@@ -121,8 +123,12 @@ impl Default for TwinSettings {
             saturation_m_per_s2: 156.9,
             max_loss_ratio: 0.2,
             no_data_s: 60.0,
-            clearance_rate_change_um: 0.3,
-            eccentricity_walk_mm: 0.1,
+            // 0.3 um a window of rate change and a 0.1 mm walk a window at
+            // the bundled sessions' 12 h a capture, where they were chosen:
+            // 0.6 um/day of rate and 0.1 mm over half a day, each times
+            // sqrt(2) for a whole day.
+            wear_rate_walk_um_per_day: 0.6 * std::f64::consts::SQRT_2,
+            eccentricity_walk_mm_per_day: 0.1 * std::f64::consts::SQRT_2,
             model_floor: 0.05,
             support_band_floor: 1.0,
             uncommissioned_learning_windows: 5,
@@ -138,14 +144,14 @@ impl Default for TwinSettings {
 }
 
 impl TwinSettings {
-    /// The clearance filter's change of wear rate per window^2 [m].
-    pub fn clearance_rate_change_m(&self) -> f64 {
-        self.clearance_rate_change_um * 1e-6
+    /// The wear rate's walk over a day [m/day].
+    pub fn wear_rate_walk_m_per_day(&self) -> f64 {
+        self.wear_rate_walk_um_per_day * 1e-6
     }
 
-    /// The eccentricity filter's random walk per window [m].
-    pub fn eccentricity_walk_m(&self) -> f64 {
-        self.eccentricity_walk_mm * 1e-3
+    /// The eccentricity's walk over a day [m].
+    pub fn eccentricity_walk_m_per_day(&self) -> f64 {
+        self.eccentricity_walk_mm_per_day * 1e-3
     }
 
     /// Silence longer than this is a sensor fault [ns].

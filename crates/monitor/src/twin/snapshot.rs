@@ -45,6 +45,10 @@ pub struct Snapshot {
     /// Whether the sensor alarm's condition is the sensor's silence.
     #[serde(default)]
     pub silent: bool,
+    /// When the last window the filters took started (data time, ns): the
+    /// next window's time step (None in older files: the next takes none).
+    #[serde(default)]
+    pub last_fit_t0_ns: Option<i64>,
 }
 
 fn lenient_split<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<SplitState>, D::Error> {

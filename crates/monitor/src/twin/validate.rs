@@ -20,8 +20,8 @@ impl TwinSettings {
             ("no_data_s", self.no_data_s),
             ("model_floor", self.model_floor),
             ("sample_rate_hz", self.sample_rate_hz),
-            ("clearance_rate_change_um", self.clearance_rate_change_um),
-            ("eccentricity_walk_mm", self.eccentricity_walk_mm),
+            ("wear_rate_walk_um_per_day", self.wear_rate_walk_um_per_day),
+            ("eccentricity_walk_mm_per_day", self.eccentricity_walk_mm_per_day),
             ("live_speed_step_rpm", self.live_speed_step_rpm),
         ] {
             issues.positive(key, v, "use a positive number");

@@ -28,6 +28,16 @@ fn z_with(c: f64, e: f64, sc: f64, se: f64, tail: impl Fn(f64) -> f64) -> Fit {
     }
 }
 
+/// The default walks (`TwinSettings`): 0.6 sqrt(2) um/day of rate and
+/// 0.1 sqrt(2) mm of eccentricity over a day.
+const Q: [f64; 2] = [
+    0.6e-6 * std::f64::consts::SQRT_2,
+    0.1e-3 * std::f64::consts::SQRT_2,
+];
+
+/// Half a day: the bundled sessions' 12 h a capture.
+const HALF_DAY: f64 = 0.5;
+
 fn start() -> Params {
     Params {
         clearance_m: 10e-6,
@@ -39,7 +49,7 @@ fn start() -> Params {
 fn the_tracker_should_average_repeated_fits_down_by_root_n() {
     let mut t = Tracker::new(start(), [1.0, 1.0], [1e-12, 0.0], 100e-6);
     for _ in 0..16 {
-        t.update(&z(50e-6, 0.1005, 4e-6, 2e-4));
+        t.update(&z(50e-6, 0.1005, 4e-6, 2e-4), HALF_DAY);
     }
     let c = t.params().clearance_m;
     assert!(
@@ -51,8 +61,9 @@ fn the_tracker_should_average_repeated_fits_down_by_root_n() {
     assert!((t.sigma()[1] / 5e-5 - 1.0).abs() < 1e-3, "{:?}", t.sigma());
     // Clearance with an unknown constant rate: a straight-line fit of 16
     // points has sigma_end = sigma sqrt(2 (2n - 1) / (n (n + 1))) =
-    // 0.486 sigma. The grid's 0.25 um/window rate cells are about the
-    // rate's own sigma here (0.22 um/window), so allow 10 %.
+    // 0.486 sigma. The grid's 0.5 um/day rate cells (0.25 um a window of
+    // half a day) are about the rate's own sigma here (0.22 um a window),
+    // so allow 10 %.
     assert!(
         (t.sigma()[0] / (4e-6 * 0.4859) - 1.0).abs() < 0.10,
         "{:?}",
@@ -62,16 +73,16 @@ fn the_tracker_should_average_repeated_fits_down_by_root_n() {
 
 #[test]
 fn the_clearance_filter_should_follow_a_wear_ramp_without_lag() {
-    let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
-    // Fits of a ramp of 1.5 um per window: after the filter has learnt
-    // the rate, the estimate sits on the ramp.
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
+    // Fits of a ramp of 1.5 um per window of half a day (3 um a day):
+    // after the filter has learnt the rate, the estimate sits on the ramp.
     for k in 0..40 {
-        t.update(&z(10e-6 + 1.5e-6 * k as f64, 0.1, 5e-6, 2e-4));
+        t.update(&z(10e-6 + 1.5e-6 * k as f64, 0.1, 5e-6, 2e-4), HALF_DAY);
     }
     let truth = 10e-6 + 1.5e-6 * 39.0;
     let c = t.params().clearance_m;
     assert!((c - truth).abs() < 1e-6, "{c} vs {truth}");
-    assert!((t.rate() - 1.5e-6).abs() < 0.1e-6, "rate {}", t.rate());
+    assert!((t.rate() - 3e-6).abs() < 0.2e-6, "rate {} m/day", t.rate());
 }
 
 #[test]
@@ -86,9 +97,9 @@ fn a_long_shallow_likelihood_tail_should_die_out_as_windows_multiply() {
         sc += l.exp() * k as f64 * 2e-6;
     }
     assert!(sc / sw > 25e-6, "one window's mean {}", sc / sw);
-    let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
     for _ in 0..10 {
-        t.update(&one);
+        t.update(&one, HALF_DAY);
     }
     let c = t.params().clearance_m;
     assert!((c - 10e-6).abs() < 0.5e-6, "{c}");
@@ -98,13 +109,13 @@ fn a_long_shallow_likelihood_tail_should_die_out_as_windows_multiply() {
 #[test]
 fn a_clearance_step_should_be_found_within_a_few_windows() {
     // 20 windows at 80 um, then a new bearing at 10 um.
-    let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
     for _ in 0..20 {
-        t.update(&z(80e-6, 0.1, 3e-6, 2e-4));
+        t.update(&z(80e-6, 0.1, 3e-6, 2e-4), HALF_DAY);
     }
     assert!((t.params().clearance_m - 80e-6).abs() < 1e-6);
     for _ in 0..5 {
-        t.update(&z(10e-6, 0.1, 3e-6, 2e-4));
+        t.update(&z(10e-6, 0.1, 3e-6, 2e-4), HALF_DAY);
     }
     let c = t.params().clearance_m;
     assert!((c - 10e-6).abs() < 2e-6, "{c}");
@@ -114,15 +125,15 @@ fn a_clearance_step_should_be_found_within_a_few_windows() {
 fn a_huge_rate_change_should_give_a_kernel_no_wider_than_the_rate_axis() {
     // q = inf would ask for an infinite kernel; it spreads the rate
     // evenly instead.
-    let mut t = Tracker::new(start(), [30e-6, 1e-3], [f64::INFINITY, 0.1e-3], 100e-6);
-    t.update(&z(20e-6, 0.1, 3e-6, 2e-4));
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], [f64::INFINITY, Q[1]], 100e-6);
+    t.update(&z(20e-6, 0.1, 3e-6, 2e-4), HALF_DAY);
     let (c, var, _) = t.grid.moments();
     assert!(c.is_finite() && var.is_finite());
 }
 
 #[test]
 fn a_restored_grid_of_other_steps_should_not_be_valid() {
-    let mut t = Tracker::new(start(), [30e-6, 1e-3], [0.3e-6, 0.1e-3], 100e-6);
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
     assert!(t.is_valid());
     t.grid.dr_m = 1e-300;
     assert!(!t.is_valid());
@@ -205,4 +216,48 @@ fn a_support_band_that_differs_from_the_models_should_not_carry_the_fit_with_its
     let (c_trusted, c_banded) = (c(&trusted), c(&banded));
     assert!((c_trusted - 16.9).abs() < 1.5, "{c_trusted}");
     assert!((c_banded - 10.0).abs() < 0.5, "{c_banded}");
+}
+
+/// Plant time: one wear, 10 to 85 um over 90 days, seen by captures every
+/// 6 h, 12 h and 3.5 days (exact fits, sigma 5 um). The filters' dynamics
+/// are in days, so one setting follows it at every interval: the estimate
+/// at day 90 within 1 um of the truth and the rate within 0.1 um a day of
+/// its 0.83.
+#[test]
+fn one_wear_seen_at_any_capture_interval_should_read_the_same_clearance_and_rate() {
+    let rate = 75e-6 / 90.0;
+    for interval_days in [0.25, 0.5, 3.5] {
+        let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 120e-6);
+        let n = (90.0 / interval_days) as usize;
+        let mut dt = 0.0;
+        for k in 0..=n {
+            let day = k as f64 * interval_days;
+            t.update(&z(10e-6 + rate * day, 0.1, 5e-6, 2e-4), dt);
+            dt = interval_days;
+        }
+        let truth = 10e-6 + rate * n as f64 * interval_days;
+        let c = t.params().clearance_m;
+        assert!(
+            (c - truth).abs() < 1e-6,
+            "every {interval_days} d: {c} vs {truth}"
+        );
+        assert!(
+            (t.rate() - rate).abs() < 0.1e-6,
+            "every {interval_days} d: rate {} vs {rate}",
+            t.rate()
+        );
+    }
+}
+
+/// No time between two windows, no drift: the second's prediction moves
+/// nothing, so two identical fits at one instant are two measurements of
+/// one state.
+#[test]
+fn windows_at_one_instant_should_not_move_the_belief_between_them() {
+    let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
+    t.update(&z(40e-6, 0.1, 4e-6, 2e-4), 0.0);
+    let before = t.grid.p.clone();
+    t.grid.predict(Q[0], 0.0);
+    assert_eq!(t.grid.p, before);
+    assert_eq!(t.e_belief(0.0).1, t.sigma()[1]);
 }

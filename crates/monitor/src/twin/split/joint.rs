@@ -32,10 +32,12 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The share of the belief spread uniformly at each prediction.
-const FLOOR: f64 = 1e-4;
+/// The share of the belief spread uniformly a day
+/// (`estimator::spread_over`): 1e-4 a window at the bundled sessions' 12 h
+/// a capture, where it was chosen.
+const FLOOR: f64 = 2e-4;
 
-/// The rate nodes: -1 to +6 um per window in steps of 0.25 um, the
+/// The rate nodes: -2 to +12 um a day in steps of 0.5 um a day, the
 /// one-sensor filter's (`estimator::GRID_RATE`).
 const RATE: (f64, f64, f64) = crate::twin::estimator::GRID_RATE;
 
@@ -58,7 +60,7 @@ pub struct JointBelief {
     pending: Option<Prediction>,
 }
 
-/// The rate of rate node `j` [m per window].
+/// The rate of rate node `j` [m per day].
 fn rate_m(j: usize) -> f64 {
     RATE.0 + j as f64 * RATE.2
 }
@@ -159,16 +161,17 @@ fn blur(p: &mut [f64], dims: [usize; 3], axis: usize, sigma: f64) {
 }
 
 /// The rate belief's prior: a Gaussian centred on no wear, with a standard
-/// deviation of a tenth of the clearance prior's per window (3 um), the
-/// one-sensor filter's (`estimator::ClearanceGrid::standard`). Cut to the
-/// -1..+6 um nodes its mean is +1.6 um a window, so a fresh belief drifts
-/// up until the windows have taught it the rate (a few windows: the test
+/// deviation of the clearance prior's over 5 days (6 um a day), the
+/// one-sensor filter's (`estimator::RATE_PRIOR_PER_DAY`). Cut to the
+/// -2..+12 um nodes its mean is +3.2 um a day, so a fresh belief drifts up
+/// until the windows have taught it the rate (a few windows: the test
 /// `a_steady_clearance_should_learn_no_wear_rate`), as the one-sensor
 /// filter does.
-const RATE_PRIOR_SIGMA_M: f64 = crate::twin::estimator::PRIOR_SIGMA_M[0] / 10.0;
+const RATE_PRIOR_SIGMA_M: f64 =
+    crate::twin::estimator::PRIOR_SIGMA_M[0] * crate::twin::estimator::RATE_PRIOR_PER_DAY;
 
-/// The share of each rate belief spread uniformly at each prediction (the
-/// one-sensor filter's `JUMP`).
+/// The share of each rate belief spread uniformly a day (the one-sensor
+/// filter's `JUMP`).
 const RATE_FLOOR: f64 = crate::twin::estimator::JUMP;
 
 /// What the last prediction did, for the rates' update.
@@ -176,9 +179,12 @@ const RATE_FLOOR: f64 = crate::twin::estimator::JUMP;
 struct Prediction {
     /// Each bearing's clearance marginal before it.
     before: [Vec<f64>; 2],
-    /// The clearance cell [m] and each bearing's walk [cells].
+    /// The moves' cell [m] (the clearance cell over the time step) and
+    /// each bearing's walk [cells].
     dc_m: f64,
     walk: [f64; 2],
+    /// The share spread uniformly in this prediction.
+    floor: f64,
 }
 
 impl JointBelief {
@@ -227,35 +233,47 @@ impl JointBelief {
             && self.rates.iter().all(|r| r.len() == rate_nodes() && sound(r))
     }
 
-    /// One window's prediction: each bearing's clearance moved by its wear
-    /// rate's belief (rates changing by `q_rate_m` [m per window^2]), then
-    /// a random walk of `walk_cells` standard deviations per axis. `dc_m`
-    /// is the clearance axes' cell [m].
-    pub fn predict(&mut self, walk_cells: [f64; 3], dc_m: f64, q_rate_m: f64) {
-        // A cell under a nanometre would make the moves' kernel thousands of
-        // cells long: no grid of the maps' is near it.
-        let rated = self.rates.len() == 2 && dc_m.is_finite() && dc_m >= 1e-9;
+    /// `dt_days` of prediction: each bearing's clearance moved by its wear
+    /// rate's belief times the time (the rates walking by `q_rate_m` [m/day]
+    /// over a day, times sqrt(dt)), then a random walk of `walk_cells`
+    /// standard deviations per axis (already scaled to the time). `dc_m` is
+    /// the clearance axes' cell [m]. No time, no prediction: the next
+    /// update takes the window in without learning a rate from it.
+    pub fn predict(&mut self, walk_cells: [f64; 3], dc_m: f64, q_rate_m: f64, dt_days: f64) {
+        self.pending = None;
+        if dt_days <= 0.0 {
+            return;
+        }
+        // The moves are in cells of `dc_m / dt` (a rate of one cell a day
+        // moves dt cells). A cell under a nanometre would make the moves'
+        // kernel thousands of cells long: no grid of the maps' is near it.
+        let move_cell = dc_m / dt_days;
+        let rated = self.rates.len() == 2 && dc_m.is_finite() && dc_m >= 1e-9 && move_cell.is_finite();
         let before = rated.then(|| [self.marginal_of(0), self.marginal_of(1)]);
         if rated {
-            let kernel = crate::twin::estimator::gaussian_kernel((q_rate_m / RATE.2).max(1e-9), rate_nodes());
+            let sigma = q_rate_m * dt_days.sqrt() / RATE.2;
+            let kernel = crate::twin::estimator::gaussian_kernel(sigma.max(1e-9), rate_nodes());
+            let floor = crate::twin::estimator::spread_over(RATE_FLOOR, dt_days);
             for r in &mut self.rates {
                 let old = r.clone();
                 crate::twin::estimator::blur_line(&old, &kernel, r);
-                crate::twin::estimator::normalise_with_floor(r, RATE_FLOOR);
+                crate::twin::estimator::normalise_with_floor(r, floor);
             }
             for axis in 0..2 {
-                let moves = Moves::of(&self.rates[axis], dc_m);
+                let moves = Moves::of(&self.rates[axis], move_cell);
                 along(&mut self.p, self.n, axis, |line, out| shift(line, &moves, out));
             }
         }
         for (axis, w) in walk_cells.into_iter().enumerate() {
             blur(&mut self.p, self.n, axis, w);
         }
-        crate::twin::estimator::normalise_with_floor(&mut self.p, FLOOR);
+        let floor = crate::twin::estimator::spread_over(FLOOR, dt_days);
+        crate::twin::estimator::normalise_with_floor(&mut self.p, floor);
         self.pending = before.map(|before| Prediction {
             before,
-            dc_m,
+            dc_m: move_cell,
             walk: [walk_cells[0], walk_cells[1]],
+            floor,
         });
     }
 
@@ -280,7 +298,7 @@ impl JointBelief {
                     .zip(predicted)
                     .map(|(a, b)| if *b > 1e-300 { a / b } else { 0.0 })
                     .collect();
-                let each = rate_likelihoods(&pr.before[axis], &l, pr.dc_m, pr.walk[axis]);
+                let each = rate_likelihoods(&pr.before[axis], &l, pr.dc_m, pr.walk[axis], pr.floor);
                 for (r, e) in self.rates[axis].iter_mut().zip(each) {
                     *r *= e;
                 }
@@ -307,7 +325,7 @@ impl JointBelief {
         (mean, var)
     }
 
-    /// Each bearing's mean wear rate [m per window].
+    /// Each bearing's mean wear rate [m per day].
     pub fn rate(&self, bearing: usize) -> f64 {
         self.rates
             .get(bearing)
@@ -317,9 +335,10 @@ impl JointBelief {
 
 /// The chance of a window at each rate node: the marginal `before` the
 /// prediction, moved by that rate alone and walked by `walk` cells (with
-/// the belief's floor), against the window's likelihood `l` of each
-/// clearance node.
-fn rate_likelihoods(before: &[f64], l: &[f64], dc_m: f64, walk: f64) -> Vec<f64> {
+/// the prediction's `floor`), against the window's likelihood `l` of each
+/// clearance node. `dc_m` is the moves' cell (the clearance cell over the
+/// time step).
+fn rate_likelihoods(before: &[f64], l: &[f64], dc_m: f64, walk: f64, floor: f64) -> Vec<f64> {
     let n = before.len();
     let kernel = (walk >= 1e-3).then(|| crate::twin::estimator::gaussian_kernel(walk, n));
     let (mut moved, mut walked) = (vec![0.0; n], vec![0.0; n]);
@@ -330,10 +349,10 @@ fn rate_likelihoods(before: &[f64], l: &[f64], dc_m: f64, walk: f64) -> Vec<f64>
                 Some(k) => crate::twin::estimator::blur_line(&moved, k, &mut walked),
                 None => walked.copy_from_slice(&moved),
             }
-            let u = FLOOR / n as f64;
+            let u = floor / n as f64;
             l.iter()
                 .zip(&walked)
-                .map(|(l, m)| l * ((1.0 - FLOOR) * m + u))
+                .map(|(l, m)| l * ((1.0 - floor) * m + u))
                 .sum()
         })
         .collect()
@@ -342,6 +361,13 @@ fn rate_likelihoods(before: &[f64], l: &[f64], dc_m: f64, walk: f64) -> Vec<f64>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Half a day: the bundled sessions' 12 h a capture, at which every
+    /// figure below is the per-window one it was written for.
+    const HALF_DAY: f64 = 0.5;
+
+    /// The default wear-rate walk over a day (0.3 um a window at 12 h).
+    const Q_RATE: f64 = 0.6e-6 * std::f64::consts::SQRT_2;
 
     fn nodes(n: usize, d: f64) -> Vec<f64> {
         (0..n).map(|i| i as f64 * d).collect()
@@ -353,7 +379,7 @@ mod tests {
         let mut b = JointBelief::new([&cs, &cs, &es], [(20.0, 1e-6), (20.0, 1e-6), (4.0, 1e-6)]);
         // The walk alone: no wear rate moves the point.
         b.rates.clear();
-        b.predict([2.0, 2.0, 0.0], 1.0, 0.0);
+        b.predict([2.0, 2.0, 0.0], 1.0, 0.0, HALF_DAY);
         let total: f64 = b.p.iter().sum();
         assert!((total - 1.0).abs() < 1e-12, "{total}");
         // The c1 marginal's variance: the kernel's (a Gaussian of sigma 2
@@ -369,8 +395,9 @@ mod tests {
             .sum();
         let w: Vec<f64> = (-6..=6).map(|k| gauss(k as f64, 0.0, 2.0)).collect();
         let kernel = (-6..=6).zip(&w).map(|(k, w)| (k * k) as f64 * w).sum::<f64>() / w.iter().sum::<f64>();
-        let floor = FLOOR * (0..41).map(|i| (i as f64 - 20.0).powi(2)).sum::<f64>() / 41.0;
-        assert!((var - (kernel * (1.0 - FLOOR) + floor)).abs() < 1e-9, "{var}");
+        let share = crate::twin::estimator::spread_over(FLOOR, HALF_DAY);
+        let floor = share * (0..41).map(|i| (i as f64 - 20.0).powi(2)).sum::<f64>() / 41.0;
+        assert!((var - (kernel * (1.0 - share) + floor)).abs() < 1e-9, "{var}");
         assert!((kernel - 4.0).abs() < 0.1, "{kernel}");
     }
 
@@ -413,19 +440,20 @@ mod tests {
         assert!((m - 2.0).abs() < 1e-9 && (v - 0.09).abs() < 1e-4, "{m} {v}");
     }
 
-    /// The mixture of shifts: rates of 1.25 and 3 um, half each, are 0.5
-    /// and 1.2 cells of 2.5 um. A point moves half of a half to its own
-    /// cell and to the next (0.25 each), and of the other half 0.8 to the
-    /// next and 0.2 to the one after: 0.25, 0.65, 0.1. A rate of -1 um
-    /// (-0.4 cells) moves 0.4 of it a cell down and keeps 0.6. At either
-    /// end of the line the mass stays on the end cell.
+    /// The mixture of shifts: rates of 2.5 and 6 um a day, half each, are
+    /// 0.5 and 1.2 cells of 2.5 um over half a day (a move cell of 5 um). A
+    /// point moves half of a half to its own cell and to the next (0.25
+    /// each), and of the other half 0.8 to the next and 0.2 to the one
+    /// after: 0.25, 0.65, 0.1. A rate of -2 um a day (-0.4 cells) moves 0.4
+    /// of it a cell down and keeps 0.6. At either end of the line the mass
+    /// stays on the end cell.
     #[test]
     fn the_moves_should_split_each_rates_shift_between_its_two_cells() {
-        let dc = 2.5e-6;
+        let dc = 2.5e-6 / HALF_DAY;
         let j = |r: f64| ((r - RATE.0) / RATE.2).round() as usize;
         let mut rates = vec![0.0; rate_nodes()];
-        rates[j(1.25e-6)] = 0.5;
-        rates[j(3.0e-6)] = 0.5;
+        rates[j(2.5e-6)] = 0.5;
+        rates[j(6.0e-6)] = 0.5;
         let point = |at: usize| {
             let mut line = vec![0.0; 9];
             line[at] = 1.0;
@@ -440,7 +468,7 @@ mod tests {
         shift(&point(8), &Moves::of(&rates, dc), &mut out);
         assert!((out[8] - 1.0).abs() < 1e-12, "{out:?}");
         let mut down = vec![0.0; rate_nodes()];
-        down[j(-1e-6)] = 1.0;
+        down[j(-2e-6)] = 1.0;
         shift(&point(4), &Moves::of(&down, dc), &mut out);
         assert!(
             (out[3] - 0.4).abs() < 1e-12 && (out[4] - 0.6).abs() < 1e-12,
@@ -449,7 +477,7 @@ mod tests {
         shift(&point(0), &Moves::of(&down, dc), &mut out);
         assert!((out[0] - 1.0).abs() < 1e-12, "{out:?}");
         // One rate alone is the mixture of that rate only.
-        let one = Moves::one(-1e-6, dc);
+        let one = Moves::one(-2e-6, dc);
         shift(&point(4), &one, &mut out);
         assert!(
             (out[3] - 0.4).abs() < 1e-12 && (out[4] - 0.6).abs() < 1e-12,
@@ -466,12 +494,12 @@ mod tests {
     fn the_rates_likelihoods_should_add_up_to_the_predictions() {
         let (cs, es) = (nodes(61, 1.0), nodes(3, 1.0));
         let mut b = JointBelief::new([&cs, &cs, &es], [(20.0, 2.0), (30.0, 2.0), (1.0, 1.0)]);
-        b.predict([1.0, 1.0, 0.0], 2.5e-6, 0.3e-6);
+        b.predict([1.0, 1.0, 0.0], 2.5e-6, Q_RATE, HALF_DAY);
         let pr = b.pending.clone().unwrap();
         for axis in 0..2 {
             let pred = b.marginal_of(axis);
             let l: Vec<f64> = (0..61).map(|i| gauss(i as f64, 24.0, 4.0) + 0.1).collect();
-            let each = rate_likelihoods(&pr.before[axis], &l, pr.dc_m, pr.walk[axis]);
+            let each = rate_likelihoods(&pr.before[axis], &l, pr.dc_m, pr.walk[axis], pr.floor);
             let mixed: f64 = b.rates[axis].iter().zip(&each).map(|(r, e)| r * e).sum();
             let want: f64 = l.iter().zip(&pred).map(|(l, p)| l * p).sum();
             assert!((mixed - want).abs() < 1e-9 * want, "{axis}: {mixed} {want}");
@@ -522,7 +550,7 @@ mod tests {
             let mut lag = 0.0;
             for t in 1..=60 {
                 let truth = 10.0 + 1.6 * t as f64;
-                b.predict([1.0, 1.0, 0.0], dc, 0.3e-6);
+                b.predict([1.0, 1.0, 0.0], dc, Q_RATE, HALF_DAY);
                 let lik: Vec<f64> = (0..121 * 121 * 3)
                     .map(|at| gauss((at / (121 * 3)) as f64, truth, 3.0))
                     .collect();
@@ -535,7 +563,7 @@ mod tests {
         assert!((walk_lag - 4.066).abs() < 0.15, "{walk_lag}");
         let (lag, rate) = run(true);
         assert!(lag.abs() < 0.33, "{lag}");
-        assert!((rate - 4e-6).abs() < 0.5e-6, "{rate}");
+        assert!((rate - 8e-6).abs() < 1e-6, "{rate} m/day");
     }
 
     /// A bearing whose clearance stays put learns no wear: after 40
@@ -550,14 +578,14 @@ mod tests {
         let prior = b.rate(1);
         assert!(prior > 1e-6, "{prior}");
         for _ in 0..40 {
-            b.predict([1.0, 1.0, 0.0], 2.5e-6, 0.3e-6);
+            b.predict([1.0, 1.0, 0.0], 2.5e-6, Q_RATE, HALF_DAY);
             let lik: Vec<f64> = (0..41 * 41 * 3)
                 .map(|at| gauss(((at / 3) % 41) as f64, 20.0, 2.0))
                 .collect();
             b.update(&lik);
         }
         let (m, _) = b.marginal(1, &cs);
-        assert!(b.rate(1).abs() < 0.25e-6, "{}", b.rate(1));
+        assert!(b.rate(1).abs() < 0.5e-6, "{} m/day", b.rate(1));
         assert!((m - 20.0).abs() < 0.3, "{m}");
     }
 }

@@ -50,11 +50,13 @@ use rotortwin_model::analysis::Spectrum;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// The joint belief's clearance walk per window [m]: one fit cell, beside
-/// each bearing's wear rate ([`joint`]). Chosen before the rates: 1 um read
+/// The joint belief's clearance walk over a day [m] (it grows with the
+/// square root of the time), beside each bearing's wear rate ([`joint`]):
+/// one fit cell (2.5 um) a window at the bundled sessions' 12 h a capture,
+/// times sqrt(2) for a day. Chosen before the rates, per window: 1 um read
 /// plant A's wear at 62 um (75 true), the belief too sure of its past, and
 /// 4 um changed no figure by more than 0.6 um.
-const JOINT_WALK_C_M: f64 = 2.5e-6;
+const JOINT_WALK_C_M: f64 = 2.5e-6 * std::f64::consts::SQRT_2;
 
 /// One sensor's window as the split keeps it until its partner comes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -103,6 +105,10 @@ pub struct SplitState {
     pub weights: Vec<f64>,
     /// Window pairs (or lone windows) fitted.
     pub fitted: u64,
+    /// When the last fitted pair (or lone window) started (data time, ns):
+    /// the next one's time step (None in older files: the next takes none).
+    #[serde(default)]
+    pub last_t0_ns: Option<i64>,
 }
 
 impl SplitState {
@@ -205,6 +211,7 @@ impl BearingSplit {
                 .collect(),
             weights: vec![1.0 / n as f64; n],
             fitted: 0,
+            last_t0_ns: None,
         }
     }
 
@@ -351,13 +358,17 @@ impl BearingSplit {
     fn step(&mut self, windows: [(usize, Option<Pending>); 2]) -> bool {
         let mut m: [Option<Features>; 2] = [None, None];
         let mut speed = None;
+        let mut t0 = None;
         for (s, w) in windows {
             if let Some(w) = w.filter(|_| self.state.first().references[s].correction().is_some()) {
                 m[s] = Some(w.features);
                 speed.get_or_insert(w.speed_rpm);
+                t0 = Some(t0.map_or(w.t0_ns, |t: i64| t.min(w.t0_ns)));
             }
         }
-        let Some(speed) = speed else { return false };
+        let (Some(speed), Some(t0)) = (speed, t0) else {
+            return false;
+        };
         // The members' fits in parallel: each is a chi^2 over the whole
         // grid, the replay's main cost (docs/performance.md).
         let fits: Vec<Option<SplitFit>> = (0..self.maps.len())
@@ -377,18 +388,21 @@ impl BearingSplit {
             return false;
         }
         tracing::trace!(chi2 = ?fits.iter().map(|f| f.as_ref().map(|f| f.chi2)).collect::<Vec<_>>(), "two-bearing fit");
-        self.update(&fits);
+        let dt = crate::twin::estimator::days_between(self.state.last_t0_ns, t0);
+        self.update(&fits, dt);
+        self.state.last_t0_ns = Some(self.state.last_t0_ns.map_or(t0, |l| l.max(t0)));
         true
     }
 
-    /// Moves every member's filter one window on, weighs the members by
+    /// Moves every member's filter `dt_days` on, weighs the members by
     /// their evidence and takes each one's fit in.
-    fn update(&mut self, fits: &[Option<SplitFit>]) {
-        let c = JOINT_WALK_C_M / self.grid.dc;
-        let walk = [c, c, self.cfg.eccentricity_walk_m() / self.grid.de];
+    fn update(&mut self, fits: &[Option<SplitFit>], dt_days: f64) {
+        let root = dt_days.max(0.0).sqrt();
+        let c = JOINT_WALK_C_M * root / self.grid.dc;
+        let walk = [c, c, self.cfg.eccentricity_walk_m_per_day() * root / self.grid.de];
         for m in &mut self.state.members {
             m.joint
-                .predict(walk, self.grid.dc, self.cfg.clearance_rate_change_m());
+                .predict(walk, self.grid.dc, self.cfg.wear_rate_walk_m_per_day(), dt_days);
         }
         if self.state.members.len() > 1 {
             let priors: Vec<&[f64]> = self.state.members.iter().map(|m| m.joint.p.as_slice()).collect();

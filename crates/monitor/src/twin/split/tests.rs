@@ -76,6 +76,9 @@ fn split() -> BearingSplit {
 
 const S: i64 = 1_000_000_000;
 
+/// A capture every 12 h, as the bundled sessions' plant time.
+const CAPTURE: i64 = 12 * 3600 * S;
+
 #[test]
 fn the_analytic_map_should_interpolate_exactly_so_the_tests_below_test_the_fit() {
     let m = analytic_map();
@@ -106,14 +109,14 @@ fn wear_at_bearing_1_only_should_raise_bearing_1_and_leave_bearing_2() {
     for _ in 0..5 {
         assert!(!sp.on_window(0, window(0, t, [10.0, 10.0], 0.1)));
         assert!(!sp.on_window(1, window(1, t, [10.0, 10.0], 0.1)));
-        t += 10 * S;
+        t += CAPTURE;
     }
     assert!(!sp.is_ready());
     for i in 0..=25 {
         let c1 = 10.0 + 2.0 * i as f64;
         sp.on_window(0, window(0, t, [c1, 10.0], 0.1));
         assert!(sp.on_window(1, window(1, t, [c1, 10.0], 0.1)), "pair {i} fits");
-        t += 10 * S;
+        t += CAPTURE;
     }
     assert!(sp.is_ready());
     let b = sp.bearings();
@@ -138,12 +141,12 @@ fn a_window_without_its_partner_should_be_fitted_alone_at_the_sensors_next_windo
     for _ in 0..5 {
         sp.on_window(0, window(0, t, [10.0, 10.0], 0.1));
         sp.on_window(1, window(1, t, [10.0, 10.0], 0.1));
-        t += 10 * S;
+        t += CAPTURE;
     }
     // The first lone window waits for its partner.
     assert!(!sp.on_window(1, window(1, t, [10.0, 40.0], 0.1)));
     for _ in 0..20 {
-        t += 10 * S;
+        t += CAPTURE;
         assert!(sp.on_window(1, window(1, t, [10.0, 40.0], 0.1)));
     }
     let b = sp.bearings();
@@ -163,7 +166,7 @@ fn a_constant_model_form_difference_should_be_learnt_away_not_read_as_drift() {
         w
     };
     for i in 0..30 {
-        let t = i * 10 * S;
+        let t = i * CAPTURE;
         sp.on_window(0, scaled(window(0, t, [10.0, 10.0], 0.1), 1.2));
         sp.on_window(1, scaled(window(1, t, [10.0, 10.0], 0.1), 0.85));
     }
@@ -271,7 +274,7 @@ fn commissioned(rival: bool, with_rival: bool) -> BearingSplit {
 fn wear(sp: &mut BearingSplit, rival: bool) {
     for i in 0..=20 {
         let c = [10.0 + 2.0 * i as f64, 10.0];
-        let t = (i as i64 + 10) * 10 * S;
+        let t = (i as i64 + 10) * CAPTURE;
         let w = |s| {
             if rival {
                 rival_window(s, t, c, 0.1)
@@ -325,7 +328,7 @@ fn a_pedestal_hypothesis_should_win_on_its_plant_and_lose_on_the_machine_files()
 fn a_restored_state_should_carry_on_and_a_malformed_one_should_be_refused() {
     let mut sp = split();
     for i in 0..12 {
-        let t = i * 10 * S;
+        let t = i * CAPTURE;
         sp.on_window(0, window(0, t, [30.0, 10.0], 0.1));
         sp.on_window(1, window(1, t, [30.0, 10.0], 0.1));
     }
