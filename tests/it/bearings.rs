@@ -108,11 +108,13 @@ impl Outcome {
     }
 }
 
-/// Captures from the truth's crossing of `limit` to the raising window.
+/// Captures from the truth's crossing of `limit` to the raising window
+/// (the session's capture interval from its truth's first two captures).
 fn latency(truth: &[Truth], limit: f64, raised_ns: i64) -> f64 {
     let cross = crossing(truth, |t| t.clearance_um, limit).expect("the truth crosses");
     let window_ns = (4096.0 / 2560.0 * 1e9) as i64;
-    (raised_ns - window_ns - cross) as f64 / 10e9
+    let interval_ns = (truth[1].t_ns - truth[0].t_ns) as f64;
+    (raised_ns - window_ns - cross) as f64 / interval_ns
 }
 
 fn second_sensor() -> OtherSensor {

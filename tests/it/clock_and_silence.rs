@@ -23,12 +23,21 @@ fn baseline() -> Vec<(String, Vec<u8>)> {
 }
 
 /// A twin config on `broker`, its map built into the shared cache first (so
-/// the daemon starts from it).
+/// the daemon starts from it). Its sensor is configured to send a capture
+/// every 10 s (`capture_interval_s`), so its silence is alarmed at the
+/// floor, `no_data_s` (60 s): the bundled baseline it is fed takes a
+/// capture every 12 h, whose learnt schedule would wait 36 h.
 fn twin_config(dir: &Path, broker: u16, mport: u16, client: &str) -> PathBuf {
     let mqtt = format!(
         "[mqtt]\nport = {broker}\nprotocol = \"5\"\nclient_id = \"{client}\"\nreconnect_max_ms = 1000"
     );
     let cfg = write_config_twin(dir, &mqtt, mport, "", true);
+    let text = std::fs::read_to_string(&cfg).unwrap().replacen(
+        "axes = { x = \"+x\", y = \"+y\" }",
+        "axes = { x = \"+x\", y = \"+y\" }\ncapture_interval_s = 10.0",
+        1,
+    );
+    std::fs::write(&cfg, text).unwrap();
     let settings = config::load(&cfg).unwrap();
     rotortwin::daemon::twin::maps(&settings, &rotortwin::daemon::twin::Quiet).unwrap();
     cfg

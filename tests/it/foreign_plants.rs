@@ -138,20 +138,21 @@ fn commissioning_on_a_foreign_plant_should_make_its_alarms_mean_something() {
             );
             let conformance = o.raised.iter().any(|r| r.0 == "conformance");
             assert!(!conformance, "plant {} {kind}: a conformance alert", p.name);
+            let interval_s = sc.session.capture_interval_s;
             for (kind_, sev, t) in o.raised.iter().filter(|r| r.0 != "conformance") {
                 let lat = match (kind_.as_str(), sev.as_str()) {
                     ("clearance", "alert") => {
-                        latency(truth, |t| t.clearance_um, tw.clearance_alert_um, *t, 10.0)
+                        latency(truth, |t| t.clearance_um, tw.clearance_alert_um, *t, interval_s)
                     }
                     ("clearance", "danger") => {
-                        latency(truth, |t| t.clearance_um, tw.clearance_danger_um, *t, 10.0)
+                        latency(truth, |t| t.clearance_um, tw.clearance_danger_um, *t, interval_s)
                     }
                     _ => latency(
                         truth,
                         |t| (t.eccentricity_m - 0.1).abs() * 1e3,
                         tw.eccentricity_alert_mm,
                         *t,
-                        10.0,
+                        interval_s,
                     ),
                 };
                 println!(

@@ -331,7 +331,7 @@ impl AssetTwin {
         // clock cannot fake it.
         self.last_window_ns = Some(w.recv_ns);
         let duration_s = w.x.samples.len() as f64 / w.fs_hz;
-        let missed = self.schedule.on_window(w.recv_ns, duration_s);
+        let missed = self.schedule.on_data(w.recv_ns, w.t0_ns, w.end_ns(), duration_s);
         if missed > 0 {
             tracing::info!(asset = %self.asset, missed, interval_s = ?self.schedule.interval_s(),
                 "captures missed before this window (a data-quality event: no alarm)");

@@ -6,15 +6,22 @@
 //! continuous stream a window every hop; the same rule has to serve both
 //! (docs/twin.md, "Plant time"):
 //!
-//! - A window that starts less than one and a half window lengths after the
-//!   previous one arrived is of the same stretch (a continuous stream, or
-//!   a long capture cut into overlapping windows); its gap is a **hop**.
-//!   Any longer gap is a **capture gap**: the silence between two captures.
+//! - It is fed every arrival of the sensor's data: each block (the daemon's
+//!   core), each window (the twin), and learnt on the data's own time, so
+//!   a backlog delivered in a burst still shows its schedule; silence is
+//!   judged on the receiving clock. Data that starts less than one and a
+//!   half window lengths after the previous ended is of the same stretch
+//!   (a capture's blocks, a continuous stream, a long capture cut into
+//!   overlapping windows); its step is a **hop**. Data after a longer gap
+//!   starts a new capture, and the **period** from the previous capture's
+//!   start is learnt. A capture whose blocks came but made no window (a
+//!   lost block) is no silence.
 //! - The **interval** is the configured `capture_interval_s`, else the
-//!   median of the last [`LEARN`] capture gaps, else (a continuous stream,
-//!   no capture gap yet) the median of the last hops; unknown before the
-//!   second window. The median keeps a missed capture (a gap of two
-//!   intervals) from moving it.
+//!   median of the last [`LEARN`] capture periods, else (a continuous stream:
+//!   no capture gap yet, and a stretch of more than [`STREAM_WINDOWS`]
+//!   windows) the median of the last hops; unknown after a first capture
+//!   until the second comes. The median keeps a missed capture (a gap of
+//!   two intervals) from moving it.
 //! - The sensor is **late** when its silence passes 1.5 times the longest
 //!   of the recent capture gaps that were not missed captures (a capture
 //!   did not come), and **silent** when it passes `overdue_factor`
@@ -41,6 +48,13 @@ pub const LATE_FACTOR: f64 = 1.5;
 /// A schedule is regular when its recent capture gaps are within this
 /// ratio of each other.
 pub const REGULAR_SPREAD: f64 = 1.25;
+
+/// A stretch of data longer than this many windows, before any capture gap,
+/// is a continuous stream (its hops give the interval); a shorter one is a
+/// capture, whose interval is unknown until the next comes. The A302's
+/// capture is one window (4 096 samples) and the longest a BS951 takes
+/// four.
+pub const STREAM_WINDOWS: f64 = 4.0;
 
 /// A sensor's schedule keys (`[[asset.sensor]]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -144,12 +158,25 @@ pub struct Schedule {
     /// The least silence that is alarmed [s] (`no_data_s`).
     #[serde(skip)]
     floor_s: f64,
-    /// The last capture gaps and hops [s], newest last.
-    capture_gaps_s: Vec<f64>,
+    /// The last periods between captures' starts and the last hops [s]
+    /// (data time), newest last.
+    capture_periods_s: Vec<f64>,
     hops_s: Vec<f64>,
-    /// When the last window arrived [ns].
+    /// When the last data arrived [ns] (the receiving clock: silence is
+    /// judged on it).
     pub last_ns: Option<i64>,
     pub missed: u64,
+    /// Data time [ns] of the current stretch's start, and of the last
+    /// data's start and end.
+    #[serde(default)]
+    stretch_t0_ns: Option<i64>,
+    #[serde(default)]
+    last_t0_ns: Option<i64>,
+    #[serde(default)]
+    last_end_ns: Option<i64>,
+    /// A window's length, as last given [s].
+    #[serde(default)]
+    window_s: f64,
 }
 
 impl Schedule {
@@ -157,49 +184,95 @@ impl Schedule {
         Schedule {
             cfg,
             floor_s,
-            capture_gaps_s: Vec::new(),
+            capture_periods_s: Vec::new(),
             hops_s: Vec::new(),
             last_ns: None,
             missed: 0,
+            stretch_t0_ns: None,
+            last_t0_ns: None,
+            last_end_ns: None,
+            window_s: 0.0,
         }
     }
 
-    /// A window of `duration_s` arrived at `recv_ns`: its gap is learnt
-    /// and the captures missed before it counted. Returns those missed.
-    pub fn on_window(&mut self, recv_ns: i64, duration_s: f64) -> u64 {
+    /// Data (a block, or a window) of the sensor's time `t0_ns..end_ns`
+    /// arrived at `recv_ns`. The schedule is learnt on the data's own time
+    /// (a backlog delivered in a burst still shows its captures' schedule);
+    /// silence is judged on the receiving clock. Data that starts more than
+    /// 1.5 `window_s` (a window's length) after the previous ended begins a
+    /// new capture; the period from the previous capture's start is learnt
+    /// and the captures missed in it counted (returned). Data older than
+    /// the last is only a sign of life.
+    pub fn on_data(&mut self, recv_ns: i64, t0_ns: i64, end_ns: i64, window_s: f64) -> u64 {
         let mut missed = 0;
-        if let Some(last) = self.last_ns {
-            let gap = recv_ns.saturating_sub(last) as f64 * 1e-9;
-            if gap > LATE_FACTOR * duration_s {
-                // Against the captures' own interval: a first capture gap
-                // after a capture's hops is no missed capture.
-                let captures = self
-                    .cfg
-                    .capture_interval_s
-                    .or_else(|| median(&self.capture_gaps_s));
-                if let (Some(i), true) = (captures, self.regular()) {
-                    if gap >= LATE_FACTOR * i {
-                        missed = ((gap / i).round() as u64).saturating_sub(1);
-                    }
-                }
-                push(&mut self.capture_gaps_s, gap);
-            } else if gap > 0.0 {
-                push(&mut self.hops_s, gap);
-            }
-        }
-        self.missed += missed;
         self.last_ns = Some(self.last_ns.map_or(recv_ns, |l| l.max(recv_ns)));
+        self.window_s = window_s;
+        let (Some(last_t0), Some(last_end)) = (self.last_t0_ns, self.last_end_ns) else {
+            (self.stretch_t0_ns, self.last_t0_ns, self.last_end_ns) =
+                (Some(t0_ns), Some(t0_ns), Some(end_ns));
+            return 0;
+        };
+        if t0_ns <= last_t0 {
+            return 0;
+        }
+        let gap = (t0_ns - last_end) as f64 * 1e-9;
+        if gap > LATE_FACTOR * window_s {
+            let start = self.stretch_t0_ns.unwrap_or(last_t0);
+            let period = (t0_ns - start) as f64 * 1e-9;
+            // Against the captures' own interval: a first period after a
+            // capture's hops is no missed capture.
+            let captures = self
+                .cfg
+                .capture_interval_s
+                .or_else(|| median(&self.capture_periods_s));
+            if let (Some(i), true) = (captures, self.regular()) {
+                if period >= LATE_FACTOR * i {
+                    missed = ((period / i).round() as u64).saturating_sub(1);
+                }
+            }
+            push(&mut self.capture_periods_s, period);
+            self.stretch_t0_ns = Some(t0_ns);
+        } else {
+            push(&mut self.hops_s, (t0_ns - last_t0) as f64 * 1e-9);
+        }
+        self.last_t0_ns = Some(t0_ns);
+        self.last_end_ns = Some(end_ns.max(last_end));
+        self.missed += missed;
         missed
     }
 
-    /// The recent gaps of the captures that came on schedule: those below
-    /// 1.5 times their median (the hops, before any capture gap).
-    fn normal_gaps(&self) -> Vec<f64> {
-        let gaps = if self.capture_gaps_s.is_empty() {
+    /// When the current stretch of data (a capture, or a continuous
+    /// stream) started, data time [ns].
+    pub fn stretch_t0_ns(&self) -> Option<i64> {
+        self.stretch_t0_ns
+    }
+
+    /// Whether the data is a continuous stream: no capture gap yet, and a
+    /// stretch longer than [`STREAM_WINDOWS`] windows (data time).
+    fn streaming(&self) -> bool {
+        let long = match (self.stretch_t0_ns, self.last_end_ns) {
+            (Some(a), Some(b)) => (b - a) as f64 * 1e-9 >= STREAM_WINDOWS * self.window_s,
+            _ => false,
+        };
+        self.capture_periods_s.is_empty() && long
+    }
+
+    /// The periods the interval is learnt from: the captures', or a
+    /// continuous stream's hops; none after a first capture.
+    fn gaps(&self) -> &[f64] {
+        if !self.capture_periods_s.is_empty() {
+            &self.capture_periods_s
+        } else if self.streaming() {
             &self.hops_s
         } else {
-            &self.capture_gaps_s
-        };
+            &[]
+        }
+    }
+
+    /// The recent gaps of the captures that came on schedule: those below
+    /// 1.5 times their median.
+    fn normal_gaps(&self) -> Vec<f64> {
+        let gaps = self.gaps();
         match median(gaps) {
             Some(m) => gaps.iter().copied().filter(|g| *g < LATE_FACTOR * m).collect(),
             None => Vec::new(),
@@ -212,7 +285,7 @@ impl Schedule {
         if self.cfg.capture_interval_s.is_some() {
             return true;
         }
-        if self.capture_gaps_s.is_empty() {
+        if self.capture_periods_s.is_empty() {
             return false;
         }
         let g = self.normal_gaps();
@@ -236,7 +309,7 @@ impl Schedule {
         if let Some(i) = self.cfg.capture_interval_s {
             return (Some(i), IntervalSource::Configured);
         }
-        match median(&self.capture_gaps_s).or_else(|| median(&self.hops_s)) {
+        match median(self.gaps()) {
             Some(i) => (Some(i), IntervalSource::Learnt),
             None => (None, IntervalSource::Unknown),
         }
@@ -333,18 +406,24 @@ mod tests {
         Schedule::new(ScheduleConfig::default(), 60.0)
     }
 
+    /// A 1.6 s window received as it ends, the sensor's clock the
+    /// receiver's.
+    fn feed(s: &mut Schedule, recv_ns: i64) -> u64 {
+        s.on_data(recv_ns, recv_ns - 1_600_000_000, recv_ns, 1.6)
+    }
+
     /// A gateway sending a 1.6 s capture every 6 h: learnt from the second
     /// capture on, late after 9 h, silent after 18 h, never before.
     #[test]
     fn a_capture_every_six_hours_should_be_on_time_late_after_nine_and_silent_after_eighteen() {
         let mut s = learnt();
         assert_eq!(s.standing(0), Standing::NoData);
-        s.on_window(0, 1.6);
+        feed(&mut s, 0);
         assert_eq!(s.interval(), (None, IntervalSource::Unknown));
         // Unknown: silent only after max_interval_s (a week).
         assert_eq!(s.standing(6 * 24 * H), Standing::OnTime);
         assert_eq!(s.standing(8 * 24 * H), Standing::Silent);
-        s.on_window(6 * H, 1.6);
+        feed(&mut s, 6 * H);
         assert_eq!(s.interval(), (Some(21_600.0), IntervalSource::Learnt));
         for (t, want) in [
             (6 * H + 8 * H, Standing::OnTime),
@@ -368,23 +447,23 @@ mod tests {
             // fourth one missing.
             if k != 3 {
                 for w in 0..3 {
-                    s.on_window(t + w * 800_000_000, 1.6);
+                    feed(&mut s, t + w * 800_000_000);
                 }
             }
             t += 12 * H;
         }
         assert_eq!(s.missed, 1);
-        // The silence between captures: 12 h less a capture's 1.6 s.
+        // From a capture's start to the next's (data time).
         assert!(
-            (s.interval_s().unwrap() - 43_198.4).abs() < 1e-6,
+            (s.interval_s().unwrap() - 43_200.0).abs() < 1e-6,
             "{:?}",
             s.report()
         );
         assert!(s.regular());
-        assert!((s.silent_after_s() - 3.0 * 43_198.4).abs() < 1e-6);
+        assert!((s.silent_after_s() - 3.0 * 43_200.0).abs() < 1e-6);
         let mut c = learnt();
         for w in 0..100 {
-            c.on_window(w * 800_000_000, 1.6);
+            feed(&mut c, w * 800_000_000);
         }
         assert_eq!(c.interval_s(), Some(0.8));
         assert_eq!(c.silent_after_s(), 60.0, "the floor");
@@ -401,13 +480,13 @@ mod tests {
             ..ScheduleConfig::default()
         };
         let mut s = Schedule::new(cfg, 60.0);
-        s.on_window(0, 1.6);
+        feed(&mut s, 0);
         assert_eq!(s.standing(37 * H), Standing::Silent);
         let mut j = learnt();
         let mut rng = crate::synth::Rng::new(4);
         let (mut t, mut last) = (0i64, 0i64);
         for _ in 0..40 {
-            j.on_window(t, 1.6);
+            feed(&mut j, t);
             last = t;
             t += ((6.0 + 12.0 * rng.uniform()) * H as f64) as i64;
         }

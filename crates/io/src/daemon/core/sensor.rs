@@ -137,9 +137,18 @@ impl Core {
         let n = block.len();
         let end_ns = block.end_ns();
         let a = &mut self.assets[ai];
+        // A window's length: what tells a capture's blocks (a stretch) from
+        // the gap between captures, for the schedule of the sensor's data.
+        let window_s = a.cfg.pipeline.window_samples as f64 / block.fs_hz.max(f64::MIN_POSITIVE);
+        if Some(si) == a.cfg.twin_sensor {
+            if let Some(t) = a.twin.as_mut() {
+                t.on_data(m.recv_ns, block.t0_ns, end_ns, window_s);
+            }
+        }
         let s = &mut a.sensors[si];
         s.last_recv_ns = Some(m.recv_ns);
         s.last_sample_ns = Some(end_ns);
+        s.schedule.on_data(m.recv_ns, block.t0_ns, end_ns, window_s);
         let node = s.cfg.node;
         BlockReceived {
             asset: &a.cfg.name,
@@ -240,11 +249,7 @@ impl Core {
             cpu_s,
         }
         .emit(&mut self.metrics);
-        let sensor = &mut self.assets[ai].sensors[si];
-        sensor.last_window = Some(analysed.report.clone());
-        let samples = w.axes.iter().flatten().map(Vec::len).max().unwrap_or(0);
-        let duration_s = samples as f64 / w.fs_hz.max(f64::MIN_POSITIVE);
-        sensor.schedule.on_window(recv_ns, duration_s);
+        self.assets[ai].sensors[si].last_window = Some(analysed.report.clone());
         let mut events = Vec::new();
         if let Some(step) = self.step_twin(ai, si, w, &analysed, recv_ns) {
             events = step.events.clone();

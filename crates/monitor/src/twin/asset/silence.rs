@@ -14,6 +14,19 @@ impl AssetTwin {
         self
     }
 
+    /// Data of the twin sensor's time `t0_ns..end_ns` arrived at
+    /// `recv_ns` (a block: the daemon calls this for each, so a capture
+    /// whose lost block broke its window is still no silence); `window_s`
+    /// is a window's length.
+    pub fn on_data(&mut self, recv_ns: i64, t0_ns: i64, end_ns: i64, window_s: f64) {
+        let missed = self.schedule.on_data(recv_ns, t0_ns, end_ns, window_s);
+        if missed > 0 {
+            tracing::info!(asset = %self.asset, missed, interval_s = ?self.schedule.interval_s(),
+                "captures missed before this one (a data-quality event: no alarm)");
+        }
+        self.last_window_ns = Some(self.last_window_ns.map_or(recv_ns, |l| l.max(recv_ns)));
+    }
+
     /// The twin sensor's schedule as the health JSON reports it.
     pub fn schedule(&self) -> ScheduleReport {
         self.schedule.report()

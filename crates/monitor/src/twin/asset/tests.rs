@@ -329,3 +329,39 @@ fn a_capture_every_twelve_hours_should_raise_no_sensor_alarm_and_a_silence_of_th
     });
     assert_eq!(t.schedule().missed_captures, 3);
 }
+
+/// A capture whose blocks came but whose window a lost block broke is no
+/// silence: with data every 12 h and a window only every fourth capture,
+/// nothing is raised; with no data at all for three intervals, the sensor
+/// alarm is.
+#[test]
+fn captures_that_made_no_window_should_not_count_as_silence() {
+    use crate::alarm::Transition;
+    let h = 3_600_000_000_000i64;
+    let mut t = twin();
+    let mut at = 100 * h;
+    for k in 0..12 {
+        // 16 blocks of 0.1 s.
+        for b in 0..16 {
+            let recv = at + (b + 1) * 100_000_000;
+            t.on_data(recv, recv - 100_000_000, recv, 1.6);
+        }
+        if k % 4 == 0 {
+            sound_window(at + 1_600_000_000, |w| {
+                t.on_window(w);
+            });
+        }
+        for hour in 1..12 {
+            let ev = t.on_time(at + hour * h);
+            assert!(ev.is_empty(), "capture {k}, hour {hour}: {ev:?}");
+        }
+        at += 12 * h;
+    }
+    let last = at - 12 * h;
+    let ev = t.on_time(last + 37 * h);
+    assert!(
+        ev.iter()
+            .any(|e| e.kind == Kind::Sensor && e.transition == Transition::Raised),
+        "{ev:?}"
+    );
+}
