@@ -24,6 +24,12 @@ use blocks::{capture_blocks, BlockOut};
 pub use drift::{Course, DriftSpec};
 pub use plant::{PlantSpec, Resonance};
 use rayon::prelude::*;
+
+/// How often a synthetic speed reading comes through a long capture [ns]:
+/// half the daemon's default staleness (10 s), so a continuous stream's
+/// reading never goes stale; a capture shorter than this (the A302's 1.6
+/// s) has one reading, at its start.
+pub const SPEED_EVERY_NS: i64 = 5_000_000_000;
 use rotortwin_model::machine::MachineFile;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -376,11 +382,20 @@ pub fn generate(
     let mut seq = vec![0u64; sensors.len()];
     for (k, (runs, t)) in signals.into_iter().zip(&truth).enumerate() {
         if let Some(st) = &sc.sensor.speed_topic {
-            msgs.push(Message {
-                topic: st.clone(),
-                log_time_ns: t.t_ns as u64,
-                payload: format!(r#"{{"t_ns":{},"speed_rpm":{:.3}}}"#, t.t_ns, t.speed_rpm).into_bytes(),
-            });
+            // A reading at the capture's start and, through a long capture
+            // (a continuous stream), every SPEED_EVERY_NS of it, as a
+            // tachometer publishes: the daemon takes a reading older than
+            // its `stale_after_s` (10 s) as stale.
+            let span_ns = (sc.session.capture_samples as f64 / sc.session.fs_hz * 1e9) as i64;
+            let mut at = t.t_ns;
+            while at < t.t_ns + span_ns.max(1) {
+                msgs.push(Message {
+                    topic: st.clone(),
+                    log_time_ns: at as u64,
+                    payload: format!(r#"{{"t_ns":{},"speed_rpm":{:.3}}}"#, at, t.speed_rpm).into_bytes(),
+                });
+                at += SPEED_EVERY_NS;
+            }
         }
         for (si, (x, y)) in runs.into_iter().enumerate() {
             // Each capture's and sensor's own generator: noise, disturbance

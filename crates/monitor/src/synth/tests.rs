@@ -231,3 +231,35 @@ fn an_other_sensor_should_get_its_own_blocks_from_the_same_run() {
     let e = parse(&dup).unwrap_err().to_string();
     assert!(e.contains("other_sensor[0]") && e.contains("already used"), "{e}");
 }
+
+/// A continuous stream (a long capture) carries a speed reading every 5 s,
+/// so the daemon's reading (stale after 10 s) never goes stale: with one
+/// reading at its start, a 10-minute stream was predicted at the nominal
+/// speed after 10 s and failed conformance at 96 % of its windows. An
+/// A302 capture (1.6 s) keeps its one reading.
+#[test]
+fn a_long_capture_should_carry_a_speed_reading_every_five_seconds() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../replay/scenarios/baseline.toml"
+    ))
+    .unwrap()
+    .replace("captures = 60", "captures = 2");
+    let f = rotortwin_model::machine::bundled(&[]).unwrap();
+    let speed_times = |text: &str| -> Vec<u64> {
+        let sc = parse(text).unwrap();
+        let topic = sc.sensor.speed_topic.clone().unwrap();
+        let (msgs, _) = generate(&f, &sc, &|| {}).unwrap();
+        msgs.iter()
+            .filter(|m| m.topic == topic)
+            .map(|m| m.log_time_ns)
+            .collect()
+    };
+    assert_eq!(speed_times(&text).len(), 2, "one a short capture");
+    let long = speed_times(&text.replace("capture_samples = 4096", "capture_samples = 30720"));
+    let start = long[0];
+    let offsets: Vec<u64> = long.iter().map(|t| (t - start) / 1_000_000_000).collect();
+    // 12 s captures 12 h apart: readings at 0, 5 and 10 s of each.
+    assert_eq!(&offsets[..3], &[0, 5, 10]);
+    assert_eq!(long.len(), 6);
+}
