@@ -11,7 +11,12 @@
 //! ```
 //! - A condition becomes active after `raise_count` consecutive evaluations
 //!   beyond the limit, and inactive after `clear_count` consecutive ones back
-//!   inside the limit minus the deadband (hysteresis).
+//!   inside the limit minus the deadband (hysteresis). The counts are of
+//!   independent evidence: an evaluation that shares its evidence with the
+//!   last counted one ([`Alarm::evaluate_dependent`], e.g. a window of a
+//!   continuous stream within the twin's independence time of it) can
+//!   break a run but never builds one, so the persistence is a count of
+//!   independent captures whatever the windows' rate.
 //! - A latched alarm stays active after its condition clears until it is
 //!   acknowledged and reset.
 //! - Shelving (by an operator, until a time) and suppression (by logic, e.g.
@@ -51,6 +56,17 @@ pub struct AlarmConfig {
     /// Consecutive clears to clear (>= 1).
     pub clear_count: u32,
     pub latch: bool,
+}
+
+/// How an evaluation counts towards persistence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Evidence {
+    /// Independent of the last counted evaluation: counts one.
+    Independent,
+    /// Shares its evidence with the last counted one: counts none.
+    Dependent,
+    /// Persistence established already: counts all that is needed.
+    Persisted,
 }
 
 /// What happened, for events, logs and metrics.
@@ -147,20 +163,29 @@ impl Alarm {
         self.under = 0;
     }
 
-    /// Evaluates one new value at `now_ns`. A NaN value is no evidence
-    /// either way and changes nothing.
+    /// Evaluates one new value at `now_ns`, independent evidence (it
+    /// counts towards the raise and clear counts). A NaN value is no
+    /// evidence either way and changes nothing.
     pub fn evaluate(&mut self, value: f64, now_ns: i64) -> Vec<Transition> {
-        self.evaluate_counted(value, now_ns, false)
+        self.evaluate_counted(value, now_ns, Evidence::Independent)
+    }
+
+    /// Evaluates a value that shares its evidence with the last counted
+    /// one: a violation (or a clear) breaks a run of the other side's
+    /// count but adds nothing to its own, so it can hold an alarm back and
+    /// never raise or clear it.
+    pub fn evaluate_dependent(&mut self, value: f64, now_ns: i64) -> Vec<Transition> {
+        self.evaluate_counted(value, now_ns, Evidence::Dependent)
     }
 
     /// Evaluates a value whose persistence is already established another
     /// way (a timeout measured in time, not in windows): it raises or
     /// clears at once, whatever the raise and clear counts.
     pub fn evaluate_persisted(&mut self, value: f64, now_ns: i64) -> Vec<Transition> {
-        self.evaluate_counted(value, now_ns, true)
+        self.evaluate_counted(value, now_ns, Evidence::Persisted)
     }
 
-    fn evaluate_counted(&mut self, value: f64, now_ns: i64, persisted: bool) -> Vec<Transition> {
+    fn evaluate_counted(&mut self, value: f64, now_ns: i64, evidence: Evidence) -> Vec<Transition> {
         let mut t = Vec::new();
         if let Some(until) = self.shelved_until_ns {
             if now_ns >= until {
@@ -172,19 +197,16 @@ impl Alarm {
             return t;
         }
         self.value = Some(value);
+        let count = |n: u32, needed: u32| match evidence {
+            Evidence::Independent => n.saturating_add(1),
+            Evidence::Dependent => n,
+            Evidence::Persisted => n.max(needed),
+        };
         if self.violates(value) {
-            self.over = if persisted {
-                self.over.max(self.cfg.raise_count)
-            } else {
-                self.over.saturating_add(1)
-            };
+            self.over = count(self.over, self.cfg.raise_count);
             self.under = 0;
         } else if self.inside(value) {
-            self.under = if persisted {
-                self.under.max(self.cfg.clear_count)
-            } else {
-                self.under.saturating_add(1)
-            };
+            self.under = count(self.under, self.cfg.clear_count);
             self.over = 0;
         } else {
             // In the deadband: neither raises nor clears.
@@ -328,6 +350,34 @@ mod tests {
         let mut b = Alarm::new(cfg(false));
         assert_eq!(b.evaluate_persisted(f64::NAN, 1), vec![]);
         assert_eq!(b.state, State::Normal);
+    }
+
+    #[test]
+    fn dependent_evaluations_should_break_a_run_and_never_build_one() {
+        // raise_count 3, clear_count 2.
+        let mut a = Alarm::new(cfg(false));
+        a.evaluate(50.0, 1);
+        // Any number of dependent violations add nothing...
+        for t in 2..100 {
+            assert_eq!(a.evaluate_dependent(50.0, t), vec![]);
+        }
+        // ...the second and third independent ones raise.
+        assert_eq!(a.evaluate(50.0, 100), vec![]);
+        assert_eq!(a.evaluate(50.0, 101), vec![Raised]);
+        // A dependent clear breaks the count of violations...
+        let mut b = Alarm::new(cfg(false));
+        b.evaluate(50.0, 1);
+        b.evaluate(50.0, 2);
+        b.evaluate_dependent(10.0, 3);
+        assert_eq!(b.evaluate(50.0, 4), vec![]);
+        assert_eq!(b.evaluate(50.0, 5), vec![]);
+        assert_eq!(b.evaluate(50.0, 6), vec![Raised]);
+        // ...and a dependent violation that of the clears.
+        b.evaluate(10.0, 7);
+        b.evaluate_dependent(50.0, 8);
+        assert_eq!(b.evaluate_dependent(10.0, 9), vec![]);
+        assert_eq!(b.evaluate(10.0, 10), vec![]);
+        assert_eq!(b.evaluate(10.0, 11), vec![Cleared]);
     }
 
     #[test]

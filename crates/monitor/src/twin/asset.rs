@@ -9,6 +9,7 @@ use super::commission::BaselineWindow;
 use super::commissioned::Correction;
 use super::conformance::{conformance, Compared, Conformance};
 use super::estimator::{days_between, fit, FitConfig, Tracker, PRIOR_SIGMA_M};
+use super::evidence::{self, Evidence};
 use super::features::{self, Features, Lines};
 use super::lines::{LineTracker, UnexplainedLine};
 use super::live::{LivePredictor, LiveStats};
@@ -201,6 +202,8 @@ pub struct AssetTwin {
     /// When the last window the filters took started (data time): the
     /// next one's time step.
     last_fit_t0_ns: Option<i64>,
+    /// The last window counted as an independent capture.
+    evidence: Evidence,
     last_step: Option<TwinStep>,
     live: Option<LivePredictor>,
     clock: Option<Clock>,
@@ -246,6 +249,7 @@ impl AssetTwin {
             schedule,
             silent: false,
             last_fit_t0_ns: None,
+            evidence: Evidence::default(),
             last_step: None,
             live: None,
             clock: None,
@@ -336,6 +340,9 @@ impl AssetTwin {
             tracing::info!(asset = %self.asset, missed, interval_s = ?self.schedule.interval_s(),
                 "captures missed before this window (a data-quality event: no alarm)");
         }
+        let independent =
+            self.evidence
+                .count(w.t0_ns, self.schedule.stretch_t0_ns(), self.cfg.independence_s);
         let fault = window_fault(&self.cfg, &w);
         // A window ends a silence: the sensor alarm it raised clears at
         // once and this window is judged on its own; a window fault's
@@ -344,7 +351,9 @@ impl AssetTwin {
             true => self
                 .alarms
                 .evaluate_persisted(Kind::Sensor, flag(fault.is_some()), now),
-            false => self.alarms.evaluate(Kind::Sensor, flag(fault.is_some()), now),
+            false => self
+                .alarms
+                .evaluate_as(Kind::Sensor, flag(fault.is_some()), now, independent),
         };
         let faulty = fault.is_some() || self.alarms.condition(Kind::Sensor);
         events.extend(self.alarms.suppress_machine(faulty, now));
@@ -358,7 +367,7 @@ impl AssetTwin {
         };
         let (conformance, prediction) = match faulty {
             false => {
-                let (c, p, m) = self.evaluate(&w, now, &mut events);
+                let (c, p, m) = self.evaluate(&w, now, independent, &mut events);
                 measured.features = m;
                 (Some(c), Some(p))
             }
@@ -380,11 +389,13 @@ impl AssetTwin {
     }
 
     /// A sound window: fit and filter the estimates, check conformance at
-    /// them, and evaluate the machine alarms.
+    /// them, and evaluate the machine alarms (`independent`: the window is
+    /// an independent capture, [`Evidence`]).
     fn evaluate(
         &mut self,
         w: &TwinWindow<'_>,
         now: i64,
+        independent: bool,
         events: &mut Vec<AlarmEvent>,
     ) -> (Conformance, PredictionReport, Features) {
         let speed_rpm = w.speed_rpm;
@@ -437,7 +448,7 @@ impl AssetTwin {
             (Kind::Eccentricity, on * (de - k * sigma[1]).max(0.0)),
             (Kind::Iso20816, w.velocity_rms_m_per_s),
         ] {
-            events.extend(self.alarms.evaluate(kind, value, now));
+            events.extend(self.alarms.evaluate_as(kind, value, now, independent));
         }
         (c, report, m)
     }
@@ -455,7 +466,13 @@ impl AssetTwin {
         let dt = days_between(self.last_fit_t0_ns, t0_ns);
         if let Some(f) = fit(&self.map, m, speed_rpm, cfg, Some(self.tracker.e_belief(dt))) {
             tracing::trace!(fit = ?f, "twin fit");
-            self.tracker.update(&f, dt);
+            let w = evidence::weight(
+                self.last_fit_t0_ns,
+                t0_ns,
+                self.schedule.stretch_t0_ns(),
+                self.cfg.independence_s,
+            );
+            self.tracker.update(&f, dt, w);
             self.last_fit_t0_ns = Some(self.last_fit_t0_ns.map_or(t0_ns, |l| l.max(t0_ns)));
         }
     }
@@ -502,6 +519,7 @@ impl AssetTwin {
             schedule: Some(self.schedule.clone()),
             silent: self.silent,
             last_fit_t0_ns: self.last_fit_t0_ns,
+            evidence: self.evidence,
         }
     }
 
@@ -561,6 +579,7 @@ impl AssetTwin {
         if same {
             self.last_fit_t0_ns = s.last_fit_t0_ns;
         }
+        self.evidence = s.evidence;
         self.windows = s.windows;
         self.passes = s.passes;
         self.evaluated = s.evaluated;

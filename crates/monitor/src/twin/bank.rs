@@ -75,6 +75,21 @@ impl AlarmBank {
         self.apply(|k, _| k == kind, now, &[&|a| a.evaluate(v, now)])
     }
 
+    /// As [`evaluate`](Self::evaluate), for a value that shares its
+    /// evidence with the last counted one ([`Alarm::evaluate_dependent`]).
+    pub fn evaluate_dependent(&mut self, kind: Kind, value_si: f64, now: i64) -> Vec<AlarmEvent> {
+        let v = value_si * kind.alarm_unit_per_si();
+        self.apply(|k, _| k == kind, now, &[&|a| a.evaluate_dependent(v, now)])
+    }
+
+    /// Evaluates independent evidence or not, as `independent` says.
+    pub fn evaluate_as(&mut self, kind: Kind, value_si: f64, now: i64, independent: bool) -> Vec<AlarmEvent> {
+        match independent {
+            true => self.evaluate(kind, value_si, now),
+            false => self.evaluate_dependent(kind, value_si, now),
+        }
+    }
+
     /// As [`evaluate`](Self::evaluate), for a value whose persistence is
     /// established already ([`Alarm::evaluate_persisted`]).
     pub fn evaluate_persisted(&mut self, kind: Kind, value_si: f64, now: i64) -> Vec<AlarmEvent> {

@@ -23,8 +23,10 @@ pub const DETECT_SNR: f64 = 3.0;
 
 mod fit_config;
 mod time;
+mod tracker;
 pub use fit_config::{FitConfig, CENSORED_SIGMA};
 pub use time::{days_between, spread_over, DAY_S};
+pub use tracker::{walk_update, Tracker};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fit {
@@ -411,8 +413,10 @@ impl ClearanceGrid {
         normalise_with_floor(&mut self.p, spread_over(JUMP, dt_days));
     }
 
-    /// Weights each cell by a window's likelihood of its clearance.
-    pub fn update(&mut self, loglik: &[f64], c0_m: f64, dc_m: f64) {
+    /// Weights each cell by a window's likelihood of its clearance, to the
+    /// power `weight` (in (0, 1]: the window's share of an independent
+    /// capture, [`crate::twin::evidence::weight`]).
+    pub fn update(&mut self, loglik: &[f64], c0_m: f64, dc_m: f64, weight: f64) {
         if loglik.is_empty() {
             return;
         }
@@ -426,7 +430,7 @@ impl ClearanceGrid {
             } else {
                 (1.0 - w) * loglik[k] + w * loglik[k + 1]
             };
-            let f = l.max(LOGLIK_FLOOR).exp();
+            let f = (weight * l).max(LOGLIK_FLOOR).exp();
             for j in 0..self.nr {
                 self.p[i * self.nr + j] *= f;
             }
@@ -449,26 +453,6 @@ impl ClearanceGrid {
         }
         (m, (m2 - m * m).max(0.0), r)
     }
-}
-
-/// The drift filters, in plant time (the windows' own timestamps): clearance
-/// on a grid ([`ClearanceGrid`]) with a constant-rate (wear) model whose
-/// rate walks by `q[0]` [m/day] over a day; eccentricity with a Kalman
-/// filter, a random walk of `q[1]` [m] over a day (it moves in steps, when
-/// a roller is reset or worn), both growing with the square root of the
-/// time between windows; the eccentricity filter takes
-/// the fit's marginal variance and down-weights a fit more than 5 sigma from
-/// its prediction. Eccentricity's fits are tight and near Gaussian, which
-/// clearance's are not.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Tracker {
-    pub grid: ClearanceGrid,
-    /// Eccentricity [m] and its variance.
-    pub e: f64,
-    pub pe: f64,
-    /// (the wear rate's walk over a day [m/day], the eccentricity's walk
-    /// over a day [m]).
-    pub q: [f64; 2],
 }
 
 /// The clearance grid: 0.5 um steps up to the map's largest clearance,
@@ -518,83 +502,6 @@ impl ClearanceGrid {
                 .iter()
                 .all(|v| v.is_finite())
             && self.p.iter().all(|v| v.is_finite() && *v >= 0.0)
-    }
-}
-
-/// One step of the eccentricity filter, a random walk of `q` since the last:
-/// from (e, its variance) and a fit (z, its variance r), the new (e,
-/// variance). A fit more than 5 sigma from the prediction is down-weighted
-/// (its variance raised to put it at 5 sigma).
-pub fn walk_update((e, pe): (f64, f64), (z, r): (f64, f64), q: f64) -> (f64, f64) {
-    let pe = pe + q * q;
-    let mut r = r;
-    let y = z - e;
-    if y * y > 25.0 * (pe + r) {
-        r *= y * y / (25.0 * (pe + r));
-    }
-    let k = pe / (pe + r);
-    (e + k * y, (1.0 - k) * pe)
-}
-
-impl Tracker {
-    /// `sigma0`: prior standard deviations of (clearance, eccentricity);
-    /// the wear rate's prior is [`RATE_PRIOR_PER_DAY`] of clearance's a day.
-    /// `c_max_m`: the largest clearance the filter may reach (the map's
-    /// upper end: beyond it a window's likelihood is not known).
-    pub fn new(start: Params, sigma0: [f64; 2], q: [f64; 2], c_max_m: f64) -> Self {
-        Tracker {
-            grid: ClearanceGrid::standard(c_max_m, (start.clearance_m, sigma0[0])),
-            e: start.eccentricity_m,
-            pe: sigma0[1] * sigma0[1],
-            q,
-        }
-    }
-
-    pub fn params(&self) -> Params {
-        Params {
-            clearance_m: self.grid.moments().0,
-            eccentricity_m: self.e,
-        }
-    }
-
-    pub fn sigma(&self) -> [f64; 2] {
-        [self.grid.moments().1.sqrt(), self.pe.max(0.0).sqrt()]
-    }
-
-    /// Whether a restored state can be used: the grid is this version's
-    /// (its steps and rate axis), its size matches its cells, and every
-    /// number is finite.
-    pub fn is_valid(&self) -> bool {
-        self.grid.is_valid()
-            && [self.e, self.pe, self.q[0], self.q[1]]
-                .iter()
-                .all(|v| v.is_finite())
-    }
-
-    /// The eccentricity filter's prediction for a window `dt_days` after
-    /// the last (mean, sigma) [m].
-    pub fn e_belief(&self, dt_days: f64) -> (f64, f64) {
-        (
-            self.e,
-            (self.pe + self.q[1] * self.q[1] * dt_days.max(0.0)).sqrt(),
-        )
-    }
-
-    /// The clearance filter's mean wear rate [m per day].
-    pub fn rate(&self) -> f64 {
-        self.grid.moments().2
-    }
-
-    /// A window's fit, `dt_days` after the last one's.
-    pub fn update(&mut self, z: &Fit, dt_days: f64) {
-        self.grid.predict(self.q[0], dt_days);
-        self.grid.update(&z.clearance_loglik, z.c0_m, z.dc_m);
-        // Eccentricity: random walk.
-        (self.e, self.pe) = walk_update(
-            (self.e, self.pe),
-            (z.params.eccentricity_m, z.cov[1][1]),
-            self.q[1] * dt_days.max(0.0).sqrt(),
-        );
     }
 }
 

@@ -16,8 +16,12 @@
 //!   conformance's question, not this one.
 //! - It is **tracked** across windows by axis and frequency (within 2 bins
 //!   or 0.5 %, so a line that follows speed stays one line) and **reported**
-//!   once seen in [`PERSIST`] consecutive windows; one missing for more than
-//!   [`FORGET_AFTER`] windows is dropped.
+//!   once seen in [`PERSIST`] consecutive independent captures
+//!   ([`super::evidence`]: on a schedule each capture, in a continuous
+//!   stream one an hour); one missing from more than [`FORGET_AFTER`]
+//!   captures is dropped. A window that is not an independent capture
+//!   updates what it sees and can hide a line it lacks, but counts neither
+//!   way.
 //!
 //! Only with `prediction = "live"`: the map holds features, not spectra.
 
@@ -46,8 +50,8 @@ pub struct UnexplainedLine {
     pub first_amplitude_m_per_s2: f64,
     /// Latest over first amplitude.
     pub growth: f64,
-    /// Consecutive windows it has been seen in.
-    pub windows: u32,
+    /// Consecutive independent captures it has been seen in.
+    pub captures: u32,
 }
 
 /// The peaks of a spectrum (frequency [Hz], amplitude), interpolated.
@@ -101,8 +105,10 @@ pub struct LineTracker {
 }
 
 impl LineTracker {
-    /// One window's unexplained lines of an axis (0: x, 1: y).
-    pub fn update(&mut self, axis: usize, found: &[(f64, f64)], resolution_hz: f64) {
+    /// One window's unexplained lines of an axis (0: x, 1: y);
+    /// `independent`: the window is an independent capture (it counts).
+    pub fn update(&mut self, axis: usize, found: &[(f64, f64)], resolution_hz: f64, independent: bool) {
+        let step = u32::from(independent);
         let mut seen = vec![false; self.lines.len()];
         for &(f, amp) in found {
             let tol = (2.0 * resolution_hz).max(0.005 * f);
@@ -115,7 +121,7 @@ impl LineTracker {
                     let l = &mut self.lines[i];
                     l.frequency_hz = f;
                     l.last = amp;
-                    l.windows += 1;
+                    l.windows += step;
                     l.missed = 0;
                     seen[i] = true;
                 }
@@ -126,7 +132,7 @@ impl LineTracker {
                         frequency_hz: f,
                         first: amp,
                         last: amp,
-                        windows: 1,
+                        windows: step,
                         missed: 0,
                     });
                     seen.push(true);
@@ -135,7 +141,7 @@ impl LineTracker {
         }
         for (l, s) in self.lines.iter_mut().zip(&seen) {
             if l.axis == axis && !s {
-                l.missed += 1;
+                l.missed += step;
                 l.windows = 0;
             }
         }
@@ -158,7 +164,7 @@ impl LineTracker {
                 amplitude_m_per_s2: l.last,
                 first_amplitude_m_per_s2: l.first,
                 growth: l.last / l.first.max(1e-300),
-                windows: l.windows,
+                captures: l.windows,
             })
             .collect();
         v.sort_by(|a, b| b.amplitude_m_per_s2.total_cmp(&a.amplitude_m_per_s2));
@@ -207,27 +213,47 @@ mod tests {
     }
 
     #[test]
-    fn a_line_should_be_reported_after_three_windows_with_its_growth_and_dropped_when_gone() {
+    fn a_line_should_be_reported_after_three_captures_with_its_growth_and_dropped_when_gone() {
         let mut t = LineTracker::default();
         for (k, amp) in [0.01, 0.012, 0.015].iter().enumerate() {
             // It wanders by 0.3 Hz with speed: still one line.
-            t.update(0, &[(101.0 + 0.1 * k as f64, *amp)], 0.625);
+            t.update(0, &[(101.0 + 0.1 * k as f64, *amp)], 0.625, true);
             assert_eq!(t.report().len(), usize::from(k == 2));
         }
         let r = &t.report()[0];
-        assert_eq!((r.axis, r.windows), ("x", 3));
+        assert_eq!((r.axis, r.captures), ("x", 3));
         assert!((r.growth - 1.5).abs() < 1e-12 && (r.frequency_hz - 101.2).abs() < 1e-12);
         // The other axis does not disturb it; a window without it hides it.
-        t.update(1, &[(300.0, 0.1)], 0.625);
+        t.update(1, &[(300.0, 0.1)], 0.625, true);
         assert_eq!(t.report().len(), 1);
-        t.update(0, &[], 0.625);
+        t.update(0, &[], 0.625, true);
         assert!(t.report().is_empty());
         for _ in 0..FORGET_AFTER {
-            t.update(0, &[], 0.625);
+            t.update(0, &[], 0.625, true);
         }
         assert!(
             t.lines.iter().all(|l| l.axis == 1),
             "forgotten after {FORGET_AFTER} more"
         );
+    }
+
+    #[test]
+    fn windows_that_are_not_independent_captures_should_neither_report_nor_forget_a_line() {
+        let mut t = LineTracker::default();
+        // A continuous stream: one counted window, then many that are not.
+        t.update(0, &[(101.0, 0.01)], 0.625, true);
+        for _ in 0..100 {
+            t.update(0, &[(101.0, 0.01)], 0.625, false);
+        }
+        assert!(t.report().is_empty(), "one capture's worth, not 101");
+        t.update(0, &[(101.0, 0.01)], 0.625, true);
+        t.update(0, &[(101.0, 0.02)], 0.625, true);
+        assert_eq!(t.report()[0].captures, 3);
+        // Gone from uncounted windows: hidden, never forgotten.
+        for _ in 0..100 {
+            t.update(0, &[], 0.625, false);
+        }
+        assert!(t.report().is_empty());
+        assert_eq!(t.lines.len(), 1);
     }
 }

@@ -32,6 +32,7 @@ pub mod commission;
 pub mod commissioned;
 pub mod conformance;
 pub mod estimator;
+pub mod evidence;
 pub mod features;
 pub mod lines;
 pub mod live;

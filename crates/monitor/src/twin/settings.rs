@@ -20,10 +20,17 @@ pub struct TwinSettings {
     pub eccentricity_alert_mm: f64,
     pub eccentricity_danger_mm: f64,
     pub eccentricity_deadband_mm: f64,
-    /// Consecutive windows to raise and to clear a machine alarm.
+    /// Consecutive independent captures to raise and to clear a machine
+    /// alarm (docs/twin.md, "Plant time": in a continuous stream a capture
+    /// counts once per `independence_s`).
     pub persistence: u32,
-    /// Consecutive failing (passing) windows to raise (clear) conformance lost.
+    /// Consecutive failing (passing) independent captures to raise (clear)
+    /// conformance lost.
     pub conformance_persistence: u32,
+    /// Windows of one continuous stretch of data that start within this
+    /// long of the last counted one share its evidence [s]
+    /// ([`super::evidence`]).
+    pub independence_s: f64,
     /// Paper section 3: spectral peaks within 5 %, time-domain amplitude within 10 %.
     pub frequency_tolerance: f64,
     pub amplitude_tolerance: f64,
@@ -115,6 +122,11 @@ impl Default for TwinSettings {
             eccentricity_deadband_mm: 0.1,
             persistence: 3,
             conformance_persistence: 5,
+            // An hour: the commissioning baseline's captures are taken an
+            // hour apart as independent operating samples (docs/twin.md,
+            // "Commissioning"), and the mill's feed, moisture and die
+            // temperature move over tens of minutes.
+            independence_s: 3600.0,
             frequency_tolerance: 0.05,
             amplitude_tolerance: 0.05,
             time_amplitude_tolerance: 0.10,

@@ -49,6 +49,10 @@ pub struct Snapshot {
     /// next window's time step (None in older files: the next takes none).
     #[serde(default)]
     pub last_fit_t0_ns: Option<i64>,
+    /// The last window counted as an independent capture (empty in older
+    /// files: the next window counts).
+    #[serde(default)]
+    pub evidence: super::evidence::Evidence,
 }
 
 fn lenient_split<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<SplitState>, D::Error> {

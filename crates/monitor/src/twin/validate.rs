@@ -18,6 +18,7 @@ impl TwinSettings {
             ("dead_axis_rms_m_per_s2", self.dead_axis_rms_m_per_s2),
             ("saturation_m_per_s2", self.saturation_m_per_s2),
             ("no_data_s", self.no_data_s),
+            ("independence_s", self.independence_s),
             ("model_floor", self.model_floor),
             ("sample_rate_hz", self.sample_rate_hz),
             ("wear_rate_walk_um_per_day", self.wear_rate_walk_um_per_day),

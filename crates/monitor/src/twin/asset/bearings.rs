@@ -61,6 +61,7 @@ impl AssetTwin {
             other,
             Pending {
                 t0_ns: w.t0_ns,
+                stretch_t0_ns: self.schedule.stretch_t0_ns(),
                 speed_rpm: w.speed_rpm,
                 features,
             },
@@ -75,6 +76,7 @@ impl AssetTwin {
                 link.own,
                 Pending {
                     t0_ns,
+                    stretch_t0_ns: self.schedule.stretch_t0_ns(),
                     speed_rpm,
                     features: *m,
                 },

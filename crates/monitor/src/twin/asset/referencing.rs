@@ -64,6 +64,7 @@ impl AssetTwin {
         let Some(live) = self.live.as_ref() else {
             return;
         };
+        let independent = self.evidence.counted(w.t0_ns);
         let (px, py) = live.window();
         for (d, (axis, p)) in [(&w.x, px), (&w.y, py)].into_iter().enumerate() {
             let ps = rotortwin_model::analysis::amplitude_spectrum(
@@ -72,7 +73,8 @@ impl AssetTwin {
                 rotortwin_model::analysis::Window::Hann,
             );
             let found = lines::unexplained(axis.spectrum, &ps);
-            self.unexplained.update(d, &found, axis.spectrum.resolution_hz);
+            self.unexplained
+                .update(d, &found, axis.spectrum.resolution_hz, independent);
         }
     }
 }

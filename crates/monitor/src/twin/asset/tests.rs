@@ -365,3 +365,71 @@ fn captures_that_made_no_window_should_not_count_as_silence() {
         "{ev:?}"
     );
 }
+
+/// A window of a 600 Hz line whose data starts at `t0_ns` and whose axes
+/// have an RMS of `rms_m_per_s2` (below 0.003: a dead axis), received as
+/// it ends.
+fn window_at(t0_ns: i64, rms_m_per_s2: f64, run: impl FnOnce(TwinWindow<'_>)) {
+    use rotortwin_model::analysis::spectrum::{amplitude_spectrum, Window};
+    let (fs, n) = (2560.0, 4096);
+    let x: Vec<f64> = (0..n)
+        .map(|i| 0.3 * (std::f64::consts::TAU * 600.0 * i as f64 / fs).sin())
+        .collect();
+    let sx = amplitude_spectrum(&x, fs, Window::Hann);
+    let axis = Axis {
+        samples: &x,
+        spectrum: &sx,
+        rms_m_per_s2,
+    };
+    run(TwinWindow {
+        t0_ns,
+        x: axis,
+        y: axis,
+        fs_hz: fs,
+        speed_rpm: 300.0,
+        velocity_rms_m_per_s: 1e-3,
+        lost_blocks: 0,
+        received_blocks: 16,
+        recv_ns: t0_ns + 1_600_000_000,
+    });
+}
+
+/// When the sensor alarm (a persistence of 2) is raised by a dead axis:
+/// the data's start times of the raising window, from the first faulty.
+fn dead_axis_raised_after_s(starts_ns: impl Iterator<Item = i64>) -> Option<f64> {
+    use crate::alarm::Transition;
+    let mut t = twin();
+    let mut first = None;
+    for t0 in starts_ns {
+        let first = *first.get_or_insert(t0);
+        let mut raised = false;
+        window_at(t0, 1e-4, |w| {
+            raised = t
+                .on_window(w)
+                .events
+                .iter()
+                .any(|e| e.kind == Kind::Sensor && e.transition == Transition::Raised);
+        });
+        if raised {
+            return Some((t0 - first) as f64 * 1e-9);
+        }
+    }
+    None
+}
+
+/// The plant-time issue: alarm persistence is a count of independent
+/// captures, so the same config raises on the second faulty capture of a
+/// schedule, however far apart, and in a continuous stream after
+/// `independence_s` (1 h), not after two windows (1.6 s).
+#[test]
+fn the_sensor_alarm_should_persist_two_captures_on_any_schedule_and_an_hour_in_a_stream() {
+    let h = 3_600_000_000_000i64;
+    for every in [10_000_000_000, 6 * h, 84 * h] {
+        let at = dead_axis_raised_after_s((0..5).map(|k| 100 * h + k * every));
+        assert_eq!(at, Some(every as f64 * 1e-9), "a capture every {every} ns");
+    }
+    // A window every hop of 0.8 s for 1.5 h, one stretch of data.
+    let hop = 800_000_000i64;
+    let at = dead_axis_raised_after_s((0..6750).map(|k| 100 * h + k * hop)).expect("raised");
+    assert!((3600.0..3601.0).contains(&at), "raised {at} s into the stream");
+}

@@ -49,7 +49,7 @@ fn start() -> Params {
 fn the_tracker_should_average_repeated_fits_down_by_root_n() {
     let mut t = Tracker::new(start(), [1.0, 1.0], [1e-12, 0.0], 100e-6);
     for _ in 0..16 {
-        t.update(&z(50e-6, 0.1005, 4e-6, 2e-4), HALF_DAY);
+        t.update(&z(50e-6, 0.1005, 4e-6, 2e-4), HALF_DAY, 1.0);
     }
     let c = t.params().clearance_m;
     assert!(
@@ -77,7 +77,7 @@ fn the_clearance_filter_should_follow_a_wear_ramp_without_lag() {
     // Fits of a ramp of 1.5 um per window of half a day (3 um a day):
     // after the filter has learnt the rate, the estimate sits on the ramp.
     for k in 0..40 {
-        t.update(&z(10e-6 + 1.5e-6 * k as f64, 0.1, 5e-6, 2e-4), HALF_DAY);
+        t.update(&z(10e-6 + 1.5e-6 * k as f64, 0.1, 5e-6, 2e-4), HALF_DAY, 1.0);
     }
     let truth = 10e-6 + 1.5e-6 * 39.0;
     let c = t.params().clearance_m;
@@ -99,7 +99,7 @@ fn a_long_shallow_likelihood_tail_should_die_out_as_windows_multiply() {
     assert!(sc / sw > 25e-6, "one window's mean {}", sc / sw);
     let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
     for _ in 0..10 {
-        t.update(&one, HALF_DAY);
+        t.update(&one, HALF_DAY, 1.0);
     }
     let c = t.params().clearance_m;
     assert!((c - 10e-6).abs() < 0.5e-6, "{c}");
@@ -111,11 +111,11 @@ fn a_clearance_step_should_be_found_within_a_few_windows() {
     // 20 windows at 80 um, then a new bearing at 10 um.
     let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
     for _ in 0..20 {
-        t.update(&z(80e-6, 0.1, 3e-6, 2e-4), HALF_DAY);
+        t.update(&z(80e-6, 0.1, 3e-6, 2e-4), HALF_DAY, 1.0);
     }
     assert!((t.params().clearance_m - 80e-6).abs() < 1e-6);
     for _ in 0..5 {
-        t.update(&z(10e-6, 0.1, 3e-6, 2e-4), HALF_DAY);
+        t.update(&z(10e-6, 0.1, 3e-6, 2e-4), HALF_DAY, 1.0);
     }
     let c = t.params().clearance_m;
     assert!((c - 10e-6).abs() < 2e-6, "{c}");
@@ -126,7 +126,7 @@ fn a_huge_rate_change_should_give_a_kernel_no_wider_than_the_rate_axis() {
     // q = inf would ask for an infinite kernel; it spreads the rate
     // evenly instead.
     let mut t = Tracker::new(start(), [30e-6, 1e-3], [f64::INFINITY, Q[1]], 100e-6);
-    t.update(&z(20e-6, 0.1, 3e-6, 2e-4), HALF_DAY);
+    t.update(&z(20e-6, 0.1, 3e-6, 2e-4), HALF_DAY, 1.0);
     let (c, var, _) = t.grid.moments();
     assert!(c.is_finite() && var.is_finite());
 }
@@ -232,7 +232,7 @@ fn one_wear_seen_at_any_capture_interval_should_read_the_same_clearance_and_rate
         let mut dt = 0.0;
         for k in 0..=n {
             let day = k as f64 * interval_days;
-            t.update(&z(10e-6 + rate * day, 0.1, 5e-6, 2e-4), dt);
+            t.update(&z(10e-6 + rate * day, 0.1, 5e-6, 2e-4), dt, 1.0);
             dt = interval_days;
         }
         let truth = 10e-6 + rate * n as f64 * interval_days;
@@ -255,9 +255,43 @@ fn one_wear_seen_at_any_capture_interval_should_read_the_same_clearance_and_rate
 #[test]
 fn windows_at_one_instant_should_not_move_the_belief_between_them() {
     let mut t = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
-    t.update(&z(40e-6, 0.1, 4e-6, 2e-4), 0.0);
+    t.update(&z(40e-6, 0.1, 4e-6, 2e-4), 0.0, 1.0);
     let before = t.grid.p.clone();
     t.grid.predict(Q[0], 0.0);
     assert_eq!(t.grid.p, before);
     assert_eq!(t.e_belief(0.0).1, t.sigma()[1]);
+}
+
+/// The power posterior: a hundred windows of one instant, each weighing a
+/// hundredth of a capture, move the belief as one capture does (the
+/// evidence of a continuous stretch is counted once, docs/twin.md, "Plant
+/// time"). With no time between them the prediction is the identity and
+/// the log-likelihoods add, so the two agree but for the likelihood's
+/// floor (exp(-8) a window), which lifts the one full window's far tail
+/// and none of the hundredths' (with a 4 um fit: 0.02 um of mean and 3.5 %
+/// of sigma). A 10 um fit keeps the floor off the prior's support: held
+/// to a tenth of the grid's 0.5 um step and 2 % of sigma.
+#[test]
+fn a_hundred_windows_weighing_a_hundredth_each_should_read_as_one_capture() {
+    let fit = z(40e-6, 0.1004, 10e-6, 2e-4);
+    let mut one = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
+    one.update(&fit, HALF_DAY, 1.0);
+    let mut many = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
+    many.update(&fit, HALF_DAY, 0.01);
+    for _ in 1..100 {
+        many.update(&fit, 0.0, 0.01);
+    }
+    let (a, b) = (one.params(), many.params());
+    assert!((a.clearance_m - b.clearance_m).abs() < 0.05e-6, "{a:?} {b:?}");
+    let (s1, s100) = (one.sigma()[0], many.sigma()[0]);
+    assert!((s1 / s100 - 1.0).abs() < 0.02, "sigma {s1} against {s100}");
+    assert!((a.eccentricity_m - b.eccentricity_m).abs() < 1e-9);
+    assert!((one.sigma()[1] / many.sigma()[1] - 1.0).abs() < 1e-6);
+    // Counted as full captures, the hundred would read ten times surer.
+    let mut full = Tracker::new(start(), [30e-6, 1e-3], Q, 100e-6);
+    full.update(&fit, HALF_DAY, 1.0);
+    for _ in 1..100 {
+        full.update(&fit, 0.0, 1.0);
+    }
+    assert!(full.sigma()[1] < 0.2 * one.sigma()[1]);
 }

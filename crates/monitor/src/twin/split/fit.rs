@@ -38,6 +38,24 @@ pub struct SplitFit {
     pub birge: f64,
 }
 
+impl SplitFit {
+    /// The fit weighing `weight` of an independent capture (a power
+    /// posterior, [`crate::twin::evidence::weight`]): its likelihood to the
+    /// power `weight`, which is its Birge ratio over `weight` (the
+    /// members' evidence, [`super::hypothesis::log_evidence`], scales with
+    /// it alike).
+    pub fn tempered(mut self, weight: f64) -> SplitFit {
+        let w = weight.clamp(crate::twin::evidence::MIN_WEIGHT, 1.0);
+        if w < 1.0 {
+            for l in &mut self.lik {
+                *l = l.powf(w);
+            }
+            self.birge /= w;
+        }
+        self
+    }
+}
+
 /// A measured feature as the fit reads it.
 #[derive(Clone, Copy)]
 enum Obs {

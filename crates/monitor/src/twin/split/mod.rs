@@ -62,6 +62,9 @@ const JOINT_WALK_C_M: f64 = 2.5e-6 * std::f64::consts::SQRT_2;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Pending {
     pub t0_ns: i64,
+    /// When the stretch of data the window is of started (the twin
+    /// sensor's schedule): what weighs it ([`crate::twin::evidence::weight`]).
+    pub stretch_t0_ns: Option<i64>,
     pub speed_rpm: f64,
     pub features: Features,
 }
@@ -359,11 +362,13 @@ impl BearingSplit {
         let mut m: [Option<Features>; 2] = [None, None];
         let mut speed = None;
         let mut t0 = None;
+        let mut stretch = None;
         for (s, w) in windows {
             if let Some(w) = w.filter(|_| self.state.first().references[s].correction().is_some()) {
                 m[s] = Some(w.features);
                 speed.get_or_insert(w.speed_rpm);
                 t0 = Some(t0.map_or(w.t0_ns, |t: i64| t.min(w.t0_ns)));
+                stretch = stretch.max(w.stretch_t0_ns);
             }
         }
         let (Some(speed), Some(t0)) = (speed, t0) else {
@@ -389,6 +394,8 @@ impl BearingSplit {
         }
         tracing::trace!(chi2 = ?fits.iter().map(|f| f.as_ref().map(|f| f.chi2)).collect::<Vec<_>>(), "two-bearing fit");
         let dt = crate::twin::estimator::days_between(self.state.last_t0_ns, t0);
+        let w = crate::twin::evidence::weight(self.state.last_t0_ns, t0, stretch, self.cfg.independence_s);
+        let fits: Vec<Option<SplitFit>> = fits.into_iter().map(|f| f.map(|f| f.tempered(w))).collect();
         self.update(&fits, dt);
         self.state.last_t0_ns = Some(self.state.last_t0_ns.map_or(t0, |l| l.max(t0)));
         true

@@ -46,6 +46,8 @@ fn window(s: usize, t0_ns: i64, c_um: [f64; 2], e_m: f64) -> Pending {
     let values: [f64; N] = std::array::from_fn(|k| value(s, k, c_um, e_m));
     Pending {
         t0_ns,
+        // Each its own capture: full evidence.
+        stretch_t0_ns: Some(t0_ns),
         speed_rpm: 300.0,
         features: Features {
             values,
