@@ -194,8 +194,19 @@ fn check(o: &Outcome, name: &str) {
         );
     }
     let last = o.truth.last().unwrap();
-    let e_err = (o.eccentricity_m.0 - last.eccentricity_m).abs() / last.eccentricity_m;
-    assert!(e_err < 0.10, "{name}: eccentricity error {e_err}");
+    // Eccentricity: within 0.2 mm of the truth at the end (the plant-time
+    // issue's acceptance figure; every session ends more than 3 days after
+    // its step), or within 2 sigma where the twin says it knows less. It
+    // was 10 % of 0.1 m, 10 mm on a grid 2 mm wide: a bound that could not
+    // fail. Read on 2026-12-25: 0.1 mm or less but the commissioned
+    // sensor-fault session's 0.24 mm (sigma 0.21 mm: its faulty windows
+    // are not fitted).
+    let e_err_mm = (o.eccentricity_m.0 - last.eccentricity_m).abs() * 1e3;
+    let e_bound_mm = (2.0 * o.eccentricity_m.1 * 1e3).max(0.2);
+    assert!(
+        e_err_mm <= e_bound_mm,
+        "{name}: eccentricity {e_err_mm:.3} mm off the truth (bound {e_bound_mm:.3} mm)"
+    );
     // Clearance: within 10 % of the truth (the acceptance figure), with a
     // sigma that covers the error (see `clearance_tolerance`).
     let (rel, sigmas) = clearance_tolerance(name, last.clearance_um);
