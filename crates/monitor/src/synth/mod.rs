@@ -5,7 +5,8 @@
 //!
 //! The session is a series of captures (a monitor records a snapshot on a
 //! schedule, not a continuous stream): capture k at
-//! `start + k * capture_interval_s`, of `capture_samples` samples, cut into
+//! `start + k * capture_interval_s` (moved by up to `capture_jitter` of the
+//! interval, for a schedule that wanders), of `capture_samples` samples, cut into
 //! blocks. The interval is plant time: the bundled sessions' captures come
 //! every 12 h, as a gateway on a schedule sends them (docs/twin.md, "Plant
 //! time"); a test may compress it, and the twin then sees the time it is
@@ -78,6 +79,18 @@ pub struct SessionSpec {
     /// Simulated time before each capture, discarded (transient) [s].
     #[serde(default = "default_settle")]
     pub settle_s: f64,
+    /// A schedule that wanders: each capture's time moves by up to this
+    /// share of `capture_interval_s` either way, uniformly (0 to 0.5; 0.5
+    /// is +-50 %), from its own generator of the seed, so a session
+    /// without it is unchanged. A capture that would start before the
+    /// previous one ends (possible only above 0.25) starts a block after
+    /// it.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub capture_jitter: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn default_settle() -> f64 {
@@ -304,6 +317,9 @@ pub fn parse(text: &str) -> Result<Scenario, ScenarioError> {
     if !fs_ok || ss.block_samples == 0 || !ss.capture_samples.is_multiple_of(ss.block_samples) {
         errs.push("session: fs_hz > 0 and capture_samples a multiple of block_samples".into());
     }
+    if !(0.0..=0.5).contains(&ss.capture_jitter) {
+        errs.push("session.capture_jitter: a share of the interval from 0 to 0.5".into());
+    }
     if ss.capture_interval_s * ss.fs_hz <= ss.capture_samples as f64 || ss.capture_interval_s.is_nan() {
         errs.push("session.capture_interval_s: captures must not overlap".into());
     }
@@ -429,6 +445,9 @@ fn scripted_truth(sc: &Scenario, bearings: &[String]) -> Vec<Truth> {
     let ss = &sc.session;
     let n = ss.captures;
     let mut rng = Rng::new(sc.seed);
+    let mut jitter = Rng::new(sc.seed.wrapping_add(0x6a09_e667_f3bc_c908));
+    let capture_ns = ((ss.capture_samples + ss.block_samples) as f64 / ss.fs_hz * 1e9) as i64;
+    let mut last_t: Option<i64> = None;
     let mut speed = sc.speed.rpm;
     let mut truth = Vec::with_capacity(n);
     for k in 0..n {
@@ -450,8 +469,18 @@ fn scripted_truth(sc: &Scenario, bearings: &[String]) -> Vec<Truth> {
         // The combined clearance is the largest bearing's, as the twin's
         // `estimates.clearance_um` is.
         let clearance_um = each.values().copied().reduce(f64::max).unwrap_or(common);
+        let shift = if ss.capture_jitter > 0.0 {
+            (2.0 * jitter.uniform() - 1.0) * ss.capture_jitter
+        } else {
+            0.0
+        };
+        let mut t_ns = ss.start_ns + ((k as f64 + shift) * ss.capture_interval_s * 1e9) as i64;
+        if let Some(l) = last_t {
+            t_ns = t_ns.max(l + capture_ns);
+        }
+        last_t = Some(t_ns);
         truth.push(Truth {
-            t_ns: ss.start_ns + (k as f64 * ss.capture_interval_s * 1e9) as i64,
+            t_ns,
             clearance_um,
             bearing_clearance_um: each,
             eccentricity_m: sc.drift.eccentricity_m.at(frac),

@@ -263,3 +263,43 @@ fn a_long_capture_should_carry_a_speed_reading_every_five_seconds() {
     assert_eq!(&offsets[..3], &[0, 5, 10]);
     assert_eq!(long.len(), 6);
 }
+
+/// A wandering schedule: `capture_jitter = 0.5` moves each capture by up
+/// to half an interval either way, in order, and leaves everything but the
+/// times as they were; 0 (the default) changes nothing, and more than 0.5
+/// is refused.
+#[test]
+fn a_jittered_schedule_should_move_only_the_capture_times_within_half_an_interval() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../replay/scenarios/clearance-wear.toml"
+    ))
+    .unwrap();
+    let f = rotortwin_model::machine::bundled(&[]).unwrap();
+    let bearings: Vec<String> = f.bearings.units.keys().cloned().collect();
+    let plain = parse(&text).unwrap();
+    let mut wander = plain.clone();
+    wander.session.capture_jitter = 0.5;
+    let (a, b) = (
+        scripted_truth(&plain, &bearings),
+        scripted_truth(&wander, &bearings),
+    );
+    let interval_ns = plain.session.capture_interval_s * 1e9;
+    let mut moved = 0.0f64;
+    for (x, y) in a.iter().zip(&b) {
+        let shift = (y.t_ns - x.t_ns) as f64 / interval_ns;
+        assert!(shift.abs() <= 0.5, "moved {shift} intervals");
+        moved = moved.max(shift.abs());
+        assert_eq!((x.clearance_um, x.speed_rpm), (y.clearance_um, y.speed_rpm));
+    }
+    assert!(moved > 0.4, "the largest move of 60 is {moved} of an interval");
+    assert!(b.windows(2).all(|w| w[0].t_ns < w[1].t_ns));
+    // Not written when 0, so the bundled scenarios' files do not change.
+    assert!(!toml::to_string(&plain).unwrap().contains("capture_jitter"));
+    let bad = text.replace(
+        "capture_interval_s = 43200.0",
+        "capture_interval_s = 43200.0\ncapture_jitter = 0.6",
+    );
+    let e = parse(&bad).unwrap_err().to_string();
+    assert!(e.contains("capture_jitter"), "{e}");
+}
