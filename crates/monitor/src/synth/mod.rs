@@ -25,6 +25,7 @@ use blocks::{capture_blocks, BlockOut};
 pub use drift::{Course, DriftSpec};
 pub use plant::{PlantSpec, Resonance};
 use rayon::prelude::*;
+use truth::scripted_truth;
 
 /// How often a synthetic speed reading comes through a long capture [ns]:
 /// half the daemon's default staleness (10 s), so a continuous stream's
@@ -437,60 +438,6 @@ pub fn generate(
     Ok((msgs, truth))
 }
 
-/// The scripted truth of every capture: its time, the drift courses (every
-/// bearing's, of `bearings`, when the scenario scripts one apart), the
-/// speed's random walk (sequential from the seed) and whether the sensor
-/// is faulty.
-fn scripted_truth(sc: &Scenario, bearings: &[String]) -> Vec<Truth> {
-    let ss = &sc.session;
-    let n = ss.captures;
-    let mut rng = Rng::new(sc.seed);
-    let mut jitter = Rng::new(sc.seed.wrapping_add(0x6a09_e667_f3bc_c908));
-    let capture_ns = ((ss.capture_samples + ss.block_samples) as f64 / ss.fs_hz * 1e9) as i64;
-    let mut last_t: Option<i64> = None;
-    let mut speed = sc.speed.rpm;
-    let mut truth = Vec::with_capacity(n);
-    for k in 0..n {
-        let frac = k as f64 / (n - 1) as f64;
-        speed = (speed + sc.speed.wander_rpm * rng.normal()).clamp(0.97 * sc.speed.rpm, 1.03 * sc.speed.rpm);
-        let fault = sc.fault.kind != "none" && frac >= sc.fault.start && frac <= sc.fault.end;
-        let common = sc.drift.clearance_um.at(frac);
-        let each: BTreeMap<String, f64> = if sc.drift.bearing_clearance_um.is_empty() {
-            BTreeMap::new()
-        } else {
-            let own = |b: &String| {
-                sc.drift
-                    .bearing_clearance_um
-                    .get(b)
-                    .map_or(common, |c| c.at(frac))
-            };
-            bearings.iter().map(|b| (b.clone(), own(b))).collect()
-        };
-        // The combined clearance is the largest bearing's, as the twin's
-        // `estimates.clearance_um` is.
-        let clearance_um = each.values().copied().reduce(f64::max).unwrap_or(common);
-        let shift = if ss.capture_jitter > 0.0 {
-            (2.0 * jitter.uniform() - 1.0) * ss.capture_jitter
-        } else {
-            0.0
-        };
-        let mut t_ns = ss.start_ns + ((k as f64 + shift) * ss.capture_interval_s * 1e9) as i64;
-        if let Some(l) = last_t {
-            t_ns = t_ns.max(l + capture_ns);
-        }
-        last_t = Some(t_ns);
-        truth.push(Truth {
-            t_ns,
-            clearance_um,
-            bearing_clearance_um: each,
-            eccentricity_m: sc.drift.eccentricity_m.at(frac),
-            speed_rpm: speed,
-            fault,
-        });
-    }
-    truth
-}
-
 /// The model's accelerations (x, y) of every sensor of every capture, in
 /// parallel (one run a capture).
 fn simulate(
@@ -609,3 +556,4 @@ mod drift;
 mod plant;
 #[cfg(test)]
 mod tests;
+mod truth;

@@ -158,7 +158,7 @@ fn scaled_lines(l: Lines, ratio: f64) -> Lines {
 
 /// The uncommissioned twin's learning windows (at least one).
 fn cfg_learning(cfg: &TwinSettings) -> usize {
-    cfg.uncommissioned_learning_windows.max(1) as usize
+    cfg.uncommissioned_learning_captures.max(1) as usize
 }
 
 /// How long a sensor has after a restart to be heard from before its
@@ -401,7 +401,7 @@ impl AssetTwin {
         let speed_rpm = w.speed_rpm;
         let spectra = [w.x.spectrum, w.y.spectrum];
         let m = features::from_spectra(spectra, self.lines_at(speed_rpm));
-        let learning = self.learn(&m, speed_rpm);
+        let learning = self.learn(&m, speed_rpm, independent);
         // The reference as it stands after this window's learning, at its speed.
         let cfg = self.fit_config(speed_rpm);
         if !learning {

@@ -10,7 +10,7 @@
 //! - **commissioned**: from `rotortwin commission` on a recorded healthy
 //!   baseline at a stated state, with the model calibrated to it;
 //! - **uncommissioned**: the twin learns a provisional reference from its
-//!   first `uncommissioned_learning_windows` sound windows, taken as the
+//!   first `uncommissioned_learning_captures` sound independent captures, taken as the
 //!   machine file's nominal state (it raises no drift alarm while it
 //!   learns), and then requires `uncommissioned_alarm_sigmas` (1.5) before a
 //!   drift alarm. It alarms on change since it started; a machine already

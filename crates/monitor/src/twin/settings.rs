@@ -63,9 +63,11 @@ pub struct TwinSettings {
     /// the band as the other features.
     pub support_band_floor: f64,
     /// Uncommissioned (no commissioning of this asset, docs/twin.md): the
-    /// twin's first sound windows are its provisional reference, taken as
-    /// the machine file's nominal state,
-    pub uncommissioned_learning_windows: u32,
+    /// twin's first sound independent captures ([`super::evidence`]) are
+    /// its provisional reference, taken as the machine file's nominal state
+    /// (its former name `uncommissioned_learning_windows` is read too),
+    #[serde(alias = "uncommissioned_learning_windows")]
+    pub uncommissioned_learning_captures: u32,
     /// and a drift alarm needs the estimate this many sigmas past its limit.
     pub uncommissioned_alarm_sigmas: f64,
     /// Commissioned: sigmas past its limit a drift estimate needs to count
@@ -143,7 +145,7 @@ impl Default for TwinSettings {
             eccentricity_walk_mm_per_day: 0.1 * std::f64::consts::SQRT_2,
             model_floor: 0.05,
             support_band_floor: 1.0,
-            uncommissioned_learning_windows: 5,
+            uncommissioned_learning_captures: 5,
             uncommissioned_alarm_sigmas: 1.5,
             drift_alarm_sigmas: 0.0,
             speed_floor_per_pct: 0.1,

@@ -59,9 +59,9 @@ impl TwinSettings {
                 "e.g. eccentricity_alert_mm = 0.5, eccentricity_danger_mm = 1.5",
             );
         }
-        if self.uncommissioned_learning_windows == 0 {
+        if self.uncommissioned_learning_captures == 0 {
             issues.push(
-                "uncommissioned_learning_windows",
+                "uncommissioned_learning_captures",
                 "the provisional reference needs at least one window",
                 "use 5",
             );

@@ -41,12 +41,18 @@ impl AssetTwin {
     }
 
     /// Uncommissioned and still learning: adds the window's residuals
-    /// against the model at the nominal state, and when enough are in,
-    /// makes them the provisional reference. True while learning (this
-    /// window included): the window is not fitted and raises no alarm.
-    pub(super) fn learn(&mut self, m: &Features, speed_rpm: f64) -> bool {
+    /// against the model at the nominal state, when it is an independent
+    /// capture (`independent`: the windows of one stretch share their
+    /// model-form error, whose spread the reference learns), and when
+    /// enough are in, makes them the provisional reference. True while
+    /// learning (this window included): the window is not fitted and
+    /// raises no alarm.
+    pub(super) fn learn(&mut self, m: &Features, speed_rpm: f64, independent: bool) -> bool {
         if !matches!(self.reference, Reference::Learning { .. }) {
             return false;
+        }
+        if !independent {
+            return true;
         }
         let r = reference::residuals(speed_rpm, m, &self.map.predict(speed_rpm, self.nominal));
         self.learning_windows += 1;

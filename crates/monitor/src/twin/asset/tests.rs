@@ -213,7 +213,9 @@ fn what_the_twin_measured_should_not_depend_on_its_map() {
             amplitude_spectrum(&x, fs, Window::Hann),
             amplitude_spectrum(&y, fs, Window::Hann),
         );
-        let t0 = w as i64 * 1_600_000_000;
+        // Captures 10 s apart: each its own capture, so the provisional
+        // reference is learnt from the first five.
+        let t0 = w as i64 * 10_000_000_000;
         for (k, t) in twins.iter_mut().enumerate() {
             let step = t.on_window(TwinWindow {
                 t0_ns: t0,

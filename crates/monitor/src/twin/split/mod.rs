@@ -41,6 +41,7 @@ use super::features::{self, Features, Lines};
 use super::model::Params;
 use super::reference::{self, Reference};
 use super::settings::TwinSettings;
+use crate::twin::evidence::Evidence;
 use fit::{fit, Grid, SplitFit};
 use hypothesis::{Hypothesis, PedestalHypothesis};
 use joint::JointBelief;
@@ -155,12 +156,15 @@ pub struct BearingSplit {
     /// The ISO alert the learnt references record (the asset's).
     iso_alert_mm_s: f64,
     pending: [Option<Pending>; 2],
+    /// Each sensor's last window counted as an independent capture while
+    /// its reference learns (not kept over a restart: the next counts).
+    learnt: [Evidence; 2],
     pub state: SplitState,
 }
 
 impl BearingSplit {
     pub fn new(map: Arc<SplitMap>, setup: SplitSetup, cfg: TwinSettings) -> Self {
-        let needed = cfg.uncommissioned_learning_windows.max(1) as usize;
+        let needed = cfg.uncommissioned_learning_captures.max(1) as usize;
         let learning = || Reference::Learning {
             residuals: Vec::new(),
             needed,
@@ -179,6 +183,7 @@ impl BearingSplit {
             pair_ns: (setup.window_s * 1e9) as i64,
             iso_alert_mm_s: setup.iso_alert_mm_s,
             pending: [None, None],
+            learnt: [Evidence::default(); 2],
             state,
         }
     }
@@ -322,10 +327,14 @@ impl BearingSplit {
     }
 
     /// Uncommissioned and still learning this sensor's reference: adds the
-    /// window. True while learning (this window included).
+    /// window when it is an independent capture ([`Evidence`]). True while
+    /// learning (this window included).
     fn learn(&mut self, s: usize, w: &Pending) -> bool {
         if !matches!(self.state.first().references[s], Reference::Learning { .. }) {
             return false;
+        }
+        if !self.learnt[s].count(w.t0_ns, w.stretch_t0_ns, self.cfg.independence_s) {
+            return true;
         }
         let nominal = self.nominal;
         let p = self.maps[0].predict(w.speed_rpm, nominal)[s];
