@@ -23,18 +23,25 @@ fn baseline() -> Vec<(String, Vec<u8>)> {
 }
 
 /// A twin config on `broker`, its map built into the shared cache first (so
-/// the daemon starts from it). Its sensor is configured to send a capture
-/// every 10 s (`capture_interval_s`), so its silence is alarmed at the
-/// floor, `no_data_s` (60 s): the bundled baseline it is fed takes a
-/// capture every 12 h, whose learnt schedule would wait 36 h.
-fn twin_config(dir: &Path, broker: u16, mport: u16, client: &str) -> PathBuf {
+/// the daemon starts from it). With `every_10_s` its sensor is configured
+/// to send a capture every 10 s (`capture_interval_s`), so its silence is
+/// alarmed at the floor, `no_data_s` (60 s): the bundled baseline it is
+/// fed takes a capture every 12 h, whose learnt schedule would wait 36 h
+/// (and configured so, a replay of the baseline itself is silent between
+/// its captures).
+fn twin_config(dir: &Path, broker: u16, mport: u16, client: &str, every_10_s: bool) -> PathBuf {
     let mqtt = format!(
         "[mqtt]\nport = {broker}\nprotocol = \"5\"\nclient_id = \"{client}\"\nreconnect_max_ms = 1000"
     );
     let cfg = write_config_twin(dir, &mqtt, mport, "", true);
+    let interval = if every_10_s {
+        "\ncapture_interval_s = 10.0"
+    } else {
+        ""
+    };
     let text = std::fs::read_to_string(&cfg).unwrap().replacen(
         "axes = { x = \"+x\", y = \"+y\" }",
-        "axes = { x = \"+x\", y = \"+y\" }\ncapture_interval_s = 10.0",
+        &format!("axes = {{ x = \"+x\", y = \"+y\" }}{interval}"),
         1,
     );
     std::fs::write(&cfg, text).unwrap();
@@ -67,7 +74,7 @@ fn a_wall_clock_step_of_an_hour_either_way_should_raise_no_alarm_transition() {
     };
     let dir = tempfile::tempdir().unwrap();
     let mport = free_port();
-    let cfg = twin_config(dir.path(), broker.port, mport, "rt-clock");
+    let cfg = twin_config(dir.path(), broker.port, mport, "rt-clock", false);
     let settings = config::load(&cfg).unwrap();
     let maps = rotortwin::daemon::twin::maps(&settings, &rotortwin::daemon::twin::Quiet).unwrap();
     let msgs = baseline();
@@ -172,7 +179,7 @@ fn a_sensor_silent_for_120_s_should_be_alarmed_within_no_data_s_plus_10_s_live_a
         let dir = tempfile::tempdir().unwrap();
         let mport = free_port();
         let client = format!("rt-silent-{restart}");
-        let cfg = twin_config(dir.path(), broker.port, mport, &client);
+        let cfg = twin_config(dir.path(), broker.port, mport, &client, true);
         let topic = "rotortwin/mill-1/alarms/events";
         let (events, _h) = collect_events(broker.port, topic);
         let mut d = Daemon::start(&cfg, mport, &[]);

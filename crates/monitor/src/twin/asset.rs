@@ -202,8 +202,11 @@ pub struct AssetTwin {
     /// When the last window the filters took started (data time): the
     /// next one's time step.
     last_fit_t0_ns: Option<i64>,
-    /// The last window counted as an independent capture.
+    /// The last window counted as an independent capture (of the model's
+    /// evidence), and as a fresh measurement (data that does not overlap
+    /// the last counted window's).
     evidence: Evidence,
+    measured: Evidence,
     last_step: Option<TwinStep>,
     live: Option<LivePredictor>,
     clock: Option<Clock>,
@@ -250,6 +253,7 @@ impl AssetTwin {
             silent: false,
             last_fit_t0_ns: None,
             evidence: Evidence::default(),
+            measured: Evidence::default(),
             last_step: None,
             live: None,
             clock: None,
@@ -340,9 +344,13 @@ impl AssetTwin {
             tracing::info!(asset = %self.asset, missed, interval_s = ?self.schedule.interval_s(),
                 "captures missed before this window (a data-quality event: no alarm)");
         }
-        let independent =
-            self.evidence
-                .count(w.t0_ns, self.schedule.stretch_t0_ns(), self.cfg.independence_s);
+        // A model-based alarm's evidence is a capture independent of its
+        // model-form error (`independence_s`); a measured one's (the
+        // sensor's faults, the ISO velocity) data that does not overlap
+        // the last counted window's: its noise is its own.
+        let stretch = self.schedule.stretch_t0_ns();
+        let independent = self.evidence.count(w.t0_ns, stretch, self.cfg.independence_s);
+        let fresh = self.measured.count(w.t0_ns, stretch, duration_s);
         let fault = window_fault(&self.cfg, &w);
         // A window ends a silence: the sensor alarm it raised clears at
         // once and this window is judged on its own; a window fault's
@@ -353,7 +361,7 @@ impl AssetTwin {
                 .evaluate_persisted(Kind::Sensor, flag(fault.is_some()), now),
             false => self
                 .alarms
-                .evaluate_as(Kind::Sensor, flag(fault.is_some()), now, independent),
+                .evaluate_as(Kind::Sensor, flag(fault.is_some()), now, fresh),
         };
         let faulty = fault.is_some() || self.alarms.condition(Kind::Sensor);
         events.extend(self.alarms.suppress_machine(faulty, now));
@@ -367,7 +375,7 @@ impl AssetTwin {
         };
         let (conformance, prediction) = match faulty {
             false => {
-                let (c, p, m) = self.evaluate(&w, now, independent, &mut events);
+                let (c, p, m) = self.evaluate(&w, now, [independent, fresh], &mut events);
                 measured.features = m;
                 (Some(c), Some(p))
             }
@@ -389,13 +397,14 @@ impl AssetTwin {
     }
 
     /// A sound window: fit and filter the estimates, check conformance at
-    /// them, and evaluate the machine alarms (`independent`: the window is
-    /// an independent capture, [`Evidence`]).
+    /// them, and evaluate the machine alarms (`[independent, fresh]`: the
+    /// window is an independent capture of the model's evidence, and fresh
+    /// data of a measurement's, [`Evidence`]).
     fn evaluate(
         &mut self,
         w: &TwinWindow<'_>,
         now: i64,
-        independent: bool,
+        [independent, fresh]: [bool; 2],
         events: &mut Vec<AlarmEvent>,
     ) -> (Conformance, PredictionReport, Features) {
         let speed_rpm = w.speed_rpm;
@@ -442,13 +451,17 @@ impl AssetTwin {
         let k = self.alarm_sigmas();
         let de = (est.eccentricity_m - self.nominal.eccentricity_m).abs();
         let on = flag(!learning && drift.is_some());
-        for (kind, value) in [
-            (Kind::Conformance, on * flag(!c.pass)),
-            (Kind::Clearance, on * (est.clearance_m - k * sigma[0]).max(0.0)),
-            (Kind::Eccentricity, on * (de - k * sigma[1]).max(0.0)),
-            (Kind::Iso20816, w.velocity_rms_m_per_s),
+        for (kind, value, counts) in [
+            (Kind::Conformance, on * flag(!c.pass), independent),
+            (
+                Kind::Clearance,
+                on * (est.clearance_m - k * sigma[0]).max(0.0),
+                independent,
+            ),
+            (Kind::Eccentricity, on * (de - k * sigma[1]).max(0.0), independent),
+            (Kind::Iso20816, w.velocity_rms_m_per_s, fresh),
         ] {
-            events.extend(self.alarms.evaluate_as(kind, value, now, independent));
+            events.extend(self.alarms.evaluate_as(kind, value, now, counts));
         }
         (c, report, m)
     }
@@ -504,89 +517,10 @@ impl AssetTwin {
     pub fn shelve(&mut self, kind: Kind, severity: Severity, until_ns: i64, now: i64) -> Vec<AlarmEvent> {
         self.alarms.shelve(kind, severity, until_ns, now)
     }
-
-    pub fn snapshot(&self) -> Snapshot {
-        Snapshot {
-            tracker: Some(self.tracker.clone()),
-            alarms: self.alarms.alarms().to_vec(),
-            windows: self.windows,
-            passes: self.passes,
-            evaluated: self.evaluated,
-            reference: (!self.reference.is_commissioned()).then(|| self.reference.clone()),
-            reference_id: Some(self.reference_id()),
-            split: self.split.as_ref().map(|l| l.split.state.clone()),
-            last_window_ns: self.last_window_ns,
-            schedule: Some(self.schedule.clone()),
-            silent: self.silent,
-            last_fit_t0_ns: self.last_fit_t0_ns,
-            evidence: self.evidence,
-        }
-    }
-
-    /// Which reference the filters' state is relative to: the
-    /// commissioning's id, or "uncommissioned".
-    fn reference_id(&self) -> String {
-        self.commissioning()
-            .map_or_else(|| "uncommissioned".to_string(), |c| c.id.clone())
-    }
-
-    /// Restores a snapshot taken with the same alarm set; alarms whose kind
-    /// and severity are not in it keep their fresh state.
-    pub fn restore(&mut self, s: Snapshot) {
-        // The filters' state is relative to the reference it was made with:
-        // after a new commissioning (or one no longer used) it starts afresh
-        // at the reference's state; the alarms are restored either way.
-        // (A file without the id predates commissioning: uncommissioned.)
-        let made_with = s.reference_id.clone().unwrap_or_else(|| "uncommissioned".into());
-        let same = made_with == self.reference_id();
-        if let (true, Some(link), Some(state)) = (same, self.split.as_mut(), s.split) {
-            link.split.restore(state);
-        }
-        let tracker = match same {
-            true => s.tracker,
-            false => {
-                tracing::warn!(asset = %self.asset, saved = %made_with, now = %self.reference_id(),
-                    "the saved drift-filter state was made with another reference (a new commissioning); the filters start afresh at its state (alarms are restored)");
-                Some(self.tracker.clone())
-            }
-        };
-        // Snapshot's reader has checked it (`lenient_tracker`).
-        match tracker {
-            Some(t) => self.tracker = t,
-            None => tracing::warn!(
-                asset = %self.asset,
-                "the saved drift-filter state is of another version or malformed; the filters start afresh (alarms are restored)"
-            ),
-        }
-        // A commissioned twin keeps its commissioning; an uncommissioned one
-        // its provisional reference, so that wear since is not learned away.
-        if let (false, "uncommissioned", Some(r)) =
-            (self.reference.is_commissioned(), made_with.as_str(), s.reference)
-        {
-            self.reference = r;
-        }
-        self.alarms.restore(s.alarms);
-        if s.last_window_ns > self.last_window_ns {
-            self.last_window_ns = s.last_window_ns;
-            self.resuming = true;
-        }
-        // The learnt gaps and the missed count, under today's keys.
-        if let Some(sch) = s.schedule {
-            let (cfg, floor) = (self.schedule.config(), self.cfg.no_data_s);
-            self.schedule = sch.with_config(cfg, floor);
-        }
-        self.silent = s.silent;
-        if same {
-            self.last_fit_t0_ns = s.last_fit_t0_ns;
-        }
-        self.evidence = s.evidence;
-        self.windows = s.windows;
-        self.passes = s.passes;
-        self.evaluated = s.evaluated;
-    }
 }
 
 mod bearings;
+mod persist;
 mod predicting;
 mod referencing;
 mod silence;

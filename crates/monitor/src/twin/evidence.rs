@@ -14,7 +14,11 @@
 //!
 //! Alarm persistence counts independent captures ([`crate::alarm::Alarm`]),
 //! so its raise count is a count of captures on a schedule and, in a
-//! continuous stream, a duration: (count - 1) x `independence_s`.
+//! continuous stream, a duration: (count - 1) x `independence_s` for the
+//! model-based alarms (conformance, clearance, eccentricity). A measured
+//! quantity's alarm (the sensor's faults, the ISO 20816 velocity) shares no
+//! model-form error: its evidence is data that does not overlap, so its
+//! `independence_s` is a window's length.
 //!
 //! The drift filters weigh a window's likelihood by [`weight`]: a power
 //! posterior, p(x | z) proportional to p(z | x)^w p(x), w in (0, 1]. A
@@ -72,7 +76,9 @@ impl Evidence {
             Some(c) if t0_ns <= c => false,
             Some(c) => {
                 let gap_since = stretch_t0_ns.is_some_and(|s| s > c && s <= t0_ns);
-                gap_since || (t0_ns - c) as f64 * 1e-9 >= independence_s
+                // 1 us of slack: a window one window length after the last
+                // counted one does not overlap it, whatever the rounding.
+                gap_since || (t0_ns - c) as f64 * 1e-9 + 1e-6 >= independence_s
             }
         };
         if independent {

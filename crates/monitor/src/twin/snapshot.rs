@@ -53,6 +53,9 @@ pub struct Snapshot {
     /// files: the next window counts).
     #[serde(default)]
     pub evidence: super::evidence::Evidence,
+    /// The last window counted as a fresh measurement (non-overlapping).
+    #[serde(default)]
+    pub measured: super::evidence::Evidence,
 }
 
 fn lenient_split<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<SplitState>, D::Error> {

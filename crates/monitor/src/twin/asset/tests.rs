@@ -420,11 +420,14 @@ fn dead_axis_raised_after_s(starts_ns: impl Iterator<Item = i64>) -> Option<f64>
 }
 
 /// The plant-time issue: alarm persistence is a count of independent
-/// captures, so the same config raises on the second faulty capture of a
-/// schedule, however far apart, and in a continuous stream after
-/// `independence_s` (1 h), not after two windows (1.6 s).
+/// captures. The sensor alarm judges measurements, whose evidence is data
+/// that does not overlap (a window's noise is its own): it raises on the
+/// second faulty capture of a schedule, however far apart, and in a
+/// continuous stream (windows overlapping by half) on the second window
+/// that does not overlap the first, 1.6 s of data in, not on the second
+/// window (0.8 s).
 #[test]
-fn the_sensor_alarm_should_persist_two_captures_on_any_schedule_and_an_hour_in_a_stream() {
+fn the_sensor_alarm_should_persist_two_captures_on_any_schedule_and_two_windows_of_data_in_a_stream() {
     let h = 3_600_000_000_000i64;
     for every in [10_000_000_000, 6 * h, 84 * h] {
         let at = dead_axis_raised_after_s((0..5).map(|k| 100 * h + k * every));
@@ -432,6 +435,6 @@ fn the_sensor_alarm_should_persist_two_captures_on_any_schedule_and_an_hour_in_a
     }
     // A window every hop of 0.8 s for 1.5 h, one stretch of data.
     let hop = 800_000_000i64;
-    let at = dead_axis_raised_after_s((0..6750).map(|k| 100 * h + k * hop)).expect("raised");
-    assert!((3600.0..3601.0).contains(&at), "raised {at} s into the stream");
+    let at = dead_axis_raised_after_s((0..100).map(|k| 100 * h + k * hop)).expect("raised");
+    assert!((at - 1.6).abs() < 1e-9, "raised {at} s into the stream");
 }
