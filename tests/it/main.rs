@@ -22,6 +22,7 @@ mod drawn_plants;
 mod faults;
 mod foreign_plants;
 mod layering;
+mod live_stream;
 mod live_twin;
 mod mcap_python;
 mod overload;
