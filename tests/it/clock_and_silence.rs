@@ -6,20 +6,13 @@
 use crate::common::*;
 use rotortwin::daemon::replay::{replay_with, ReplaySettings};
 use rotortwin::daemon::{config, Action, Core};
-use rotortwin::ingest::{ReplayOptions, SessionReader};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The bundled healthy session's messages.
 fn baseline() -> Vec<(String, Vec<u8>)> {
     let session = Path::new(env!("CARGO_MANIFEST_DIR")).join("replay/baseline.mcap");
-    SessionReader::open(&session, ReplayOptions::default())
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (m.topic, m.payload)
-        })
-        .collect()
+    session_messages(&session)
 }
 
 /// A twin config on `broker`, its map built into the shared cache first (so

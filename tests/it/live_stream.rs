@@ -7,7 +7,6 @@
 
 use crate::common::sessions::{generate, scenario};
 use crate::common::*;
-use rotortwin::ingest::{ReplayOptions, SessionReader};
 use std::time::{Duration, Instant};
 
 #[test]
@@ -26,13 +25,7 @@ fn a_two_minute_stream_at_its_recorded_pace_should_be_followed_live_and_raise_no
         s.session.capture_interval_s = 60.5;
     });
     let session = generate(&stream, dir.path());
-    let msgs: Vec<(String, Vec<u8>)> = SessionReader::open(&session, ReplayOptions::default())
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (m.topic, m.payload)
-        })
-        .collect();
+    let msgs = session_messages(&session);
     let mport = free_port();
     let mqtt = format!(
         "[mqtt]\nport = {}\nprotocol = \"5\"\nclient_id = \"rt-stream\"\nreconnect_max_ms = 1000",

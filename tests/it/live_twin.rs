@@ -97,13 +97,7 @@ fn a_bundled_session_over_mqtt_should_raise_the_replay_alarms_and_survive_a_rest
     want.sort();
     assert_eq!(want.len(), 2, "{want:?}");
 
-    let msgs: Vec<(String, Vec<u8>)> = SessionReader::open(&session, ReplayOptions::default())
-        .unwrap()
-        .map(|m| {
-            let m = m.unwrap();
-            (m.topic, m.payload)
-        })
-        .collect();
+    let msgs = session_messages(&session);
     // Split at a capture boundary (a speed reading) after 60 % of the session.
     let split = (msgs.len() * 6 / 10..msgs.len())
         .find(|&i| msgs[i].0 == "plant/mill-1/speed")

@@ -425,6 +425,17 @@ pub fn sparkplug_block(sensor: &str, seq: u64, tones: &[(f64, f64)]) -> Vec<u8> 
     rotortwin::ingest::sparkplug::encode_block(&b, (t0 / 1_000_000) as u64, false)
 }
 
+/// Every message of a recorded session as (topic, payload), in order.
+pub fn session_messages(path: &Path) -> Vec<(String, Vec<u8>)> {
+    rotortwin::ingest::SessionReader::open(path, rotortwin::ingest::ReplayOptions::default())
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.topic, m.payload)
+        })
+        .collect()
+}
+
 /// Publishes every message at QoS 1 and waits for all acknowledgements.
 pub fn publish(port: u16, msgs: &[(String, Vec<u8>)]) {
     publish_paced(port, msgs, None)

@@ -335,15 +335,11 @@ impl AssetTwin {
     pub fn on_window(&mut self, w: TwinWindow<'_>) -> TwinStep {
         let now = w.end_ns();
         self.windows += 1;
+        let duration_s = w.x.samples.len() as f64 / w.fs_hz;
+        self.on_data(w.recv_ns, w.t0_ns, w.end_ns(), duration_s);
         // No-data is judged on the receiving clock, so an offset sensor
         // clock cannot fake it.
         self.last_window_ns = Some(w.recv_ns);
-        let duration_s = w.x.samples.len() as f64 / w.fs_hz;
-        let missed = self.schedule.on_data(w.recv_ns, w.t0_ns, w.end_ns(), duration_s);
-        if missed > 0 {
-            tracing::info!(asset = %self.asset, missed, interval_s = ?self.schedule.interval_s(),
-                "captures missed before this window (a data-quality event: no alarm)");
-        }
         // A model-based alarm's evidence is a capture independent of its
         // model-form error (`independence_s`); a measured one's (the
         // sensor's faults, the ISO velocity) data that does not overlap

@@ -49,7 +49,7 @@ pub fn weight(
     let Some(last) = last_fit_t0_ns else {
         return 1.0;
     };
-    if stretch_t0_ns.is_some_and(|s| s > last && s <= t0_ns) {
+    if gap_between(last, t0_ns, stretch_t0_ns) {
         return 1.0;
     }
     let dt_s = (t0_ns - last) as f64 * 1e-9;
@@ -57,6 +57,13 @@ pub fn weight(
 }
 
 use serde::{Deserialize, Serialize};
+
+/// Whether a capture gap lies between a window that started at `last_ns`
+/// and one that starts at `t0_ns`: the current stretch of data (which
+/// started at `stretch_t0_ns`) began after the first and by the second.
+fn gap_between(last_ns: i64, t0_ns: i64, stretch_t0_ns: Option<i64>) -> bool {
+    stretch_t0_ns.is_some_and(|s| s > last_ns && s <= t0_ns)
+}
 
 /// The last counted window, data time.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -75,10 +82,9 @@ impl Evidence {
             None => true,
             Some(c) if t0_ns <= c => false,
             Some(c) => {
-                let gap_since = stretch_t0_ns.is_some_and(|s| s > c && s <= t0_ns);
                 // 1 us of slack: a window one window length after the last
                 // counted one does not overlap it, whatever the rounding.
-                gap_since || (t0_ns - c) as f64 * 1e-9 + 1e-6 >= independence_s
+                gap_between(c, t0_ns, stretch_t0_ns) || (t0_ns - c) as f64 * 1e-9 + 1e-6 >= independence_s
             }
         };
         if independent {

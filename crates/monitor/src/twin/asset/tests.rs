@@ -252,30 +252,9 @@ fn what_the_twin_measured_should_not_depend_on_its_map() {
     );
 }
 
-/// A sound window of a 600 Hz line, received at `recv_ns`.
+/// A sound window of a 600 Hz line, received at `recv_ns` as it ends.
 fn sound_window(recv_ns: i64, run: impl FnOnce(TwinWindow<'_>)) {
-    use rotortwin_model::analysis::spectrum::{amplitude_spectrum, Window};
-    let (fs, n) = (2560.0, 4096);
-    let x: Vec<f64> = (0..n)
-        .map(|i| 0.3 * (std::f64::consts::TAU * 600.0 * i as f64 / fs).sin())
-        .collect();
-    let sx = amplitude_spectrum(&x, fs, Window::Hann);
-    let axis = Axis {
-        samples: &x,
-        spectrum: &sx,
-        rms_m_per_s2: 0.2,
-    };
-    run(TwinWindow {
-        t0_ns: recv_ns - 1_600_000_000,
-        x: axis,
-        y: axis,
-        fs_hz: fs,
-        speed_rpm: 300.0,
-        velocity_rms_m_per_s: 1e-3,
-        lost_blocks: 0,
-        received_blocks: 16,
-        recv_ns,
-    });
+    window_at(recv_ns - 1_600_000_000, 0.2, run);
 }
 
 /// The plant-time issue's first finding: a gateway sending a capture every
