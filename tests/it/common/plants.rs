@@ -88,8 +88,8 @@ pub fn session(p: &Plant, kind: &str, k: u64) -> Scenario {
             s.drift.clearance_um.to = Some(85.0);
         }
         // A baseline that spans the speeds the mill runs at (docs/twin.md,
-        // "Recording a baseline"): 120 captures of the random walk, an hour
-        // apart (five days at commissioning).
+        // "Recording a baseline"): 120 captures an hour apart (five days at
+        // commissioning, 30 times the speed's 4 h correlation time).
         if kind == "baseline" || kind == "baseline-two-sensors" {
             s.session.captures = 120;
             s.session.capture_interval_s = 3600.0;

@@ -253,7 +253,7 @@ pub fn draw_healthy(
 ) -> Result<DrawnPlant, DrawError> {
     let mut rng = Rng::new(seed);
     let mut last_mm_s = f64::NAN;
-    // The check's noise and speed walk are the plant seed's, not the
+    // The check's noise and speed wander are the plant seed's, not the
     // session's, so every session of a seed gets the same plant.
     let base = Scenario { seed, ..base.clone() };
     for redraws in 0..max_draws {

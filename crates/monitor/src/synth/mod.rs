@@ -140,15 +140,23 @@ fn default_fmt() -> String {
 #[serde(deny_unknown_fields, default)]
 pub struct SpeedSpec {
     pub rpm: f64,
-    /// Random-walk standard deviation per capture [r/min], kept within 3 %.
+    /// The speed's standard deviation about `rpm` as it follows the load
+    /// [r/min], kept within 3 % (`truth::scripted_truth`).
     pub wander_rpm: f64,
+    /// The correlation time of the speed's wander [h]: how long the load
+    /// holds (feed changes over a shift).
+    pub wander_hours: f64,
 }
 
 impl Default for SpeedSpec {
+    /// 1 % of 300 r/min (an induction motor's slip range between light
+    /// and full load, the drive's 2-3 %, less the mill's usual margin)
+    /// with a load that holds for about 4 h.
     fn default() -> Self {
         SpeedSpec {
             rpm: 300.0,
-            wander_rpm: 1.0,
+            wander_rpm: 3.0,
+            wander_hours: 4.0,
         }
     }
 }
@@ -347,8 +355,14 @@ pub fn parse(text: &str) -> Result<Scenario, ScenarioError> {
         errs.push("fault.axis: use x or y".into());
     }
     let sp = &s.speed;
-    if !(sp.rpm.is_finite() && sp.rpm > 0.0 && sp.wander_rpm.is_finite() && sp.wander_rpm >= 0.0) {
-        errs.push("speed: rpm a positive number, wander_rpm zero or more".into());
+    if !(sp.rpm.is_finite()
+        && sp.rpm > 0.0
+        && sp.wander_rpm.is_finite()
+        && sp.wander_rpm >= 0.0
+        && sp.wander_hours.is_finite()
+        && sp.wander_hours > 0.0)
+    {
+        errs.push("speed: rpm and wander_hours positive numbers, wander_rpm zero or more".into());
     }
     if !["json-v1", "sparkplug-b"].contains(&s.sensor.format.as_str()) {
         errs.push("sensor.format: use json-v1 or sparkplug-b".into());

@@ -265,9 +265,9 @@ fn a_long_capture_should_carry_a_speed_reading_every_five_seconds() {
 }
 
 /// A wandering schedule: `capture_jitter = 0.5` moves each capture by up
-/// to half an interval either way, in order, and leaves everything but the
-/// times as they were; 0 (the default) changes nothing, and more than 0.5
-/// is refused.
+/// to half an interval either way, in order, and leaves the drift as it
+/// was (the speed is drawn at the moved times); 0 (the default) changes
+/// nothing, and more than 0.5 is refused.
 #[test]
 fn a_jittered_schedule_should_move_only_the_capture_times_within_half_an_interval() {
     let text = std::fs::read_to_string(concat!(
@@ -290,7 +290,7 @@ fn a_jittered_schedule_should_move_only_the_capture_times_within_half_an_interva
         let shift = (y.t_ns - x.t_ns) as f64 / interval_ns;
         assert!(shift.abs() <= 0.5, "moved {shift} intervals");
         moved = moved.max(shift.abs());
-        assert_eq!((x.clearance_um, x.speed_rpm), (y.clearance_um, y.speed_rpm));
+        assert_eq!(x.clearance_um, y.clearance_um);
     }
     assert!(moved > 0.4, "the largest move of 60 is {moved} of an interval");
     assert!(b.windows(2).all(|w| w[0].t_ns < w[1].t_ns));
@@ -302,4 +302,33 @@ fn a_jittered_schedule_should_move_only_the_capture_times_within_half_an_interva
     );
     let e = parse(&bad).unwrap_err().to_string();
     assert!(e.contains("capture_jitter"), "{e}");
+}
+
+/// The speed wanders in plant time (`truth::scripted_truth`): over 2 000
+/// captures its standard deviation is `wander_rpm` and its correlation
+/// from one capture to the next exp(-dt / tau), 0.78 an hour apart and
+/// 0.05 twelve hours apart with the default 4 h. Tolerances: 15 % on the
+/// deviation, about three times its sampling error with the captures'
+/// correlation (some 250 independent ones an hour apart); 0.06 on the
+/// correlation, four times its error sqrt((1 - a^2) / n).
+#[test]
+fn the_speed_should_wander_with_its_deviation_and_correlation_time_on_any_schedule() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../replay/scenarios/baseline.toml"
+    ))
+    .unwrap();
+    let mut sc = parse(&text).unwrap();
+    sc.session.captures = 2000;
+    for interval_h in [1.0, 12.0] {
+        sc.session.capture_interval_s = interval_h * 3600.0;
+        let v: Vec<f64> = scripted_truth(&sc, &[]).iter().map(|t| t.speed_rpm - sc.speed.rpm).collect();
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        let lag1 = v.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f64>() / (n - 1.0) / var;
+        let a = (-interval_h / sc.speed.wander_hours).exp();
+        assert!((var.sqrt() / sc.speed.wander_rpm - 1.0).abs() < 0.15, "{interval_h} h: sd {}", var.sqrt());
+        assert!((lag1 - a).abs() < 0.06, "{interval_h} h: correlation {lag1}, expected {a}");
+    }
 }

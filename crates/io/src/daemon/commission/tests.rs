@@ -2,12 +2,14 @@ use super::*;
 use crate::daemon::config;
 use rotortwin_model::progress::Quiet;
 
-/// Plant A's bundled healthy baseline replayed by the bundled config's
+/// Plant A's bundled wear session replayed by the bundled config's
 /// uncommissioned twin (on the measuring grid, as commissioning replays
-/// it), by a core as `run` builds it and by a measuring-only one.
-/// The plant is not the twin's model, so the first fails conformance and
-/// raises alarms; the second must carry out none, and measure the same
-/// windows. Returns (alarm transitions, their counter's sum, the windows
+/// a baseline), by a core as `run` builds it and by a measuring-only one.
+/// The first raises alarms (the clearance wears through its limits, and
+/// the plant is not the twin's model); the second must carry out none,
+/// and measure the same windows. (Plant A's healthy baseline served
+/// until 2026-12-25, when its speed stopped walking beyond the model's
+/// and the uncommissioned twin no longer alarmed on it.) Returns (alarm transitions, their counter's sum, the windows
 /// measured) for each.
 fn replayed(measuring_only: bool, s: &Settings) -> (usize, f64, Vec<BaselineWindow>) {
     let a = &s.assets[0];
@@ -19,7 +21,7 @@ fn replayed(measuring_only: bool, s: &Settings) -> (usize, f64, Vec<BaselineWind
     } else {
         core
     };
-    let session = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../replay/foreign/plant-a-baseline.mcap");
+    let session = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../replay/foreign/plant-a-wear.mcap");
     let (mut transitions, mut windows) = (0, Vec::new());
     let r = replay_with(
         core,
@@ -47,7 +49,7 @@ fn a_measuring_only_core_should_raise_no_alarm_and_measure_what_any_core_measure
     let (raised, counted, measured) = replayed(false, &s);
     assert!(
         raised > 0,
-        "the uncommissioned twin raised no alarm on plant A's baseline"
+        "the uncommissioned twin raised no alarm on plant A's wear"
     );
     assert_eq!(counted, raised as f64);
     let (quiet, quiet_counted, quiet_measured) = replayed(true, &s);
