@@ -95,25 +95,44 @@ impl Correction {
         o
     }
 
-    /// The error the correction adds outside the baseline's speeds (log
-    /// units): `per_pct` per % of speed beyond them (the settings'
-    /// `speed_floor_per_pct`, or `uncommissioned_speed_floor_per_pct`).
-    pub fn extrapolation_at(&self, speed_rpm: f64, per_pct: f64) -> f64 {
+    /// The error the correction adds to each feature outside the
+    /// baseline's speeds (log units; 0 within them and for a feature
+    /// without a correction): `per_pct` per % of speed beyond them (the
+    /// settings' `speed_floor_per_pct`, or
+    /// `uncommissioned_speed_floor_per_pct`), plus what the baseline says
+    /// of the feature itself. Past the edge the correction follows its
+    /// tangent ([`Correction::offset_at`]), a change no window measured,
+    /// so that change counts as its own one-sigma error, |b + 2 c de| dx;
+    /// and the quadratic's curvature says how far a tangent departs from
+    /// the feature over dx, |c| dx^2 (de: the edge's speed and dx the
+    /// distance past it, relative to the reference speed). A feature that
+    /// moves fast with speed at the edge (a mounting resonance near a
+    /// line) so weighs little where the baseline never went.
+    pub fn extrapolation_at(&self, speed_rpm: f64, per_pct: f64) -> [f64; N] {
         let [lo, hi] = self.speed_range_rpm;
-        let outside = (lo - speed_rpm).max(0.0) + (speed_rpm - hi).max(0.0);
-        per_pct * 100.0 * outside / self.speed_ref_rpm
+        let r = self.speed_ref_rpm;
+        let edge = speed_rpm.clamp(lo, hi.max(lo));
+        let (de, dx) = (edge / r - 1.0, ((speed_rpm - edge) / r).abs());
+        std::array::from_fn(|i| {
+            let [b, c] = self.slope[i];
+            match self.corrected[i] {
+                true => per_pct * 100.0 * dx + (b + 2.0 * c * de).abs() * dx + c.abs() * dx * dx,
+                false => 0.0,
+            }
+        })
     }
 
     /// The model-form error of each feature at a speed: the baseline's
     /// spread, the offset's standard error and `model_floor` in
-    /// quadrature, plus `per_pct` per % outside the baseline's speeds;
-    /// [`UNCORRECTED_FLOOR`] for a feature without a correction.
+    /// quadrature, plus its extrapolation outside the baseline's speeds
+    /// ([`Correction::extrapolation_at`]); [`UNCORRECTED_FLOOR`] for a
+    /// feature without a correction.
     pub fn floor_at(&self, speed_rpm: f64, model_floor: f64, per_pct: f64) -> [f64; N] {
         let outside = self.extrapolation_at(speed_rpm, per_pct);
         let mut f = [UNCORRECTED_FLOOR.max(model_floor); N];
         for i in 0..N {
             if self.corrected[i] {
-                f[i] = model_floor.hypot(self.spread[i]).hypot(self.offset_sigma[i]) + outside;
+                f[i] = model_floor.hypot(self.spread[i]).hypot(self.offset_sigma[i]) + outside[i];
             }
         }
         f

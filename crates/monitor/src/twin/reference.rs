@@ -344,11 +344,18 @@ mod tests {
         }
         assert!(c.spread[0] < 1e-6, "{}", c.spread[0]);
         // Continued along its tangent outside the baseline's speeds (here
-        // the line itself), with a wider error.
+        // the line itself), with a wider error: 0.1 per % past the edge,
+        // plus the tangent's own change there, 0.03 per r/min over the
+        // 14.5 r/min past 305.5 (0.435), by hand; the curvature adds
+        // nothing (none is fitted). A feature without a slope grows by
+        // the 0.1 per % alone.
         assert!((c.offset_at(320.0)[0] - (0.4 - 0.03 * 20.0)).abs() < 1e-6);
         let grown = c.floor_at(320.0, 0.05, 0.1)[0] - c.floor_at(300.0, 0.05, 0.1)[0];
-        let want = 0.1 * 100.0 * (320.0 - 305.5) / c.speed_ref_rpm;
-        assert!((grown - want).abs() < 1e-9 && want > 0.09, "{grown} {want}");
+        let per_pct = 0.1 * 100.0 * (320.0 - 305.5) / c.speed_ref_rpm;
+        let want = per_pct + 0.03 * (320.0 - 305.5);
+        assert!((grown - want).abs() < 1e-6 && per_pct > 0.09, "{grown} {want}");
+        let flat = c.extrapolation_at(320.0, 0.1)[1];
+        assert!((flat - per_pct).abs() < 1e-6 || !c.corrected[1], "{flat}");
     }
 
     #[test]

@@ -119,8 +119,7 @@ impl AssetTwin {
         for (v, o) in features.values.iter_mut().zip(offset) {
             *v *= o.exp();
         }
-        let extra = c.extrapolation_at(speed_rpm, s.speed_floor_per_pct(link.own));
-        let uncertainty = std::array::from_fn(|k| if c.corrected[k] { extra } else { 0.0 });
+        let uncertainty = c.extrapolation_at(speed_rpm, s.speed_floor_per_pct(link.own));
         Some(SplitPrediction {
             features,
             cell: s.map().bracketing(speed_rpm, p, link.own),

@@ -27,13 +27,10 @@ impl AssetTwin {
         if report.source == "live" {
             cell.insert(0, &predicted);
         }
-        let mut uncertainty = [0.0; features::N];
-        if let Some(c) = self.reference.correction() {
-            let extra = c.extrapolation_at(speed_rpm, self.speed_floor_per_pct());
-            for (u, corrected) in uncertainty.iter_mut().zip(c.corrected) {
-                *u = if corrected { extra } else { 0.0 };
-            }
-        }
+        let uncertainty = match self.reference.correction() {
+            Some(c) => c.extrapolation_at(speed_rpm, self.speed_floor_per_pct()),
+            None => [0.0; features::N],
+        };
         let compared = Compared {
             measured: m,
             predicted: &predicted,
