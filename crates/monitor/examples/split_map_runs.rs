@@ -15,8 +15,9 @@
 //! cargo run --release -p rotortwin-monitor --features studies --example split_map_runs -- 200
 //! ```
 //!
-//! The figures and the choice they led to (0.3 s, windows half a window
-//! apart) are in docs/twin.md, "The two-sensor map's runs".
+//! The figures are in docs/notes/twin-history.md, "The two-sensor map's
+//! runs"; the choice they led to (0.3 s, windows half a window apart) is
+//! in docs/twin.md, "The two-sensor map's runs".
 
 use rayon::prelude::*;
 use rotortwin_monitor::twin::features::{features, Lines, N, NAMES};
