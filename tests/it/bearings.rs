@@ -3,7 +3,7 @@
 //! two-bearing fit, its commissioning and its output.
 
 use crate::common::sessions::{
-    commission_cli, crossing, generate, raised, replay_summary, root, rotortwin, scenario,
+    commission_cli, crossing, generate, raised, replay_summary, root, rotortwin, scenario, two_sensor_text,
 };
 use rotortwin::alarm::Transition;
 use rotortwin::daemon::config;
@@ -12,22 +12,6 @@ use rotortwin::daemon::twin::{core_with_twins, Quiet};
 use rotortwin::daemon::{Action, Settings};
 use rotortwin::synth::{Course, OtherSensor, Truth};
 use std::path::{Path, PathBuf};
-
-/// configs/two-sensors.toml with its state in `state_dir` and the maps in
-/// the tests' shared cache.
-fn two_sensor_text(state_dir: &Path) -> String {
-    let text = std::fs::read_to_string(root().join("configs/two-sensors.toml")).unwrap();
-    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-cache");
-    text.replacen(
-        "state_dir = \"state/two-sensors\"",
-        &format!(
-            "state_dir = \"{}\"\ncache_dir = \"{}\"",
-            state_dir.display(),
-            cache.display()
-        ),
-        1,
-    )
-}
 
 /// The tests here run one at a time under `cargo test`: each needs
 /// two-sensor maps (a minute of both cores apiece), and two at once would

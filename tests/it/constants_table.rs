@@ -4,7 +4,7 @@
 //! source, and every row names something that exists. (Here, not in the
 //! monitor crate: a pure crate reads no file, even in its tests.)
 
-use crate::common::sessions::root;
+use crate::common::sessions::{root, sorted_entries};
 use std::path::{Path, PathBuf};
 
 fn twin_dir() -> PathBuf {
@@ -14,12 +14,7 @@ fn twin_dir() -> PathBuf {
 /// Every source file under `dir`, recursively, with its path relative to
 /// `base`, in order.
 fn sources(dir: &Path, base: &Path, out: &mut Vec<(String, String)>) {
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    entries.sort();
-    for p in entries {
+    for p in sorted_entries(dir) {
         let rel = p.strip_prefix(base).unwrap().to_string_lossy().replace('\\', "/");
         if p.is_dir() {
             if p.file_name().is_some_and(|n| n != "tests") {

@@ -10,6 +10,7 @@
 
 mod common;
 
+mod acceptance;
 mod alarm_faults;
 mod bearings;
 mod broker_acl;

@@ -9,6 +9,7 @@
 //! and CI (which has it) runs them.
 #![allow(dead_code)]
 
+pub mod cache;
 pub mod plants;
 pub mod sessions;
 

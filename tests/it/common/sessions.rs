@@ -11,6 +11,16 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The entries of directory `dir`, in path order.
+pub fn sorted_entries(dir: &Path) -> Vec<PathBuf> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    entries.sort();
+    entries
+}
+
 /// The bundled config's text with its state in `state_dir` and the twin's
 /// maps in the tests' shared cache (each map is computed once per build).
 pub fn config_text(state_dir: &Path) -> String {
@@ -23,6 +33,22 @@ pub fn config_text(state_dir: &Path) -> String {
             Path::new(env!("CARGO_TARGET_TMPDIR"))
                 .join("twin-cache")
                 .display()
+        ),
+        1,
+    )
+}
+
+/// configs/two-sensors.toml with its state in `state_dir` and the maps in
+/// the tests' shared cache.
+pub fn two_sensor_text(state_dir: &Path) -> String {
+    let text = std::fs::read_to_string(root().join("configs/two-sensors.toml")).unwrap();
+    let cache = Path::new(env!("CARGO_TARGET_TMPDIR")).join("twin-cache");
+    text.replacen(
+        "state_dir = \"state/two-sensors\"",
+        &format!(
+            "state_dir = \"{}\"\ncache_dir = \"{}\"",
+            state_dir.display(),
+            cache.display()
         ),
         1,
     )
