@@ -322,13 +322,23 @@ fn the_speed_should_wander_with_its_deviation_and_correlation_time_on_any_schedu
     sc.session.captures = 2000;
     for interval_h in [1.0, 12.0] {
         sc.session.capture_interval_s = interval_h * 3600.0;
-        let v: Vec<f64> = scripted_truth(&sc, &[]).iter().map(|t| t.speed_rpm - sc.speed.rpm).collect();
+        let v: Vec<f64> = scripted_truth(&sc, &[])
+            .iter()
+            .map(|t| t.speed_rpm - sc.speed.rpm)
+            .collect();
         let n = v.len() as f64;
         let mean = v.iter().sum::<f64>() / n;
         let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
         let lag1 = v.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f64>() / (n - 1.0) / var;
         let a = (-interval_h / sc.speed.wander_hours).exp();
-        assert!((var.sqrt() / sc.speed.wander_rpm - 1.0).abs() < 0.15, "{interval_h} h: sd {}", var.sqrt());
-        assert!((lag1 - a).abs() < 0.06, "{interval_h} h: correlation {lag1}, expected {a}");
+        assert!(
+            (var.sqrt() / sc.speed.wander_rpm - 1.0).abs() < 0.15,
+            "{interval_h} h: sd {}",
+            var.sqrt()
+        );
+        assert!(
+            (lag1 - a).abs() < 0.06,
+            "{interval_h} h: correlation {lag1}, expected {a}"
+        );
     }
 }
