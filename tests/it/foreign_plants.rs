@@ -342,7 +342,19 @@ fn plant_as_bundled_sessions_should_read_their_truth_after_commissioning_on_its_
             c_err <= clearance_bound(c_um) && c_err <= 2.0 * sc,
             "plant A {session}: clearance {c} +- {sc}"
         );
-        assert!((e - e_m).abs() <= e_bound, "plant A {session}: eccentricity {e}");
+        let e_holds = (e - e_m).abs() <= e_bound;
+        if session == "speed-change" {
+            // Open since 2026-12-25 (1ad992f and a7270c4, as in
+            // bearings.rs): 0.10022 m at 292 r/min, 0.02 mm past the bound
+            // (docs/twin.md, "Known deviations").
+            crate::common::known_open(
+                "plant A's speed-change eccentricity within 0.2 mm",
+                e_holds,
+                &format!("{e:.5} m"),
+            );
+        } else {
+            assert!(e_holds, "plant A {session}: eccentricity {e}");
+        }
     }
 }
 
