@@ -85,11 +85,6 @@ impl SessionRun {
         &self.truth[i.saturating_sub(1)]
     }
 
-    /// The first capture time at which `f` of the truth reaches `limit`.
-    pub fn crossing(&self, f: impl Fn(&Truth) -> f64, limit: f64) -> Option<i64> {
-        self.truth.iter().find(|t| f(t) >= limit).map(|t| t.t_ns)
-    }
-
     /// When an alarm of `kind` and `severity` was first raised.
     pub fn raised_ns(&self, kind: &str, severity: &str) -> Option<i64> {
         self.raised
@@ -122,12 +117,7 @@ impl PlantRun {
             );
             for w in &s.steps {
                 let tr = s.truth_at(w.t_ns);
-                let b = |i: usize| {
-                    tr.bearing_clearance_um
-                        .get(&i.to_string())
-                        .copied()
-                        .unwrap_or(tr.clearance_um)
-                };
+                let b = |i: usize| super::score::bearing_truth(tr, i);
                 let est = |i: usize| w.bearings_um.get(i).copied().unwrap_or((f64::NAN, f64::NAN));
                 writeln!(
                     t,

@@ -5,6 +5,7 @@
 
 use super::run::{PlantRun, SessionRun, Setup};
 use super::{Kind, STEP_DAY};
+use crate::common::sessions::crossing;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
@@ -85,7 +86,7 @@ fn checkpoints(s: &SessionRun) -> impl Iterator<Item = &super::run::Step> {
 }
 
 /// Bearing `b`'s truth (1-based) at a capture.
-fn bearing_truth(t: &rotortwin::synth::Truth, b: usize) -> f64 {
+pub(super) fn bearing_truth(t: &rotortwin::synth::Truth, b: usize) -> f64 {
     t.bearing_clearance_um
         .get(&b.to_string())
         .copied()
@@ -135,8 +136,9 @@ fn timing(
     };
     let band = timing_band(limit);
     let end = s.truth.last().unwrap().t_ns + (s.interval_s * 1e9) as i64;
-    let lo = s.crossing(f, limit - band).unwrap_or(end);
-    let hi = s.crossing(f, limit + band).unwrap_or(end) + (persist as f64 * s.interval_s * 1e9) as i64;
+    let lo = crossing(&s.truth, f, limit - band).unwrap_or(end);
+    let hi =
+        crossing(&s.truth, f, limit + band).unwrap_or(end) + (persist as f64 * s.interval_s * 1e9) as i64;
     let day = (t - s.start_ns) as f64 / DAY_NS;
     (Some(day), t >= lo && t <= hi)
 }
@@ -518,16 +520,17 @@ impl Report {
     /// in `open` holds (it is met now: take it out, so the list stays
     /// true).
     pub fn assert_ratchet(&self, open: &[&str]) {
+        let criteria = self.criteria();
         let mut wrong = Vec::new();
-        for (name, met, why) in self.criteria() {
-            match (open.contains(&name.as_str()), met) {
+        for (name, met, why) in &criteria {
+            match (open.contains(&name.as_str()), *met) {
                 (false, false) => wrong.push(format!("not met: {name}: {why}")),
                 (true, true) => wrong.push(format!("met now, take it out of the open list: {name}: {why}")),
                 _ => {}
             }
         }
         for o in open {
-            if !self.criteria().iter().any(|c| c.0 == *o) {
+            if !criteria.iter().any(|c| c.0 == *o) {
                 wrong.push(format!("no such criterion: {o}"));
             }
         }
