@@ -11,13 +11,8 @@
 
 pub mod cache;
 
-/// A bound known not to hold yet (named, with its figure, in docs/twin.md,
-/// "Known deviations"): prints it while it fails, and fails the test when
-/// it holds, so the entry is taken out and the assertion restored.
-pub fn known_open(name: &str, holds: bool, figure: &str) {
-    assert!(!holds, "{name} holds now ({figure}): restore its assertion");
-    println!("known open: {name}: {figure}");
-}
+mod ratchet;
+pub use ratchet::{known_open, Ratchet};
 pub mod plants;
 pub mod sessions;
 
