@@ -254,8 +254,9 @@ fn is_tier_run() -> bool {
 }
 
 /// The criteria the validation tier's plants do not meet yet, as measured
-/// on 2026-12-25 at commit a7270c4 (docs/twin.md, "Validation in plant
-/// time", with the figures): 13 of 19. The tier's run is a
+/// on 2026-12-25 with the sensitivity error and its shared share
+/// (docs/twin.md, "Validation in plant time", with the figures): 12 of 19
+/// (13 at a7270c4; the two-sensor 20-60 um band's coverage is met since). The tier's run is a
 /// ratchet on them: a criterion outside the list that fails is a
 /// regression, one in it that holds must leave it. Every bound is the
 /// acceptance's own; none was moved to fit a result.
@@ -269,7 +270,6 @@ const OPEN_IN_TIER: &[&str] = &[
     "two sensors: each fault session raises exactly its alarms",
     "two sensors: clearance per bearing within max(10 %, 3 um) (5 um below 20 um) at >= 90 %, no plant below 75 %",
     "two sensors: |error| <= 2 sigma at >= 90 % and <= 1 sigma at 55-80 %, no plant below 75 %",
-    "two sensors: the 20-60 um band on its own meets the coverage",
     "two sensors: clearance alert and danger in time (limit +- max(10 %, 3 um), plus persistence)",
     "one sensor, bearing 1 alone: value +- 2 sigma holds bearing 1's clearance at >= 90 %",
     "one sensor, bearing 1 alone: the alert within 4 days of the two-sensor one",

@@ -482,6 +482,18 @@ impl AssetTwin {
                 self.cfg.independence_s,
             );
             self.tracker.update(&f, dt, w);
+            self.tracker.shared = match self.reference.correction() {
+                Some(c) => crate::twin::shared::one_sensor(
+                    &self.map,
+                    m,
+                    speed_rpm,
+                    cfg,
+                    self.tracker.params(),
+                    c.state,
+                    self.cfg.sensitivity_error,
+                ),
+                None => [0.0; 2],
+            };
             self.last_fit_t0_ns = Some(self.last_fit_t0_ns.map_or(t0_ns, |l| l.max(t0_ns)));
         }
     }

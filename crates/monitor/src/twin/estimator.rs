@@ -4,9 +4,10 @@
 //! likelihood is far from Gaussian), a Kalman filter for eccentricity.
 //!
 //! Residual of feature i, in log: `(ln m_i - ln p_i) / sigma_i` with
-//! `sigma_i^2 = floor_i^2 + (n_i / m_i)^2 + spread_i^2` (n_i: the noise under the
+//! `sigma_i^2 = floor_i^2 + (n_i / m_i)^2 + spread_i^2 + s_i^2` (n_i: the noise under the
 //! feature, m_i corrected for it: sqrt(m^2 - n^2); spread_i the model's
-//! window-to-window spread; p_i the prediction times the commissioning's
+//! window-to-window spread; s_i the sensitivity error at the filter's
+//! state, [`FitConfig::sensitivity_var`]; p_i the prediction times the commissioning's
 //! correction exp(offset_i)). A feature that is not
 //! above 3 n_i carries only an upper bound: the residual is zero while the
 //! prediction stays below that bound too (a censored observation). The fit
@@ -62,7 +63,8 @@ fn chi2(map: &SensitivityMap, m: &Features, speed: f64, p: Params, cfg: &FitConf
         let lp = cfg.shifted_ln(i, pv.ln());
         let r = match detected(mv, n) {
             Some(mc) => {
-                let s = (cfg.floor[i].powi(2) + (n / mv).powi(2) + pred.spread[i].powi(2)).sqrt();
+                let v = cfg.floor[i].powi(2) + (n / mv).powi(2) + pred.spread[i].powi(2);
+                let s = (v + cfg.sensitivity_var[i]).sqrt();
                 (cfg.shifted_ln(i, mc.ln()) - lp) / s
             }
             None if pv > bound => (lp - cfg.shifted_ln(i, bound.ln())) / CENSORED_SIGMA,

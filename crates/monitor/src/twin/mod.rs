@@ -43,6 +43,7 @@ pub mod schedule;
 pub mod sensitivity;
 pub mod sensor;
 pub mod settings;
+pub mod shared;
 pub mod snapshot;
 pub mod split;
 mod validate;

@@ -94,6 +94,7 @@ impl Reference {
                 floor: c.floor_at(speed_rpm, cfg.model_floor, self.speed_floor_per_pct(cfg)),
                 offset: c.offset_at(speed_rpm),
                 absolute: c.unresolved.map(|b| b.unwrap_or(0.0)),
+                sensitivity_var: [0.0; N],
             },
             None => FitConfig::uniform(cfg.model_floor),
         }

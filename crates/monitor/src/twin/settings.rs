@@ -62,6 +62,16 @@ pub struct TwinSettings {
     /// with the state does not carry from the model to a plant. 0 trusts
     /// the band as the other features.
     pub support_band_floor: f64,
+    /// The model's relative error in how each feature changes with the
+    /// state (docs/twin.md, "The sensitivity error"): a commissioning
+    /// measures the features at one state, and the fits and conformance
+    /// trust the model's change from there to this fraction, an error that
+    /// grows with the distance from the commissioned state. 0.3: the
+    /// pedestals' stiffness and mass vary by about +-30 % between plants of
+    /// one type and are not all among the commissioning's free
+    /// parameters, and the supports' share of a line's change with
+    /// clearance moves with them to first order.
+    pub sensitivity_error: f64,
     /// Uncommissioned (no commissioning of this asset, docs/twin.md): the
     /// twin's first sound independent captures ([`super::evidence`]) are
     /// its provisional reference, taken as the machine file's nominal state
@@ -145,6 +155,7 @@ impl Default for TwinSettings {
             eccentricity_walk_mm_per_day: 0.1 * std::f64::consts::SQRT_2,
             model_floor: 0.05,
             support_band_floor: 1.0,
+            sensitivity_error: 0.3,
             uncommissioned_learning_captures: 5,
             uncommissioned_alarm_sigmas: 1.5,
             drift_alarm_sigmas: 0.0,

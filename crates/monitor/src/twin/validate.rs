@@ -31,6 +31,7 @@ impl TwinSettings {
             ("uncommissioned_alarm_sigmas", self.uncommissioned_alarm_sigmas),
             ("drift_alarm_sigmas", self.drift_alarm_sigmas),
             ("support_band_floor", self.support_band_floor),
+            ("sensitivity_error", self.sensitivity_error),
             ("speed_floor_per_pct", self.speed_floor_per_pct),
             (
                 "uncommissioned_speed_floor_per_pct",
@@ -41,7 +42,7 @@ impl TwinSettings {
                 issues.push(
                     key,
                     format!("{v} is not between 0 and 10"),
-                    "use the default (1.5, 0, 1, 0.1, 0.02)",
+                    "use the default (1.5, 0, 1, 0.3, 0.1, 0.02)",
                 );
             }
         }

@@ -86,16 +86,20 @@ impl AssetTwin {
 
     /// The drift estimates the alarms see: (the larger bearing's clearance
     /// and the eccentricity, their sigmas) from the split when there is one
-    /// (None while it is not ready), else the one-sensor filters'.
+    /// (None while it is not ready), else the one-sensor filters'. The
+    /// sigmas are the filters' own, without the shared errors' share
+    /// (`crate::twin::shared`): the uncommissioned alarms' gate
+    /// (`uncommissioned_alarm_sigmas`) was set against them, and the
+    /// commissioned alarms compare the estimate itself.
     pub(super) fn drift(&self) -> Option<(Params, [f64; 2])> {
         let Some(link) = &self.split else {
-            return Some((self.tracker.params(), self.tracker.sigma()));
+            return Some((self.tracker.params(), self.tracker.filter_sigma()));
         };
         let s = &link.split;
         if !s.is_ready() {
             return None;
         }
-        let (p, (sc, se)) = (s.params(), s.sigma());
+        let (p, (sc, se)) = (s.params(), s.filter_sigma());
         let k = s.largest();
         Some((
             Params {
@@ -119,7 +123,13 @@ impl AssetTwin {
         for (v, o) in features.values.iter_mut().zip(offset) {
             *v *= o.exp();
         }
-        let uncertainty = c.extrapolation_at(speed_rpm, s.speed_floor_per_pct(link.own));
+        let at_nominal = s.map().predict(speed_rpm, s.nominal())[link.own];
+        let uncertainty = with_sensitivity(
+            c.extrapolation_at(speed_rpm, s.speed_floor_per_pct(link.own)),
+            self.cfg.sensitivity_error,
+            &s.map().predict(speed_rpm, p)[link.own],
+            &at_nominal,
+        );
         Some(SplitPrediction {
             features,
             cell: s.map().bracketing(speed_rpm, p, link.own),
@@ -156,4 +166,20 @@ impl AssetTwin {
         }
         e
     }
+}
+
+/// Conformance's uncertainty of each feature: `extrapolation` and the
+/// sensitivity error (`relative` x the model's log change from the
+/// reference's state, `at_reference`, to the estimate's, `at_estimate`) in
+/// quadrature, the fits' error model (`FitConfig::sensitivity_var`).
+pub(super) fn with_sensitivity(
+    extrapolation: [f64; N],
+    relative: f64,
+    at_estimate: &Features,
+    at_reference: &Features,
+) -> [f64; N] {
+    let ln = |v: f64| v.max(1e-12).ln();
+    std::array::from_fn(|i| {
+        extrapolation[i].hypot(relative * (ln(at_estimate.values[i]) - ln(at_reference.values[i])))
+    })
 }

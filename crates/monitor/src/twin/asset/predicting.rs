@@ -28,7 +28,12 @@ impl AssetTwin {
             cell.insert(0, &predicted);
         }
         let uncertainty = match self.reference.correction() {
-            Some(c) => c.extrapolation_at(speed_rpm, self.speed_floor_per_pct()),
+            Some(c) => super::bearings::with_sensitivity(
+                c.extrapolation_at(speed_rpm, self.speed_floor_per_pct()),
+                self.cfg.sensitivity_error,
+                &self.map.predict(speed_rpm, est),
+                &self.map.predict(speed_rpm, c.state),
+            ),
             None => [0.0; features::N],
         };
         let compared = Compared {

@@ -21,10 +21,27 @@ impl AssetTwin {
     /// danger 13 captures early without it), while plant D read 85.9 um
     /// (88.0), plant A 72.0 (72.3) and the own model 82.4 (83.3): a missed
     /// danger weighs more than those.
+    ///
+    /// With a reference, the fit also takes its sensitivity error
+    /// (`sensitivity_error`, [`FitConfig::with_sensitivity`]) from the
+    /// reference's state to the filter's.
     pub(super) fn fit_config(&self, speed_rpm: f64) -> FitConfig {
-        self.reference
+        let cfg = self
+            .reference
             .fit_config(&self.cfg, speed_rpm)
-            .with_support_band_floor(self.cfg.support_band_floor)
+            .with_support_band_floor(self.cfg.support_band_floor);
+        match self.reference.correction() {
+            Some(c) => {
+                let ln = |p| {
+                    self.map
+                        .predict(speed_rpm, p)
+                        .values
+                        .map(|v: f64| v.max(1e-12).ln())
+                };
+                cfg.with_sensitivity(self.cfg.sensitivity_error, ln(self.tracker.params()), ln(c.state))
+            }
+            None => cfg,
+        }
     }
 
     /// How fast a feature's error grows outside the reference's speeds.

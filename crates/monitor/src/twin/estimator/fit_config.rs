@@ -17,6 +17,10 @@ pub struct FitConfig {
     /// ln(x + absolute) ([`FitConfig::shifted_ln`]).
     #[serde(default)]
     pub absolute: [f64; N],
+    /// The sensitivity error's variance of each feature (log units
+    /// squared; [`FitConfig::with_sensitivity`]), 0 without a reference.
+    #[serde(default)]
+    pub sensitivity_var: [f64; N],
 }
 
 impl FitConfig {
@@ -26,7 +30,29 @@ impl FitConfig {
             floor: [model_floor; N],
             offset: [0.0; N],
             absolute: [0.0; N],
+            sensitivity_var: [0.0; N],
         }
+    }
+
+    /// This config with the sensitivity error (`sensitivity_error`,
+    /// docs/twin.md "The sensitivity error"): the commissioning measured
+    /// each feature at the reference's state, and what it could not
+    /// measure is how the plant's feature changes from there. The model's
+    /// change is trusted to the fraction `relative`, so each feature's
+    /// error gains `relative x (ln p(working) - ln p(reference))` in
+    /// quadrature, with `at_working` and `at_reference` the model's log
+    /// predictions at the filter's state before this window and at the
+    /// reference's state (0 at the reference's state, growing with the
+    /// distance from it). The error is taken at the working point, the
+    /// same for every node of the fit, and not at each node: a variance
+    /// that grows with the distance from the reference would add its
+    /// normalisation, ln(sigma), to the likelihood and pull every estimate
+    /// towards the commissioned state (measured 2026-12-25: plant C's wear
+    /// read 54 +- 6 um for 85).
+    pub fn with_sensitivity(mut self, relative: f64, at_working: [f64; N], at_reference: [f64; N]) -> Self {
+        self.sensitivity_var =
+            std::array::from_fn(|i| (relative * (at_working[i] - at_reference[i])).powi(2));
+        self
     }
 }
 

@@ -22,6 +22,11 @@ pub struct Tracker {
     /// (the wear rate's walk over a day [m/day], the eccentricity's walk
     /// over a day [m]).
     pub q: [f64; 2],
+    /// The shared errors' variance of (clearance [m^2], eccentricity
+    /// [m^2]) at the last fit ([`crate::twin::shared`]), added to the
+    /// filters' own in [`Tracker::sigma`].
+    #[serde(default)]
+    pub shared: [f64; 2],
 }
 
 /// One step of the eccentricity filter, a random walk of `q` since the last:
@@ -50,6 +55,7 @@ impl Tracker {
             e: start.eccentricity_m,
             pe: sigma0[1] * sigma0[1],
             q,
+            shared: [0.0; 2],
         }
     }
 
@@ -60,8 +66,18 @@ impl Tracker {
         }
     }
 
+    /// The filters' own standard deviations (clearance, eccentricity) [m].
+    pub fn filter_sigma(&self) -> [f64; 2] {
+        [self.grid.moments().1.max(0.0).sqrt(), self.pe.max(0.0).sqrt()]
+    }
+
+    /// The filters' standard deviations with the shared errors'
+    /// ([`Tracker::shared`]) in quadrature: the estimates' reported sigma.
     pub fn sigma(&self) -> [f64; 2] {
-        [self.grid.moments().1.sqrt(), self.pe.max(0.0).sqrt()]
+        [
+            (self.grid.moments().1 + self.shared[0]).max(0.0).sqrt(),
+            (self.pe + self.shared[1]).max(0.0).sqrt(),
+        ]
     }
 
     /// Whether a restored state can be used: the grid is this version's
@@ -72,6 +88,7 @@ impl Tracker {
             && [self.e, self.pe, self.q[0], self.q[1]]
                 .iter()
                 .all(|v| v.is_finite())
+            && self.shared.iter().all(|v| v.is_finite() && *v >= 0.0)
     }
 
     /// The eccentricity filter's prediction for a window `dt_days` after

@@ -5,7 +5,7 @@
 //!
 //! Each sensor's features enter with the one-sensor fit's residual:
 //! `(ln m - ln p - offset) / sigma`, `sigma^2 = floor^2 + (n/m)^2 +
-//! spread^2`, and a feature not above 3 noise levels only as an upper bound.
+//! spread^2 + s^2` (s: the sensitivity error at the belief's state), and a feature not above 3 noise levels only as an upper bound.
 //! A window of one sensor alone (the other's missing or faulty) is fitted
 //! with its features only.
 //!
@@ -15,7 +15,7 @@
 //! noise those lines cost it the own model's bearing-1 danger (the
 //! estimate's sigma rose from 2.7 to 7.9 um; docs/twin.md).
 
-use super::map::Slice;
+use super::map::{Slice, SplitParams};
 use crate::twin::estimator::{detected, FitConfig, CENSORED_SIGMA, DETECT_SNR};
 use crate::twin::features::{Features, N};
 
@@ -117,7 +117,11 @@ impl Grid {
                             let lp = node.log[s][k] + cfg[s].offset[k];
                             v += match o[k] {
                                 Obs::Detected(lm, rel) => {
-                                    (lm - lp).powi(2) / (cfg[s].floor[k].powi(2) + rel + node.var[s][k])
+                                    (lm - lp).powi(2)
+                                        / (cfg[s].floor[k].powi(2)
+                                            + rel
+                                            + node.var[s][k]
+                                            + cfg[s].sensitivity_var[k])
                                 }
                                 Obs::Censored(lb) if lp > lb => ((lp - lb) / CENSORED_SIGMA).powi(2),
                                 Obs::Censored(_) => 0.0,
@@ -155,4 +159,61 @@ pub fn fit(grid: &Grid, slice: &Slice, m: [Option<&Features>; 2], cfg: [&FitConf
         used,
         birge,
     })
+}
+
+/// The two-bearing fit's shared variance of (clearance 1, clearance 2,
+/// eccentricity) [m^2] at the belief's state `at`
+/// ([`crate::twin::shared`]): each detected feature of the window pair `m`
+/// with its Jacobian on the slice (central differences of 1 um and
+/// 0.05 mm inside its range), weighted by its whole error in `cfg[s]`,
+/// with `cfg[s]`'s sensitivity variance as its shared one. [0, 0, 0]
+/// when the features do not determine all three.
+pub fn shared_variance(
+    slice: &Slice,
+    m: [Option<&Features>; 2],
+    cfg: [&FitConfig; 2],
+    at: SplitParams,
+) -> [f64; 3] {
+    let (cs, es) = (&slice.clearance_um, &slice.eccentricity_m);
+    let c = at.clearance_m.map(|c| c * 1e6);
+    let e = at.eccentricity_m;
+    let clamp_c = |v: f64| v.clamp(cs[0], cs[cs.len() - 1]);
+    let clamp_e = |v: f64| v.clamp(es[0], es[es.len() - 1]);
+    // (lower, upper, scale to m) of each axis.
+    let steps = [
+        (clamp_c(c[0] - 1.0), clamp_c(c[0] + 1.0), 1e-6),
+        (clamp_c(c[1] - 1.0), clamp_c(c[1] + 1.0), 1e-6),
+        (clamp_e(e - 5e-5), clamp_e(e + 5e-5), 1.0),
+    ];
+    if steps.iter().any(|(lo, hi, _)| hi <= lo) {
+        return [0.0; 3];
+    }
+    let here = slice.at(c, e);
+    let ends: [[super::map::SliceNode; 2]; 3] = std::array::from_fn(|axis| {
+        let (lo, hi, _) = steps[axis];
+        let point = |v: f64| match axis {
+            0 => slice.at([v, c[1]], e),
+            1 => slice.at([c[0], v], e),
+            _ => slice.at(c, v),
+        };
+        [point(lo), point(hi)]
+    });
+    let mut rows: Vec<([f64; 3], f64, f64)> = Vec::new();
+    for (s, f) in m.iter().enumerate() {
+        let Some(o) = f.map(observations) else { continue };
+        for k in 0..N {
+            let Obs::Detected(_, rel) = o[k] else { continue };
+            let j = std::array::from_fn(|axis| {
+                let (lo, hi, scale) = steps[axis];
+                (ends[axis][1].log[s][k] - ends[axis][0].log[s][k]) / ((hi - lo) * scale)
+            });
+            let s2 = cfg[s].sensitivity_var[k];
+            let v = cfg[s].floor[k].powi(2) + rel + here.var[s][k];
+            rows.push((j, 1.0 / (v + s2), s2));
+        }
+    }
+    use crate::twin::shared::{shared_covariance, uniform_variance};
+    let cap_c = uniform_variance(cs[0], cs[cs.len() - 1]) * 1e-12;
+    let cap = [cap_c, cap_c, uniform_variance(es[0], es[es.len() - 1])];
+    shared_covariance::<3>(&rows).map_or([0.0; 3], |c| std::array::from_fn(|a| c[a][a].min(cap[a])))
 }

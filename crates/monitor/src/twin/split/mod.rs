@@ -113,6 +113,11 @@ pub struct SplitState {
     /// the next one's time step (None in older files: the next takes none).
     #[serde(default)]
     pub last_t0_ns: Option<i64>,
+    /// The shared errors' variance of (clearance 1, clearance 2,
+    /// eccentricity) [m^2] at the last fit ([`crate::twin::shared`]),
+    /// added to the members' mixture in [`BearingSplit::sigma`].
+    #[serde(default)]
+    pub shared: [f64; 3],
 }
 
 impl SplitState {
@@ -220,6 +225,7 @@ impl BearingSplit {
             weights: vec![1.0 / n as f64; n],
             fitted: 0,
             last_t0_ns: None,
+            shared: [0.0; 3],
         }
     }
 
@@ -347,9 +353,19 @@ impl BearingSplit {
     }
 
     /// The fit's errors and corrections of member `i`'s sensor `s` at a
-    /// speed.
-    fn fit_config(&self, i: usize, s: usize, speed_rpm: f64) -> FitConfig {
-        self.state.members[i].references[s].fit_config(&self.cfg, speed_rpm)
+    /// speed. With a reference, its sensitivity error (`sensitivity_error`,
+    /// [`FitConfig::with_sensitivity`]) on member `i`'s map, from the
+    /// nominal state (the references are taken at it) to the belief's.
+    fn fit_config(&self, i: usize, s: usize, speed_rpm: f64, slice: &map::Slice) -> FitConfig {
+        let r = &self.state.members[i].references[s];
+        let cfg = r.fit_config(&self.cfg, speed_rpm);
+        match r.correction() {
+            Some(_) => {
+                let ln = |p: SplitParams| slice.at(p.clearance_m.map(|c| c * 1e6), p.eccentricity_m).log[s];
+                cfg.with_sensitivity(self.cfg.sensitivity_error, ln(self.params()), ln(self.nominal))
+            }
+            None => cfg,
+        }
     }
 
     /// How fast sensor `s`'s feature errors grow outside its reference's
@@ -388,8 +404,8 @@ impl BearingSplit {
         let fits: Vec<Option<SplitFit>> = (0..self.maps.len())
             .into_par_iter()
             .map(|i| {
-                let cfg = [self.fit_config(i, 0, speed), self.fit_config(i, 1, speed)];
                 let slice = self.maps[i].slice(speed);
+                let cfg = [0, 1].map(|s| self.fit_config(i, s, speed, &slice));
                 fit(
                     &self.grid,
                     &slice,
@@ -406,6 +422,17 @@ impl BearingSplit {
         let w = crate::twin::evidence::weight(self.state.last_t0_ns, t0, stretch, self.cfg.independence_s);
         let fits: Vec<Option<SplitFit>> = fits.into_iter().map(|f| f.map(|f| f.tempered(w))).collect();
         self.update(&fits, dt);
+        // The shared errors' variance at the leading member's new state,
+        // with the features' errors there.
+        let i = self.leader();
+        let slice = self.maps[i].slice(speed);
+        let cfg = [0, 1].map(|s| self.fit_config(i, s, speed, &slice));
+        self.state.shared = fit::shared_variance(
+            &slice,
+            [m[0].as_ref(), m[1].as_ref()],
+            [&cfg[0], &cfg[1]],
+            self.params(),
+        );
         self.state.last_t0_ns = Some(self.state.last_t0_ns.map_or(t0, |l| l.max(t0)));
         true
     }
@@ -460,9 +487,18 @@ impl BearingSplit {
         }
     }
 
-    /// Standard deviations: (each bearing's clearance, eccentricity) [m].
-    pub fn sigma(&self) -> ([f64; 2], f64) {
+    /// The members' mixture's own standard deviations: (each bearing's
+    /// clearance, eccentricity) [m].
+    pub fn filter_sigma(&self) -> ([f64; 2], f64) {
         let [c1, c2, e] = self.marginals().map(|(_, v)| v.max(0.0).sqrt());
+        ([c1, c2], e)
+    }
+
+    /// With the shared errors' variance ([`SplitState::shared`]) in
+    /// quadrature: the estimates' reported sigma.
+    pub fn sigma(&self) -> ([f64; 2], f64) {
+        let m = self.marginals();
+        let [c1, c2, e] = std::array::from_fn(|a| (m[a].1 + self.state.shared[a]).max(0.0).sqrt());
         ([c1, c2], e)
     }
 
