@@ -286,36 +286,21 @@ impl Report {
         let mut c = Vec::new();
         for (si, setup) in ["one sensor", "two sensors"].iter().enumerate() {
             let fig = if si == 0 { one_of } else { two_of };
-            let refused: Vec<String> = self
-                .plants
-                .iter()
-                .filter_map(|p| fig(p).refused.as_ref().map(|e| format!("{}: {e}", p.0)))
-                .collect();
-            c.push((
-                format!("{setup}: every plant commissions"),
-                refused.is_empty(),
-                refused.join("; "),
-            ));
-            let fa: Vec<String> = self
-                .plants
-                .iter()
-                .flat_map(|p| fig(p).false_alarms.iter().map(move |a| format!("{}: {a}", p.0)))
-                .collect();
-            c.push((
-                format!("{setup}: no alarm on a healthy session"),
-                fa.is_empty(),
-                fa.join("; "),
-            ));
-            let wrong: Vec<String> = self
-                .plants
-                .iter()
-                .flat_map(|p| fig(p).wrong_alarms.iter().map(move |a| format!("{}: {a}", p.0)))
-                .collect();
-            c.push((
-                format!("{setup}: each fault session raises exactly its alarms"),
-                wrong.is_empty(),
-                wrong.join("; "),
-            ));
+            // A criterion met when no plant lists anything, each entry
+            // named by its plant.
+            let mut none_of = |name: &str, list: &dyn Fn(&PlantFigures) -> &[String]| {
+                let all: Vec<String> = self
+                    .plants
+                    .iter()
+                    .flat_map(|p| list(fig(p)).iter().map(move |a| format!("{}: {a}", p.0)))
+                    .collect();
+                c.push((format!("{setup}: {name}"), all.is_empty(), all.join("; ")));
+            };
+            none_of("every plant commissions", &|f| f.refused.as_slice());
+            none_of("no alarm on a healthy session", &|f| &f.false_alarms);
+            none_of("each fault session raises exactly its alarms", &|f| {
+                &f.wrong_alarms
+            });
             let mut pooled = Shares::default();
             let mut bands: BTreeMap<i64, Shares> = BTreeMap::new();
             for p in &self.plants {

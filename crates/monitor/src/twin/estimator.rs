@@ -25,7 +25,7 @@ pub const DETECT_SNR: f64 = 3.0;
 mod fit_config;
 mod time;
 mod tracker;
-pub use fit_config::{FitConfig, CENSORED_SIGMA};
+pub use fit_config::{sensitivity_var, FitConfig, CENSORED_SIGMA};
 pub use time::{days_between, spread_over, DAY_S};
 pub use tracker::{walk_update, Tracker};
 

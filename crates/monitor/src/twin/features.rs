@@ -135,6 +135,11 @@ impl Features {
         self.spread[f.index()]
     }
 
+    /// ln of each value, floored at 1e-12 (a model line in a notch).
+    pub fn ln_values(&self) -> [f64; N] {
+        self.values.map(|v| v.max(1e-12).ln())
+    }
+
     fn set(&mut self, f: Feature, value: f64, noise: f64) {
         self.values[f.index()] = value;
         self.noise[f.index()] = noise;

@@ -13,7 +13,7 @@
 //! capture that counts the error twice (at most a factor sqrt(2) on
 //! sigma), with many it is the error the captures cannot remove.
 
-use super::estimator::{detected, FitConfig};
+use super::estimator::{detected, sensitivity_var, FitConfig};
 use super::features::{Features, N};
 use super::map::SensitivityMap;
 use super::model::Params;
@@ -36,13 +36,14 @@ pub fn one_sensor(
     relative: f64,
 ) -> [f64; 2] {
     let ((c_lo, c_hi), (e_lo, e_hi)) = map.range();
-    let ln = |p: Params| map.predict(speed_rpm, p);
-    let (here, refd) = (ln(at), ln(reference));
-    let side = |c: f64, e: f64| {
-        ln(Params {
-            clearance_m: c,
-            eccentricity_m: e,
-        })
+    let predict = |c: f64, e: f64| {
+        map.predict(
+            speed_rpm,
+            Params {
+                clearance_m: c,
+                eccentricity_m: e,
+            },
+        )
     };
     let (c0, c1) = (
         (at.clearance_m - 1e-6).max(c_lo),
@@ -55,20 +56,22 @@ pub fn one_sensor(
     if c1 <= c0 || e1 <= e0 {
         return [0.0; 2];
     }
-    let (fc0, fc1) = (side(c0, at.eccentricity_m), side(c1, at.eccentricity_m));
-    let (fe0, fe1) = (side(at.clearance_m, e0), side(at.clearance_m, e1));
-    let l = |v: f64| v.max(1e-12).ln();
+    let (a, e) = (at.clearance_m, at.eccentricity_m);
+    let here = predict(a, e);
+    let s2 = sensitivity_var(
+        relative,
+        &here.ln_values(),
+        &predict(reference.clearance_m, reference.eccentricity_m).ln_values(),
+    );
+    let (lc0, lc1) = (predict(c0, e).ln_values(), predict(c1, e).ln_values());
+    let (le0, le1) = (predict(a, e0).ln_values(), predict(a, e1).ln_values());
     let rows: Vec<([f64; 2], f64, f64)> = (0..N)
         .filter_map(|i| {
             let (mv, n) = (m.values[i], m.noise[i].max(1e-9));
             detected(mv, n)?;
-            let j = [
-                (l(fc1.values[i]) - l(fc0.values[i])) / (c1 - c0),
-                (l(fe1.values[i]) - l(fe0.values[i])) / (e1 - e0),
-            ];
+            let j = [(lc1[i] - lc0[i]) / (c1 - c0), (le1[i] - le0[i]) / (e1 - e0)];
             let v = cfg.floor[i].powi(2) + (n / mv).powi(2) + here.spread[i].powi(2);
-            let s2 = (relative * (l(here.values[i]) - l(refd.values[i]))).powi(2);
-            Some((j, 1.0 / (v + s2), s2))
+            Some((j, 1.0 / (v + s2[i]), s2[i]))
         })
         .collect();
     let cap = [uniform_variance(c_lo, c_hi), uniform_variance(e_lo, e_hi)];

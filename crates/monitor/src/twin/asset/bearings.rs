@@ -5,6 +5,7 @@
 //! is unmapped again), but its estimates are not reported.
 
 use super::{AssetTwin, Estimate, Estimates, TwinWindow};
+use crate::twin::estimator::sensitivity_var;
 use crate::twin::features::{Features, N};
 use crate::twin::model::Params;
 use crate::twin::sensor::window_fault;
@@ -118,18 +119,18 @@ impl AssetTwin {
         let s = &link.split;
         let c = s.correction(link.own).filter(|_| s.is_ready())?;
         let p = s.params();
-        let mut features = s.map().predict(speed_rpm, p)[link.own];
+        let model = s.map().predict(speed_rpm, p)[link.own];
+        let uncertainty = with_sensitivity(
+            c.extrapolation_at(speed_rpm, s.speed_floor_per_pct(link.own)),
+            self.cfg.sensitivity_error,
+            &model,
+            &s.map().predict(speed_rpm, s.nominal())[link.own],
+        );
+        let mut features = model;
         let offset = c.offset_at(speed_rpm);
         for (v, o) in features.values.iter_mut().zip(offset) {
             *v *= o.exp();
         }
-        let at_nominal = s.map().predict(speed_rpm, s.nominal())[link.own];
-        let uncertainty = with_sensitivity(
-            c.extrapolation_at(speed_rpm, s.speed_floor_per_pct(link.own)),
-            self.cfg.sensitivity_error,
-            &s.map().predict(speed_rpm, p)[link.own],
-            &at_nominal,
-        );
         Some(SplitPrediction {
             features,
             cell: s.map().bracketing(speed_rpm, p, link.own),
@@ -171,15 +172,13 @@ impl AssetTwin {
 /// Conformance's uncertainty of each feature: `extrapolation` and the
 /// sensitivity error (`relative` x the model's log change from the
 /// reference's state, `at_reference`, to the estimate's, `at_estimate`) in
-/// quadrature, the fits' error model (`FitConfig::sensitivity_var`).
+/// quadrature, the fits' error model ([`sensitivity_var`]).
 pub(super) fn with_sensitivity(
     extrapolation: [f64; N],
     relative: f64,
     at_estimate: &Features,
     at_reference: &Features,
 ) -> [f64; N] {
-    let ln = |v: f64| v.max(1e-12).ln();
-    std::array::from_fn(|i| {
-        extrapolation[i].hypot(relative * (ln(at_estimate.values[i]) - ln(at_reference.values[i])))
-    })
+    let var = sensitivity_var(relative, &at_estimate.ln_values(), &at_reference.ln_values());
+    std::array::from_fn(|i| extrapolation[i].hypot(var[i].sqrt()))
 }

@@ -32,12 +32,7 @@ impl AssetTwin {
             .with_support_band_floor(self.cfg.support_band_floor);
         match self.reference.correction() {
             Some(c) => {
-                let ln = |p| {
-                    self.map
-                        .predict(speed_rpm, p)
-                        .values
-                        .map(|v: f64| v.max(1e-12).ln())
-                };
+                let ln = |p| self.map.predict(speed_rpm, p).ln_values();
                 cfg.with_sensitivity(self.cfg.sensitivity_error, ln(self.tracker.params()), ln(c.state))
             }
             None => cfg,

@@ -50,10 +50,17 @@ impl FitConfig {
     /// towards the commissioned state (measured 2026-12-25: plant C's wear
     /// read 54 +- 6 um for 85).
     pub fn with_sensitivity(mut self, relative: f64, at_working: [f64; N], at_reference: [f64; N]) -> Self {
-        self.sensitivity_var =
-            std::array::from_fn(|i| (relative * (at_working[i] - at_reference[i])).powi(2));
+        self.sensitivity_var = sensitivity_var(relative, &at_working, &at_reference);
         self
     }
+}
+
+/// The sensitivity error's variance of each feature (log units squared):
+/// `(relative x (at - reference))^2`, from the model's log predictions at
+/// a state and at the reference's ([`FitConfig::with_sensitivity`]; the
+/// fits, the shared share and conformance all take it from here).
+pub fn sensitivity_var(relative: f64, at: &[f64; N], reference: &[f64; N]) -> [f64; N] {
+    std::array::from_fn(|i| (relative * (at[i] - reference[i])).powi(2))
 }
 
 impl FitConfig {

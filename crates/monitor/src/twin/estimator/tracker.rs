@@ -68,16 +68,18 @@ impl Tracker {
 
     /// The filters' own standard deviations (clearance, eccentricity) [m].
     pub fn filter_sigma(&self) -> [f64; 2] {
-        [self.grid.moments().1.max(0.0).sqrt(), self.pe.max(0.0).sqrt()]
+        self.sigma_with([0.0; 2])
     }
 
     /// The filters' standard deviations with the shared errors'
     /// ([`Tracker::shared`]) in quadrature: the estimates' reported sigma.
     pub fn sigma(&self) -> [f64; 2] {
-        [
-            (self.grid.moments().1 + self.shared[0]).max(0.0).sqrt(),
-            (self.pe + self.shared[1]).max(0.0).sqrt(),
-        ]
+        self.sigma_with(self.shared)
+    }
+
+    fn sigma_with(&self, extra: [f64; 2]) -> [f64; 2] {
+        let v = [self.grid.moments().1, self.pe];
+        std::array::from_fn(|i| (v[i] + extra[i]).max(0.0).sqrt())
     }
 
     /// Whether a restored state can be used: the grid is this version's

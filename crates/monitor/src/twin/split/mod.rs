@@ -401,19 +401,22 @@ impl BearingSplit {
         };
         // The members' fits in parallel: each is a chi^2 over the whole
         // grid, the replay's main cost (docs/performance.md).
-        let fits: Vec<Option<SplitFit>> = (0..self.maps.len())
+        // Each member's map at this speed is kept for the shared errors'
+        // variance below.
+        let (fits, slices): (Vec<Option<SplitFit>>, Vec<map::Slice>) = (0..self.maps.len())
             .into_par_iter()
             .map(|i| {
                 let slice = self.maps[i].slice(speed);
                 let cfg = [0, 1].map(|s| self.fit_config(i, s, speed, &slice));
-                fit(
+                let f = fit(
                     &self.grid,
                     &slice,
                     [m[0].as_ref(), m[1].as_ref()],
                     [&cfg[0], &cfg[1]],
-                )
+                );
+                (f, slice)
             })
-            .collect();
+            .unzip();
         if fits.iter().all(Option::is_none) {
             return false;
         }
@@ -424,11 +427,10 @@ impl BearingSplit {
         self.update(&fits, dt);
         // The shared errors' variance at the leading member's new state,
         // with the features' errors there.
-        let i = self.leader();
-        let slice = self.maps[i].slice(speed);
-        let cfg = [0, 1].map(|s| self.fit_config(i, s, speed, &slice));
+        let (i, slice) = (self.leader(), &slices[self.leader()]);
+        let cfg = [0, 1].map(|s| self.fit_config(i, s, speed, slice));
         self.state.shared = fit::shared_variance(
-            &slice,
+            slice,
             [m[0].as_ref(), m[1].as_ref()],
             [&cfg[0], &cfg[1]],
             self.params(),
@@ -490,15 +492,18 @@ impl BearingSplit {
     /// The members' mixture's own standard deviations: (each bearing's
     /// clearance, eccentricity) [m].
     pub fn filter_sigma(&self) -> ([f64; 2], f64) {
-        let [c1, c2, e] = self.marginals().map(|(_, v)| v.max(0.0).sqrt());
-        ([c1, c2], e)
+        self.sigma_with([0.0; 3])
     }
 
     /// With the shared errors' variance ([`SplitState::shared`]) in
     /// quadrature: the estimates' reported sigma.
     pub fn sigma(&self) -> ([f64; 2], f64) {
+        self.sigma_with(self.state.shared)
+    }
+
+    fn sigma_with(&self, extra: [f64; 3]) -> ([f64; 2], f64) {
         let m = self.marginals();
-        let [c1, c2, e] = std::array::from_fn(|a| (m[a].1 + self.state.shared[a]).max(0.0).sqrt());
+        let [c1, c2, e] = std::array::from_fn(|a| (m[a].1 + extra[a]).max(0.0).sqrt());
         ([c1, c2], e)
     }
 
